@@ -1,0 +1,7 @@
+"""``python -m bench`` is the ``calbench`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

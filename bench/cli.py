@@ -1,0 +1,371 @@
+"""The ``calbench`` command line.
+
+Exit status: 0 success; 1 the identification did not converge (the result is
+still written, with ``converged: false``); 2 bad input (a one-line message
+naming the file and line or the parameter; no output file is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from calib.errors import CalibInputError
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INPUT = 0, 1, 2
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+    t0 = time.perf_counter()
+
+    def show(log):
+        print(
+            f"  iteration {log.iteration:2d}: SSQ = {log.ssq:.6g}  "
+            f"({log.evaluations} evaluations, {time.perf_counter() - t0:.2f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return show
+
+
+def _add_fit_options(p: argparse.ArgumentParser) -> None:
+    sel = p.add_mutually_exclusive_group()
+    sel.add_argument(
+        "--params",
+        metavar="SPEC",
+        help="parameters to estimate: numbers, ranges and names, e.g. "
+        "'1-3,7-9,43-46' or 'a1,b1,theta01' (default: an automatic base set)",
+    )
+    sel.add_argument("--case", type=int, metavar="N", help="a case of thesis Table 2.1 (1-9)")
+    p.add_argument(
+        "--jacobian",
+        choices=("exact", "numeric"),
+        default="exact",
+        help="analytic or central-difference partial derivatives (default exact)",
+    )
+    p.add_argument(
+        "--use",
+        choices=("both", "position", "attitude"),
+        default="both",
+        help="which measured quantities enter the fit (default both)",
+    )
+    p.add_argument(
+        "--attitude-form",
+        choices=("euler", "matrix"),
+        default="euler",
+        help="attitude residuals as ZYX Euler angles or rotation-matrix elements",
+    )
+    p.add_argument(
+        "--attitude-weight",
+        type=float,
+        default=1.0,
+        metavar="W",
+        help="weight of attitude rows [rad^-2] relative to position rows "
+        "[length_unit^-2] (default 1)",
+    )
+    p.add_argument(
+        "--rank-rtol",
+        type=float,
+        default=1e-8,
+        metavar="R",
+        help="relative singular-value threshold for rank and redundancy",
+    )
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="calbench",
+        description="Static kinematic calibration of robot manipulators (Bosnik's method) "
+        "with a virtual test bench.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    c = sub.add_parser("calibrate", help="identify parameters from measured postures")
+    c.add_argument("model", help="robot model file (TOML, calbench-model/1)")
+    c.add_argument("data", help="measurements (CSV: posture,site,V1..Vn,x,y,z[,phi1..3][,weight])")
+    c.add_argument("--out", required=True, metavar="RESULT.json", help="result file to write")
+    _add_fit_options(c)
+    c.add_argument(
+        "--holdout",
+        metavar="HOLDOUT.csv",
+        help="held-out measurements: RMS position error before and after",
+    )
+    c.add_argument(
+        "--loss",
+        choices=("linear", "huber", "cauchy"),
+        default="linear",
+        help="robust loss against gross measurement errors (default linear)",
+    )
+    c.add_argument("--max-iter", type=int, default=20, metavar="N", help="iteration cap")
+    c.add_argument(
+        "--write-model",
+        metavar="MODEL.toml",
+        help="also write the calibrated model in the model format",
+    )
+    c.add_argument(
+        "--plots",
+        metavar="DIR",
+        help="write convergence and residual-histogram figures (PNG) into DIR",
+    )
+    c.add_argument("--xtx", action="store_true", help="print X^T X at the solution (Appendix C)")
+    c.add_argument("--quiet", action="store_true", help="no per-iteration progress on stderr")
+
+    i = sub.add_parser("identifiability", help="the identifiability report alone")
+    i.add_argument("model")
+    i.add_argument("data")
+    _add_fit_options(i)
+    i.add_argument("--xtx", action="store_true", help="print X^T X (Appendix C)")
+
+    r = sub.add_parser("run", help="the main job on the embedded A4 default")
+    r.add_argument("--out", metavar="DIR", help="output folder (default reports/a4-static-SEED)")
+    r.add_argument("--seed", type=int, default=None, help="seed of the virtual experiment")
+    r.add_argument("--quiet", action="store_true")
+
+    e = sub.add_parser("example", help="write the seeded A4 example data set")
+    e.add_argument("--out", required=True, metavar="DIR")
+    e.add_argument("--seed", type=int, default=None)
+    return parser
+
+
+def _selection(args, model):
+    if args.case is not None:
+        return f"case:{args.case}"
+    return args.params
+
+
+def _load(args):
+    from calib.io import read_measurements, read_model
+
+    model = read_model(args.model)
+    data = read_measurements(args.data, model)
+    return model, data
+
+
+def _fit_kwargs(args) -> dict:
+    return dict(
+        jacobian=args.jacobian,
+        use_position=args.use in ("both", "position"),
+        use_attitude=args.use in ("both", "attitude"),
+        attitude_form=args.attitude_form,
+        attitude_weight=args.attitude_weight,
+        rank_rtol=args.rank_rtol,
+    )
+
+
+def cmd_calibrate(args) -> int:
+    from calib.identify import identify
+    from calib.io import read_measurements, write_json, write_model
+    from calib.report import convergence_table, estimates_table, statistics_text, xtx_table
+    from calib.results import holdout_check, result_record
+
+    model, data = _load(args)
+    holdout = read_measurements(args.holdout, model) if args.holdout else None
+    if not args.quiet:
+        print(
+            f"calibrating {model.name}: {len(data)} calibration points from {args.data}",
+            file=sys.stderr,
+        )
+    result = identify(
+        model,
+        data,
+        params=_selection(args, model),
+        loss=args.loss,
+        max_iter=args.max_iter,
+        callback=_progress(args.quiet),
+        **_fit_kwargs(args),
+    )
+    check = holdout_check(model, result.model, holdout) if holdout is not None else None
+    if result.selection_note:
+        print(result.selection_note)
+        print()
+    print(convergence_table(result))
+    print()
+    print(statistics_text(result))
+    print()
+    print(estimates_table(result))
+    print()
+    print(result.identifiability.text())
+    if args.xtx:
+        print("\nX^T X at the solution (lengths in the model unit, angles in rad):")
+        print(xtx_table(result))
+    if check is not None:
+        L = model.length_factor
+        print(
+            f"\nheld-out ({check.n_points} points from {args.holdout}): RMS position error "
+            f"{check.rms_before / L:.6g} -> {check.rms_after / L:.6g} {model.length_unit}"
+        )
+    record = result_record(
+        result,
+        holdout=check,
+        inputs={
+            "model": str(args.model),
+            "data": str(args.data),
+            **({"holdout": str(args.holdout)} if args.holdout else {}),
+        },
+    )
+    if args.plots:
+        from .plots import plot_convergence, plot_residual_histograms
+
+        Path(args.plots).mkdir(parents=True, exist_ok=True)
+        plot_convergence(result, Path(args.plots) / "convergence.png")
+        plot_residual_histograms(result, Path(args.plots) / "residuals.png")
+    if args.write_model:
+        write_model(result.model, args.write_model)
+    write_json(record, args.out)
+    print(f"\nwrote {args.out}")
+    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+
+
+def cmd_identifiability(args) -> int:
+    from calib.identifiability import analyze
+    from calib.report import format_xtx
+    from calib.residuals import Problem
+    from calib.selection import parse_selection, preference_order
+
+    model, data = _load(args)
+    spec = _selection(args, model)
+    idx = parse_selection(model, spec) if spec else tuple(range(len(model.parameters)))
+    kw = _fit_kwargs(args)
+    try:
+        prob = Problem(
+            model,
+            data,
+            idx,
+            kw["use_position"],
+            kw["use_attitude"],
+            kw["attitude_form"],
+            kw["attitude_weight"],
+        )
+    except ValueError as e:
+        raise CalibInputError(str(e)) from None
+    X = prob.jacobian(prob.initial(), kw["jacobian"]) * np.sqrt(prob.row_weights)[:, None]
+    names = tuple(model.parameters[i].name for i in idx)
+    rep = analyze(
+        X,
+        names,
+        unit_factors=model.unit_factors()[list(idx)],
+        preference=np.array(preference_order(model))[list(idx)],
+        rtol=args.rank_rtol,
+    )
+    print(
+        f"{model.name}: {prob.n_postures} postures, {len(data)} calibration points "
+        f"(at the model's initial values)"
+    )
+    print(rep.text())
+    print("  a base set: " + " ".join(rep.base_names()))
+    if args.xtx:
+        print("\nX^T X (lengths in the model unit, angles in rad):")
+        print(format_xtx(X, model, idx))
+    return EXIT_OK
+
+
+def cmd_example(args) -> int:
+    from .examples import DEFAULT_SEED, make_a4_example
+
+    seed = DEFAULT_SEED if args.seed is None else args.seed
+    make_a4_example(args.out, seed)
+    print(f"wrote the A4 example (seed {seed}) into {args.out}")
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    """Main job: generate the A4 example, calibrate it from its files, compare with truth."""
+    from calib.identify import identify
+    from calib.io import read_measurements, read_model, write_json, write_model
+    from calib.report import convergence_table, estimates_table, statistics_text
+    from calib.results import holdout_check, position_errors, result_record
+
+    from .examples import DEFAULT_SEED, make_a4_example
+    from .plots import plot_convergence, plot_residual_histograms
+
+    seed = DEFAULT_SEED if args.seed is None else args.seed
+    out = Path(args.out or f"reports/a4-static-{seed}")
+    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
+    say(f"[1/3] virtual A4 static experiment (seed {seed}) -> {out}")
+    ex = make_a4_example(out, seed)
+    model = read_model(out / "model.toml")
+    data = read_measurements(out / "data.csv", model)
+    holdout = read_measurements(out / "holdout.csv", model)
+    say("[2/3] identification (automatic base set)")
+    result = identify(model, data, callback=_progress(args.quiet))
+    check = holdout_check(model, result.model, holdout)
+    say("[3/3] comparison with the truth")
+    L = model.length_factor
+    e_truth0 = position_errors(model, ex.holdout_exact)
+    e_truth1 = position_errors(result.model, ex.holdout_exact)
+    rms = lambda e: float(np.sqrt(np.mean(e**2))) / L  # noqa: E731
+    print(result.selection_note, end="\n\n")
+    print(convergence_table(result), end="\n\n")
+    print(statistics_text(result), end="\n\n")
+    print(estimates_table(result), end="\n\n")
+    print(result.identifiability.text(), end="\n\n")
+    u = model.length_unit
+    p, m = result.identifiability.rank, result.statistics.n_res
+    floor = np.sqrt(3.0) * ex.noise / L * np.sqrt(p / m)
+    print(
+        f"fit RMS position residual {np.sqrt(3) * result.statistics.sigma_r:.6g} {u} "
+        f"(sqrt(3) x CMA noise = {np.sqrt(3) * ex.noise / L:.6g} {u})"
+    )
+    print(f"held-out RMS vs measured: {check.rms_before / L:.6g} -> {check.rms_after / L:.6g} {u}")
+    print(
+        f"held-out RMS vs truth:    {rms(e_truth0):.6g} -> {rms(e_truth1):.6g} {u} "
+        f"(noise floor sqrt(3) sigma sqrt(p/m) = {floor:.6g} {u})"
+    )
+    record = result_record(
+        result,
+        holdout=check,
+        inputs={
+            "model": str(out / "model.toml"),
+            "data": str(out / "data.csv"),
+            "holdout": str(out / "holdout.csv"),
+            "seed": str(seed),
+        },
+    )
+    record["truth_check"] = {
+        "holdout_rms_before": rms(e_truth0),
+        "holdout_rms_after": rms(e_truth1),
+        "noise_floor": floor,
+        "unit": u,
+    }
+    plot_convergence(result, out / "convergence.png")
+    plot_residual_histograms(result, out / "residuals.png")
+    write_model(result.model, out / "calibrated.toml")
+    write_json(record, out / "result.json")
+    print(f"\nwrote {out}/result.json, calibrated.toml, convergence.png, residuals.png")
+    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+
+
+COMMANDS = {
+    "calibrate": cmd_calibrate,
+    "identifiability": cmd_identifiability,
+    "run": cmd_run,
+    "example": cmd_example,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``calbench`` console script."""
+    args = _build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except CalibInputError as e:
+        print(f"calbench: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as e:
+        name = e.filename or ""
+        print(f"calbench: error: {name}: {e.strerror or e}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

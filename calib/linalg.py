@@ -1,0 +1,98 @@
+"""Small dense linear-algebra helpers for tall Jacobians.
+
+Calibration Jacobians are tall (tens of thousands of rows, tens of columns).
+Everything downstream needs the singular values and right singular vectors
+of the column-scaled Jacobian ``Xs = X D^-1``, and sometimes ``U^T y`` or
+the leverages. The triangular factor ``R`` of ``Xs = Q R`` has the same
+singular values and right singular vectors, so the SVD is taken of ``R``;
+``R`` comes from a blocked (TSQR) factorization, several times faster than
+one LAPACK call on a very tall matrix, and ``Q`` is never formed: for the
+kept singular triplets ``U = Xs V S^-1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ScaledSVD", "column_norms", "scaled_svd", "triangular_factor"]
+
+#: rows per block of the TSQR factorization
+BLOCK_ROWS = 4096
+
+
+def column_norms(X: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each column, with zero columns given norm 1 (shape (m,))."""
+    D = np.linalg.norm(X, axis=0)
+    D[D == 0] = 1.0
+    return D
+
+
+def triangular_factor(X: np.ndarray) -> np.ndarray:
+    """``R`` with ``R^T R = X^T X`` (``X`` itself when it is not tall).
+
+    Blocked Householder QR: factor row blocks, stack their ``R`` and factor
+    again; as stable as a single QR.
+    """
+    n, m = X.shape
+    if n <= m:
+        return X
+    if n <= 2 * BLOCK_ROWS:
+        return np.linalg.qr(X, mode="r")
+    Rs = [np.linalg.qr(X[i : i + BLOCK_ROWS], mode="r") for i in range(0, n, BLOCK_ROWS)]
+    return np.linalg.qr(np.vstack(Rs), mode="r")
+
+
+@dataclass(frozen=True, eq=False)
+class ScaledSVD:
+    """SVD of ``Xs = X D^-1`` with ``D = diag(column norms)``.
+
+    Attributes
+    ----------
+    Xs : array, shape (n, m)
+    D : array, shape (m,)
+    s : array, shape (k,)
+        Singular values, descending (``k = m`` for tall ``X``).
+    Vt : array, shape (m, m) or (k, m)
+    keep : array of bool, shape (k,)
+        ``s > rtol * s_max``.
+    """
+
+    Xs: np.ndarray
+    D: np.ndarray
+    s: np.ndarray
+    Vt: np.ndarray
+    keep: np.ndarray
+
+    @property
+    def rank(self) -> int:
+        return int(self.keep.sum())
+
+    def project(self, y: np.ndarray) -> np.ndarray:
+        """``U^T y`` for the kept singular vectors (``U = Xs V S^-1``)."""
+        return (self.Vt[: len(self.s)][self.keep] @ (self.Xs.T @ y)) / self.s[self.keep]
+
+    def leverages(self) -> np.ndarray:
+        """Diagonal of the hat matrix of the kept part, shape (n,)."""
+        U = self.Xs @ (self.Vt[: len(self.s)][self.keep].T / self.s[self.keep])
+        return np.einsum("ij,ij->i", U, U)
+
+
+def scaled_svd(X: np.ndarray, rtol: float, *, full_v: bool = False) -> ScaledSVD:
+    """SVD of the column-scaled ``X``.
+
+    Parameters
+    ----------
+    X : array, shape (n, m)
+    rtol : float
+        Singular values at or below ``rtol * s_max`` are not kept.
+    full_v : bool
+        Return all ``m`` right singular vectors (null space included) even
+        when ``n < m``.
+    """
+    D = column_norms(X)
+    Xs = X / D
+    _, s, Vt = np.linalg.svd(triangular_factor(Xs), full_matrices=full_v)
+    smax = s[0] if s.size and s[0] > 0 else 1.0
+    return ScaledSVD(Xs, D, s, Vt, s > rtol * smax)

@@ -1,0 +1,341 @@
+"""Robot model in the thesis' extended shape/pair notation, and its parameters.
+
+A serial chain of ``n`` joints is ``T = S1 J1 S2 J2 ... Sn Jn S(n+1)`` with
+``S_i = Trans(a_i, b_i, c_i) Rz(alpha_i) Ry(beta_i) Rx(gamma_i)`` and ``J_i``
+either ``Rz(theta_i)`` (revolute, ``R``) or ``Trans_z(theta_i)`` (prismatic,
+``P``); joint variables come from transducer readings through eq. 2.4,
+``theta_i = k_i V_i + theta0_i`` (plus optional polynomial terms, thesis 2.4).
+
+Frames: slot ``i <= n`` is the frame of link ``i`` (after ``S_i J_i``); slot
+``n + 1`` is the end-effector frame (after ``S(n+1)``). A site is a point
+fixed in one slot's frame.
+
+Parameter numbers follow Table 2.1: shape parameters ``6 (i - 1) + 1 .. 6 i``
+for slot ``i`` (1..42 for up to seven slots), ``theta0_j`` ``42 + j``
+(43..48), ``k_j`` ``48 + j`` (49..54). Coordinates of sites marked
+``estimate`` are numbered from 55 on, three per site in file order
+(``<site>.x``, ``<site>.y``, ``<site>.z``). Polynomial transducer terms
+``k<j>_<p>`` (coefficient of ``V_j ** p``, ``p >= 2``) are numbered
+``100 + 6 (p - 2) + j``. All values are SI inside (m, rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+import numpy as np
+
+__all__ = [
+    "ANGLE_UNITS",
+    "LENGTH_UNITS",
+    "MAX_JOINTS",
+    "SHAPE_NAMES",
+    "Parameter",
+    "Quantity",
+    "RobotModel",
+    "Site",
+]
+
+MAX_JOINTS = 6
+SHAPE_NAMES = ("a", "b", "c", "alpha", "beta", "gamma")
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "in": 0.0254}
+ANGLE_UNITS = {"rad": 1.0, "deg": np.pi / 180.0}
+MAX_SITE_PARAMETERS = 45  # numbers 55..99, before the polynomial terms at 101
+
+
+class Quantity(Enum):
+    """Physical quantity of a parameter, which fixes its display unit."""
+
+    LENGTH = "length"
+    ANGLE = "angle"
+    #: joint variable per transducer unit (``k``): angle or length per reading
+    SLOPE_ANGLE = "angle/reading"
+    SLOPE_LENGTH = "length/reading"
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One scalar model parameter.
+
+    Attributes
+    ----------
+    name : str
+        Thesis-style name, e.g. ``"a1"``, ``"theta02"``, ``"k3"``, ``"ball1.x"``.
+    number : int
+        Thesis number (Table 2.1) or the extension numbers in the module doc.
+    kind : str
+        ``"shape"``, ``"theta0"``, ``"k"``, ``"poly"`` or ``"site"``.
+    index : int
+        Position in :meth:`RobotModel.vector`.
+    quantity : Quantity
+    slot : int
+        Shape slot (1-based) for shape parameters, joint (1-based) for
+        transducer parameters, site link slot for site coordinates.
+    component : int
+        Which of the six shape values, the polynomial power, or the site axis.
+    """
+
+    name: str
+    number: int
+    kind: str
+    index: int
+    quantity: Quantity
+    slot: int
+    component: int
+
+
+@dataclass(frozen=True, eq=False)
+class Site:
+    """A measurement site: a point fixed in the frame of one link slot.
+
+    Attributes
+    ----------
+    name : str
+    link : int
+        Shape slot 1..n+1 whose frame holds the point (see the module doc).
+    xyz : array, shape (3,)
+        Coordinates in that frame [m].
+    estimate : bool
+        Whether the coordinates are unknown parameters (numbered from 55).
+    """
+
+    name: str
+    link: int
+    xyz: np.ndarray
+    estimate: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.name or self.name != self.name.strip() or "," in self.name:
+            raise ValueError(
+                f"site name {self.name!r}: expected a non-empty name without "
+                "commas or surrounding spaces"
+            )
+        xyz = np.asarray(self.xyz, dtype=float)
+        if xyz.shape != (3,) or not np.all(np.isfinite(xyz)):
+            raise ValueError(f"site {self.name!r}: xyz must be three finite numbers")
+        object.__setattr__(self, "xyz", xyz)
+
+
+def _as_array(value, shape: tuple[int, ...], what: str) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{what}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what}: values must be finite")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A serial manipulator in shape/pair notation with its transducer model.
+
+    Attributes
+    ----------
+    name : str
+    joints : str
+        One letter per joint, ``R`` (revolute) or ``P`` (prismatic).
+    shape : array, shape (n + 1, 6)
+        ``a b c`` [m], ``alpha beta gamma`` [rad] per slot.
+    theta0 : array, shape (n,)
+        Zero offsets [rad] or [m].
+    k : array, shape (n,)
+        Slopes, joint units per reading unit.
+    poly : array, shape (n, d)
+        Coefficients of ``V ** 2 .. V ** (d + 1)`` (eq. 2.4 extended); ``d`` may be 0.
+    sites : tuple of Site
+    length_unit, angle_unit : str
+        Units of the model file; used for display and files only.
+    """
+
+    name: str
+    joints: str
+    shape: np.ndarray
+    theta0: np.ndarray
+    k: np.ndarray
+    poly: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    sites: tuple[Site, ...] = ()
+    length_unit: str = "m"
+    angle_unit: str = "rad"
+
+    def __post_init__(self) -> None:
+        n = len(self.joints)
+        if not 1 <= n <= MAX_JOINTS:
+            raise ValueError(f"joints: expected 1 to {MAX_JOINTS} joints, got {n}")
+        if set(self.joints) - {"R", "P"}:
+            raise ValueError(f"joints: expected letters R and P only, got {self.joints!r}")
+        object.__setattr__(self, "shape", _as_array(self.shape, (n + 1, 6), "shape"))
+        object.__setattr__(self, "theta0", _as_array(self.theta0, (n,), "theta0"))
+        object.__setattr__(self, "k", _as_array(self.k, (n,), "k"))
+        poly = np.asarray(self.poly, dtype=float)
+        if poly.size == 0:
+            poly = np.zeros((n, 0))
+        object.__setattr__(self, "poly", _as_array(poly, (n, poly.shape[-1]), "poly"))
+        if self.length_unit not in LENGTH_UNITS:
+            raise ValueError(f"length_unit: expected one of {sorted(LENGTH_UNITS)}")
+        if self.angle_unit not in ANGLE_UNITS:
+            raise ValueError(f"angle_unit: expected one of {sorted(ANGLE_UNITS)}")
+        names = [s.name for s in self.sites]
+        if len(set(names)) != len(names):
+            raise ValueError("sites: names must be unique")
+        for s in self.sites:
+            if not 1 <= s.link <= n + 1:
+                raise ValueError(f"site {s.name!r}: link must be a slot 1..{n + 1}, got {s.link}")
+        if 3 * sum(s.estimate for s in self.sites) > MAX_SITE_PARAMETERS:
+            raise ValueError(f"sites: at most {MAX_SITE_PARAMETERS // 3} sites can be estimated")
+        object.__setattr__(self, "sites", tuple(self.sites))
+        object.__setattr__(self, "_parameters", _build_parameters(self))
+
+    # -- structure ---------------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        return len(self.joints)
+
+    @property
+    def poly_degree(self) -> int:
+        """Highest power of ``V`` in the transducer model (1 when linear)."""
+        return 1 + self.poly.shape[1]
+
+    def site(self, name: str) -> Site:
+        for s in self.sites:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+    # -- parameters ---------------------------------------------------------
+    @property
+    def parameters(self) -> tuple[Parameter, ...]:
+        """Every scalar parameter, in the order of :meth:`vector`."""
+        return self._parameters  # type: ignore[attr-defined]
+
+    def parameter(self, key: str | int) -> Parameter:
+        """Look a parameter up by name or thesis number."""
+        for p in self.parameters:
+            if p.name == key or p.number == key:
+                return p
+        raise KeyError(key)
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    def vector(self) -> np.ndarray:
+        """All parameter values [SI] in the order of :attr:`parameters`."""
+        est = [s.xyz for s in self.sites if s.estimate]
+        return np.concatenate(
+            [
+                self.shape.ravel(),
+                self.theta0,
+                self.k,
+                np.concatenate(est) if est else np.zeros(0),
+                self.poly.T.ravel(),
+            ]
+        )
+
+    def with_vector(self, values: np.ndarray) -> RobotModel:
+        """A copy with all parameters replaced by ``values`` [SI]."""
+        v = np.asarray(values, dtype=float)
+        if v.shape != (len(self.parameters),):
+            raise ValueError(f"expected {len(self.parameters)} values, got shape {v.shape}")
+        n = self.n_joints
+        i = 6 * (n + 1)
+        shape = v[:i].reshape(n + 1, 6)
+        theta0 = v[i : i + n]
+        k = v[i + n : i + 2 * n]
+        i += 2 * n
+        sites = []
+        for s in self.sites:
+            if s.estimate:
+                sites.append(replace(s, xyz=v[i : i + 3].copy()))
+                i += 3
+            else:
+                sites.append(s)
+        poly = v[i:].reshape(self.poly.shape[1], n).T
+        return replace(self, shape=shape, theta0=theta0, k=k, poly=poly, sites=tuple(sites))
+
+    # -- units --------------------------------------------------------------
+    @property
+    def length_factor(self) -> float:
+        """Metres per file length unit."""
+        return LENGTH_UNITS[self.length_unit]
+
+    @property
+    def angle_factor(self) -> float:
+        """Radians per file angle unit."""
+        return ANGLE_UNITS[self.angle_unit]
+
+    def unit_factors(self) -> np.ndarray:
+        """SI value per file-unit value for each parameter, shape (n_params,)."""
+        f = {
+            Quantity.LENGTH: self.length_factor,
+            Quantity.ANGLE: self.angle_factor,
+            Quantity.SLOPE_LENGTH: self.length_factor,
+            Quantity.SLOPE_ANGLE: self.angle_factor,
+        }
+        return np.array([f[p.quantity] for p in self.parameters])
+
+    def unit_labels(self) -> tuple[str, ...]:
+        """Display unit of each parameter in the model file's units."""
+        lab = {
+            Quantity.LENGTH: self.length_unit,
+            Quantity.ANGLE: self.angle_unit,
+            Quantity.SLOPE_LENGTH: f"{self.length_unit}/reading",
+            Quantity.SLOPE_ANGLE: f"{self.angle_unit}/reading",
+        }
+        return tuple(lab[p.quantity] for p in self.parameters)
+
+    def joint_values(self, readings: np.ndarray) -> np.ndarray:
+        """Joint variables from transducer readings (eq. 2.4 with polynomial terms).
+
+        Parameters
+        ----------
+        readings : array, shape (N, n)
+            Transducer readings ``V`` in reading units (counts, volts).
+
+        Returns
+        -------
+        array, shape (N, n)
+            ``theta`` [rad] for revolute, [m] for prismatic joints.
+        """
+        V = np.asarray(readings, dtype=float)
+        theta = self.theta0 + self.k * V
+        for j in range(self.poly.shape[1]):
+            theta = theta + self.poly[:, j] * V ** (j + 2)
+        return theta
+
+    def readings_for(self, theta: np.ndarray) -> np.ndarray:
+        """Invert eq. 2.4 for the linear transducer model (no polynomial terms)."""
+        if self.poly.shape[1] and np.any(self.poly):
+            raise ValueError("readings_for: only defined for a linear transducer model")
+        return (np.asarray(theta, dtype=float) - self.theta0) / self.k
+
+
+def _build_parameters(model: RobotModel) -> tuple[Parameter, ...]:
+    n = model.n_joints
+    out: list[Parameter] = []
+
+    def add(name, number, kind, quantity, slot, component):
+        out.append(Parameter(name, number, kind, len(out), quantity, slot, component))
+
+    for slot in range(1, n + 2):
+        for c, base in enumerate(SHAPE_NAMES):
+            q = Quantity.LENGTH if c < 3 else Quantity.ANGLE
+            add(f"{base}{slot}", 6 * (slot - 1) + c + 1, "shape", q, slot, c)
+    for j in range(1, n + 1):
+        q = Quantity.ANGLE if model.joints[j - 1] == "R" else Quantity.LENGTH
+        add(f"theta0{j}", 42 + j, "theta0", q, j, 0)
+    for j in range(1, n + 1):
+        q = Quantity.SLOPE_ANGLE if model.joints[j - 1] == "R" else Quantity.SLOPE_LENGTH
+        add(f"k{j}", 48 + j, "k", q, j, 1)
+    number = 55
+    for s in model.sites:
+        if s.estimate:
+            for c, axis in enumerate("xyz"):
+                add(f"{s.name}.{axis}", number, "site", Quantity.LENGTH, s.link, c)
+                number += 1
+    for d in range(model.poly.shape[1]):
+        power = d + 2
+        for j in range(1, n + 1):
+            q = Quantity.SLOPE_ANGLE if model.joints[j - 1] == "R" else Quantity.SLOPE_LENGTH
+            add(f"k{j}_{power}", 100 + 6 * (power - 2) + j, "poly", q, j, power)
+    return tuple(out)
