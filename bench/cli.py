@@ -22,12 +22,19 @@ __all__ = ["main"]
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INPUT = 0, 1, 2
 
 
-def _progress(quiet: bool):
+def _progress(quiet: bool, header: str = ""):
+    """Per-iteration progress on stderr; ``header`` is printed with the first line.
+
+    Printing it only then keeps input errors found before the first iteration
+    a single line on stderr.
+    """
     if quiet:
         return None
     t0 = time.perf_counter()
 
     def show(log):
+        if log.iteration == 0 and header:
+            print(header, file=sys.stderr)
         print(
             f"  iteration {log.iteration:2d}: SSQ = {log.ssq:.6g}  "
             f"({log.evaluations} evaluations, {time.perf_counter() - t0:.2f} s)",
@@ -36,6 +43,13 @@ def _progress(quiet: bool):
         )
 
     return show
+
+
+def _check_writable(*paths) -> None:
+    """Refuse output paths whose folder does not exist, before any work or output."""
+    for dest in paths:
+        if dest and not Path(dest).resolve().parent.is_dir():
+            raise CalibInputError(f"cannot write {dest}: its directory does not exist")
 
 
 def _add_fit_options(p: argparse.ArgumentParser) -> None:
@@ -72,6 +86,26 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         metavar="W",
         help="weight of attitude rows [rad^-2] relative to position rows "
         "[length_unit^-2] (default 1)",
+    )
+    p.add_argument(
+        "--as-pose",
+        action="store_true",
+        help="convert the three or more sites of the end effector into its pose per posture "
+        "first (six quantities per posture, as in thesis Table 2.2)",
+    )
+    p.add_argument(
+        "--site-weight",
+        action="append",
+        default=[],
+        metavar="SITE=W",
+        help="weight factor for every point of a site (repeatable)",
+    )
+    p.add_argument(
+        "--posture-weight",
+        action="append",
+        default=[],
+        metavar="POSTURE=W",
+        help="weight factor for every point of a posture (repeatable)",
     )
     p.add_argument(
         "--rank-rtol",
@@ -148,11 +182,37 @@ def _load(args):
 
     model = read_model(args.model)
     data = read_measurements(args.data, model)
+    if args.as_pose:
+        model, data = _as_pose(model, data)
     return model, data
+
+
+def _as_pose(model, data):
+    from calib.poses import points_to_poses
+
+    try:
+        return points_to_poses(model, data)
+    except ValueError as e:
+        raise CalibInputError(str(e)) from None
+
+
+def _weights(items: list[str], option: str) -> dict[str, float]:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not key.strip():
+            raise CalibInputError(f"{option} {item!r}: expected NAME=WEIGHT")
+    return out
 
 
 def _fit_kwargs(args) -> dict:
     return dict(
+        site_weights=_weights(args.site_weight, "--site-weight"),
+        posture_weights=_weights(args.posture_weight, "--posture-weight"),
         jacobian=args.jacobian,
         use_position=args.use in ("both", "position"),
         use_attitude=args.use in ("both", "attitude"),
@@ -164,24 +224,25 @@ def _fit_kwargs(args) -> dict:
 
 def cmd_calibrate(args) -> int:
     from calib.identify import identify
-    from calib.io import read_measurements, write_json, write_model
+    from calib.io import read_measurements, read_model, write_json, write_model
     from calib.report import convergence_table, estimates_table, statistics_text, xtx_table
     from calib.results import holdout_check, result_record
 
+    _check_writable(args.out, args.write_model)
     model, data = _load(args)
     holdout = read_measurements(args.holdout, model) if args.holdout else None
-    if not args.quiet:
-        print(
-            f"calibrating {model.name}: {len(data)} calibration points from {args.data}",
-            file=sys.stderr,
-        )
+    if holdout is not None and args.as_pose:
+        holdout = _as_pose(read_model(args.model), holdout)[1]
+    if holdout is not None and not holdout.has_position.any():
+        raise CalibInputError("held-out data contain no positions", path=args.holdout)
+    header = f"calibrating {model.name}: {len(data)} calibration points from {args.data}"
     result = identify(
         model,
         data,
         params=_selection(args, model),
         loss=args.loss,
         max_iter=args.max_iter,
-        callback=_progress(args.quiet),
+        callback=_progress(args.quiet, header),
         **_fit_kwargs(args),
     )
     check = holdout_check(model, result.model, holdout) if holdout is not None else None
@@ -237,6 +298,7 @@ def cmd_identifiability(args) -> int:
     idx = parse_selection(model, spec) if spec else tuple(range(len(model.parameters)))
     kw = _fit_kwargs(args)
     try:
+        data = data.reweighted(kw["site_weights"], kw["posture_weights"])
         prob = Problem(
             model,
             data,

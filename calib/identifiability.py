@@ -215,7 +215,8 @@ def analyze(
     f = np.ones(m) if unit_factors is None else np.asarray(unit_factors, dtype=float)
     pref = np.arange(m) if preference is None else np.asarray(preference)
     norms = np.linalg.norm(X, axis=0)
-    no_effect = norms <= 1e-300 + 1e-14 * (norms.max() if m else 0.0)
+    # exact zeros only: comparing columns with each other would make the verdict unit-dependent
+    no_effect = norms == 0.0
     D = np.where(no_effect, 1.0, norms)
     Xs = X / D
     Xs[:, no_effect] = 0.0

@@ -144,6 +144,8 @@ def identify(
     use_attitude: bool = True,
     attitude_form: str = "euler",
     attitude_weight: float = 1.0,
+    site_weights: dict[str, float] | None = None,
+    posture_weights: dict[str, float] | None = None,
     loss: str = "linear",
     max_iter: int = 20,
     ftol: float = 1e-10,
@@ -172,6 +174,10 @@ def identify(
     attitude_weight : float
         Weight of attitude rows [rad^-2] relative to position rows
         [length_unit^-2]; per-point weights come from ``data.weight``.
+    site_weights, posture_weights : dict, optional
+        Extra weight factors by site name and by posture label (section
+        2.3.2: a posture or a site that is measured less precisely counts
+        less); they multiply ``data.weight``.
     loss : {"linear", "huber", "cauchy"}
         Robust loss by iteratively reweighted least squares with a MAD scale.
     max_iter, ftol, xtol : Marquardt stopping criteria (:mod:`calib.marquardt`).
@@ -186,6 +192,10 @@ def identify(
         raise CalibInputError(f"loss: expected one of {', '.join(LOSSES)}, got {loss!r}")
     if jacobian not in ("exact", "numeric"):
         raise CalibInputError(f"jacobian: expected 'exact' or 'numeric', got {jacobian!r}")
+    try:
+        data = data.reweighted(site_weights, posture_weights)
+    except ValueError as e:
+        raise CalibInputError(str(e)) from None
     try:
         probe = Problem(
             model,
@@ -288,6 +298,20 @@ def identify(
     )
 
 
+def _row_scales(problem: Problem, st: FitStatistics) -> np.ndarray:
+    """Residual scale of each row: position and attitude rows separately.
+
+    Unless the attitude weight balances them, position and attitude residuals
+    have different spreads; one pooled scale would flag the wider kind.
+    Each kind's SSQ is shared out over its rows' part of the degrees of freedom.
+    """
+    pos = problem.rows.is_position
+    share = st.dof / st.n_res
+    s_r = np.sqrt(st.ssq_r / (st.n_position_rows * share)) if st.n_position_rows else 0.0
+    s_phi = np.sqrt(st.ssq_phi / (st.n_attitude_rows * share)) if st.n_attitude_rows else 0.0
+    return np.where(pos, s_r, s_phi)
+
+
 def _renumber(log: IterationLog, offset: int) -> IterationLog:
     return IterationLog(offset, log.x, log.ssq, log.lam, log.step, log.evaluations)
 
@@ -356,7 +380,7 @@ def _finish(
     Y_data = Y_raw * np.sqrt(problem.row_weights)
     exact = stats_.ssq <= _ssq_floor(problem, weights)
     if stats_.dof > 0 and not exact:
-        t = studentized_residuals(Y_data, Xw, stats_.s, rtol)
+        t = studentized_residuals(Y_data, Xw, _row_scales(problem, stats_), rtol)
     else:  # rounding noise only: nothing to studentize against
         t = np.zeros_like(Yw)
     thr = outlier_threshold(len(t), alpha)

@@ -84,7 +84,7 @@ def _to_si(value: int | Decimal, factor: float) -> float:
 
 def _format(x: float, factor: float = 1.0) -> str:
     """Shortest text of ``x / factor`` that :func:`_to_si` maps back to exactly ``x``."""
-    x, best = float(x), None
+    x, best, factor = float(x), None, float(factor)
     if factor == 1.0:
         return repr(x)
     cands = [x / factor] if math.isfinite(x / factor) else []
@@ -102,6 +102,11 @@ def _format(x: float, factor: float = 1.0) -> str:
         d = Decimal(q.numerator) / Decimal(q.denominator)
     # 20 significant digits (> 17, so read exactly) pin ``x`` down with a wide margin
     return f"{d:.{19 - d.adjusted()}f}" if -5 <= d.adjusted() < 15 else f"{d:.19e}"
+
+
+def file_value(x_si: float, factor: float) -> float:
+    """``x_si`` in file units as the number a model file would show (``1.5``, not ``1.4999...``)."""
+    return float(_format(x_si, factor))
 
 
 # -- files ---------------------------------------------------------------------------

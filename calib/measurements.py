@@ -134,6 +134,26 @@ class MeasurementSet:
             lines=self.lines[idx],
         )
 
+    def reweighted(
+        self, by_site: dict[str, float] | None = None, by_posture: dict[str, float] | None = None
+    ) -> MeasurementSet:
+        """A copy with point weights multiplied by per-site and per-posture factors."""
+        if not by_site and not by_posture:
+            return self
+        w = self.weight.copy()
+        for what, table, labels in (
+            ("site", by_site, self.site),
+            ("posture", by_posture, self.posture),
+        ):
+            for key, factor in (table or {}).items():
+                sel = np.array([lab == str(key) for lab in labels])
+                if not sel.any():
+                    raise ValueError(f"{what} weight: no {what} {key!r} in {self.source}")
+                if not (np.isfinite(factor) and factor >= 0):
+                    raise ValueError(f"{what} weight {key}: expected a number >= 0, got {factor}")
+                w[sel] *= factor
+        return replace(self, weight=w)
+
     def point_label(self, i: int) -> str:
         """``"posture P, site S (file:line)"`` for messages."""
         where = f" ({self.source}:{self.lines[i]})" if self.lines[i] else ""

@@ -21,7 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from .errors import CalibInputError
 from .identify import CalibrationResult
+from .io import file_value
 from .kinematics import chain_frames
 from .measurements import MeasurementSet
 from .model import RobotModel
@@ -74,7 +76,7 @@ def holdout_check(initial: RobotModel, final: RobotModel, data: MeasurementSet) 
     """Compare the initial and the calibrated model on data not used in the fit."""
     e0, e1 = position_errors(initial, data), position_errors(final, data)
     if len(e0) == 0:
-        raise ValueError(f"{data.source}: held-out data contain no positions")
+        raise CalibInputError("held-out data contain no positions", path=data.source)
     return HoldoutCheck(
         len(e0),
         float(np.sqrt(np.mean(e0**2))),
@@ -106,8 +108,8 @@ def result_record(
                 "name": p.name,
                 "number": p.number,
                 "unit": units[p.index],
-                "initial": float(v0[p.index] / f[p.index]),
-                "estimate": float(v1[p.index] / f[p.index]),
+                "initial": file_value(v0[p.index], f[p.index]),
+                "estimate": file_value(v1[p.index], f[p.index]),
                 "estimated": c is not None,
                 "identifiable": ident,
                 "std": _num(std) if std is not None else None,

@@ -119,17 +119,21 @@ def covariance(X_weighted: np.ndarray, s: float, rtol: float = 1e-8) -> tuple[np
 
 
 def studentized_residuals(
-    Y_weighted: np.ndarray, X_weighted: np.ndarray, s: float, rtol: float = 1e-8
+    Y_weighted: np.ndarray, X_weighted: np.ndarray, s: float | np.ndarray, rtol: float = 1e-8
 ) -> np.ndarray:
-    """Internally studentized residuals ``Y_i / (s sqrt(1 - h_ii))``.
+    """Internally studentized residuals ``Y_i / (s_i sqrt(1 - h_ii))``.
 
     ``h_ii`` are the leverages, the diagonal of the hat matrix of the
-    identifiable part of the weighted Jacobian.
+    identifiable part of the weighted Jacobian; ``s`` is one residual scale
+    or one per row (rows of a zero scale get 0).
     """
-    if not s > 0:
+    s = np.broadcast_to(np.asarray(s, dtype=float), np.shape(Y_weighted))
+    if not np.any(s > 0):
         return np.zeros_like(Y_weighted)
     h = scaled_svd(X_weighted, rtol).leverages()
-    return Y_weighted / (s * np.sqrt(np.clip(1.0 - h, 1e-12, None)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = Y_weighted / (s * np.sqrt(np.clip(1.0 - h, 1e-12, None)))
+    return np.where(s > 0, t, 0.0)
 
 
 def outlier_threshold(n: int, alpha: float = 0.05) -> float:

@@ -323,3 +323,15 @@ def test_position_only_and_attitude_only_fits():
         if use == "attitude":
             # attitude alone sees no translation: no length parameter is estimated
             assert all(res.model.parameters[i].quantity.value != "length" for i in base)
+
+
+def test_site_and_posture_weights_multiply_point_weights():
+    nominal, _, data = a4_data(9, CMA)
+    res = identify(nominal, data, site_weights={"ball2": 0.0}, posture_weights={"3": 0.0})
+    keep = np.array(
+        [s != "ball2" and p != "3" for s, p in zip(data.site, data.posture, strict=True)]
+    )
+    ref = identify(nominal, data.subset(keep), params=res.estimated)
+    assert np.allclose(res.model.vector(), ref.model.vector(), atol=1e-12)
+    with pytest.raises(CalibInputError, match="no site 'ball9'"):
+        identify(nominal, data, site_weights={"ball9": 1.0})
