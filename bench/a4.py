@@ -99,16 +99,16 @@ def a4_posture_plan() -> np.ndarray:
     """
     L1, L2 = 15.750, 11.810
     rows = []
-    for waist in (0.0, 60.0, 120.0):
-        for elbow in (35.0, 80.0, 125.0):
+    for waist in (-25.0, 60.0, 125.0):
+        for elbow in (20.0, 72.0, 125.0):
             e = np.radians(elbow)
             # the mirrored elbow reaches the same wrist point
             flip = 2.0 * np.degrees(np.arctan2(L2 * np.sin(e), L1 + L2 * np.cos(e)))
             for mirrored, quill, wrist in (
-                (0, 0.75, 80.0),
-                (0, 4.75, 260.0),
-                (1, 2.25, 170.0),
-                (1, 5.75, 350.0),
+                (0, 0.5, 40.0),
+                (0, 4.5, 220.0),
+                (1, 2.0, 130.0),
+                (1, 6.0, 350.0),
             ):
                 t1 = waist + (flip if mirrored else 0.0)
                 t2 = -elbow if mirrored else elbow

@@ -160,10 +160,43 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_fit_options(i)
     i.add_argument("--xtx", action="store_true", help="print X^T X (Appendix C)")
 
-    r = sub.add_parser("run", help="the main job on the embedded A4 default")
-    r.add_argument("--out", metavar="DIR", help="output folder (default reports/a4-static-SEED)")
-    r.add_argument("--seed", type=int, default=None, help="seed of the virtual experiment")
-    r.add_argument("--quiet", action="store_true")
+    for name, helptext in (
+        (
+            "static",
+            "the virtual static campaign: preliminary runs, runs I-IV, validation, correction",
+        ),
+        ("run", "the main job on the embedded A4 default (the static campaign for now)"),
+    ):
+        r = sub.add_parser(name, help=helptext)
+        r.add_argument("--out", metavar="DIR", help="output folder (default reports/static-SEED)")
+        r.add_argument("--seed", type=int, default=None, help="seed of the virtual lab")
+        r.add_argument(
+            "--scenario",
+            choices=("full", "geometry"),
+            default="full",
+            help="full lab (servos, backlash, warm-up, compliance, gravity) or "
+            "geometry, offsets and slopes only",
+        )
+        r.add_argument(
+            "--plan",
+            choices=("thesis", "uniform", "optimal"),
+            default="thesis",
+            help="calibration postures (default: the 36 of thesis Appendix B)",
+        )
+        r.add_argument(
+            "--cases",
+            default="1-9",
+            metavar="LIST",
+            help="Table 2.1 cases to identify besides the automatic base set",
+        )
+        r.add_argument(
+            "--cma-noise-in",
+            type=float,
+            default=0.001,
+            metavar="IN",
+            help="CMA repeatability per axis [in] (default 0.001)",
+        )
+        r.add_argument("--quiet", action="store_true")
 
     e = sub.add_parser("example", help="write the seeded A4 example data set")
     e.add_argument("--out", required=True, metavar="DIR")
@@ -340,77 +373,45 @@ def cmd_example(args) -> int:
     return EXIT_OK
 
 
-def cmd_run(args) -> int:
-    """Main job: generate the A4 example, calibrate it from its files, compare with truth."""
-    from calib.identify import identify
-    from calib.io import read_measurements, read_model, write_json, write_model
-    from calib.report import convergence_table, estimates_table, statistics_text
-    from calib.results import holdout_check, position_errors, result_record
+def cmd_static(args) -> int:
+    """The virtual static campaign (bench.static_campaign) with progress on stderr."""
+    from .static_campaign import StaticCampaignConfig, run_static_campaign, summary_markdown
 
-    from .examples import DEFAULT_SEED, make_a4_example
-    from .plots import plot_convergence, plot_residual_histograms
+    try:
+        cases = tuple(n for item in args.cases.split(",") if item.strip() for n in _range(item))
+        config = StaticCampaignConfig(
+            **({} if args.seed is None else {"seed": args.seed}),
+            scenario=args.scenario,
+            plan=args.plan,
+            cases=cases,
+            cma_noise=args.cma_noise_in * 0.0254,
+        )
+    except ValueError as e:
+        raise CalibInputError(f"--cases/--seed: {e}") from None
+    out = Path(args.out or f"reports/static-{config.seed}")
+    _check_writable(out)
+    t0 = time.perf_counter()
 
-    seed = DEFAULT_SEED if args.seed is None else args.seed
-    out = Path(args.out or f"reports/a4-static-{seed}")
-    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
-    say(f"[1/3] virtual A4 static experiment (seed {seed}) -> {out}")
-    ex = make_a4_example(out, seed)
-    model = read_model(out / "model.toml")
-    data = read_measurements(out / "data.csv", model)
-    holdout = read_measurements(out / "holdout.csv", model)
-    say("[2/3] identification (automatic base set)")
-    result = identify(model, data, callback=_progress(args.quiet))
-    check = holdout_check(model, result.model, holdout)
-    say("[3/3] comparison with the truth")
-    L = model.length_factor
-    e_truth0 = position_errors(model, ex.holdout_exact)
-    e_truth1 = position_errors(result.model, ex.holdout_exact)
-    rms = lambda e: float(np.sqrt(np.mean(e**2))) / L  # noqa: E731
-    print(result.selection_note, end="\n\n")
-    print(convergence_table(result), end="\n\n")
-    print(statistics_text(result), end="\n\n")
-    print(estimates_table(result), end="\n\n")
-    print(result.identifiability.text(), end="\n\n")
-    u = model.length_unit
-    p, m = result.identifiability.rank, result.statistics.n_res
-    floor = np.sqrt(3.0) * ex.noise / L * np.sqrt(p / m)
-    print(
-        f"fit RMS position residual {np.sqrt(3) * result.statistics.sigma_r:.6g} {u} "
-        f"(sqrt(3) x CMA noise = {np.sqrt(3) * ex.noise / L:.6g} {u})"
-    )
-    print(f"held-out RMS vs measured: {check.rms_before / L:.6g} -> {check.rms_after / L:.6g} {u}")
-    print(
-        f"held-out RMS vs truth:    {rms(e_truth0):.6g} -> {rms(e_truth1):.6g} {u} "
-        f"(noise floor sqrt(3) sigma sqrt(p/m) = {floor:.6g} {u})"
-    )
-    record = result_record(
-        result,
-        holdout=check,
-        inputs={
-            "model": str(out / "model.toml"),
-            "data": str(out / "data.csv"),
-            "holdout": str(out / "holdout.csv"),
-            "seed": str(seed),
-        },
-    )
-    record["truth_check"] = {
-        "holdout_rms_before": rms(e_truth0),
-        "holdout_rms_after": rms(e_truth1),
-        "noise_floor": floor,
-        "unit": u,
-    }
-    plot_convergence(result, out / "convergence.png")
-    plot_residual_histograms(result, out / "residuals.png")
-    write_model(result.model, out / "calibrated.toml")
-    write_json(record, out / "result.json")
-    print(f"\nwrote {out}/result.json, calibrated.toml, convergence.png, residuals.png")
-    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+    def say(msg):
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    summary = run_static_campaign(config, out, progress=say)
+    print(summary_markdown(summary))
+    print(f"wrote {out}/ (run-I .. run-IV, summary.json, summary.md, figures)")
+    return EXIT_OK
+
+
+def _range(item: str) -> range:
+    a, _, b = item.strip().partition("-")
+    return range(int(a), int(b or a) + 1)
 
 
 COMMANDS = {
     "calibrate": cmd_calibrate,
     "identifiability": cmd_identifiability,
-    "run": cmd_run,
+    "static": cmd_static,
+    "run": cmd_static,
     "example": cmd_example,
 }
 

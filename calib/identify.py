@@ -12,15 +12,17 @@ identifiability report at the solution.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy import stats as sp_stats
 
 from .errors import CalibInputError
 from .identifiability import IdentifiabilityReport, analyze, format_combination
 from .marquardt import IterationLog, MarquardtResult, Status, marquardt
 from .measurements import MeasurementSet
 from .model import RobotModel
+from .noise import NoiseModel, whitening_matrix
 from .residuals import Problem
 from .selection import parse_selection, preference_order
 from .sites import site_verdicts
@@ -53,6 +55,20 @@ class Combination:
     coefficients: tuple[float, ...]
     value: float
     std: float
+
+
+@dataclass(frozen=True)
+class NoiseCheck:
+    """Chi-square test of the whitened residuals against the declared noise.
+
+    ``chi2 = |W Y|^2`` follows chi-square with ``dof`` degrees of freedom when
+    the declared noise is right and the model complete; a small ``p_value``
+    says the residuals hold something the noise does not explain.
+    """
+
+    chi2: float
+    dof: int
+    p_value: float
 
 
 @dataclass(frozen=True)
@@ -98,6 +114,7 @@ class CalibrationResult:
     selection_note: str = ""
     warnings: tuple[str, ...] = field(default=())
     site_notes: tuple[str, ...] = field(default=())
+    noise_check: NoiseCheck | None = None
 
     @property
     def converged(self) -> bool:
@@ -146,6 +163,7 @@ def identify(
     attitude_weight: float = 1.0,
     site_weights: dict[str, float] | None = None,
     posture_weights: dict[str, float] | None = None,
+    noise: NoiseModel | None = None,
     loss: str = "linear",
     max_iter: int = 20,
     ftol: float = 1e-10,
@@ -178,6 +196,11 @@ def identify(
         Extra weight factors by site name and by posture label (section
         2.3.2: a posture or a site that is measured less precisely counts
         less); they multiply ``data.weight``.
+    noise : NoiseModel, optional
+        Declared measurement noise (instrument and servo holding): residuals
+        are whitened posture by posture (:mod:`calib.noise`), the covariance
+        is honest for errors correlated within a posture, and the result
+        carries a chi-square check of the residuals against the declaration.
     loss : {"linear", "huber", "cauchy"}
         Robust loss by iteratively reweighted least squares with a MAD scale.
     max_iter, ftol, xtol : Marquardt stopping criteria (:mod:`calib.marquardt`).
@@ -213,12 +236,17 @@ def identify(
     names = model.parameter_names
     factors = model.unit_factors()
     sqrt_w = np.sqrt(probe.row_weights)
+    try:
+        W = None if noise is None else whitening_matrix(probe, probe.initial(), noise)
+    except ValueError as e:
+        raise CalibInputError(str(e)) from None
+    plain = _whitener(sqrt_w, W)
     base_report = None
     note = ""
     first = None
     if params is None:
         Y_all, X_all = probe.evaluate(probe.initial(), jacobian)
-        X_all *= sqrt_w[:, None]
+        Y_all, X_all = plain(Y_all), plain(X_all)
         base_report = analyze(
             X_all,
             names,
@@ -228,7 +256,7 @@ def identify(
         )
         estimated = base_report.base
         note = _base_note(base_report, model)
-        first = (Y_all * sqrt_w, X_all[:, list(estimated)])
+        first = (Y_all, X_all[:, list(estimated)])
     elif isinstance(params, str):
         estimated = parse_selection(model, params)
     else:
@@ -247,35 +275,39 @@ def identify(
             f"(thesis 2.3.1: more than m/6 postures when all six pose quantities are measured)"
         )
 
-    def run(weights: np.ndarray, x0: np.ndarray, first=None) -> MarquardtResult:
-        sw = np.sqrt(weights)
-
+    def run(apply, x0: np.ndarray, first=None) -> MarquardtResult:
         def fun(x):
             Y, X = problem.evaluate(x, jacobian)
-            return Y * sw, X * sw[:, None]
+            return apply(Y), apply(X)
 
         return marquardt(
             fun,
             x0,
-            residual=lambda x: problem.residuals(x) * sw,
+            residual=lambda x: apply(problem.residuals(x)),
             max_iter=max_iter,
             ftol=ftol,
             xtol=xtol,
-            ssq_floor=_ssq_floor(problem, weights),
+            ssq_floor=_ssq_floor(problem, apply),
             rtol=rank_rtol,
             callback=callback,
             first=first,
         )
 
-    w_data = problem.row_weights
-    sol = run(w_data, problem.initial(), first)
+    sol = run(plain, problem.initial(), first)
     logs = list(sol.iterations)
-    w_rob = np.ones_like(w_data)
+    if W is not None and sol.status.converged:
+        # the joint derivatives in the noise covariance, taken at the solution
+        W = whitening_matrix(problem, sol.x, noise)
+        plain = _whitener(sqrt_w, W)
+        sol = run(plain, sol.x)
+        logs += [_renumber(lg, len(logs)) for lg in sol.iterations[1:]]
+    apply = plain
+    w_rob = np.ones(problem.n_residuals)
     if loss != "linear":
         for _ in range(20):
-            r = problem.residuals(sol.x) * np.sqrt(w_data)
-            w_new = _robust_weights(r, loss)
-            sol = run(w_data * w_new, sol.x)
+            w_new = _robust_weights(plain(problem.residuals(sol.x)), loss)
+            apply = _whitener(sqrt_w, W, np.sqrt(w_new))
+            sol = run(apply, sol.x)
             logs += [_renumber(lg, len(logs)) for lg in sol.iterations[1:]]
             done = np.max(np.abs(w_new - w_rob)) < 1e-6
             w_rob = w_new
@@ -287,7 +319,9 @@ def identify(
         estimated,
         sol,
         tuple(logs),
-        w_data * w_rob,
+        apply,
+        plain,
+        W is not None,
         w_rob,
         jacobian,
         loss,
@@ -296,6 +330,20 @@ def identify(
         base_report,
         note,
     )
+
+
+def _whitener(sw: np.ndarray, W=None, sr: np.ndarray | None = None):
+    """``A -> sr * W (sw * A)`` for residual vectors (n,) and Jacobians (n, m)."""
+
+    def apply(A: np.ndarray) -> np.ndarray:
+        A = A * (sw if A.ndim == 1 else sw[:, None])
+        if W is not None:
+            A = W @ A
+        if sr is not None:
+            A = A * (sr if A.ndim == 1 else sr[:, None])
+        return A
+
+    return apply
 
 
 def _row_scales(problem: Problem, st: FitStatistics) -> np.ndarray:
@@ -316,12 +364,12 @@ def _renumber(log: IterationLog, offset: int) -> IterationLog:
     return IterationLog(offset, log.x, log.ssq, log.lam, log.step, log.evaluations)
 
 
-def _ssq_floor(problem: Problem, weights: np.ndarray) -> float:
+def _ssq_floor(problem: Problem, apply) -> float:
     """SSQ that rounding alone produces: the fit is exact below it."""
     L = problem.model.length_factor
     scale = max(1.0, float(np.nanmax(np.abs(problem.data.position), initial=0.0)) / L)
-    eps = np.finfo(float).eps
-    return float(np.sum(weights) * (100.0 * eps * scale) ** 2)
+    e = apply(np.full(problem.n_residuals, 100.0 * np.finfo(float).eps * scale))
+    return float(e @ e)
 
 
 def _base_note(rep: IdentifiabilityReport, model: RobotModel) -> str:
@@ -330,8 +378,8 @@ def _base_note(rep: IdentifiabilityReport, model: RobotModel) -> str:
     lines = [
         f"Automatic base set: {len(chosen)} of {rep.n_params} parameters estimated "
         f"(rank {rep.rank} of the column-scaled Jacobian at the initial estimates, chosen by "
-        "QR with column pivoting; ties go to offsets and slopes, then lengths, then lower "
-        "thesis numbers).",
+        "QR with column pivoting; ties go to a1 b1 c1, then offsets and slopes, then "
+        "lengths, then angles, by thesis number).",
         "  estimated: " + " ".join(chosen),
     ]
     if fixed:
@@ -355,7 +403,9 @@ def _finish(
     estimated,
     sol,
     logs,
-    weights,
+    apply,
+    plain,
+    whitened,
     w_rob,
     jacobian,
     loss,
@@ -372,15 +422,27 @@ def _finish(
     names = tuple(model.parameters[i].name for i in est)
     factors = model.unit_factors()[est]
     rep = analyze(Xw, names, unit_factors=factors, rtol=rtol)
-    stats_ = fit_statistics(Yw, problem.rows.is_position, rep.rank)
+    # thesis statistics on the data-weighted residuals (file units), the residual
+    # scale of the covariance on what the fit minimized
+    Y_data = Y_raw * np.sqrt(problem.row_weights)
+    stats_ = fit_statistics(Y_data, problem.rows.is_position, rep.rank)
+    if stats_.dof > 0:
+        stats_ = replace(stats_, s=float(np.sqrt(Yw @ Yw / stats_.dof)))
     cov, _ = covariance(Xw, stats_.s, rtol)
     std = np.where(rep.identifiable, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
     combos = _combinations(rep, model, est, cov)
-    # outliers: raw residuals (no robust down-weighting) against the fit's scale
-    Y_data = Y_raw * np.sqrt(problem.row_weights)
-    exact = stats_.ssq <= _ssq_floor(problem, weights)
+    # outliers: residuals without robust down-weighting against the fit's scale
+    exact = float(Yw @ Yw) <= _ssq_floor(problem, apply)
+    noise_check = None
+    if whitened:
+        Yp = plain(Y_raw)
+        chi2 = float(Yp @ Yp)
+        noise_check = NoiseCheck(chi2, stats_.dof, float(sp_stats.chi2.sf(chi2, stats_.dof)))
     if stats_.dof > 0 and not exact:
-        t = studentized_residuals(Y_data, Xw, _row_scales(problem, stats_), rtol)
+        if whitened:
+            t = studentized_residuals(plain(Y_raw), Xw, stats_.s, rtol)
+        else:
+            t = studentized_residuals(Y_data, Xw, _row_scales(problem, stats_), rtol)
     else:  # rounding noise only: nothing to studentize against
         t = np.zeros_like(Yw)
     thr = outlier_threshold(len(t), alpha)
@@ -434,6 +496,7 @@ def _finish(
         selection_note=note,
         warnings=tuple(warnings),
         site_notes=tuple(site_verdicts(rep, model)),
+        noise_check=noise_check,
     )
     object.__setattr__(res, "_X", Xw)
     return res

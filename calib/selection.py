@@ -118,15 +118,20 @@ def _number_ranges(model: RobotModel) -> str:
 def preference_order(model: RobotModel) -> list[int]:
     """Tie-break ranks for the automatic base set (lower is kept first).
 
-    Joint zero offsets and slopes first (a controller can take them directly,
-    and ``alpha_i`` trades with ``theta0_i`` on every revolute axis), then
-    lengths before angles, then by thesis number, then site coordinates.
+    Between parameters the data cannot separate, keep: the robot's place in
+    the measuring frame (``a1 b1 c1``: a moved CMA zero then shows there, as
+    in the thesis' run II), then joint zero offsets and slopes (a controller
+    takes them directly, and ``alpha_i`` trades with ``theta0_i`` on every
+    revolute axis), then the other lengths, then angles, each by thesis
+    number, then site coordinates.
     """
-    order = {"theta0": 0, "k": 1, "poly": 2, "shape": 3, "site": 4}
 
     def key(p):
-        angle = p.kind == "shape" and p.component >= 3
-        return (order[p.kind], angle, p.number)
+        if p.kind == "shape":
+            group = 0 if (p.slot == 1 and p.component < 3) else (4 if p.component < 3 else 5)
+        else:
+            group = {"theta0": 1, "k": 2, "poly": 3, "site": 6}[p.kind]
+        return (group, p.number)
 
     ranked = sorted(model.parameters, key=key)
     rank = [0] * len(ranked)

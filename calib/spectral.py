@@ -22,16 +22,18 @@ for a block of DFT ``X`` with ``N_w = sum(w**2)`` (the ``scipy.signal.csd``
 ``unit_x unit_y / Hz``. ``Gfy`` is force-to-response, so ``H1 = Gfy / Gff``.
 
 Bias of random excitation (Welch) on lightly damped structures: the window
-smooths the spectra over its resolution bandwidth (Hann: 1.5 fs / nperseg),
-and a record segment shorter than the impulse response leaks. At a resonance
-of half-power bandwidth ``B_r = 2 zeta f_n`` [Hz] the peak of ``|H|`` is
-underestimated (normalized bias about ``-(B_e / B_r)^2 / 3`` for a small
-ratio of the window's bandwidth ``B_e`` to ``B_r``, Bendat and Piersol) and
-the coherence drops there even without noise. ``scipy.signal.csd``'s defaults
+smooths the spectra over its resolution bandwidth ``B_e`` (Hann: 1.5 fs /
+nperseg), and a segment shorter than the impulse response leaks. At a
+resonance of half-power bandwidth ``B_r = 2 zeta f_n = sigma / pi`` [Hz] the
+peak is underestimated (the normalized bias of a spectral peak is about
+``-(B_e / B_r)^2 / 3`` for ``B_e << B_r``, Bendat and Piersol) and the
+coherence drops there even without noise. ``scipy.signal.csd``'s defaults
 (Hann, 256 samples) are far too coarse for robot structures sampled at a few
-hundred Hz: choose ``nperseg`` so that ``fs / nperseg`` is at most about a
-quarter of the narrowest ``2 zeta f_n``, or use periodic excitation, which
-has no such bias.
+hundred Hz: at fs = 256 Hz, a 4.8 Hz mode with 2 % damping (B_r = 0.19 Hz)
+seen with 256-sample segments shows 0.19 of its true peak. Choose
+``nperseg`` so that ``fs / nperseg`` is at most about a fifth of the
+narrowest ``2 zeta f_n`` (bias about 3 % with Hann), with enough record for
+the averages, or use periodic excitation, which has no such bias.
 
 Random error (Bendat and Piersol): the normalized random error of ``|H1|``
 is ``sqrt((1 - gamma^2) / (2 gamma^2 n_d))`` with ``gamma^2`` the ordinary
@@ -449,7 +451,7 @@ def estimate_frf(
     period: int | None = None,
     skip_periods: int = 0,
     estimator: str = "H1",
-    window=None,
+    window: str | tuple | np.ndarray | None = None,
     nperseg: int | None = None,
     overlap: float = 0.5,
     detrend: str | None = None,

@@ -14,6 +14,9 @@
   12 kg, lower arm 8 kg, quill 2 kg, wrist/flange 1 kg, CRD 0.35 kg; inertias of
   boxes / cylinders of the drawn size about principal axes along the body axes.
   Geoms are for display only (contype = conaffinity = 0): no contacts.
+  Joint armature is the reflected inertia of motor and gearing (100:1 harmonic
+  drives: rotor about 5e-5 kg m^2 times 100^2; the quill's screw as 4 kg):
+  it sits on the servo side of a drive's windup compliance (bench.compliance).
 -->
 <mujoco model="GE A4">
   <compiler angle="radian" eulerseq="zyx" autolimits="true"/>
@@ -43,14 +46,14 @@
 
     <!-- S1: a1 15.080, b1 -8.500, c1 10.540 in -->
     <body name="link1" pos="0.383032 -0.2159 0.267716" euler="0 0 0">
-      <joint name="joint1" type="hinge" axis="0 0 1" range="-0.5235987755982988 3.839724354387525"/>
+      <joint name="joint1" armature="0.5" type="hinge" axis="0 0 1" range="-0.5235987755982988 3.839724354387525"/>
       <inertial pos="0 0.18 0" mass="12" diaginertia="0.2125 0.0244 0.2169"/>
       <geom name="upper_arm" type="capsule" fromto="0 0 0 0 0.40005 0" size="0.055"/>
       <geom name="elbow_hub" type="cylinder" fromto="0 0.40005 -0.1 0 0.40005 0.02" size="0.05"/>
 
       <!-- S2: b2 15.750 in (upper arm) -->
       <body name="link2" pos="0 0.40005 0" euler="0 0 0">
-        <joint name="joint2" type="hinge" axis="0 0 1" range="-2.530727415391778 2.530727415391778"/>
+        <joint name="joint2" armature="0.3" type="hinge" axis="0 0 1" range="-2.530727415391778 2.530727415391778"/>
         <inertial pos="0 0.14 -0.1" mass="8" diaginertia="0.0907 0.0109 0.0931"/>
         <geom name="lower_arm" type="capsule" fromto="0 0 -0.1 0 0.299974 -0.1" size="0.045"/>
         <geom name="quill_housing" type="cylinder" fromto="0 0.299974 -0.15 0 0.299974 -0.05"
@@ -58,14 +61,14 @@
 
         <!-- S3: b3 11.810 in (lower arm); the quill slides along z -->
         <body name="link3" pos="0 0.299974 0" euler="0 0 0">
-          <joint name="joint3" type="slide" axis="0 0 1" range="0.00635 0.15875"/>
+          <joint name="joint3" armature="4" type="slide" axis="0 0 1" range="0.00635 0.15875"/>
           <inertial pos="0 0 -0.105" mass="2" diaginertia="0.0141 0.0141 0.000161"/>
           <geom name="quill" type="capsule" fromto="0 0 -0.25 0 0 0.0381" size="0.0127"
                 rgba="0.8 0.8 0.82 1"/>
 
           <!-- S4: c4 1.500 in; wrist roll -->
           <body name="link4" pos="0 0 0.0381" euler="0 0 0">
-            <joint name="joint4" type="hinge" axis="0 0 1" range="0.3490658503988659 6.632251157578453"/>
+            <joint name="joint4" armature="0.03" type="hinge" axis="0 0 1" range="0.3490658503988659 6.632251157578453"/>
             <inertial pos="0 0 0.03" mass="1" diaginertia="0.0007 0.0007 0.0008"/>
             <geom name="flange" type="cylinder" fromto="0 0 0 0 0 0.06" size="0.04"/>
             <geom name="crd_post" type="capsule" fromto="0 0 0.06 0.022225 -0.003175 0.0762"

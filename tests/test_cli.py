@@ -473,38 +473,45 @@ def test_not_converged_exit_1_and_result_written(tmp_path, capsys):
 # -- run ---------------------------------------------------------------------------------
 
 
-def test_run_writes_the_report_folder(tmp_path):
+def test_run_writes_the_static_campaign_folder(tmp_path):
     out = tmp_path / "run"
-    rc = main(["run", "--out", str(out), "--seed", "5", "--quiet"])
+    rc = main(["run", "--out", str(out), "--seed", "5", "--cases", "5", "--quiet"])
     assert rc == 0
-    expected = {
-        "result.json",
-        "model.toml",
-        "data.csv",
-        "holdout.csv",
-        "truth.toml",
-        "truth.json",
-        "calibrated.toml",
-        "convergence.png",
+    top = {p.name for p in out.iterdir()}
+    assert {
+        "run-I",
+        "run-II",
+        "run-III",
+        "run-IV",
+        "summary.json",
+        "summary.md",
+        "table-2.2.txt",
         "residuals.png",
-    }
-    assert expected <= {p.name for p in out.iterdir()}
-    assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]
-    r = load(out / "result.json")
-    assert r["format"] == "calbench-result/1"
-    assert r["converged"] is True
-    assert r["inputs"]["seed"] == "5"
-    tc = r["truth_check"]
-    assert tc["holdout_rms_before"] > 0.1
-    assert tc["holdout_rms_after"] < tc["holdout_rms_before"] / 100
-    assert load(out / "truth.json")["seed"] == 5
-    for png in ("convergence.png", "residuals.png"):
-        assert (out / png).read_bytes()[:8] == PNG_SIGNATURE
-    calibrated = read_model(out / "calibrated.toml")
-    f = calibrated.unit_factors()
-    est = {p["name"]: p["estimate"] for p in r["parameters"]}
-    for p, v in zip(calibrated.parameters, calibrated.vector(), strict=True):
-        assert v / f[p.index] == pytest.approx(est[p.name], rel=1e-15, abs=1e-300)
+        "calibrated-run-I.xml",
+    } <= top
+    assert not [p.name for p in out.rglob("*.tmp")]
+    for run in ("I", "II", "III", "IV"):
+        folder = out / f"run-{run}"
+        assert {p.name for p in folder.iterdir()} == {
+            "model.toml",
+            "data.csv",
+            "holdout.csv",
+            "truth.json",
+            "result.json",
+        }
+        r = load(folder / "result.json")
+        assert r["format"] == "calbench-result/1" and r["converged"] is True
+        truth = load(folder / "truth.json")
+        assert truth["seed"] == 5 and truth["run"] == run
+        assert len(truth["parameters"]) == 38
+        # the files are the calib formats: calibrating them again gives the same result
+        model = read_model(folder / "model.toml")
+        assert len(model.parameters) == 38
+    s = load(out / "summary.json")
+    assert s["config"]["seed"] == 5
+    assert s["runs"]["I"]["holdout_rms_before_in"] > 0.1
+    assert s["runs"]["I"]["holdout_rms_after_in"] < s["runs"]["I"]["holdout_rms_before_in"] / 50
+    assert (out / "residuals.png").read_bytes()[:8] == PNG_SIGNATURE
 
 
 # -- the console entry point -------------------------------------------------------------

@@ -1,0 +1,160 @@
+"""Structural compliance as stiff joints that are small changes of kinematic parameters.
+
+DESIGN.md: "compliance represented as stiff, damped joints that are
+themselves small changes of named kinematic parameters". A compliant joint
+sits in the body of slot ``i``, after the shape transform ``S_i`` and before
+the joint ``J_i``, so that its coordinate ``q`` turns ``S_i`` into
+``S_i C(q)``. For the A4's slots (no nominal rotation in slots 1-4) that is,
+to first order:
+
+============  ======  =================================================
+joint         axis    kinematic parameter it changes
+============  ======  =================================================
+slide         x/y/z   ``a_i`` / ``b_i`` / ``c_i``
+hinge         z       ``alpha_i`` (the same as ``theta0_i`` on a revolute
+                      joint: windup of the joint's drive)
+hinge         y / x   ``beta_i`` / ``gamma_i`` (tilts: bending and
+                      bearing compliance)
+============  ======  =================================================
+
+The joint's ``parameter`` records the name; the true parameter vibration
+(or static deflection) is then a coordinate of the MuJoCo model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+__all__ = ["A4_STATIC_COMPLIANCE", "CompliantJoint", "add_compliance", "compliant_dofs"]
+
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+_PARAM = {
+    ("slide", "x"): "a",
+    ("slide", "y"): "b",
+    ("slide", "z"): "c",
+    ("hinge", "z"): "alpha",
+    ("hinge", "y"): "beta",
+    ("hinge", "x"): "gamma",
+}
+
+
+@dataclass(frozen=True)
+class CompliantJoint:
+    """One compliant degree of freedom.
+
+    Attributes
+    ----------
+    slot : int
+        Body slot ``i`` (1..n) whose shape transform it follows.
+    kind : {"hinge", "slide"}
+    axis : {"x", "y", "z"}
+        Local axis of the frame after ``S_i``.
+    stiffness : float
+        [N m/rad] for a hinge, [N/m] for a slide.
+    damping : float
+        [N m s/rad] or [N s/m].
+    """
+
+    slot: int
+    kind: str
+    axis: str
+    stiffness: float
+    damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("hinge", "slide") or self.axis not in _AXES:
+            raise ValueError(
+                f"compliant joint: kind hinge/slide and axis x/y/z, got {self.kind!r} {self.axis!r}"
+            )
+        if not self.stiffness > 0 or self.damping < 0:
+            raise ValueError("compliant joint: stiffness must be > 0 and damping >= 0")
+
+    @property
+    def name(self) -> str:
+        return f"c{self.slot}_{self.kind}_{self.axis}"
+
+    @property
+    def parameter(self) -> str:
+        """The kinematic parameter (calib name) this joint changes, to first order."""
+        return f"{_PARAM[(self.kind, self.axis)]}{self.slot}"
+
+
+#: Static compliance of the A4 (plausible values, not measured). The pedestal's
+#: lateral give, drive windup (harmonic drives), bearing tilts of the two arms
+#: and the quill's bending:
+#: a 5 lb horizontal force at the end effector moves it by a few thousandths
+#: of an inch; gravity sags it by about a thousandth (varying with the posture).
+A4_STATIC_COMPLIANCE: tuple[CompliantJoint, ...] = (
+    CompliantJoint(1, "slide", "x", 2.0e5),  # pedestal and base mounting (a1, b1)
+    CompliantJoint(1, "slide", "y", 2.0e5),
+    CompliantJoint(1, "hinge", "z", 8.0e4),  # waist drive windup (theta01)
+    CompliantJoint(1, "hinge", "x", 4.0e6),  # base bearing tilt
+    CompliantJoint(1, "hinge", "y", 4.0e6),
+    CompliantJoint(2, "hinge", "z", 4.0e4),  # elbow drive windup (theta02)
+    CompliantJoint(2, "hinge", "x", 1.5e6),  # elbow bearing tilt
+    CompliantJoint(2, "hinge", "y", 1.5e6),
+    CompliantJoint(3, "hinge", "x", 3.0e5),  # quill bending
+    CompliantJoint(3, "hinge", "y", 3.0e5),
+    CompliantJoint(4, "hinge", "z", 1.5e4),  # wrist drive windup (theta04)
+)
+
+
+def add_compliance(spec: mujoco.MjSpec, joints: tuple[CompliantJoint, ...]) -> mujoco.MjSpec:
+    """Insert compliant joints before each body's own joint (edits ``spec`` in place).
+
+    The body's main joint is re-created after the compliant ones so that the
+    body frame is ``parent S_i C(q) J_i``. At ``q = 0`` every frame is unchanged.
+    """
+    by_slot: dict[int, list[CompliantJoint]] = {}
+    for cj in joints:
+        by_slot.setdefault(cj.slot, []).append(cj)
+    for slot, items in sorted(by_slot.items()):
+        body = spec.body(f"link{slot}")
+        if body is None:
+            raise ValueError(f"compliance: no body link{slot} in the spec")
+        mains = list(body.joints)
+        saved = [
+            dict(
+                name=j.name,
+                type=j.type,
+                axis=np.array(j.axis),
+                pos=np.array(j.pos),
+                range=np.array(j.range),
+                limited=j.limited,
+                ref=j.ref,
+                armature=j.armature,
+                damping=np.array(j.damping)[0],
+                stiffness=np.array(j.stiffness)[0],
+                frictionloss=j.frictionloss,
+            )
+            for j in mains
+        ]
+        for j in mains:
+            spec.delete(j)
+        for cj in items:
+            jt = mujoco.mjtJoint
+            kind = jt.mjJNT_HINGE if cj.kind == "hinge" else jt.mjJNT_SLIDE
+            body.add_joint(
+                name=cj.name,
+                type=kind,
+                axis=list(_AXES[cj.axis]),
+                stiffness=cj.stiffness,
+                damping=cj.damping,
+            )
+        for props in saved:
+            body.add_joint(**props)
+    return spec
+
+
+def compliant_dofs(mj_model: mujoco.MjModel, joints: tuple[CompliantJoint, ...]) -> np.ndarray:
+    """Dof addresses of the compliant joints, in the order given."""
+    out = []
+    for cj in joints:
+        jid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, cj.name)
+        if jid < 0:
+            raise ValueError(f"compliance: joint {cj.name} is not in the model")
+        out.append(mj_model.jnt_dofadr[jid])
+    return np.array(out, dtype=int)

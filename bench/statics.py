@@ -1,0 +1,100 @@
+"""Static equilibrium of a servo-held robot with compliant joints.
+
+The servoed joints are held at their positions; the compliant coordinates
+``q_c`` settle where their springs balance gravity and the external load:
+
+    r(q_c) = qfrc_passive - qfrc_bias + qfrc_applied = 0   (rows of q_c, qvel = 0)
+
+``qfrc_bias`` is gravity alone at zero velocity, ``qfrc_passive`` holds the
+springs ``-k (q - springref)``, ``qfrc_applied`` the external force mapped by
+``mj_applyFT``. Newton's method with the Jacobian ``-K`` (the springs; the
+load's own change with ``q_c`` is second order) converges to machine
+precision in a few iterations: this is the deflected pose, not a dynamic
+transient.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+__all__ = ["EquilibriumResult", "static_equilibrium"]
+
+
+@dataclass(frozen=True)
+class EquilibriumResult:
+    """Deflected configuration.
+
+    Attributes
+    ----------
+    qpos : array, shape (nq,)
+    deflection : array, shape (n_compliant,)
+        Compliant coordinates [rad] or [m].
+    residual : float
+        Largest remaining generalized force on a compliant dof [N m] or [N].
+    iterations : int
+    """
+
+    qpos: np.ndarray
+    deflection: np.ndarray
+    residual: float
+    iterations: int
+
+
+def static_equilibrium(
+    mj_model: mujoco.MjModel,
+    data: mujoco.MjData,
+    qpos: np.ndarray,
+    dofs: np.ndarray,
+    *,
+    force: np.ndarray | None = None,
+    point_body: tuple[np.ndarray, int] | None = None,
+    tol: float = 1e-10,
+    max_iter: int = 30,
+) -> EquilibriumResult:
+    """Solve for the compliant coordinates at fixed servo positions.
+
+    Parameters
+    ----------
+    mj_model, data : MuJoCo model and a scratch data
+    qpos : array, shape (nq,)
+        Positions of every coordinate; the compliant ones are the start.
+    dofs : array of int
+        Dof (= qpos, for hinges and slides) addresses of the compliant joints.
+    force : array, shape (3,), optional
+        External force [N] in the world frame.
+    point_body : (array (3,), int), optional
+        Where the force acts: a point given in the body's frame, and the body id.
+    tol : float
+        Convergence on the largest generalized force residual [N m].
+    """
+    dofs = np.asarray(dofs, dtype=int)
+    qadr = np.array([mj_model.jnt_qposadr[mj_model.dof_jntid[d]] for d in dofs])
+    k = np.array([mj_model.jnt_stiffness[mj_model.dof_jntid[d]] for d in dofs])
+    data.qpos[:] = qpos
+    data.qvel[:] = 0.0
+    residual = np.inf
+    for it in range(1, max_iter + 1):
+        mujoco.mj_forward(mj_model, data)
+        data.qfrc_applied[:] = 0.0
+        if force is not None and point_body is not None:
+            local, body = point_body
+            R = data.xmat[body].reshape(3, 3)
+            point = data.xpos[body] + R @ local
+            mujoco.mj_applyFT(
+                mj_model,
+                data,
+                np.asarray(force, float),
+                np.zeros(3),
+                point,
+                body,
+                data.qfrc_applied,
+            )
+        r = (data.qfrc_passive - data.qfrc_bias + data.qfrc_applied)[dofs]
+        residual = float(np.max(np.abs(r))) if len(r) else 0.0
+        if residual < tol:
+            return EquilibriumResult(data.qpos.copy(), data.qpos[qadr].copy(), residual, it - 1)
+        data.qpos[qadr] += r / k
+    return EquilibriumResult(data.qpos.copy(), data.qpos[qadr].copy(), residual, max_iter)
