@@ -457,7 +457,7 @@ def _ik_check(label, model, data, theta_true, rng, spread) -> IKCheck:
     start = theta_true + rng.uniform(-spread, spread, theta_true.shape)
     R_target = matrix_from_euler_zyx(data.attitude)
     ik = inverse_kinematics(
-        model, FLANGE, data.position, start, R_target=R_target, tol=1e-26, max_iter=100
+        model, FLANGE, data.position, start, R_target=R_target, tol=1e-13, max_iter=100
     )
     rev = np.array([j == "R" for j in model.joints])
     diff = ik.theta - theta_true
@@ -609,7 +609,7 @@ def run_simulation(
         data.position,
         theta,
         R_target=matrix_from_euler_zyx(data.attitude),
-        tol=1e-26,
+        tol=1e-13,
         max_iter=100,
     )
     discrepancy = float(np.max(np.abs(wrap_angle(ik_nom.theta - theta))))

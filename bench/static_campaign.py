@@ -286,6 +286,7 @@ def run_static_campaign(
     main: dict[str, CalibrationResult] = {}
     by_case: dict[str, dict[str, CalibrationResult]] = {}
     validations = {}
+    expected_main: dict[str, CalibrationResult] = {}
     for spec in thesis_runs():
         say(f"run {spec.name}: {spec.description}")
         t0 = time.perf_counter()
@@ -306,6 +307,7 @@ def run_static_campaign(
             cases[f"case {c}"] = identify(nominal, run.data, params=f"case:{c}", noise=noise)
         timing["identification_s"] += time.perf_counter() - t0
         main[spec.name], by_case[spec.name] = res, cases
+        expected_main[spec.name] = expected
         # the noise floor with the measured one-way repeatability (CMA and servo together)
         v = validate(
             res,
@@ -325,7 +327,9 @@ def run_static_campaign(
         write_json(record, folder / "result.json")
 
     say("comparisons, figures, correction")
+    t0 = time.perf_counter()
     thesis_case = identify(nominal, runs["I"].data, params="case:5")
+    timing["identification_s"] += time.perf_counter() - t0
     (out / "table-2.2.txt").write_text(
         "Run I, case 5 (thesis Table 2.2 layout; SSQ in in^2)\n\n"
         + convergence_table(thesis_case)
@@ -337,10 +341,7 @@ def run_static_campaign(
     changes = {}
     for a, b, what in COMPARISONS:
         c = compare_runs(main[a], main[b])
-        ce = compare_runs(
-            identify(nominal, runs[a].data_exact, params=main[a].estimated, noise=noise),
-            identify(nominal, runs[b].data_exact, params=main[b].estimated, noise=noise),
-        )
+        ce = compare_runs(expected_main[a], expected_main[b])
         changes[f"{a}->{b}"] = {
             "what": what,
             "significant": list(c.significant),

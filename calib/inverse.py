@@ -83,7 +83,8 @@ def inverse_kinematics(
     R_target: np.ndarray | None = None,
     yaw_only: bool = False,
     tol: float = 1e-12,
-    max_iter: int = 50,
+    max_step: float = 0.2,
+    max_iter: int = 100,
 ) -> IKResult:
     """Joint variables that put ``site`` at ``p_target`` (and the attitude at ``R_target``).
 
@@ -103,7 +104,11 @@ def inverse_kinematics(
         rotation about the world z axis is matched (a SCARA's fourth degree
         of freedom).
     tol : float
-        Convergence on the squared error [m^2, rad^2].
+        Convergence on the error norm [m, rad].
+    max_step : float
+        Largest change of any joint variable in one iteration [rad] or [m]:
+        a Gauss-Newton step far from the solution can otherwise jump to
+        another solution branch of the same pose.
     max_iter : int
     """
     theta = np.array(theta_start, dtype=float, copy=True)
@@ -135,16 +140,17 @@ def inverse_kinematics(
         e = np.concatenate(rows, axis=1)
         A = np.concatenate(Js, axis=1)
         sq = np.sum(e**2, axis=1)
-        if np.all(sq < tol):
+        if np.all(sq < tol**2):
             return IKResult(theta, np.sqrt(sq), np.ones(N, bool), it - 1)
         AtA = np.einsum("nij,nik->njk", A, A)
         Ate = np.einsum("nij,ni->nj", A, e)
         scale = np.einsum("njj->nj", AtA).mean(axis=1)[:, None, None]
         step = np.linalg.solve(AtA + lam * scale * np.eye(A.shape[2]), Ate[..., None])[..., 0]
-        theta = theta + step
+        big = np.max(np.abs(step), axis=1, keepdims=True)
+        theta = theta + step * np.minimum(1.0, max_step / np.maximum(big, 1e-300))
     p, R, _ = _site_jacobian(model, theta, site)
     sq = np.sum((p_target - p) ** 2, axis=1)
-    return IKResult(theta, np.sqrt(sq), sq < tol, max_iter)
+    return IKResult(theta, np.sqrt(sq), sq < tol**2, max_iter)
 
 
 def readings_for_theta(model: RobotModel, theta: np.ndarray, *, counts: bool = True) -> np.ndarray:
