@@ -102,12 +102,46 @@ A4_STATIC_COMPLIANCE: tuple[CompliantJoint, ...] = (
 )
 
 
+def _axis_in_body(cj: CompliantJoint, body: mujoco.MjsBody) -> np.ndarray:
+    """Axis in the body frame that makes the joint exactly a change of its parameter.
+
+    The body frame is ``parent Trans(a, b, c) Rz(alpha) Ry(beta) Rx(gamma)``,
+    and a joint listed before the body's own joint acts after all of it. So
+    that its coordinate changes one shape parameter exactly, for any nominal
+    rotation of the slot: translations along the parent's axes become
+    ``(Rz Ry Rx)^T e``; ``alpha`` rotates about ``(Ry Rx)^T z``, ``beta``
+    about ``Rx^T y``, ``gamma`` about ``x``.
+    """
+    from calib.transforms import euler_zyx_from_matrix, rot_x, rot_y
+
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(body.quat, dtype=float))
+    R = R.reshape(3, 3)
+    _, beta, gamma = euler_zyx_from_matrix(R)
+    e = np.array(_AXES[cj.axis])
+    if cj.kind == "slide":
+        return R.T @ e
+    if cj.axis == "z":
+        return (rot_y(beta) @ rot_x(gamma)).T @ e
+    if cj.axis == "y":
+        return rot_x(gamma).T @ e
+    return e
+
+
 def add_compliance(spec: mujoco.MjSpec, joints: tuple[CompliantJoint, ...]) -> mujoco.MjSpec:
     """Insert compliant joints before each body's own joint (edits ``spec`` in place).
 
     The body's main joint is re-created after the compliant ones so that the
-    body frame is ``parent S_i C(q) J_i``. At ``q = 0`` every frame is unchanged.
+    body frame is ``parent S_i C(q) J_i``. At ``q = 0`` every frame is
+    unchanged, and keyframes keep their values (0 for the new coordinates).
     """
+    before = spec.compile()
+    names = [before.joint(j).name for j in range(before.njnt)]
+    keys = [
+        (k, dict(zip(names, np.array(k.qpos), strict=False)))
+        for k in spec.keys
+        if len(k.qpos) == before.nq
+    ]
     by_slot: dict[int, list[CompliantJoint]] = {}
     for cj in joints:
         by_slot.setdefault(cj.slot, []).append(cj)
@@ -140,12 +174,17 @@ def add_compliance(spec: mujoco.MjSpec, joints: tuple[CompliantJoint, ...]) -> m
             body.add_joint(
                 name=cj.name,
                 type=kind,
-                axis=list(_AXES[cj.axis]),
+                axis=list(_axis_in_body(cj, body)),
                 stiffness=cj.stiffness,
                 damping=cj.damping,
             )
         for props in saved:
             body.add_joint(**props)
+    if keys:
+        after = spec.compile()
+        order = [after.joint(j).name for j in range(after.njnt)]
+        for key, values in keys:
+            key.qpos = [values.get(n, 0.0) for n in order]
     return spec
 
 

@@ -155,13 +155,19 @@ def warmup_drift(
     *,
     hours: float = 6.0,
     interval_s: float = 900.0,
+    repeats: int = 10,
     site: str = "ball1",
 ) -> WarmupDrift:
-    """The thesis' warm-up run: cycle off and on, re-zero, go to the reference, measure."""
-    theta = _reference_postures(1)
+    """The thesis' warm-up run: cycle off and on, re-zero, go to the reference, measure.
+
+    Each reading is the mean of ``repeats`` returns to the reference: one
+    reading alone scatters by the robot's repeatability, comparable to the
+    drift itself.
+    """
+    theta = np.repeat(_reference_postures(1), repeats, axis=0)
     t = np.arange(0.0, hours * 3600 + 1e-9, interval_s)
     p = np.array(
-        [lab.measure(theta, rng, t_meas=ti, t_zero=ti, sites=(site,)).position[0] for ti in t]
+        [lab.measure(theta, rng, t_meas=ti, t_zero=ti, sites=(site,)).position.mean(0) for ti in t]
     )
     disp = p - p[-1]
     # first-order growth from the cold position: |p(t) - p(0)| = D (1 - exp(-t / tau))

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["EquilibriumResult", "static_equilibrium"]
+__all__ = ["EquilibriumResult", "full_equilibrium", "static_equilibrium"]
 
 
 @dataclass(frozen=True)
@@ -98,3 +98,46 @@ def static_equilibrium(
             return EquilibriumResult(data.qpos.copy(), data.qpos[qadr].copy(), residual, it - 1)
         data.qpos[qadr] += r / k
     return EquilibriumResult(data.qpos.copy(), data.qpos[qadr].copy(), residual, max_iter)
+
+
+def full_equilibrium(
+    mj_model: mujoco.MjModel,
+    qpos: np.ndarray,
+    ctrl: np.ndarray,
+    *,
+    tol: float = 1e-9,
+    max_iter: int = 20,
+    eps: float = 1e-7,
+) -> EquilibriumResult:
+    """Static equilibrium of every dof under springs, actuators (servos) and gravity.
+
+    Newton's method on ``f(q) = qfrc_passive + qfrc_actuator - qfrc_bias`` at
+    zero velocity, with the stiffness matrix ``-df/dq`` from central
+    differences (hinge and slide joints only: ``qpos`` and ``qvel`` have the
+    same layout). Used for the vibration tests, where the servoed joints are
+    themselves springs (PD servos) rather than held fixed.
+    """
+    if mj_model.nq != mj_model.nv:
+        raise ValueError("full_equilibrium: only hinge and slide joints are supported")
+    d = mujoco.MjData(mj_model)
+
+    def force(q):
+        d.qpos[:] = q
+        d.qvel[:] = 0.0
+        d.ctrl[:] = ctrl
+        mujoco.mj_forward(mj_model, d)
+        return d.qfrc_passive + d.qfrc_actuator - d.qfrc_bias
+
+    q = np.array(qpos, dtype=float)
+    f = force(q)
+    for it in range(1, max_iter + 1):
+        if np.max(np.abs(f)) < tol:
+            return EquilibriumResult(q, q.copy(), float(np.max(np.abs(f))), it - 1)
+        K = np.empty((mj_model.nv, mj_model.nv))
+        for j in range(mj_model.nv):
+            dq = np.zeros(mj_model.nv)
+            dq[j] = eps
+            K[:, j] = -(force(q + dq) - force(q - dq)) / (2 * eps)
+        q = q + np.linalg.solve(K, f)
+        f = force(q)
+    return EquilibriumResult(q, q.copy(), float(np.max(np.abs(f))), max_iter)
