@@ -110,12 +110,12 @@ def _integer(value, name: str, minimum: int) -> int:
     return int(value)
 
 
-def _freq(freq_hz, name: str = "freq_hz") -> np.ndarray:
+def _freq(freq_hz, name: str = "freq_hz", *, positive: bool = True) -> np.ndarray:
     f = np.asarray(freq_hz)
     if np.iscomplexobj(f) or f.ndim != 1 or f.size == 0:
         raise CalibInputError(f"{name}: expected a non-empty 1-D array of real frequencies [Hz]")
     f = f.astype(float)
-    if not np.all(np.isfinite(f)) or np.any(f <= 0):
+    if not np.all(np.isfinite(f)) or np.any(f < 0) or (positive and np.any(f == 0)):
         raise CalibInputError(
             f"{name}: expected finite frequencies > 0 Hz (drop the DC line), "
             f"got {f.min():g} .. {f.max():g}"
@@ -206,7 +206,20 @@ def convert_frf(H: np.ndarray, freq_hz: np.ndarray, *, from_form: str, to_form: 
 
 
 def frequency_damping(poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Undamped natural frequency [Hz] and damping ratio of poles [rad/s]."""
+    """Undamped natural frequencies and damping ratios of poles.
+
+    Parameters
+    ----------
+    poles : complex array, shape (n,)
+        Poles ``s`` [rad/s].
+
+    Returns
+    -------
+    frequencies_hz : array, shape (n,)
+        ``|s| / (2 pi)`` [Hz].
+    damping_ratio : array, shape (n,)
+        ``-Re(s) / |s|`` (negative for unstable poles).
+    """
     p = np.asarray(poles, dtype=complex)
     wn = np.abs(p)
     return wn / (2 * np.pi), -p.real / wn
@@ -233,10 +246,17 @@ class _LSCF:
     """
 
     def __init__(self, f: np.ndarray, H: np.ndarray, max_order: int):
+        if f.size <= max_order:
+            raise CalibInputError(
+                f"order: expected fewer than the {f.size} frequency lines, got {max_order}"
+            )
+        norms = np.linalg.norm(H, axis=1)
+        if np.any(norms == 0):
+            raise CalibInputError(f"H: output {int(np.argmin(norms))} is identically zero")
         self.Ts = 1.0 / (2.0 * f[-1])
         theta = 2 * np.pi * f * self.Ts
         X = np.exp(1j * np.outer(theta, np.arange(max_order + 1)))
-        Hn = H / np.linalg.norm(H, axis=1, keepdims=True)
+        Hn = H / norms[:, None]
         self.R = np.real(X.conj().T @ X)
         Y = -Hn[:, :, None] * X[None]  # (O, K, n+1)
         self.S = np.real(np.einsum("kr,okc->orc", X.conj(), Y))
@@ -277,11 +297,13 @@ def lscf_poles(
 
     The FRFs are converted to mobility and fitted over the whole of
     ``freq_hz`` by the linear least-squares z-domain estimator of Guillaume,
-    Verboven and Vanlanduit (see :class:`_LSCF`): a rational model with one
-    denominator of degree ``order`` common to all outputs, real coefficients
-    and the lowest coefficient fixed to 1 (the PolyMAX choice, which makes
-    the mathematical poles unstable). The z-domain poles ``z_r`` map to
-    ``s_r = ln(z_r) / Ts`` with ``Ts = 1 / (2 max(freq_hz))``.
+    Verboven and Vanlanduit: ``H_o = B_o(z) / A(z)`` at
+    ``z_k = exp(j w_k Ts)``, ``Ts = 1 / (2 max(freq_hz))``, one denominator
+    of degree ``order`` common to all outputs, real coefficients, the lowest
+    coefficient of ``A`` fixed to 1 (the PolyMAX choice, which makes the
+    mathematical poles unstable), each output scaled to unit norm, the
+    numerators eliminated from the normal equations (Verboven 2002, eq.
+    5.26). The roots ``z_r`` of ``A`` map to ``s_r = ln(z_r) / Ts``.
 
     The poles do not depend on the FRF form, but the unweighted least
     squares do: on a 4-DOF chain with 1 % noise, fits of the mobility gave
@@ -883,6 +905,15 @@ def extract_modes(
     poles that happen to stabilize (typically near the band edges) fit only
     noise and score about the noise level.
 
+    Measured on the 4-DOF chain of ``tests/test_modal.py`` (modes 14, 52, 56
+    and 88 Hz, 0.6-3.9 % damping, accelerance on 0.125 Hz lines from 2 to
+    120 Hz, defaults): noise-free, frequencies within 3e-8, damping within
+    2e-6 (relative), FRFs resynthesized to 4e-8; with 1 % complex noise
+    (50 seeds), frequencies within 2.2e-4, damping within 1.3 %, diagonal
+    MAC above 0.9998. The LSCF equation error is biased under noise (here
+    about 1e-4 in frequency for the 56 and 88 Hz modes), well below the
+    scatter of most measurements.
+
     Parameters
     ----------
     freq_hz : array, shape (n_freq,)
@@ -907,7 +938,7 @@ def extract_modes(
     -------
     ModalExtraction
     """
-    f = _freq(freq_hz)
+    f = _freq(freq_hz, positive=False)  # the band (f_min > 0) leaves out a DC line
     arr = np.asarray(H)
     arr = arr[None, :] if arr.ndim == 1 else arr
     if arr.ndim != 2 or arr.shape[1] != f.size:

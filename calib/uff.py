@@ -146,6 +146,7 @@ _DEFAULT_UNITS = {
 _LENGTH_EXP = {"displacement": 1, "velocity": 1, "acceleration": 1}
 _FORCE_EXP = {"force": 1, "reaction force": 1}
 _DIRECTIONS = {"X": 1, "Y": 2, "Z": 3, "RX": 4, "RY": 5, "RZ": 6}
+_MONTHS = ("JAN", "FEB", "MAR", "APR", "MAY", "JUN", "JUL", "AUG", "SEP", "OCT", "NOV", "DEC")
 _DIRECTION_NAMES = {v: k for k, v in _DIRECTIONS.items()}
 _EXACT = re.compile(r"^calbench abscissa (\S+) (\S+)\s*$")
 _DELIMITER = "    -1"
@@ -311,6 +312,23 @@ class UFF58FRF:
     ordinate: str
     units: tuple[str, str]
     records: tuple[UFF58Record, ...]
+
+    def __post_init__(self) -> None:
+        freq = np.asarray(self.freq_hz, dtype=float)
+        H = np.asarray(self.H)
+        n = len(self.records)
+        if freq.ndim != 1 or H.shape != (n, freq.size):
+            raise CalibInputError(
+                f"H: expected shape ({n}, {freq.size}) (records, abscissa), got {H.shape}"
+            )
+        for name in ("node_ids", "directions"):
+            arr = np.asarray(getattr(self, name), dtype=int)
+            if arr.shape != (n,):
+                raise CalibInputError(f"{name}: expected {n} values, one per record")
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "freq_hz", freq)
+        object.__setattr__(self, "H", H)
+        object.__setattr__(self, "records", tuple(self.records))
 
 
 # ---------------------------------------------------------------- validation
@@ -520,7 +538,8 @@ def write_uff58(
         characters); None: SI (``m/s^2``, ``N``, ...).
     description : str, optional
         ID line 1 (80 ASCII characters at most); default, per output,
-        ``"<function> <node><direction>/<ref_node><ref_direction>"``.
+        ``"<function> <node>:<direction>/<ref_node>:<ref_direction>"``
+        (``"FRF 3:+X/1:+Z"``).
     comment : str
         ID line 2.
     created : datetime, optional
@@ -568,7 +587,11 @@ def write_uff58(
     if description is not None:
         _check_text(description, "description", 80)
     _check_text(comment, "comment", 80)
-    stamp = (datetime.now() if created is None else created).strftime("%d-%b-%y %H:%M:%S")
+    when = datetime.now() if created is None else created
+    if not isinstance(when, datetime):
+        raise CalibInputError(f"created: expected a datetime, got {type(when).__name__}")
+    # DD-MMM-YY HH:MM:SS with English month names whatever the locale
+    stamp = f"{when.day:02d}-{_MONTHS[when.month - 1]}-{when:%y %H:%M:%S}"
     axes = (
         _data_axis(abscissa, None),
         _data_axis(num, units[0]),
@@ -579,7 +602,7 @@ def write_uff58(
     exact = f"calbench abscissa {x0!r} {dx!r}"
     lines: list[str] = []
     for i in range(n_out):
-        label = description or f"{fname} {nodes[i]}{_dir_text(dirs[i])}/{rnode}{_dir_text(rdir)}"
+        label = description or f"{fname} {nodes[i]}:{_dir_text(dirs[i])}/{rnode}:{_dir_text(rdir)}"
         ids = (label.strip() or "NONE", comment.strip() or "NONE", stamp, "NONE", exact)
         record6 = (
             f"{ftype:5d}{i + 1:10d}{1:5d}{0:10d}"
@@ -719,22 +742,23 @@ def _exact_abscissa(id5: str, x0: float, dx: float) -> tuple[float, float]:
 
 
 def _record(r: _Reader, start: int, lines: list[str]) -> UFF58Record:
+    """Parse records 1-12; ``start`` is the 1-based line number of record 1."""
     if len(lines) < 11:
         raise r.fail(start, f"dataset 58: expected records 1-11, got {len(lines)} lines")
     ids = tuple(line.rstrip() for line in lines[:5])
     rec6 = r.fields(
-        lines[5], start + 6, (5, 10, 5, 10, 1, 10, 10, 4, 1, 10, 10, 4), "iiiixsiixsii", "record 6"
+        lines[5], start + 5, (5, 10, 5, 10, 1, 10, 10, 4, 1, 10, 10, 4), "iiiixsiixsii", "record 6"
     )
     otype, n, spacing, x0, dx, zval = r.fields(
-        lines[6], start + 7, (10, 10, 10, 13, 13, 13), "iiifff", "record 7"
+        lines[6], start + 6, (10, 10, 10, 13, 13, 13), "iiifff", "record 7"
     )
     if otype not in (2, 4, 5, 6):
-        raise r.fail(start + 7, f"record 7: ordinate data type must be 2, 4, 5 or 6, got {otype}")
+        raise r.fail(start + 6, f"record 7: ordinate data type must be 2, 4, 5 or 6, got {otype}")
     if spacing not in (0, 1) or n < 0:
-        raise r.fail(start + 7, f"record 7: bad number of values {n} or spacing {spacing}")
-    axes = [_axis(r, lines[7 + k], start + 8 + k, f"record {8 + k}") for k in range(4)]
+        raise r.fail(start + 6, f"record 7: bad number of values {n} or spacing {spacing}")
+    axes = [_axis(r, lines[7 + k], start + 7 + k, f"record {8 + k}") for k in range(4)]
     even = spacing == 1
-    xs, data = _values(r, lines[11:], start + 12, otype, even, n)
+    xs, data = _values(r, lines[11:], start + 11, otype, even, n)
     if even:
         x0, dx = _exact_abscissa(ids[4], x0, dx)
         xs = x0 + dx * np.arange(n)

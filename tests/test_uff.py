@@ -1,0 +1,184 @@
+"""UFF dataset 58 (calib.uff): round trip, header columns of the standard, bad input, atomicity."""
+
+from __future__ import annotations
+
+import os
+from datetime import datetime
+
+import numpy as np
+import pytest
+
+from calib import uff
+from calib.uff import read_uff58, read_uff58_records, write_uff58
+
+FREQ = np.arange(2.0, 120.0 + 1e-9, 0.125)  # [Hz], 945 lines
+NODES = [101, 7, 2024]
+DIRS = ["+X", -2, "Z"]
+
+
+@pytest.fixture(scope="module")
+def frf() -> np.ndarray:
+    rng = np.random.default_rng(58)
+    mag = 10.0 ** rng.uniform(-9, 9, (3, FREQ.size))
+    return mag * (rng.standard_normal((3, FREQ.size)) + 1j * rng.standard_normal((3, FREQ.size)))
+
+
+def _write(path, H, **kw):
+    args = dict(node_ids=NODES, directions=DIRS, ref_node=101, ref_direction="+X")
+    args.update(kw)
+    write_uff58(path, FREQ, H, **args)
+
+
+def test_round_trip(tmp_path, frf):
+    path = tmp_path / "frf.uff"
+    _write(path, frf, created=datetime(2024, 3, 5, 14, 7, 9))
+    d = read_uff58(path)
+    assert d.H.shape == frf.shape and np.iscomplexobj(d.H)
+    for part in (np.real, np.imag):
+        rel = np.abs(part(d.H) - part(frf)) / np.abs(part(frf))
+        assert rel.max() < 1e-12  # 13 significant digits: <= 5e-13
+    np.testing.assert_array_equal(d.freq_hz, FREQ)
+    np.testing.assert_array_equal(d.node_ids, NODES)
+    np.testing.assert_array_equal(d.directions, [1, -2, 3])
+    assert (d.ref_node, d.ref_direction) == (101, 1)
+    assert d.function_type == 4 and d.ordinate == "acceleration/force"
+    assert d.units == ("m/s^2", "N")
+    rec = d.records[1]
+    assert rec.id_lines[0] == "FRF 7:-Y/101:+X"
+    assert rec.id_lines[2] == "05-MAR-24 14:07:09"
+    assert rec.function_name == "FRF" and rec.function_id == 2 and rec.load_case == 0
+    assert rec.response_entity == "NONE" and rec.even and rec.ordinate_type == 6
+
+
+def test_real_data_and_inexact_abscissa(tmp_path):
+    freq = np.arange(1, 2001) * 1000.0 / 3001.0  # increment not exact in 6 digits
+    H = np.random.default_rng(1).standard_normal((2, freq.size))
+    path = tmp_path / "real.uff"
+    write_uff58(
+        path,
+        freq,
+        H,
+        node_ids=[1, 2],
+        directions=[3, 3],
+        ref_node=9,
+        ref_direction=-3,
+        ordinate="velocity/force",
+        units=("mm/s", "kN"),
+    )
+    d = read_uff58(path)
+    assert not np.iscomplexobj(d.H) and d.records[0].ordinate_type == 4
+    np.testing.assert_allclose(d.H, H, rtol=1e-12)
+    np.testing.assert_allclose(d.freq_hz, freq, rtol=1e-14)  # ID line 5 keeps them exact
+    assert d.ordinate == "velocity/force" and d.units == ("mm/s", "kN")
+    # without the calbench ID line 5, the 6 digits of record 7 are all there is
+    text = path.read_text().replace("calbench abscissa", "other program")
+    path.write_text(text)
+    d = read_uff58(path)
+    np.testing.assert_allclose(d.freq_hz[:2], [3.33222e-01, 6.66444e-01], rtol=1e-12)
+
+
+def test_header_columns_follow_the_standard(tmp_path, frf):
+    path = tmp_path / "frf.uff"
+    _write(path, frf)
+    lines = path.read_text().splitlines()
+    n_data = (2 * FREQ.size + 3) // 4  # 4E20.12: two complex values per line
+    block = 2 + 11 + n_data + 1
+    assert len(lines) == 3 * block
+    for k in range(3):
+        b = lines[k * block : (k + 1) * block]
+        assert b[0] == "    -1" and b[1] == "    58" and b[-1] == "    -1"
+        assert all(1 <= len(s) <= 80 and s.strip() for s in b[2:7])  # records 1-5
+        r6 = b[7]  # 2(I5,I10),2(1X,10A1,I10,I4)
+        assert len(r6) == 80
+        assert int(r6[0:5]) == 4  # function type: FRF
+        assert int(r6[5:15]) == k + 1  # function identification number
+        assert int(r6[20:30]) == 0  # load case: single point excitation
+        assert r6[30] == " " and r6[31:41].strip() == "NONE"
+        assert int(r6[41:51]) == NODES[k]
+        assert int(r6[51:55]) == [1, -2, 3][k]
+        assert r6[55] == " " and r6[56:66].strip() == "NONE"
+        assert int(r6[66:76]) == 101 and int(r6[76:80]) == 1
+        r7 = b[8]  # 3I10,3E13.5
+        assert int(r7[0:10]) == 6  # complex double precision
+        assert int(r7[10:20]) == FREQ.size
+        assert int(r7[20:30]) == 1  # even spacing
+        assert r7[30:43] == "  2.00000E+00" and r7[43:56] == "  1.25000E-01"
+        assert float(r7[56:69]) == 0.0
+        for r, (code, label, units) in zip(
+            b[9:13],
+            [
+                (18, "Frequency", "Hz"),
+                (12, "Acceleration", "m/s^2"),
+                (13, "Force", "N"),
+                (0, "NONE", "NONE"),
+            ],
+            strict=True,
+        ):  # I10,3I5,2(1X,20A1)
+            assert int(r[0:10]) == code
+            assert r[25] == " " and r[46] == " "
+            assert r[26:46].rstrip() == label and r[47:67].rstrip() == units
+        data = b[13:-1]
+        assert all(len(s) == 80 for s in data[:-1]) and len(data[-1]) == 40  # 945 is odd
+        re0, im0 = float(data[0][0:20]), float(data[0][20:40])
+        assert abs(complex(re0, im0) - frf[k, 0]) <= 1e-12 * abs(frf[k, 0])
+
+
+def test_other_datasets_are_skipped(tmp_path, frf):
+    path = tmp_path / "mixed.uff"
+    _write(path, frf[:1], node_ids=[1], directions=[1])
+    other = "    -1\n   151\nmodel\nNONE\n    -1\n"
+    path.write_text(other + path.read_text() + other)
+    records = read_uff58_records(path)
+    assert len(records) == 1 and records[0].response_node == 1
+
+
+def test_bad_inputs(tmp_path, frf):
+    path = tmp_path / "bad.uff"
+    with pytest.raises(ValueError, match="H: expected shape"):
+        _write(path, frf[:, :-1])
+    with pytest.raises(ValueError, match="node_ids"):
+        _write(path, frf, node_ids=[1, 2])
+    with pytest.raises(ValueError, match="directions"):
+        _write(path, frf, directions=[1, 2, 7])
+    with pytest.raises(ValueError, match="ref_direction"):
+        _write(path, frf, ref_direction="W")
+    uneven = FREQ.copy()
+    uneven[10] += 0.01
+    with pytest.raises(ValueError, match="freq_hz: expected evenly spaced"):
+        write_uff58(path, uneven, frf, node_ids=NODES, directions=DIRS, ref_node=1, ref_direction=1)
+    bad = frf.copy()
+    bad[0, 3] = np.nan
+    with pytest.raises(ValueError, match="H: expected finite"):
+        _write(path, bad)
+    with pytest.raises(ValueError, match="ordinate"):
+        _write(path, frf, ordinate="acceleration/voltage")
+    with pytest.raises(ValueError, match="units"):
+        _write(path, frf, units=("m/s^2 per newton squared", None))
+    assert not path.exists()
+
+
+def test_malformed_file_names_the_line(tmp_path, frf):
+    path = tmp_path / "frf.uff"
+    _write(path, frf[:1], node_ids=[1], directions=[1])
+    lines = path.read_text().splitlines()
+    lines[8] = lines[8][:10] + "      abc " + lines[8][20:]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"frf.uff:9: record 7"):
+        read_uff58(path)
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path, frf, monkeypatch):
+    path = tmp_path / "frf.uff"
+    path.write_text("old contents\n")
+
+    def fail(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(uff.os, "replace", fail)
+    with pytest.raises(OSError, match="disk full"):
+        _write(path, frf)
+    assert path.read_text() == "old contents\n"
+    assert os.listdir(tmp_path) == ["frf.uff"]  # no temporary file left
+    monkeypatch.undo()
+    _write(path, frf)
+    assert read_uff58(path).H.shape == (3, FREQ.size)
