@@ -198,6 +198,20 @@ def _build_parser() -> argparse.ArgumentParser:
         )
         r.add_argument("--quiet", action="store_true")
 
+    mo = sub.add_parser("modal", help="the modal test at the posture of thesis Figure 3.6")
+    mo.add_argument("--out", required=True, metavar="modal.json")
+    mo.add_argument("--seed", type=int, default=None)
+    mo.add_argument("--quiet", action="store_true")
+    vb = sub.add_parser("vibration", help="preliminary vibration tests and the 12-posture run")
+    vb.add_argument("--out", metavar="DIR", help="output folder (default reports/vibration-SEED)")
+    vb.add_argument("--seed", type=int, default=None)
+    vb.add_argument(
+        "--no-preliminary",
+        action="store_true",
+        help="skip servos on/off, power level and orientation tests",
+    )
+    vb.add_argument("--quiet", action="store_true")
+
     e = sub.add_parser("example", help="write the seeded A4 example data set")
     e.add_argument("--out", required=True, metavar="DIR")
     e.add_argument("--seed", type=int, default=None)
@@ -402,6 +416,58 @@ def cmd_static(args) -> int:
     return EXIT_OK
 
 
+def _say(quiet: bool):
+    t0 = time.perf_counter()
+
+    def say(msg):
+        if not quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def cmd_modal(args) -> int:
+    from .vibration_campaign import DEFAULT_SEED, run_modal
+
+    _check_writable(args.out)
+    rec = run_modal(
+        args.out, seed=DEFAULT_SEED if args.seed is None else args.seed, progress=_say(args.quiet)
+    )
+    print("identified modes vs the model's eigenvalues (and thesis Table 3.1):")
+    for m in rec["matches"]:
+        print(
+            f"  {m['identified_hz']:7.2f} Hz  model {m['truth_hz']:7.2f} Hz  "
+            f"({m['error_percent']:+.2f} %)  MAC {m['mac']:.3f}"
+        )
+    print("  not identified: " + ", ".join(f"{f:.2f}" for f in rec["unmatched_truth_hz"]))
+    print("  thesis: " + ", ".join(f"{f:g}" for f in rec["thesis_frequencies_hz"]))
+    print(f"wrote {args.out}")
+    return EXIT_OK
+
+
+def cmd_vibration(args) -> int:
+    from .vibration_campaign import DEFAULT_SEED, run_vibration
+
+    seed = DEFAULT_SEED if args.seed is None else args.seed
+    out = Path(args.out or f"reports/vibration-{seed}")
+    _check_writable(out)
+    s = run_vibration(
+        out, seed=seed, preliminary=not args.no_preliminary, progress=_say(args.quiet)
+    )
+    for name, p in s["preliminary"].items():
+        print(
+            f"{name:12s} max {p['max_db']:5.1f} dB at {p['where_hz']:.1f} Hz, typical "
+            f"{p['typical_db']:.2f} dB (thesis: {p['thesis']})"
+        )
+    for k, p in s["postures"].items():
+        print(
+            f"posture {k:>2}: coherence > 0.9 on {100 * p['coherence_above_0.9']:.0f} % of "
+            f"lines, |H| error / Bendat-Piersol bound rms {p['magnitude_error_over_bound_rms']:.2f}"
+        )
+    print(f"wrote {out}/ ({s['wall_time_s']:.0f} s)")
+    return EXIT_OK
+
+
 def _range(item: str) -> range:
     a, _, b = item.strip().partition("-")
     return range(int(a), int(b or a) + 1)
@@ -412,6 +478,8 @@ COMMANDS = {
     "identifiability": cmd_identifiability,
     "static": cmd_static,
     "run": cmd_static,
+    "modal": cmd_modal,
+    "vibration": cmd_vibration,
     "example": cmd_example,
 }
 

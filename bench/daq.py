@@ -8,8 +8,9 @@ through what a real measurement does to them, in this order:
    (input) channel, 60 Hz hum from the 120 V mains;
 2. the analyser's anti-alias filter and the sampling at the analyser's rate
    (a zero-phase FIR low-pass and decimation: :func:`calib.spectral.decimate`);
-3. the ADC: a gain chosen so the channel fills about half of +/- 10 V, then
-   quantization to ``bits`` bits;
+3. AC-coupled signal conditioning (the static part removed), a gain chosen so
+   the channel fills about half of +/- 10 V, and the ADC's quantization to
+   ``bits`` bits;
 4. back to physical units with the nominal sensitivity (what the analyser
    displays).
 
@@ -100,12 +101,12 @@ def acquire(
             t = np.arange(v.shape[-1]) / fs_sim
             v = v + transducer.hum_v * np.sin(2 * np.pi * 60.0 * t + rng.uniform(0, 2 * np.pi))
     v = decimate(v, decimation, axis=-1) if decimation > 1 else v
+    # AC coupling: the static part (gravity in the accelerometer, the stinger's
+    # preload in the load cell) carries no vibration and would swamp the ADC
+    v = v - v.mean(axis=-1, keepdims=True)
     if noise:
-        ac = v - v.mean(axis=-1, keepdims=True)
-        rms = np.sqrt(np.mean(ac**2, axis=-1, keepdims=True))
+        rms = np.sqrt(np.mean(v**2, axis=-1, keepdims=True))
         gain = fill * full_scale_v / np.maximum(4 * rms, 1e-30)
         lsb = 2 * full_scale_v / 2**bits
-        v = np.round(
-            np.clip((v - v.mean(axis=-1, keepdims=True)) * gain, -full_scale_v, full_scale_v) / lsb
-        ) * lsb / gain + v.mean(axis=-1, keepdims=True)
+        v = np.round(np.clip(v * gain, -full_scale_v, full_scale_v) / lsb) * lsb / gain
     return v / transducer.sensitivity

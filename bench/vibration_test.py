@@ -28,6 +28,7 @@ from mujoco import rollout
 from calib.spectral import FRFEstimate, NoiseDistortion, estimate_frf_realizations
 
 from .daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
+from .dynamics import LinearModel, exact_frf, linearize
 from .excitation import multisine, transient_periods
 
 __all__ = [
@@ -38,6 +39,7 @@ __all__ = [
     "exact_inertance",
     "linear_model",
     "run_test",
+    "slowest_decay",
 ]
 
 
@@ -77,7 +79,7 @@ class Excitation:
     n_periods: int = 3
     n_realizations: int = 4
     skip_tol: float = 1e-3
-    rms_v: float = 0.5
+    rms_v: float = 0.1
     gain_db: float = -9.3
     amp_cutoff_hz: float = 3.0
     amp_volts_per_volt: float = 1.0
@@ -169,56 +171,16 @@ class TestData:
     accel_names: tuple[str, ...] = field(default=())
 
 
-@dataclass(frozen=True, eq=False)
-class LinearModel:
-    """Discrete-time linearization ``x+ = A x + B u``, ``y = C x + D u`` at equilibrium."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    dt: float
-
-    def poles_continuous(self) -> np.ndarray:
-        """Continuous-time eigenvalues ``log(z) / dt`` [1/s]."""
-        z = np.linalg.eigvals(self.A)
-        z = z[np.abs(z) > 1e-12]
-        return np.log(z.astype(complex)) / self.dt
-
-    def frf(self, freq_hz: np.ndarray, u: int, rows: np.ndarray) -> np.ndarray:
-        """``C (zI - A)^-1 B + D`` at ``z = exp(j 2 pi f dt)``, shape (len(rows), n_freq)."""
-        n = self.A.shape[0]
-        out = np.empty((len(rows), len(freq_hz)), complex)
-        for k, f in enumerate(np.asarray(freq_hz, float)):
-            z = np.exp(2j * np.pi * f * self.dt)
-            x = np.linalg.solve(z * np.eye(n) - self.A, self.B[:, u])
-            out[:, k] = self.C[rows] @ x + self.D[rows, u]
-        return out
-
-
 def linear_model(rig: Rig, eps: float = 1e-6) -> LinearModel:
-    """``mujoco.mjd_transitionFD`` at the rig's equilibrium (centered differences).
-
-    FACTS.md: C has shape (nsensordata, 2 nv + na) and D (nsensordata, nu).
-    """
-    m = rig.model
-    d = mujoco.MjData(m)
-    d.qpos[:], d.qvel[:], d.ctrl[:] = rig.qpos, rig.qvel, rig.ctrl
-    mujoco.mj_forward(m, d)
-    nx = 2 * m.nv + m.na
-    A = np.zeros((nx, nx))
-    B = np.zeros((nx, m.nu))
-    C = np.zeros((m.nsensordata, nx))
-    D = np.zeros((m.nsensordata, m.nu))
-    mujoco.mjd_transitionFD(m, d, eps, True, A, B, C, D)
-    return LinearModel(A, B, C, D, float(m.opt.timestep))
+    """The rig linearized at its equilibrium (:func:`bench.dynamics.linearize`), all sensors."""
+    return linearize(rig.model, rig.qpos, rig.ctrl, eps=eps)
 
 
 def exact_inertance(rig: Rig, lin: LinearModel, freq_hz: np.ndarray) -> np.ndarray:
     """Exact accelerometer/load-cell FRFs of the linearized rig (same input), (n_out, n_freq)."""
-    Ha = lin.frf(freq_hz, rig.shaker_index, rig.accel_rows)
-    Hf = rig.force_sign * lin.frf(freq_hz, rig.shaker_index, np.array([rig.force_row]))
-    return Ha / Hf
+    Ha = exact_frf(lin, freq_hz, rig.shaker_index, rig.accel_rows, method="direct")
+    Hf = exact_frf(lin, freq_hz, rig.shaker_index, [rig.force_row], method="direct")
+    return Ha / (rig.force_sign * Hf)
 
 
 def slowest_decay(lin: LinearModel, f_max: float) -> float:

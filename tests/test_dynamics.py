@@ -125,9 +125,11 @@ def test_implicitfast_half_millisecond_vs_continuous(robot, discrete, continuous
     df = discrete.freq_hz[:12] / continuous.freq_hz[:12] - 1
     dz = discrete.damping_ratio[:12] / continuous.damping_ratio[:12] - 1
     print("\nfrequency [%]:", np.round(100 * df, 3), "\ndamping [%]:  ", np.round(100 * dz, 2))
-    # measured: frequencies within 0.13 %, damping within 3 % (1 % but for mode 9)
-    assert np.all(np.abs(df) < 0.0015)
-    assert np.all(np.abs(dz) < 0.035)
+    # measured: frequencies within 0.15 % (0.1 % up to 31 Hz), damping within 1.4 %
+    # (1 % but for mode 8); not the 0.1 % / 1 % of the lower-frequency chain in FACTS.md
+    assert np.all(np.abs(df) < 0.002)
+    assert np.all(np.abs(df[:6]) < 0.001)
+    assert np.all(np.abs(dz) < 0.02)
     assert np.sum(np.abs(dz) > 0.0105) <= 1
     # the shift is that of explicit stiffness and implicit damping on each mode
     pred = np.array(

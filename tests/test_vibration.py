@@ -1,0 +1,161 @@
+"""The virtual vibration lab: shaker, acquisition, FRFs against the exact linearized model."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from bench.a4 import a4_nominal
+from bench.daq import ACCELEROMETER, LOAD_CELL, acquire
+from bench.dynamics import modal_posture
+from bench.vibration_campaign import save_frf
+from bench.vibration_experiments import separation_db
+from bench.vibration_rig import build_rig
+from bench.vibration_test import Excitation, amplifier_response, linear_model, run_test
+from calib.uff import read_uff58
+
+SHORT = Excitation(period_s=2.0, n_periods=2, n_realizations=2)
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return build_rig(a4_nominal(), modal_posture(), orientation="A")
+
+
+@pytest.fixture(scope="module")
+def lin(rig):
+    return linear_model(rig)
+
+
+def test_rig_is_at_rest_and_the_load_cell_reads_a_push_as_positive(rig):
+    import mujoco
+
+    d = mujoco.MjData(rig.model)
+    d.qpos[:], d.ctrl[:] = rig.qpos, rig.ctrl
+    mujoco.mj_forward(rig.model, d)
+    assert np.max(np.abs(d.qacc)) < 1e-6
+    d.ctrl[rig.shaker_index] = 1.0  # one volt of amplifier output pushes the robot
+    for _ in range(40):
+        mujoco.mj_step(rig.model, d)
+    static = rig.force_sign * d.sensordata[rig.force_row]
+    d.ctrl[rig.shaker_index] = 0.0
+    mujoco.mj_forward(rig.model, d)
+    assert rig.force_sign * d.sensordata[rig.force_row] < static
+
+
+def test_amplifier_has_its_half_power_point_at_3_hz():
+    exc = Excitation(gain_db=0.0)
+    assert abs(amplifier_response(np.array([3.0]), exc)[0]) == pytest.approx(2**-0.5)
+    assert abs(amplifier_response(np.array([300.0]), exc)[0]) == pytest.approx(1.0, abs=1e-4)
+    g = Excitation(gain_db=-17.0)
+    assert abs(amplifier_response(np.array([1e4]), g)[0]) == pytest.approx(10 ** (-17 / 20), 1e-6)
+
+
+def test_acquisition_chain_sensitivity_quantization_and_hum():
+    rng = np.random.default_rng(0)
+    fs, n = 2000.0, 8000
+    t = np.arange(n) / fs
+    x = 3.0 + 2.0 * np.sin(2 * np.pi * 10 * t)  # N, with a static part
+    exact = acquire(x, fs, LOAD_CELL, rng, decimation=4, noise=False)
+    mid = slice(50, -50)
+    ref = (2.0 * np.sin(2 * np.pi * 10 * t[::4]))[mid]
+    assert np.allclose(exact[mid] - exact[mid].mean(), ref - ref.mean(), atol=1e-3)  # AC-coupled
+    meas = acquire(x, fs, LOAD_CELL, rng, decimation=4)
+    spec = np.abs(np.fft.rfft(meas)) / len(meas) * 2
+    f = np.fft.rfftfreq(len(meas), 4 / fs)
+    hum = spec[np.argmin(np.abs(f - 60.0))]
+    assert hum == pytest.approx(LOAD_CELL.hum_v / LOAD_CELL.sensitivity, rel=0.1)
+    # quantization: 16 bits over +/- 10 V at a gain filling half the range with 4 rms
+    acc = acquire(np.sin(2 * np.pi * 10 * t), fs, ACCELEROMETER, rng, decimation=4)
+    steps = np.diff(np.unique(np.round(acc * ACCELEROMETER.sensitivity, 15)))
+    assert steps.size > 10
+
+
+def test_noise_free_frf_equals_the_exact_linearized_frf(rig, lin):
+    # small amplitude: the geometric and velocity nonlinearities scale with it; at 1e-5 V
+    # the error sits at the rounding floor of the state (~1e-7 of the vibration)
+    exc = replace(SHORT, rms_v=1e-5, skip_tol=1e-9)
+    td = run_test(rig, exc, np.random.default_rng(1), noise=False, lin=lin)
+    f = td.frf.freq_hz[td.lines]
+    err = np.abs(td.frf.H[:, td.lines] - td.exact) / np.abs(td.exact)
+    above = f >= 5.0  # above the amplifier's cutoff and the shaker's suspension
+    assert np.median(err[:, above]) < 1e-6
+    assert np.percentile(err[:, above], 99) < 1e-5
+    assert np.all(np.abs(td.frf.coherence[:, td.lines][:, above] - 1) < 1e-6)
+
+
+def test_noisy_frf_errors_match_the_coherence_bound(rig, lin):
+    exc = Excitation(period_s=4.0, n_periods=3, n_realizations=4)
+    td = run_test(rig, exc, np.random.default_rng(2), lin=lin)
+    f = td.frf.freq_hz[td.lines]
+    coh = td.frf.coherence[:, td.lines]
+    bound = td.frf.random_error()[:, td.lines]
+    H, ex = td.frf.H[:, td.lines], td.exact
+    mag = np.abs(np.abs(H) - np.abs(ex)) / np.abs(ex)
+    ok = (coh > 0.9) & (f >= 5.0) & (np.abs(f - 60.0) > 0.3)  # 60 Hz: the hum line
+    assert ok.mean() > 0.8
+    r = mag[ok] / bound[ok]
+    # Bendat & Piersol: |dH|/|H| is one standard deviation of the magnitude error
+    assert 0.7 < np.sqrt(np.mean(r**2)) < 1.4
+    assert np.mean(r < 2.0) > 0.9
+
+
+def test_noise_and_nonlinear_distortion_are_told_apart(rig, lin):
+    quiet = run_test(rig, replace(SHORT, n_realizations=4), np.random.default_rng(3), lin=lin)
+    loud = run_test(
+        rig, replace(SHORT, n_realizations=4, rms_v=2.0), np.random.default_rng(3), lin=lin
+    )
+    k = loud.lines[loud.frf.freq_hz[loud.lines] >= 5]
+    ratio_q = np.nanmedian(quiet.noise.var_distortion[:, k] / quiet.noise.var_noise[:, k])
+    ratio_l = np.nanmedian(loud.noise.var_distortion[:, k] / loud.noise.var_noise[:, k])
+    assert ratio_q < 0.5  # linear regime: realizations differ by noise alone
+    assert ratio_l > 1.0  # stinger geometry and velocity terms distort at 20x the level
+
+
+def test_servos_matter_little_and_orientation_a_lot():
+    nom = a4_nominal()
+    acc = {"loc16": ("link3", (0.015, 0.0, -0.05))}
+    from bench.dynamics import ServoSettings
+
+    rng = np.random.default_rng(4)
+    on = run_test(build_rig(nom, modal_posture(), accelerometers=acc), SHORT, rng)
+    off = run_test(
+        build_rig(nom, modal_posture(), accelerometers=acc, servo=ServoSettings(mode="brakes")),
+        SHORT,
+        rng,
+    )
+    c = run_test(build_rig(nom, modal_posture(), accelerometers=acc, orientation="C"), SHORT, rng)
+    s_servo = separation_db([on, off], 1)
+    s_orient = separation_db([on, c], 1)
+    assert s_servo.typical_db < 1.0 and s_servo.max_db < 8.0
+    assert s_orient.max_db > 10.0 and s_orient.typical_db > 3 * s_servo.typical_db
+
+
+def test_frf_files_round_trip(rig, lin, tmp_path):
+    td = run_test(rig, SHORT, np.random.default_rng(5), lin=lin)
+    path = save_frf(td, tmp_path / "t.npz", seed=5)
+    z = np.load(path)
+    assert np.array_equal(z["H"], td.frf.H, equal_nan=True)
+    assert list(z["outputs"]) == list(td.accel_names)
+    assert z["force"].shape == td.force.shape and int(z["seed"]) == 5
+    u = read_uff58(path.with_suffix(".uff"))
+    assert np.allclose(u.H, td.frf.H[:, td.lines], rtol=1e-11)
+    assert np.allclose(u.freq_hz, td.frf.freq_hz[td.lines], rtol=1e-12)
+    assert not list(tmp_path.glob(".*"))
+
+
+@pytest.mark.slow
+def test_modal_test_recovers_the_model_modes(tmp_path):
+    from bench.vibration_campaign import run_modal
+
+    rec = run_modal(tmp_path / "modal.json", seed=1)
+    assert {
+        "frequencies_hz",
+        "damping_ratio",
+        "truth_frequencies_hz",
+        "thesis_frequencies_hz",
+    } <= set(rec)
+    good = [m for m in rec["matches"] if abs(m["error_percent"]) < 1.0 and m["mac"] > 0.95]
+    assert len(good) >= 9
