@@ -68,6 +68,7 @@ def build_rig(
     accelerometers: dict[str, tuple[str, tuple[float, float, float]]] | None = None,
     shaker: ShakerSettings | None = None,
     compliance=A4_VIBRATION_COMPLIANCE,
+    gear_friction: float = 0.0,
 ) -> Rig:
     """The robot at posture ``theta`` with the shaker and accelerometers, at rest.
 
@@ -84,6 +85,11 @@ def build_rig(
     accelerometers : dict, optional
         ``name -> (body, position in the body's frame)``; default one at the
         end effector.
+    gear_friction : float
+        Dry friction in the drive trains [N m]: MuJoCo ``frictionloss`` on the
+        compliant windup joints (hinges about z), the nonlinearity the thesis
+        suspects behind its 38 Hz notch ("Coulomb friction and deformation
+        between gear teeth"). 0: a linear structure.
     """
     theta = np.asarray(theta, dtype=float)
     accelerometers = EE_ACCELEROMETER if accelerometers is None else accelerometers
@@ -104,6 +110,10 @@ def build_rig(
     )
     for name, (body, pos) in accelerometers.items():
         add_accelerometer(spec, name, body=body, pos=np.asarray(pos, float))
+    if gear_friction:
+        for cj in compliance:
+            if cj.kind == "hinge" and cj.axis == "z":
+                spec.joint(cj.name).frictionloss = float(gear_friction)
     # the robot's equilibrium (servo hold forces set in the spec), then the shaker's
     key = spec.key("equilibrium")
     q_robot, ctrl_robot = np.array(key.qpos), np.array(key.ctrl)

@@ -159,3 +159,15 @@ def test_modal_test_recovers_the_model_modes(tmp_path):
     } <= set(rec)
     good = [m for m in rec["matches"] if abs(m["error_percent"]) < 1.0 and m["mac"] > 0.95]
     assert len(good) >= 9
+
+
+def test_gear_friction_shows_as_nonlinear_distortion_not_noise():
+    exc = replace(SHORT, n_periods=3, n_realizations=4)
+    linear = build_rig(a4_nominal(), modal_posture())
+    rough = build_rig(a4_nominal(), modal_posture(), gear_friction=0.05)
+    ratios = []
+    for rig in (linear, rough):
+        td = run_test(rig, exc, np.random.default_rng(3))
+        k = td.lines[td.frf.freq_hz[td.lines] >= 5]
+        ratios.append(np.nanmedian(td.noise.var_distortion[:, k] / td.noise.var_noise[:, k]))
+    assert ratios[0] < 0.5 < 2.0 < ratios[1]
