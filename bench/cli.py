@@ -165,7 +165,6 @@ def _build_parser() -> argparse.ArgumentParser:
             "static",
             "the virtual static campaign: preliminary runs, runs I-IV, validation, correction",
         ),
-        ("run", "the main job on the embedded A4 default (the static campaign for now)"),
     ):
         r = sub.add_parser(name, help=helptext)
         r.add_argument("--out", metavar="DIR", help="output folder (default reports/static-SEED)")
@@ -198,6 +197,23 @@ def _build_parser() -> argparse.ArgumentParser:
         )
         r.add_argument("--quiet", action="store_true")
 
+    rr = sub.add_parser(
+        "run",
+        help="the main job: static and vibration campaigns, decomposition, history, HTML report",
+    )
+    rr.add_argument("--out", metavar="DIR", help="output folder (default reports/run-SEED)")
+    rr.add_argument("--seed", type=int, default=None)
+    rr.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse the data already in DIR instead of simulating again",
+    )
+    rr.add_argument(
+        "--history",
+        metavar="STORE.sqlite",
+        help="history store to record the session in (default reports/history.sqlite)",
+    )
+    rr.add_argument("--quiet", action="store_true")
     mo = sub.add_parser("modal", help="the modal test at the posture of thesis Figure 3.6")
     mo.add_argument("--out", required=True, metavar="modal.json")
     mo.add_argument("--seed", type=int, default=None)
@@ -403,7 +419,7 @@ def cmd_static(args) -> int:
     except ValueError as e:
         raise CalibInputError(f"--cases/--seed: {e}") from None
     out = Path(args.out or f"reports/static-{config.seed}")
-    _check_writable(out)
+    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
 
     def say(msg):
@@ -450,7 +466,7 @@ def cmd_vibration(args) -> int:
 
     seed = DEFAULT_SEED if args.seed is None else args.seed
     out = Path(args.out or f"reports/vibration-{seed}")
-    _check_writable(out)
+    out.mkdir(parents=True, exist_ok=True)
     s = run_vibration(
         out, seed=seed, preliminary=not args.no_preliminary, progress=_say(args.quiet)
     )
@@ -468,6 +484,46 @@ def cmd_vibration(args) -> int:
     return EXIT_OK
 
 
+def cmd_run(args) -> int:
+    """The end-to-end main job (bench.pipeline.run_all)."""
+    from .pipeline import run_all
+
+    seed = 20261212 if args.seed is None else args.seed
+    out = Path(args.out or f"reports/run-{seed}")
+    history = Path(args.history or (out.parent / "history.sqlite"))
+    out.mkdir(parents=True, exist_ok=True)
+    _check_writable(history)
+    s = run_all(out, seed=seed, resume=args.resume, history=history, progress=_say(args.quiet))
+    print(
+        f"static: held-out RMS {s['static']['I']['holdout_rms_before_in']:.4f} -> "
+        f"{s['static']['I']['holdout_rms_after_in']:.5f} in (run I); changes: "
+        + "; ".join(f"{k} {', '.join(v) or 'none'}" for k, v in s["static_changes"].items())
+    )
+    m = s["modal"]
+    print(
+        "modes identified: "
+        + ", ".join(f"{x['identified_hz']:.1f}" for x in m["matches"])
+        + " Hz (thesis: "
+        + ", ".join(f"{f:g}" for f in m["thesis_frequencies_hz"])
+        + ")"
+    )
+    d = s["decomposition"]
+    print(
+        f"decomposition a2 b2 c2: explains {100 * d['explained_median']:.0f} % of the "
+        f"end effector's vibration (compliance everywhere), "
+        f"{100 * d['selected_only']['explained_median']:.0f} % when the compliance is "
+        "exactly there"
+    )
+    h = s.get("history")
+    if h:
+        print(
+            f"history: session {h['session_id']} of {h['sessions']} in {h['store']}; "
+            f"flags: {'; '.join(h['flags']) or 'none'}"
+        )
+    print(f"wrote {out}/report.html and summary.json ({s['wall_time_s']:.0f} s)")
+    return EXIT_OK
+
+
 def _range(item: str) -> range:
     a, _, b = item.strip().partition("-")
     return range(int(a), int(b or a) + 1)
@@ -477,7 +533,7 @@ COMMANDS = {
     "calibrate": cmd_calibrate,
     "identifiability": cmd_identifiability,
     "static": cmd_static,
-    "run": cmd_static,
+    "run": cmd_run,
     "modal": cmd_modal,
     "vibration": cmd_vibration,
     "example": cmd_example,

@@ -1,0 +1,76 @@
+"""The end-to-end run and its HTML report, opened in a real headless browser."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import pytest
+
+from bench.pipeline import run_all
+from bench.vibration_test import Excitation
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+QUICK = Excitation(period_s=2.0, n_periods=2, n_realizations=2)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    s = run_all(
+        out / "run", seed=3, exc=QUICK, postures=(5, 17, 29), history=out / "history.sqlite"
+    )
+    return out / "run", s
+
+
+def test_run_writes_report_summary_tables_and_history(quick_run):
+    out, _ = quick_run
+    assert (out / "report.html").stat().st_size > 50_000  # figures are embedded
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["format"] == "calbench-run/1" and saved["seed"] == 3
+    assert set(saved["static"]) == {"I", "II", "III", "IV"}
+    assert {"a1", "b1", "c1"} <= set(saved["static_changes"]["I->II"])
+    assert saved["history"]["sessions"] == 1
+    assert (out / "static-estimates.csv").read_text().startswith("name,number,unit")
+    assert (out / "parameter-spectra.csv").exists()
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64," in html and "<img" in html
+    assert "Table 3.1" in html
+
+
+def test_run_resumes_from_saved_data(quick_run, tmp_path):
+    out, s = quick_run
+    again = run_all(out, seed=3, exc=QUICK, postures=(5, 17, 29), resume=True)
+    assert again["decomposition"]["explained_median"] == s["decomposition"]["explained_median"]
+    assert again["wall_time_s"] < s["wall_time_s"]
+
+
+@pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="Chromium is not installed (Debian package 'chromium'; .ci/run installs it)",
+)
+def test_report_opens_in_headless_chromium_without_broken_images_or_errors(quick_run, tmp_path):
+    out, _ = quick_run
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--enable-logging=stderr",
+        "--v=0",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        (out / "report.html").resolve().as_uri(),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert 'data-images="ok"' in proc.stdout
+    console = [ln for ln in proc.stderr.splitlines() if "CONSOLE" in ln]
+    assert console == []
