@@ -475,7 +475,7 @@ def test_not_converged_exit_1_and_result_written(tmp_path, capsys):
 
 def test_run_writes_the_static_campaign_folder(tmp_path):
     out = tmp_path / "run"
-    rc = main(["run", "--out", str(out), "--seed", "5", "--cases", "5", "--quiet"])
+    rc = main(["static", "--out", str(out), "--seed", "5", "--cases", "5", "--quiet"])
     assert rc == 0
     top = {p.name for p in out.iterdir()}
     assert {
