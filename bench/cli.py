@@ -228,6 +228,11 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     vb.add_argument("--quiet", action="store_true")
 
+    w = sub.add_parser("wear", help="the predictive-maintenance wear scenario (monthly sessions)")
+    w.add_argument("--out", required=True, metavar="STORE.sqlite", help="history store to fill")
+    w.add_argument("--seed", type=int, default=7)
+    w.add_argument("--quiet", action="store_true")
+
     e = sub.add_parser("example", help="write the seeded A4 example data set")
     e.add_argument("--out", required=True, metavar="DIR")
     e.add_argument("--seed", type=int, default=None)
@@ -524,6 +529,22 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
+def cmd_wear(args) -> int:
+    from .wear import run_wear_scenario
+
+    _check_writable(args.out)
+    r = run_wear_scenario(args.out, seed=args.seed, progress=_say(args.quiet))
+    print(
+        f"{r['sessions']} monthly sessions; the radial bearing degrades from month "
+        f"{r['onset'] + 1} on"
+    )
+    for taken, name, f, z in r["flags"]:
+        print(f"  flagged {taken:%Y-%m}: {name} at {f:.2f} Hz (z = {z:.1f})")
+    if not r["flags"]:
+        print("  no change flagged")
+    return EXIT_OK
+
+
 def _range(item: str) -> range:
     a, _, b = item.strip().partition("-")
     return range(int(a), int(b or a) + 1)
@@ -536,6 +557,7 @@ COMMANDS = {
     "run": cmd_run,
     "modal": cmd_modal,
     "vibration": cmd_vibration,
+    "wear": cmd_wear,
     "example": cmd_example,
 }
 

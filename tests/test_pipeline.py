@@ -74,3 +74,16 @@ def test_report_opens_in_headless_chromium_without_broken_images_or_errors(quick
     assert 'data-images="ok"' in proc.stdout
     console = [ln for ln in proc.stderr.splitlines() if "CONSOLE" in ln]
     assert console == []
+
+
+@pytest.mark.slow
+def test_wear_scenario_flags_the_radial_parameters_early_and_nothing_else(tmp_path):
+    from bench.wear import run_wear_scenario
+
+    r = run_wear_scenario(tmp_path / "wear.sqlite", seed=7)
+    assert r["sessions"] == 8
+    flagged = {(t.month, name) for t, name, _, _ in r["flags"]}
+    onset_month = r["onset"] + 1  # 1-based calendar month of the first degraded session
+    assert all(m >= onset_month for m, _ in flagged)  # no false alarm in healthy months
+    assert {name for _, name in flagged} <= {"a2", "b2"}  # never the thrust direction c2
+    assert any(name == "a2" and m <= onset_month + 1 for m, name in flagged)  # early
