@@ -48,6 +48,7 @@ from .vibration_test import Excitation, linear_model, run_test
 __all__ = ["run_all"]
 
 SELECTION = ("a2", "b2", "c2")
+K_SOFT = 7.0e4  # N/m
 REDUNDANT = ("a2", "b2", "c2", "theta01")
 
 
@@ -145,7 +146,7 @@ def _agreement(dec, truth, coh: np.ndarray, names) -> dict:
     """Error of each spectrum against its truth on the coherent, well-determined lines.
 
     Lines: median coherence over the stacked rows above 0.9 and the truth above
-    ten standard errors (elsewhere an estimate is noise around a tiny truth and
+    three standard errors (elsewhere an estimate is noise around a tiny truth and
     its dB error says nothing). ``z_rms`` is over all coherent lines.
     """
     out = {}
@@ -153,7 +154,7 @@ def _agreement(dec, truth, coh: np.ndarray, names) -> dict:
     for n in names:
         i = dec.index(n)
         est, tru, std = dec.spectra[i], truth.spectra[i], dec.std[i]
-        sig = ok & (np.abs(tru) > 10 * std)
+        sig = ok & (np.abs(tru) > 3 * std)
         db = 20 * np.log10(np.abs(est[sig]) / np.abs(tru[sig]))
         ph = np.degrees(np.angle(est[sig] / tru[sig]))
         z = np.abs((est[ok] - tru[ok]) / std[ok])
@@ -224,8 +225,17 @@ def run_all(
         )
     # the same with compliance only where the selected parameters are: exact recovery.
     # The joints are then held by brakes at 600 Hz (just below the integrator's
-    # stability limit) so that the drives add little motion of their own
-    only = tuple(c for c in A4_VIBRATION_COMPLIANCE if c.parameter in SELECTION)
+    # stability limit), and the selected joints are made soft (at most 7e4 N/m, damping
+    # ratio kept), so that the brakes' own give is about 0.1 % of the motion
+    only = tuple(
+        replace(
+            c,
+            stiffness=min(c.stiffness, K_SOFT),
+            damping=c.damping * np.sqrt(min(c.stiffness, K_SOFT) / c.stiffness),
+        )
+        for c in A4_VIBRATION_COMPLIANCE
+        if c.parameter in SELECTION
+    )
     stiff = ServoSettings(mode="brakes", brake_hz=600.0, brake_damping_ratio=0.2)
     short = replace(exc, period_s=2.0, n_periods=2, n_realizations=3)
     exact_data = []
