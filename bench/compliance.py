@@ -23,12 +23,19 @@ The joint's ``parameter`` records the name; the true parameter vibration
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-__all__ = ["A4_STATIC_COMPLIANCE", "CompliantJoint", "add_compliance", "compliant_dofs"]
+__all__ = [
+    "A4_STATIC_COMPLIANCE",
+    "CompliantJoint",
+    "add_compliance",
+    "compliant_dofs",
+    "parameter_of_joint",
+]
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 _PARAM = {
@@ -39,6 +46,15 @@ _PARAM = {
     ("hinge", "y"): "beta",
     ("hinge", "x"): "gamma",
 }
+
+
+_NAME = re.compile(r"^c(\d+)_(hinge|slide)_([xyz])$")
+
+
+def parameter_of_joint(name: str) -> str | None:
+    """The parameter a compliant joint named ``c<slot>_<kind>_<axis>`` changes, else None."""
+    m = _NAME.match(name)
+    return f"{_PARAM[(m[2], m[3])]}{m[1]}" if m else None
 
 
 @dataclass(frozen=True)

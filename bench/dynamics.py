@@ -88,7 +88,7 @@ import scipy.linalg
 from calib.model import RobotModel
 
 from .a4 import a4_nominal
-from .compliance import CompliantJoint, add_compliance
+from .compliance import CompliantJoint, add_compliance, parameter_of_joint
 from .mjcf import build_spec, joint_qpos_addresses, qpos_from_theta
 from .statics import EquilibriumResult, static_equilibrium
 
@@ -128,15 +128,6 @@ QUILL_LATERAL = "c3_hinge_y"
 QUILL_LONGITUDINAL = "c3_hinge_x"
 _KEY = "equilibrium"
 _HINGE_SLIDE = {int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)}
-_COMPLIANT_NAME = re.compile(r"^c(\d+)_(hinge|slide)_([xyz])$")
-_PARAM = {
-    ("slide", "x"): "a",
-    ("slide", "y"): "b",
-    ("slide", "z"): "c",
-    ("hinge", "z"): "alpha",
-    ("hinge", "y"): "beta",
-    ("hinge", "x"): "gamma",
-}
 
 
 # -- the compliance set ----------------------------------------------------------------
@@ -778,8 +769,7 @@ def _elements(mj_model: mujoco.MjModel, d: mujoco.MjData):
         if k == 0 and c == 0:
             continue
         name = mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
-        match = _COMPLIANT_NAME.match(name)
-        param = f"{_PARAM[(match[2], match[3])]}{match[1]}" if match else ""
+        param = parameter_of_joint(name) or ""
         row = np.zeros(nv)
         row[dof] = 1.0
         out.append((name, param, row, k, c))

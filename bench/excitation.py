@@ -24,11 +24,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from numbers import Integral, Real
+from numbers import Real
 
 import numpy as np
 
 from calib.errors import CalibInputError
+from calib.spectral import _integer, _positive
 
 __all__ = [
     "Multisine",
@@ -41,22 +42,6 @@ __all__ = [
 ]
 
 PHASES = ("random", "schroeder")
-
-
-def _positive(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise CalibInputError(f"{name}: expected a finite number, got {value!r}")
-    if value <= 0:
-        raise CalibInputError(f"{name}: expected a value > 0, got {value!r}")
-    return float(value)
-
-
-def _integer(value, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, Integral):
-        raise CalibInputError(f"{name}: expected an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise CalibInputError(f"{name}: expected an integer >= {minimum}, got {value}")
-    return int(value)
 
 
 def _generator(rng, name: str = "rng") -> np.random.Generator:

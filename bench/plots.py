@@ -7,13 +7,12 @@ Agg backend (files only, no display); every figure is written atomically.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from calib.identify import CalibrationResult
+from calib.io import atomic_output
 
 __all__ = ["plot_convergence", "plot_residual_histograms", "save_figure"]
 
@@ -30,14 +29,10 @@ def _plt():
 def save_figure(fig, path: str | Path) -> Path:
     """Save a figure to ``path`` through a temporary file in the same folder."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         _plt().close(fig)
     return path
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import base64
 import html
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from calib.io import atomic_write_text
 
 __all__ = ["Report", "Section"]
 
@@ -110,13 +110,5 @@ class Report:
         )
 
     def write(self, path: str | Path) -> Path:
-        path = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(self.html())
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        return path
+        atomic_write_text(path, self.html())
+        return Path(path)

@@ -26,6 +26,7 @@ from calib.model import RobotModel, Site
 from calib.residuals import Problem
 from calib.spectral import inertance_to_receptance
 
+from .compliance import parameter_of_joint
 from .dynamics import LinearModel, exact_frf
 from .vibration_test import Rig, TestData
 
@@ -41,8 +42,6 @@ def parameter_truth(
     parameter of :attr:`bench.compliance.CompliantJoint.parameter`; a
     parameter no compliant joint changes has a true vibration of zero.
     """
-    from .compliance import _PARAM
-
     m = rig.model
     n = lin.A.shape[0]
     Hf = (
@@ -53,11 +52,7 @@ def parameter_truth(
     zs = np.exp(2j * np.pi * np.asarray(freq_hz, float) * lin.dt)
     X = np.array([np.linalg.solve(z * np.eye(n) - lin.A, lin.B[:, rig.shaker_index]) for z in zs])
     for j in range(m.njnt):
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
-        parts = name.split("_")
-        if len(parts) != 3 or not parts[0].startswith("c"):
-            continue
-        param = f"{_PARAM[(parts[1], parts[2])]}{parts[0][1:]}"
+        param = parameter_of_joint(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
         if param in names:
             out[names.index(param)] += X[:, m.jnt_dofadr[j]] / Hf
     return out

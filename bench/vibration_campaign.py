@@ -14,8 +14,6 @@ file has a UFF dataset 58 twin (``*.uff``) for modal-analysis tools.
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict
@@ -23,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.io import write_json
+from calib.io import atomic_output, write_json
 from calib.results import code_version
 from calib.uff import write_uff58
 
@@ -66,14 +64,8 @@ def save_frf(test: TestData, path: str | Path, *, seed: int, series: bool = True
     )
     if series:
         fields.update(force=test.force, accel=test.accel)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, **fields)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **fields)
     lines = test.lines
     nodes = []
     names = list(dict.fromkeys(n.split(".")[0] for n in test.accel_names))

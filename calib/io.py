@@ -121,15 +121,37 @@ def _read_text(path: _Path) -> str:
         raise CalibInputError(f"cannot read the file: {exc.strerror}", path=str(path)) from exc
 
 
-def _atomic_write(path: _Path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` via a temporary file and :func:`os.replace`."""
+@contextlib.contextmanager
+def atomic_output(path: _Path):
+    """Yield a temporary path beside ``path``; on success it replaces ``path``.
+
+    For writers that need a file name (``numpy.savez``, ``savefig``): nothing
+    partial is ever left at ``path``, and the temporary file is removed on
+    failure. An existing target keeps its permissions.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp{path.suffix}")
+    try:
+        yield tmp
+        with contextlib.suppress(OSError):
+            os.chmod(tmp, path.stat().st_mode & 0o7777)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
+def atomic_write_text(
+    path: _Path, text: str, *, encoding: str = "utf-8", newline: str = ""
+) -> None:
+    """Write ``text`` to ``path`` via a temporary file, ``fsync`` and :func:`os.replace`."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
     try:
         with contextlib.suppress(OSError):
             os.chmod(tmp, path.stat().st_mode & 0o7777)  # keep the mode of an existing target
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+        with os.fdopen(fd, "w", encoding=encoding, newline=newline) as fh:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
@@ -138,6 +160,9 @@ def _atomic_write(path: _Path, text: str) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+_atomic_write = atomic_write_text
 
 
 # -- model file: reading -------------------------------------------------------------

@@ -52,10 +52,8 @@ falling back to blank-separated numbers.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
-import secrets
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
@@ -65,6 +63,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CalibInputError
+from .io import atomic_write_text
 
 __all__ = [
     "DATA_TYPES",
@@ -463,22 +462,8 @@ def _dataset(
 
 
 def _atomic_write(path: _Path, text: str) -> None:
-    """Write ``text`` (ASCII) to ``path`` via a temporary file and :func:`os.replace`."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
-    try:
-        with contextlib.suppress(OSError):
-            os.chmod(tmp, path.stat().st_mode & 0o7777)  # keep the mode of an existing target
-        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    """ASCII with ``\n`` line ends, atomically (:func:`calib.io.atomic_write_text`)."""
+    atomic_write_text(path, text, encoding="ascii", newline="\n")
 
 
 def write_uff58(
