@@ -425,13 +425,7 @@ def cmd_static(args) -> int:
         raise CalibInputError(f"--cases/--seed: {e}") from None
     out = Path(args.out or f"reports/static-{config.seed}")
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-
-    def say(msg):
-        if not args.quiet:
-            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
-
-    summary = run_static_campaign(config, out, progress=say)
+    summary = run_static_campaign(config, out, progress=_say(args.quiet))
     print(summary_markdown(summary))
     print(f"wrote {out}/ (run-I .. run-IV, summary.json, summary.md, figures)")
     return EXIT_OK
