@@ -87,3 +87,28 @@ def test_wear_scenario_flags_the_radial_parameters_early_and_nothing_else(tmp_pa
     assert all(m >= onset_month for m, _ in flagged)  # no false alarm in healthy months
     assert {name for _, name in flagged} <= {"a2", "b2"}  # never the thrust direction c2
     assert any(name == "a2" and m <= onset_month + 1 for m, name in flagged)  # early
+
+
+def test_decomposition_against_the_true_parameter_vibrations(quick_run):
+    _, s = quick_run
+    d = s["decomposition"]
+    exact = d["selected_only"]["agreement_where_coherence_above_0.9"]
+    # three postures only (6 degrees of freedom per line): the statistical claim is checked
+    # with all twelve in the slow test below; here the two cases must be told apart
+    biased = d["bias_where_compliance_is_elsewhere_too"]
+    assert exact["b2"]["z_rms"] < biased["b2"]["z_rms"]
+    assert d["explained_median"] < d["selected_only"]["explained_median"]
+    # theta01 added: the analysis of the selection is reported before the solve
+    assert d["redundant_case"]["rank"] in (3, 4) and d["redundant_case"]["condition_number"] > 1
+
+
+@pytest.mark.slow
+def test_with_compliance_only_in_the_selection_the_recovery_is_exact_up_to_noise(tmp_path):
+    s = run_all(tmp_path / "run", seed=11)
+    d = s["decomposition"]
+    exact = d["selected_only"]["agreement_where_coherence_above_0.9"]
+    # 12 postures, 33 degrees of freedom per line: |z| rms of a correct estimator ~ 1
+    for name in ("a2", "b2", "c2"):
+        assert exact[name]["z_rms"] < 1.5, name
+    biased = d["bias_where_compliance_is_elsewhere_too"]
+    assert max(v["z_rms"] for v in biased.values()) > 2.0
