@@ -26,8 +26,8 @@ from calib.modal import extract_modes, mac
 from calib.model import RobotModel
 
 from .a4 import a4_posture_plan
-from .dynamics import TABLE_3_1_HZ, ServoSettings, modal_posture, modes
-from .vibration_rig import EE_ACCELEROMETER, MODAL_LOCATIONS, build_rig
+from .dynamics import TABLE_3_1_HZ, ServoSettings, linearize, modal_posture, modes
+from .vibration_rig import EE_ACCELEROMETER, MODAL_LOCATIONS, build_rig, structure_model
 from .vibration_test import Excitation, TestData, linear_model, run_test
 
 __all__ = [
@@ -202,16 +202,18 @@ def modal_test(
     order = np.argsort(ident.frequencies_hz)
     fi, zi = ident.frequencies_hz[order], ident.damping_ratio[order]
     shapes_i = ident.mode_shapes[:, order]
-    # the model's modes with their shapes in each accelerometer's own frame
-    md = modes(lin, sites=tuple(MODAL_LOCATIONS))
+    # the truth: the modes of the structure beyond the load cell (the shaker drops out of
+    # an inertance measured against the load cell), shapes in each accelerometer's frame
     import mujoco
 
-    d = mujoco.MjData(rig.model)
-    d.qpos[:] = rig.qpos
-    mujoco.mj_kinematics(rig.model, d)
+    sm, sq, sc = structure_model(model, modal_posture(), accelerometers=MODAL_LOCATIONS)
+    md = modes(linearize(sm, sq, sc), sites=tuple(MODAL_LOCATIONS))
+    d = mujoco.MjData(sm)
+    d.qpos[:] = sq
+    mujoco.mj_kinematics(sm, d)
     rows = []
     for k, name in enumerate(MODAL_LOCATIONS):
-        sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, name)
+        sid = mujoco.mj_name2id(sm, mujoco.mjtObj.mjOBJ_SITE, name)
         R = d.site_xmat[sid].reshape(3, 3)
         rows.append(R.T @ md.site_shapes[k])
     shapes_m = np.concatenate(rows, axis=0)  # (60, n_modes)

@@ -25,7 +25,7 @@ from .shaker import ShakerSettings, add_accelerometer, add_shaker, orientation_v
 from .statics import full_equilibrium
 from .vibration_test import Rig
 
-__all__ = ["EE_ACCELEROMETER", "MODAL_LOCATIONS", "build_rig"]
+__all__ = ["EE_ACCELEROMETER", "MODAL_LOCATIONS", "build_rig", "structure_model"]
 
 IN = 0.0254
 
@@ -161,3 +161,41 @@ def _force_sign(m: mujoco.MjModel, qpos, ctrl, shaker: int, row: int) -> float:
     d.qpos[m.jnt_qposadr[jid]] += 1e-5
     mujoco.mj_forward(m, d)
     return 1.0 if d.sensordata[row] - base > 0 else -1.0
+
+
+def structure_model(
+    model: RobotModel,
+    theta: np.ndarray,
+    *,
+    accelerometers: dict[str, tuple[str, tuple[float, float, float]]],
+    servo: ServoSettings | None = None,
+    compliance=A4_VIBRATION_COMPLIANCE,
+    shaker: ShakerSettings | None = None,
+):
+    """The structure a modal test measures: the robot with the load cell, without the shaker.
+
+    An inertance measured against the load cell's force is an FRF of the
+    structure beyond the load cell: the shaker's armature and stinger drop out
+    of it, so its modes are those of this model, not of the rig with the shaker.
+
+    Returns
+    -------
+    (mujoco.MjModel, qpos, ctrl) at static equilibrium.
+    """
+    s = shaker or ShakerSettings()
+    spec = dynamic_spec(
+        model, compliance=compliance, servo=servo or ServoSettings(), theta=np.asarray(theta, float)
+    )
+    cell = spec.body("ee").add_body(name="load_cell", pos=[0.0, 0.0, 0.0])
+    cell.mass = s.load_cell_mass
+    cell.inertia = [1e-6, 1e-6, 1e-6]
+    cell.explicitinertial = True
+    for name, (body, pos) in accelerometers.items():
+        add_accelerometer(spec, name, body=body, pos=np.asarray(pos, float))
+    key = spec.key("equilibrium")
+    q0, ctrl = np.array(key.qpos), np.array(key.ctrl)
+    for k in list(spec.keys):
+        spec.delete(k)
+    m = spec.compile()
+    eq = full_equilibrium(m, q0, ctrl)
+    return m, eq.qpos.copy(), ctrl

@@ -157,12 +157,13 @@ def test_modal_test_recovers_the_model_modes(tmp_path):
         "truth_frequencies_hz",
         "thesis_frequencies_hz",
     } <= set(rec)
-    # measured over seeds 1-4: nine modes matched, eight within 0.4 % of the eigenvalues and
-    # the quill's lateral bending 1.65 % high; 11.9, 14.2 and 51 Hz are not identified
-    err = sorted(abs(m["error_percent"]) for m in rec["matches"])
-    assert len(err) >= 9
-    assert err[-2] < 0.5 and err[-1] < 2.0
-    assert sum(m["mac"] > 0.9 for m in rec["matches"]) >= 7
+    # against the structure beyond the load cell (the shaker drops out of the inertance):
+    # over seeds 1-4, ten of the twelve modes matched, all within 0.6 %; the modes near
+    # 12 and 51 Hz are not identified with the shaker in orientation D
+    err = [abs(m["error_percent"]) for m in rec["matches"]]
+    assert len(err) >= 10
+    assert max(err) < 1.0
+    assert sum(m["mac"] > 0.95 for m in rec["matches"]) >= 8
 
 
 def test_gear_friction_shows_as_nonlinear_distortion_not_noise():
