@@ -142,6 +142,26 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--max-iter", type=int, default=20, metavar="N", help="iteration cap")
     c.add_argument(
+        "--sigma-position",
+        type=float,
+        metavar="S",
+        help="declared measurement noise per coordinate [length unit]: residuals are "
+        "whitened and the result gets a chi-square check against it",
+    )
+    c.add_argument(
+        "--sigma-attitude",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="declared noise of a measured Euler angle [angle unit] (with --sigma-position)",
+    )
+    c.add_argument(
+        "--sigma-joints",
+        metavar="S1,S2,...",
+        help="declared servo holding noise per joint [angle or length unit] (with "
+        "--sigma-position): it moves all sites of a posture together",
+    )
+    c.add_argument(
         "--write-model",
         metavar="MODEL.toml",
         help="also write the calibrated model in the model format",
@@ -290,6 +310,38 @@ def _fit_kwargs(args) -> dict:
     )
 
 
+def _noise(args, model):
+    """The declared noise of ``--sigma-*`` in SI, or None."""
+    from calib.noise import NoiseModel
+
+    if args.sigma_position is None:
+        if args.sigma_joints or args.sigma_attitude:
+            raise CalibInputError("--sigma-joints/--sigma-attitude need --sigma-position")
+        return None
+    joints = None
+    if args.sigma_joints:
+        try:
+            vals = [float(v) for v in args.sigma_joints.split(",")]
+        except ValueError:
+            raise CalibInputError(
+                f"--sigma-joints {args.sigma_joints!r}: expected numbers separated by commas"
+            ) from None
+        if len(vals) != model.n_joints:
+            raise CalibInputError(
+                f"--sigma-joints: {model.n_joints} values expected (one per joint), got {len(vals)}"
+            )
+        f = [model.angle_factor if j == "R" else model.length_factor for j in model.joints]
+        joints = [v * fj for v, fj in zip(vals, f, strict=True)]
+    try:
+        return NoiseModel(
+            position=args.sigma_position * model.length_factor,
+            attitude=args.sigma_attitude * model.angle_factor,
+            joints=joints,
+        )
+    except ValueError as e:
+        raise CalibInputError(f"--sigma-*: {e}") from None
+
+
 def cmd_calibrate(args) -> int:
     from calib.identify import identify
     from calib.io import read_measurements, read_model, write_json, write_model
@@ -310,6 +362,7 @@ def cmd_calibrate(args) -> int:
         params=_selection(args, model),
         loss=args.loss,
         max_iter=args.max_iter,
+        noise=_noise(args, model),
         callback=_progress(args.quiet, header),
         **_fit_kwargs(args),
     )
@@ -324,6 +377,13 @@ def cmd_calibrate(args) -> int:
     print(estimates_table(result))
     print()
     print(result.identifiability.text())
+    if result.noise_check is not None:
+        nc = result.noise_check
+        print(
+            f"\nresiduals against the declared noise: chi2 = {nc.chi2:.1f} on {nc.dof} "
+            f"degrees of freedom, p = {nc.p_value:.3g}"
+            + ("  (larger than the noise explains)" if nc.p_value < 1e-3 else "")
+        )
     if args.xtx:
         print("\nX^T X at the solution (lengths in the model unit, angles in rad):")
         print(xtx_table(result))

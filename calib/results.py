@@ -173,6 +173,13 @@ def result_record(
             for c in result.combinations
         ],
         "site_verdicts": list(result.site_notes),
+        "noise_check": None
+        if result.noise_check is None
+        else {
+            "chi2": result.noise_check.chi2,
+            "dof": result.noise_check.dof,
+            "p_value": result.noise_check.p_value,
+        },
         "identifiability": {
             "rank": rep.rank,
             "n_params": rep.n_params,

@@ -533,3 +533,48 @@ def test_python_m_bench_help():
     for command in ("calibrate", "identifiability", "run", "example"):
         assert command in proc.stdout
     assert proc.stderr == ""
+
+
+def test_declared_noise_gives_a_chi_square_check(tmp_path):
+    out = tmp_path / "R.json"
+    rc = main(
+        [
+            "calibrate",
+            str(MODEL),
+            str(DATA),
+            "--out",
+            str(out),
+            "--quiet",
+            "--sigma-position",
+            "0.001",
+        ]
+    )
+    assert rc == 0
+    nc = load(out)["noise_check"]
+    # the example's noise is 0.001 in per coordinate: the residuals fit the declaration
+    assert nc["dof"] == 324 - 24 and 1e-3 < nc["p_value"] < 1 - 1e-3
+    rc = main(
+        [
+            "calibrate",
+            str(MODEL),
+            str(DATA),
+            "--out",
+            str(out),
+            "--quiet",
+            "--sigma-position",
+            "0.0002",
+        ]
+    )
+    assert load(out)["noise_check"]["p_value"] < 1e-6  # 5x too small a declaration
+    rc = main(
+        [
+            "calibrate",
+            str(MODEL),
+            str(DATA),
+            "--out",
+            str(tmp_path / "x.json"),
+            "--sigma-joints",
+            "0.001,0.001",
+        ]
+    )
+    assert rc == 2 and not (tmp_path / "x.json").exists()
