@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.io import write_json, write_measurements, write_model
-from calib.results import code_version
+from calib.results import code_version, parameter_values
 
 from .a4 import a4_nominal, a4_posture_plan, a4_random_postures
 from .synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
@@ -63,16 +63,13 @@ def a4_example(
 def truth_record(ex: ExampleData) -> dict:
     """``truth.json``: what generated the data."""
     t = ex.truth
-    f = t.unit_factors()
     return {
         "format": "calbench-truth/1",
         "code_version": code_version(),
         "seed": ex.seed,
         "generator": "bench.examples.a4_example",
         "units": {"length": t.length_unit, "angle": t.angle_unit},
-        "parameters": {
-            p.name: float(v / f[p.index]) for p, v in zip(t.parameters, t.vector(), strict=True)
-        },
+        "parameters": parameter_values(t),
         "instruments": {
             "cma_noise_per_axis": ex.noise / t.length_factor,
             "cma_noise_unit": t.length_unit,

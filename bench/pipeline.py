@@ -85,16 +85,8 @@ def _posture_data(
         saved = _load_frf(path)
     lines = saved["lines"]
     f = saved["freq_hz"][lines]
-
-    class _T:  # the parts of TestData that world_receptance reads
-        pass
-
-    t = _T()
-    t.accel_names = tuple(str(s) for s in saved["outputs"])
-    t.lines = lines
-    t.frf = _T()
-    t.frf.freq_hz, t.frf.H = saved["freq_hz"], saved["H"]
-    rec = world_receptance(t, rig)
+    outputs = tuple(str(s) for s in saved["outputs"])
+    rec = world_receptance(saved["H"][:, lines], outputs, f, rig)
     coh = saved["coherence"][:, lines]
     names_all = tuple(dict.fromkeys(SELECTION + REDUNDANT))
     truth_spec = parameter_truth(rig, lin, f, names_all)

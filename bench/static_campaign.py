@@ -30,7 +30,7 @@ from calib.identify import CalibrationResult, identify
 from calib.io import write_json, write_measurements, write_model
 from calib.noise import NoiseModel
 from calib.report import convergence_table
-from calib.results import code_version, result_record
+from calib.results import code_version, holdout_check, parameter_values, result_record
 from calib.selection import THESIS_CASES
 
 from .a4 import a4_nominal, a4_random_postures
@@ -132,7 +132,6 @@ def _plan(config: StaticCampaignConfig, lab: StaticLab, rng: np.random.Generator
 
 def _truth_record(run: CalibrationRun, lab: StaticLab, config: StaticCampaignConfig) -> dict:
     t = run.effective_truth
-    f = t.unit_factors()
     cold = lab.truth
     return {
         "format": "calbench-truth/1",
@@ -141,13 +140,8 @@ def _truth_record(run: CalibrationRun, lab: StaticLab, config: StaticCampaignCon
         "run": run.spec.name,
         "description": run.spec.description,
         "units": {"length": t.length_unit, "angle": t.angle_unit},
-        "parameters": {
-            p.name: float(v / f[p.index]) for p, v in zip(t.parameters, t.vector(), strict=True)
-        },
-        "cold_parameters": {
-            p.name: float(v / f[p.index])
-            for p, v in zip(cold.parameters, cold.vector(), strict=True)
-        },
+        "parameters": parameter_values(t),
+        "cold_parameters": parameter_values(cold),
         "note": "parameters are the effective rigid ones at measurement time in the (shifted) "
         "CMA frame, with half the servo backlash in theta0 for a one-way approach; "
         "compliance and gravity come on top of them",
@@ -317,8 +311,6 @@ def run_static_campaign(
             declared_sigma=one.pooled_std,
         )
         validations[spec.name] = v
-        from calib.results import holdout_check
-
         record = result_record(
             res,
             holdout=holdout_check(nominal, res.model, run.holdout),

@@ -16,7 +16,7 @@ not any one posture's truth.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -28,9 +28,9 @@ from calib.spectral import inertance_to_receptance
 
 from .compliance import parameter_of_joint
 from .dynamics import LinearModel, exact_frf
-from .vibration_test import Rig, TestData
+from .vibration_test import Rig
 
-__all__ = ["PostureVibration", "parameter_truth", "posture_jacobian", "world_receptance"]
+__all__ = ["parameter_truth", "posture_jacobian", "world_receptance"]
 
 
 def parameter_truth(
@@ -58,17 +58,28 @@ def parameter_truth(
     return out
 
 
-def world_receptance(test: TestData, rig: Rig, site: str = "ee") -> np.ndarray:
-    """Receptance of the accelerometer site in the world frame on the test's lines, (3, n_lines)."""
-    rows = [test.accel_names.index(f"{site}.{c}") for c in "xyz"]
-    f = test.frf.freq_hz[test.lines]
-    rec = inertance_to_receptance(test.frf.H[rows][:, test.lines], f)
+def world_receptance(
+    H: np.ndarray, outputs: tuple[str, ...], freq_hz: np.ndarray, rig: Rig, site: str = "ee"
+) -> np.ndarray:
+    """Receptance of an accelerometer site in the world frame, shape (3, n_freq) [m/N].
+
+    Parameters
+    ----------
+    H : array, shape (n_outputs, n_freq)
+        Inertance [(m/s^2)/N] of the outputs, at ``freq_hz``.
+    outputs : tuple of str
+        ``"<site>.<x|y|z>"`` per row of ``H`` (axes of the site's frame).
+    freq_hz : array, shape (n_freq,)
+    rig : Rig
+        Gives the site's attitude at the test's equilibrium.
+    """
+    rows = [outputs.index(f"{site}.{c}") for c in "xyz"]
+    rec = inertance_to_receptance(H[rows], freq_hz)
     d = mujoco.MjData(rig.model)
     d.qpos[:] = rig.qpos
     mujoco.mj_kinematics(rig.model, d)
     sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, site)
-    R = d.site_xmat[sid].reshape(3, 3)
-    return R @ rec
+    return d.site_xmat[sid].reshape(3, 3) @ rec
 
 
 def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
@@ -83,15 +94,3 @@ def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...
     idx = tuple(m.parameter(n).index for n in names)
     prob = Problem(m, data, idx)
     return prob.jacobian(prob.initial()) * m.length_factor
-
-
-@dataclass(frozen=True, eq=False)
-class PostureVibration:
-    """One posture's material for the decomposition."""
-
-    posture: int
-    jacobian: np.ndarray  # (3, m) [m/SI]
-    receptance: np.ndarray  # (3, n_lines) [m/N]
-    coherence: np.ndarray  # (3, n_lines)
-    truth: np.ndarray  # (m, n_lines) [SI/N]
-    freq_hz: np.ndarray  # (n_lines,)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.io import atomic_output, write_json
-from calib.results import code_version
+from calib.results import code_version, parameter_values
 from calib.uff import write_uff58
 
 from .a4 import a4_nominal
@@ -187,16 +187,12 @@ def run_vibration(
         "preliminary": {},
         "postures": {},
     }
-    f = truth.unit_factors()
     write_json(
         {
             "format": "calbench-truth/1",
             "seed": seed,
             "code_version": code_version(),
-            "parameters": {
-                p.name: float(v / f[p.index])
-                for p, v in zip(truth.parameters, truth.vector(), strict=True)
-            },
+            "parameters": parameter_values(truth),
             "units": {"length": truth.length_unit, "angle": truth.angle_unit},
         },
         out / "truth.json",

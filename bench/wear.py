@@ -96,7 +96,7 @@ def run_wear_scenario(
             rig = build_rig(model, plan[k - 1], accelerometers=EE_ACCELEROMETER, compliance=comp)
             t = run_test(rig, sc.excitation, rng)
             freq = t.frf.freq_hz[t.lines]
-            Ys.append(world_receptance(t, rig))
+            Ys.append(world_receptance(t.frf.H[:, t.lines], t.accel_names, freq, rig))
             Ws.append(
                 np.clip(
                     t.frf.coherence[:, t.lines][[t.accel_names.index(f"ee.{c}") for c in "xyz"]],

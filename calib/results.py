@@ -28,7 +28,14 @@ from .kinematics import chain_frames
 from .measurements import MeasurementSet
 from .model import RobotModel
 
-__all__ = ["HoldoutCheck", "code_version", "holdout_check", "position_errors", "result_record"]
+__all__ = [
+    "HoldoutCheck",
+    "code_version",
+    "holdout_check",
+    "parameter_values",
+    "position_errors",
+    "result_record",
+]
 
 RESULT_FORMAT = "calbench-result/1"
 
@@ -44,6 +51,14 @@ def code_version() -> str:
 def _num(v) -> float | None:
     v = float(v)
     return v if np.isfinite(v) else None
+
+
+def parameter_values(model: RobotModel) -> dict[str, float]:
+    """Every parameter by name, in the model file's units (the truth files' ``parameters``)."""
+    f = model.unit_factors()
+    return {
+        p.name: float(v / f[p.index]) for p, v in zip(model.parameters, model.vector(), strict=True)
+    }
 
 
 def position_errors(model: RobotModel, data: MeasurementSet) -> np.ndarray:
