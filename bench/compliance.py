@@ -29,6 +29,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from calib.transforms import euler_zyx_from_matrix, rot_x, rot_y
+
 __all__ = [
     "A4_STATIC_COMPLIANCE",
     "CompliantJoint",
@@ -128,8 +130,6 @@ def _axis_in_body(cj: CompliantJoint, body: mujoco.MjsBody) -> np.ndarray:
     ``(Rz Ry Rx)^T e``; ``alpha`` rotates about ``(Ry Rx)^T z``, ``beta``
     about ``Rx^T y``, ``gamma`` about ``x``.
     """
-    from calib.transforms import euler_zyx_from_matrix, rot_x, rot_y
-
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, np.asarray(body.quat, dtype=float))
     R = R.reshape(3, 3)

@@ -31,6 +31,7 @@ __all__ = [
     "ORIENTATIONS",
     "ShakerSettings",
     "add_accelerometer",
+    "add_load_cell",
     "add_shaker",
     "orientation_vector",
 ]
@@ -116,6 +117,42 @@ def _quat_z_to(u: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def add_load_cell(
+    host: mujoco.MjsBody,
+    point: np.ndarray,
+    settings: ShakerSettings,
+    *,
+    site_quat: np.ndarray | None = None,
+) -> mujoco.MjsBody:
+    """The structure side of the load cell: body ``load_cell`` with its mass and site.
+
+    Parameters
+    ----------
+    host : mujoco.MjsBody
+        The body it is fixed to.
+    point : array, shape (3,)
+        Where, in the host's frame [m].
+    settings : ShakerSettings
+        Gives ``load_cell_mass``.
+    site_quat : array, shape (4,), optional
+        Attitude of site ``load_cell`` in the body (its z axis is the measuring axis).
+    """
+    cell = host.add_body(name="load_cell", pos=list(np.asarray(point, float)))
+    cell.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.008, 0, 0],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.2, 0.6, 0.2, 1],
+    )
+    cell.mass = settings.load_cell_mass
+    cell.inertia = [1e-6, 1e-6, 1e-6]
+    cell.explicitinertial = True
+    quat = [1.0, 0.0, 0.0, 0.0] if site_quat is None else list(site_quat)
+    cell.add_site(name="load_cell", pos=[0, 0, 0], size=[0.004, 0, 0], quat=quat)
+    return cell
+
+
 def add_shaker(
     spec: mujoco.MjSpec,
     *,
@@ -158,22 +195,9 @@ def add_shaker(
         raise ValueError(f"shaker: no body {body!r} in the spec")
     quat_world = _quat_z_to(u)
     # load cell: a small body on the structure, its site z axis along the stinger
-    cell = host.add_body(name="load_cell", pos=list(np.asarray(point, float)))
-    cell.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_SPHERE,
-        size=[0.008, 0, 0],
-        contype=0,
-        conaffinity=0,
-        rgba=[0.2, 0.6, 0.2, 1],
-    )
-    cell.mass = s.load_cell_mass
-    cell.inertia = [1e-6, 1e-6, 1e-6]
-    cell.explicitinertial = True
     # the site's z axis along the stinger: the body's attitude at the posture is given
     R = np.asarray(R_world_body, float)
-    cell.add_site(
-        name="load_cell", pos=[0, 0, 0], size=[0.004, 0, 0], quat=list(_quat_z_to(R.T @ u))
-    )
+    add_load_cell(host, point, s, site_quat=_quat_z_to(R.T @ u))
     base = np.asarray(point_world, float) - s.stinger_length * u
     arm = spec.worldbody.add_body(name="shaker_armature", pos=list(base), quat=list(quat_world))
     arm.mass = s.armature_mass

@@ -21,7 +21,13 @@ from calib.kinematics import chain_frames
 from calib.model import RobotModel
 
 from .dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings, dynamic_spec
-from .shaker import ShakerSettings, add_accelerometer, add_shaker, orientation_vector
+from .shaker import (
+    ShakerSettings,
+    add_accelerometer,
+    add_load_cell,
+    add_shaker,
+    orientation_vector,
+)
 from .statics import full_equilibrium
 from .vibration_test import Rig
 
@@ -186,10 +192,7 @@ def structure_model(
     spec = dynamic_spec(
         model, compliance=compliance, servo=servo or ServoSettings(), theta=np.asarray(theta, float)
     )
-    cell = spec.body("ee").add_body(name="load_cell", pos=[0.0, 0.0, 0.0])
-    cell.mass = s.load_cell_mass
-    cell.inertia = [1e-6, 1e-6, 1e-6]
-    cell.explicitinertial = True
+    add_load_cell(spec.body("ee"), np.zeros(3), s)
     for name, (body, pos) in accelerometers.items():
         add_accelerometer(spec, name, body=body, pos=np.asarray(pos, float))
     key = spec.key("equilibrium")
