@@ -3,7 +3,7 @@
 ``make_a4_example(out_dir, seed=...)`` writes
 
 - ``model.toml``: the nominal A4 (thesis Table 2.2 initial estimates);
-- ``data.csv``: the 36 calibration postures (:func:`bench.a4.a4_posture_plan`),
+- ``data.csv``: the 36 calibration postures (:func:`bench.robot.a4.a4_posture_plan`),
   three CRD balls each, encoder counts and CMA positions with 0.001 in noise;
 - ``holdout.csv``: 30 further postures, uniform in joint space, same instruments;
 - ``truth.toml``: the true parameter set in the model format;
@@ -21,11 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.io import write_json, write_measurements, write_model
-from calib.results import code_version, parameter_values
-
-from .a4 import a4_nominal, a4_posture_plan, a4_random_postures
-from .synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
+from bench.robot.a4 import a4_nominal, a4_posture_plan, a4_random_postures
+from bench.static.synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
+from calib.io.files import write_json, write_measurements, write_model
+from calib.static.results import code_version, parameter_values
 
 __all__ = ["DEFAULT_SEED", "ExampleData", "a4_example", "make_a4_example"]
 
@@ -78,7 +77,7 @@ def truth_record(ex: ExampleData) -> dict:
         },
         "perturbation_sizes_si": asdict(ex.sizes),
         "postures": {
-            "calibration": "bench.a4.a4_posture_plan (36)",
+            "calibration": "bench.robot.a4.a4_posture_plan (36)",
             "holdout": f"uniform in joint space ({N_HOLDOUT})",
         },
     }

@@ -2,11 +2,11 @@
 
 ``run_all(out_dir, seed=...)`` is ``calbench run``: on the embedded A4 default
 
-1. the static campaign (:mod:`bench.static_campaign`) into ``out/static``;
+1. the static campaign (:mod:`bench.static.campaign`) into ``out/static``;
 2. the vibration data collection at the 12 vibration postures and the modal
    test, on the same robot (its true geometry with the compliant dynamic
    model), into ``out/vibration`` (FRF files; reused when ``resume``);
-3. the vibrational decomposition (:mod:`calib.vibration`) of the stacked
+3. the vibrational decomposition (:mod:`calib.vibration.decompose`) of the stacked
    end-effector receptances into the spectra of ``a2 b2 c2`` (thesis Figure
    3.11) and with ``theta01`` added (Figure 3.13), with the Jacobian of the
    final static identification, against the true parameter vibrations
@@ -29,20 +29,19 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.io import atomic_write_text, write_json
-from calib.results import code_version
-from calib.vibration import decompose, matrix_weighted_truth, stack_postures
-
-from .a4 import a4_posture_plan
-from .dynamics import A4_VIBRATION_COMPLIANCE, TABLE_3_1_HZ, ServoSettings
-from .plots import _plt, save_figure
-from .report_html import Report
-from .static_campaign import StaticCampaignConfig, make_lab, run_static_campaign
-from .vibration_calibration import parameter_truth, posture_jacobian, world_receptance
-from .vibration_campaign import save_frf
-from .vibration_experiments import COLLECTION_POSTURES, modal_test
-from .vibration_rig import EE_ACCELEROMETER, build_rig
-from .vibration_test import Excitation, linear_model, run_test
+from bench.dynamics.model import A4_VIBRATION_COMPLIANCE, TABLE_3_1_HZ, ServoSettings
+from bench.report.figures import _plt, save_figure
+from bench.report.html import Report
+from bench.robot.a4 import a4_posture_plan
+from bench.static.campaign import StaticCampaignConfig, make_lab, run_static_campaign
+from bench.vibration.calibration import parameter_truth, posture_jacobian, world_receptance
+from bench.vibration.campaign import save_frf
+from bench.vibration.experiments import COLLECTION_POSTURES, modal_test
+from bench.vibration.rig import EE_ACCELEROMETER, build_rig
+from bench.vibration.shaker_test import Excitation, linear_model, run_test
+from calib.io.files import atomic_write_text, write_json
+from calib.static.results import code_version
+from calib.vibration.decompose import decompose, matrix_weighted_truth, stack_postures
 
 __all__ = ["run_all"]
 
@@ -194,12 +193,12 @@ def run_all(
         static_summary = run_static_campaign(config, out / "static", progress=say)
     lab = make_lab(config, np.random.default_rng(seed))
     truth = lab.truth
-    from calib.identify import identify
-    from calib.io import read_measurements, read_model
+    from calib.io.files import read_measurements, read_model
+    from calib.static.identify import identify
 
     nominal = read_model(out / "static" / "run-I" / "model.toml")
     data_I = read_measurements(out / "static" / "run-I" / "data.csv", nominal)
-    from .static_campaign import declared_noise
+    from bench.static.campaign import declared_noise
 
     static_result = identify(nominal, data_I, noise=declared_noise(lab))
     rng = np.random.default_rng(seed + 1)
@@ -345,8 +344,8 @@ def _cached_json(path: Path) -> dict | None:
 
 def _record_history(path, static_result, dec, freq, seed) -> dict:
     """Record this session (static estimates with covariance, parameter spectra)."""
-    from calib.history import ParameterSpectrum, open_store
-    from calib.results import result_record
+    from calib.history.store import ParameterSpectrum, open_store
+    from calib.static.results import result_record
 
     spectra = []
     for n in dec.names:

@@ -27,10 +27,10 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
-from bench.a4 import a4_nominal, a4_posture_plan, a4_random_postures
-from bench.synthetic import measure_sites, perturb, readings_for_postures
-from calib.identify import identify
-from calib.residuals import Problem
+from bench.robot.a4 import a4_nominal, a4_posture_plan, a4_random_postures
+from bench.static.synthetic import measure_sites, perturb, readings_for_postures
+from calib.static.identify import identify
+from calib.static.residuals import Problem
 
 IN = 0.0254
 
@@ -46,7 +46,7 @@ def problem(n_postures: int | None, seed: int = 1):
 
 def straightforward_residuals(prob: Problem):
     """Residuals by explicit 4x4 products, one posture at a time."""
-    from calib.transforms import shape_transform
+    from calib.kinematics.transforms import shape_transform
 
     model0 = prob.model
     _labels, index, readings = prob.data.postures()

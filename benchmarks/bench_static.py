@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/bench_static.py [--scenario full|geometry] [--repeat N]
 
-Reports the wall time of ``bench.static_campaign.run_static_campaign`` with
+Reports the wall time of ``bench.static.campaign.run_static_campaign`` with
 the default settings (all nine Table 2.1 cases plus the automatic base set
 per run) and its split between MuJoCo with the instruments (building models,
 static equilibria, kinematics, CMA readings) and identification, as the
@@ -15,7 +15,7 @@ import argparse
 import tempfile
 import time
 
-from bench.static_campaign import StaticCampaignConfig, run_static_campaign
+from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 
 
 def main() -> None:

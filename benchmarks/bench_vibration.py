@@ -3,11 +3,11 @@
 Run:  python benchmarks/bench_vibration.py
 
 1. Pipeline cost on top of physics: simulated seconds per wall second of one
-   shaker test (``bench.vibration_test.run_test``: excitation, rollout,
+   shaker test (``bench.vibration.shaker_test.run_test``: excitation, rollout,
    acquisition chain, robust FRF estimation, exact FRF) against raw
    ``mujoco.rollout`` stepping of the same model for the same number of
    steps, in the same process.
-2. FRF estimation throughput: ``calib.spectral.estimate_frf`` (periodic
+2. FRF estimation throughput: ``calib.frf.estimate.estimate_frf`` (periodic
    blocks) against a straightforward ``scipy.signal.csd``/``welch`` H1 with
    the same blocks (rectangular window, one period per segment, no overlap).
 """
@@ -21,11 +21,11 @@ import numpy as np
 from mujoco import rollout
 from scipy import signal
 
-from bench.a4 import a4_nominal
-from bench.dynamics import modal_posture
-from bench.vibration_rig import build_rig
-from bench.vibration_test import Excitation, _state, linear_model, run_test
-from calib.spectral import estimate_frf
+from bench.dynamics.model import modal_posture
+from bench.robot.a4 import a4_nominal
+from bench.vibration.rig import build_rig
+from bench.vibration.shaker_test import Excitation, _state, linear_model, run_test
+from calib.frf.estimate import estimate_frf
 
 
 def pipeline() -> None:

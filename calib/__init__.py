@@ -5,23 +5,29 @@ transducer model, Marquardt least squares, covariance of the estimates) with
 identifiability analysis on top. No MuJoCo import anywhere in this package.
 """
 
-from .errors import CalibInputError
-from .identifiability import IdentifiabilityReport, RedundantGroup, analyze
-from .identify import CalibrationResult, identify
-from .inverse import inverse_kinematics
-from .io import read_measurements, read_model, write_json, write_measurements, write_model
-from .kinematics import chain_frames, site_positions, slot_poses
-from .marquardt import IterationLog, Status, marquardt
-from .measurements import MeasurementSet
-from .modal import ModalModel, extract_modes, mac
-from .model import Parameter, Quantity, RobotModel, Site
-from .noise import NoiseModel
-from .poses import fit_pose, points_to_poses
-from .residuals import Problem
-from .results import holdout_check, position_errors, result_record
-from .selection import THESIS_CASES, parse_selection, thesis_case
-from .spectral import FRFEstimate, estimate_frf, estimate_frf_realizations
-from .uff import read_uff58, write_uff58
+from calib.errors import CalibInputError
+from calib.frf.estimate import FRFEstimate, estimate_frf, estimate_frf_realizations
+from calib.frf.uff58 import read_uff58, write_uff58
+from calib.io.files import (
+    read_measurements,
+    read_model,
+    write_json,
+    write_measurements,
+    write_model,
+)
+from calib.kinematics.chain import chain_frames, site_positions, slot_poses
+from calib.kinematics.inverse import inverse_kinematics
+from calib.kinematics.model import Parameter, Quantity, RobotModel, Site
+from calib.modal.lscf import ModalModel, extract_modes, mac
+from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
+from calib.static.identify import CalibrationResult, identify
+from calib.static.marquardt import IterationLog, Status, marquardt
+from calib.static.measurements import MeasurementSet
+from calib.static.noise import NoiseModel
+from calib.static.poses import fit_pose, points_to_poses
+from calib.static.residuals import Problem
+from calib.static.results import holdout_check, position_errors, result_record
+from calib.static.selection import THESIS_CASES, parse_selection, thesis_case
 
 __all__ = [
     "THESIS_CASES",

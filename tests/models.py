@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from calib.model import RobotModel, Site
+from calib.kinematics.model import RobotModel, Site
 
 IN = 0.0254  # metres per inch
 DEG = np.pi / 180.0  # radians per degree

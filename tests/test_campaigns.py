@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.a4 import a4_nominal, a4_posture_plan
-from bench.synthetic import measure_sites, perturb, readings_for_postures
-from calib.identify import identify
-from calib.results import position_errors
+from bench.robot.a4 import a4_nominal, a4_posture_plan
+from bench.static.synthetic import measure_sites, perturb, readings_for_postures
+from calib.static.identify import identify
+from calib.static.results import position_errors
 
 IN = 0.0254
 CMA = 0.001 * IN

@@ -1,4 +1,4 @@
-"""The command-line contract (bench/cli.py), in-process through ``bench.cli.main``.
+"""The command-line contract (bench/cli.py), in-process through ``bench.cli.main.main``.
 
 Exit status 0 success, 1 not converged (result still written), 2 bad input
 (one line on stderr naming the file and line or the parameter, no output file).
@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.cli import main
-from calib.io import read_model
-from calib.model import SHAPE_NAMES
+from bench.cli.main import main
+from calib.io.files import read_model
+from calib.kinematics.model import SHAPE_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "a4"

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from bench.a4 import a4_nominal, a4_random_postures
-from bench.dynamics import (
+from bench.dynamics.model import (
     A4_VIBRATION_COMPLIANCE,
     A4_VIBRATION_DESIGN,
     QUILL_LATERAL,
@@ -25,8 +24,9 @@ from bench.dynamics import (
     modes,
     tune_to_table_3_1,
 )
-from bench.mjcf import qpos_from_theta, site_positions_mujoco
-from calib.kinematics import site_positions
+from bench.robot.a4 import a4_nominal, a4_random_postures
+from bench.robot.mjcf import qpos_from_theta, site_positions_mujoco
+from calib.kinematics.chain import site_positions
 
 TABLE = np.array(TABLE_3_1_HZ)
 SITES = ("ball1", "ball2", "ball3")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from bench.examples import DEFAULT_SEED, make_a4_example
-from calib.io import read_measurements, read_model
+from calib.io.files import read_measurements, read_model
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "a4"
 BYTE_IDENTICAL = ("model.toml", "data.csv", "holdout.csv", "truth.toml")

@@ -1,4 +1,4 @@
-"""Excitation signals (bench.excitation): spectra, crest factors, seeds, settings."""
+"""Excitation signals (bench.vibration.excitation): spectra, crest factors, seeds, settings."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from bench.excitation import (
+from bench.vibration.excitation import (
     Multisine,
     band_limited_random,
     choose_periodic_settings,

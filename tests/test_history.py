@@ -1,4 +1,4 @@
-"""Tests of :mod:`calib.history`: the SQLite session store, its safety, change detection."""
+"""Tests of :mod:`calib.history.store`: the SQLite session store, its safety, change detection."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from calib.errors import CalibInputError
-from calib.history import (
+from calib.history.store import (
     MIGRATIONS,
     SCHEMA_VERSION,
     ParameterSpectrum,
@@ -32,9 +32,9 @@ from calib.history import (
     spectrum_threshold,
     static_threshold,
 )
-from calib.identify import identify
-from calib.io import read_measurements, read_model
-from calib.results import result_record
+from calib.io.files import read_measurements, read_model
+from calib.static.identify import identify
+from calib.static.results import result_record
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "a4"
@@ -354,8 +354,8 @@ def test_concurrent_writers(tmp_path, a4):
 
 CRASH_SCRIPT = """
 import json, pathlib, sys, time
-from calib.history import open_store
-from calib.io import read_model
+from calib.history.store import open_store
+from calib.io.files import read_model
 store = open_store(sys.argv[1])
 rec = json.loads(pathlib.Path(sys.argv[3]).read_text())
 def hold():  # inside the transaction, everything written, before COMMIT

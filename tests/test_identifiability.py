@@ -12,10 +12,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bench.a4 import a4_nominal, a4_posture_plan
-from bench.synthetic import measure_sites, readings_for_postures
-from calib.identifiability import analyze, format_combination
-from calib.residuals import Problem
+from bench.robot.a4 import a4_nominal, a4_posture_plan
+from bench.static.synthetic import measure_sites, readings_for_postures
+from calib.static.identifiability import analyze, format_combination
+from calib.static.residuals import Problem
 
 IN = 0.0254
 DEG = np.pi / 180.0

@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.a4 import a4_nominal, a4_posture_plan, a4_random_postures
-from bench.synthetic import measure_sites, perturb, readings_for_postures
+from bench.robot.a4 import a4_nominal, a4_posture_plan, a4_random_postures
+from bench.static.synthetic import measure_sites, perturb, readings_for_postures
 from calib.errors import CalibInputError
-from calib.identify import identify
-from calib.measurements import MeasurementSet
-from calib.report import convergence_table, estimates_table
-from calib.residuals import Problem
-from calib.results import position_errors
-from calib.selection import THESIS_CASES, parse_selection
+from calib.static.identify import identify
+from calib.static.measurements import MeasurementSet
+from calib.static.report import convergence_table, estimates_table
+from calib.static.residuals import Problem
+from calib.static.results import position_errors
+from calib.static.selection import THESIS_CASES, parse_selection
 
 IN = 0.0254
 DEG = np.pi / 180
@@ -92,8 +92,8 @@ def test_exact_recovery_six_joint_arm_with_full_pose(rng_seed=11):
 
 
 def _pose_data(model, V, site):
-    from calib.kinematics import chain_frames
-    from calib.transforms import euler_zyx_from_matrix
+    from calib.kinematics.chain import chain_frames
+    from calib.kinematics.transforms import euler_zyx_from_matrix
 
     s = model.site(site)
     T = chain_frames(model, V).T_world_slot[s.link]

@@ -1,4 +1,4 @@
-"""Tests of :mod:`calib.io`: model TOML, measurement CSV, JSON and atomic writes."""
+"""Tests of :mod:`calib.io.files`: model TOML, measurement CSV, JSON and atomic writes."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import calib.io as cio
+import calib.io.files as cio
 from calib.errors import CalibInputError
-from calib.measurements import MeasurementSet
-from calib.model import RobotModel, Site
+from calib.kinematics.model import RobotModel, Site
+from calib.static.measurements import MeasurementSet
 
 IN = 0.0254  # m per inch
 DEG = math.pi / 180.0  # rad per degree
@@ -34,7 +34,7 @@ A4_SITES = {"ball1": (1.0, 0.0, 0.0), "ball2": (0.0, 1.0, 0.0), "ball3": (0.0, 0
 
 
 def a4_model(poly: np.ndarray | None = None, estimate: tuple[str, ...] = ()) -> RobotModel:
-    """The A4 from the tables above, converted to SI here (independently of calib.io)."""
+    """The A4 from the tables above, converted to SI here (independently of calib.io.files)."""
     joint = np.array([DEG, DEG, IN, DEG])
     shape = np.array(A4_SHAPE)
     shape[:, :3] *= IN

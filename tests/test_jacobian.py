@@ -12,11 +12,11 @@ import pytest
 from models import a4_perturbed, rprprr_random, six_r_perturbed
 from numpy.testing import assert_array_equal
 
-from calib.kinematics import chain_frames
-from calib.measurements import MeasurementSet
-from calib.model import RobotModel
-from calib.residuals import Problem
-from calib.transforms import euler_zyx_from_matrix
+from calib.kinematics.chain import chain_frames
+from calib.kinematics.model import RobotModel
+from calib.kinematics.transforms import euler_zyx_from_matrix
+from calib.static.measurements import MeasurementSet
+from calib.static.residuals import Problem
 
 MAX_PHI2 = np.radians(80.0)  # keep attitudes away from the ZYX singularity
 RTOL = 1e-7  # analytic vs Richardson, relative to the column scale

@@ -7,12 +7,12 @@ import pytest
 from models import DEG, IN, a4, a4_perturbed, planar_2r, rprprr_random, six_r_perturbed
 from numpy.testing import assert_allclose, assert_array_equal
 
-from calib.kinematics import chain_frames, pose_vector, site_positions, slot_poses
-from calib.model import RobotModel, Site
+from calib.kinematics.chain import chain_frames, pose_vector, site_positions, slot_poses
+from calib.kinematics.model import RobotModel, Site
 
 
 def rz(deg: float) -> np.ndarray:
-    """Rz written out, angle in degrees (independent of calib.transforms)."""
+    """Rz written out, angle in degrees (independent of calib.kinematics.transforms)."""
     c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 

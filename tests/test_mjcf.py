@@ -10,8 +10,8 @@ import pytest
 from models import rprprr_random, six_r_perturbed
 from numpy.testing import assert_allclose
 
-from bench.a4 import A4_JOINT_LIMITS, a4_nominal, a4_random_postures
-from bench.mjcf import (
+from bench.robot.a4 import A4_JOINT_LIMITS, a4_nominal, a4_random_postures
+from bench.robot.mjcf import (
     A4_MJCF,
     body_poses_mujoco,
     build_spec,
@@ -23,9 +23,9 @@ from bench.mjcf import (
     site_positions_mujoco,
     write_mjcf,
 )
-from calib.kinematics import chain_frames, site_positions
-from calib.model import RobotModel, Site
-from calib.transforms import matrix_from_euler_zyx
+from calib.kinematics.chain import chain_frames, site_positions
+from calib.kinematics.model import RobotModel, Site
+from calib.kinematics.transforms import matrix_from_euler_zyx
 
 N_POSTURES = 50
 TOL = 1e-12  # m, and unitless for rotation matrices
@@ -287,7 +287,7 @@ def test_a4_model_structure():
     types = [mj_model.joint(f"joint{i}").type[0] for i in range(1, 5)]
     hinge, slide = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
     assert types == [hinge, hinge, slide, hinge]
-    # ranges of theta from bench.a4, converted to SI
+    # ranges of theta from bench.robot.a4, converted to SI
     si = np.array([DEG, DEG, 0.0254, DEG])
     for i in range(4):
         jnt = mj_model.joint(f"joint{i + 1}")

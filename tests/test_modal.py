@@ -1,4 +1,4 @@
-"""Modal extraction (calib.modal) on the exact FRFs of a 4-DOF chain with two close modes.
+"""Modal extraction (calib.modal.lscf) on the exact FRFs of a 4-DOF chain with two close modes.
 
 The reference is a chain ground - k1 - m1 - k2 - m2 - k3 - m3 - k4 - m4 -
 k5 - ground with a damper parallel to each spring (not proportional to
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.modal import (
+from calib.modal.lscf import (
     ModalModel,
     StabilizationDiagram,
     convert_frf,

@@ -16,8 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_calib_never_imports_mujoco():
     code = (
         "import importlib, pkgutil, sys, calib\n"
-        "for m in pkgutil.iter_modules(calib.__path__):\n"
-        "    importlib.import_module('calib.' + m.name)\n"
+        "for m in pkgutil.walk_packages(calib.__path__, 'calib.'):\n"
+        "    importlib.import_module(m.name)\n"
         "print('mujoco' in sys.modules)\n"
     )
     out = subprocess.run(
@@ -34,7 +34,7 @@ def test_calib_never_imports_mujoco():
 def test_every_exported_name_exists():
     for name in calib.__all__:
         assert hasattr(calib, name), name
-    for m in pkgutil.iter_modules(calib.__path__):
-        mod = importlib.import_module(f"calib.{m.name}")
+    for m in pkgutil.walk_packages(calib.__path__, "calib."):
+        mod = importlib.import_module(m.name)
         for name in getattr(mod, "__all__", ()):
-            assert hasattr(mod, name), f"calib.{m.name}.{name}"
+            assert hasattr(mod, name), f"{m.name}.{name}"

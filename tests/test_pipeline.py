@@ -9,7 +9,7 @@ import subprocess
 import pytest
 
 from bench.pipeline import run_all
-from bench.vibration_test import Excitation
+from bench.vibration.shaker_test import Excitation
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 QUICK = Excitation(period_s=2.0, n_periods=2, n_realizations=2)
@@ -78,7 +78,7 @@ def test_report_opens_in_headless_chromium_without_broken_images_or_errors(quick
 
 @pytest.mark.slow
 def test_wear_scenario_flags_the_radial_parameters_early_and_nothing_else(tmp_path):
-    from bench.wear import run_wear_scenario
+    from bench.vibration.wear import run_wear_scenario
 
     r = run_wear_scenario(tmp_path / "wear.sqlite", seed=7)
     assert r["sessions"] == 8

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.a4 import A4_JOINT_LIMITS, a4_nominal
-from bench.plans import (
+from bench.robot.a4 import A4_JOINT_LIMITS, a4_nominal
+from bench.static.plans import (
     INDEX_KINDS,
     a4_limits,
     automatic_base_set,
@@ -18,7 +18,7 @@ from bench.plans import (
     thesis_plan,
     uniform_plan,
 )
-from bench.synthetic import perturb
+from bench.static.synthetic import perturb
 
 IN = 0.0254
 DEG = np.pi / 180.0

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.a4 import a4_nominal, a4_posture_plan
-from bench.synthetic import measure_sites, perturb, readings_for_postures
-from calib.identify import identify
-from calib.kinematics import slot_poses
-from calib.poses import fit_pose, points_to_poses
-from calib.transforms import euler_zyx_from_matrix, matrix_from_euler_zyx
+from bench.robot.a4 import a4_nominal, a4_posture_plan
+from bench.static.synthetic import measure_sites, perturb, readings_for_postures
+from calib.kinematics.chain import slot_poses
+from calib.kinematics.transforms import euler_zyx_from_matrix, matrix_from_euler_zyx
+from calib.static.identify import identify
+from calib.static.poses import fit_pose, points_to_poses
 
 IN = 0.0254
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bench.simulation import (
+from bench.static.simulation import (
     FLANGE,
     PUMA_JOINT_LIMITS,
     pose_data,
@@ -14,8 +14,8 @@ from bench.simulation import (
     run_simulation,
     simulation_postures,
 )
-from calib.kinematics import chain_frames
-from calib.transforms import matrix_from_euler_zyx
+from calib.kinematics.chain import chain_frames
+from calib.kinematics.transforms import matrix_from_euler_zyx
 
 SEED = 0
 

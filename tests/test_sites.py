@@ -7,12 +7,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bench.a4 import a4_nominal, a4_random_postures
-from bench.synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
-from calib.identify import identify
-from calib.io import read_model, write_model
-from calib.residuals import Problem
-from calib.results import position_errors, result_record
+from bench.robot.a4 import a4_nominal, a4_random_postures
+from bench.static.synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
+from calib.io.files import read_model, write_model
+from calib.static.identify import identify
+from calib.static.residuals import Problem
+from calib.static.results import position_errors, result_record
 
 SIGMA = 0.025e-3  # m, per axis
 MISPLACED = 0.3e-3  # m

@@ -1,4 +1,4 @@
-"""FRF estimation (calib.spectral) against the exact FRF of a simulated 3-DOF structure.
+"""FRF estimation (calib.frf.estimate) against the exact FRF of a simulated 3-DOF structure.
 
 The reference is a chain of three masses (1, 0.5, 0.8 kg) on springs to
 ground, with modal damping of 2, 1.5 and 1 % (modes near 4.8, 16 and 35 Hz),
@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 from scipy import linalg, signal
 
-from bench.excitation import (
+from bench.vibration.excitation import (
     band_limited_random,
     multisine,
     periodic_random,
     transient_periods,
 )
-from calib.spectral import (
+from calib.frf.estimate import (
     FRFEstimate,
     antialias_lowpass,
     decimate,

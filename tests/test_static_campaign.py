@@ -18,17 +18,17 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bench.a4 import a4_nominal
-from bench.compliance import CompliantJoint
-from bench.mjcf import site_positions_mujoco
-from bench.static_campaign import StaticCampaignConfig, make_lab, run_static_campaign
-from bench.static_experiments import DEFAULT_CMA_SHIFT, DEFAULT_LOAD, collect_run, thesis_runs
-from bench.static_lab import LBF, StaticLab
-from bench.synthetic import perturb
-from calib.identify import identify
-from calib.io import read_measurements, read_model
-from calib.kinematics import site_positions
-from calib.noise import NoiseModel
+from bench.robot.a4 import a4_nominal
+from bench.robot.compliance import CompliantJoint
+from bench.robot.mjcf import site_positions_mujoco
+from bench.static.campaign import StaticCampaignConfig, make_lab, run_static_campaign
+from bench.static.experiments import DEFAULT_CMA_SHIFT, DEFAULT_LOAD, collect_run, thesis_runs
+from bench.static.lab import LBF, StaticLab
+from bench.static.synthetic import perturb
+from calib.io.files import read_measurements, read_model
+from calib.kinematics.chain import site_positions
+from calib.static.identify import identify
+from calib.static.noise import NoiseModel
 
 IN = 0.0254
 RUNS = ("I", "II", "III", "IV")

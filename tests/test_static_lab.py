@@ -18,30 +18,30 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bench.a4 import a4_nominal, a4_posture_plan, a4_random_postures
-from bench.compliance import (
+from bench.robot.a4 import a4_nominal, a4_posture_plan, a4_random_postures
+from bench.robot.compliance import (
     A4_STATIC_COMPLIANCE,
     CompliantJoint,
     add_compliance,
     compliant_dofs,
 )
-from bench.mjcf import (
+from bench.robot.mjcf import (
     build_spec,
     compile_model,
     joint_qpos_addresses,
     site_positions_mujoco,
 )
-from bench.static_experiments import (
+from bench.robot.statics import static_equilibrium
+from bench.static.experiments import (
     cma_repeatability,
     collect_run,
     robot_repeatability,
     thesis_runs,
     warmup_drift,
 )
-from bench.static_lab import CMA, LBF, WARM, Load, Servo, a4_lab
-from bench.statics import static_equilibrium
-from bench.synthetic import perturb
-from calib.kinematics import site_positions
+from bench.static.lab import CMA, LBF, WARM, Load, Servo, a4_lab
+from bench.static.synthetic import perturb
+from calib.kinematics.chain import site_positions
 
 IN = 0.0254
 DEG = np.pi / 180
@@ -204,7 +204,7 @@ def test_one_way_backlash_is_a_theta0_offset_of_half_the_lost_motion(lab, truth)
 
 def test_robot_repeatability_is_about_the_thesis_figures(lab):
     # "+/-" is read as the per-axis standard deviation of repeated readings, CMA included
-    # (summary_markdown in bench.static_campaign quotes pooled_std against +/- 0.002 and
+    # (summary_markdown in bench.static.campaign quotes pooled_std against +/- 0.002 and
     # +/- 0.008 in); the bands are about a factor 1.5 either side of the thesis' figures
     one = robot_repeatability(lab, np.random.default_rng(11), approach="one-way")
     rnd = robot_repeatability(lab, np.random.default_rng(12), approach="random")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from calib.transforms import (
+from calib.kinematics.transforms import (
     euler_rate_matrix,
     euler_zyx_from_matrix,
     matrix_from_euler_zyx,

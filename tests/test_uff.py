@@ -1,4 +1,4 @@
-"""UFF dataset 58 (calib.uff): round trip, header columns of the standard, bad input, atomicity."""
+"""UFF dataset 58 (calib.frf.uff58): round trip, header columns of the standard, bad input, atomicity."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from datetime import datetime
 import numpy as np
 import pytest
 
-from calib import uff
-from calib.uff import read_uff58, read_uff58_records, write_uff58
+from calib.frf import uff58 as uff
+from calib.frf.uff58 import read_uff58, read_uff58_records, write_uff58
 
 FREQ = np.arange(2.0, 120.0 + 1e-9, 0.125)  # [Hz], 945 lines
 NODES = [101, 7, 2024]

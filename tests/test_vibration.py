@@ -7,14 +7,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bench.a4 import a4_nominal
-from bench.daq import ACCELEROMETER, LOAD_CELL, acquire
-from bench.dynamics import modal_posture
-from bench.vibration_campaign import save_frf
-from bench.vibration_experiments import separation_db
-from bench.vibration_rig import build_rig
-from bench.vibration_test import Excitation, amplifier_response, linear_model, run_test
-from calib.uff import read_uff58
+from bench.dynamics.model import modal_posture
+from bench.robot.a4 import a4_nominal
+from bench.vibration.campaign import save_frf
+from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, acquire
+from bench.vibration.experiments import separation_db
+from bench.vibration.rig import build_rig
+from bench.vibration.shaker_test import Excitation, amplifier_response, linear_model, run_test
+from calib.frf.uff58 import read_uff58
 
 SHORT = Excitation(period_s=2.0, n_periods=2, n_realizations=2)
 
@@ -117,7 +117,7 @@ def test_noise_and_nonlinear_distortion_are_told_apart(rig, lin):
 def test_servos_matter_little_and_orientation_a_lot():
     nom = a4_nominal()
     acc = {"loc16": ("link3", (0.015, 0.0, -0.05))}
-    from bench.dynamics import ServoSettings
+    from bench.dynamics.model import ServoSettings
 
     rng = np.random.default_rng(4)
     on = run_test(build_rig(nom, modal_posture(), accelerometers=acc), SHORT, rng)
@@ -148,7 +148,7 @@ def test_frf_files_round_trip(rig, lin, tmp_path):
 
 @pytest.mark.slow
 def test_modal_test_recovers_the_model_modes(tmp_path):
-    from bench.vibration_campaign import run_modal
+    from bench.vibration.campaign import run_modal
 
     rec = run_modal(tmp_path / "modal.json", seed=1)
     assert {

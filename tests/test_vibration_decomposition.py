@@ -1,4 +1,4 @@
-"""Vibrational decomposition (thesis 3.3.2, eq. 3.3): calib.vibration.
+"""Vibrational decomposition (thesis 3.3.2, eq. 3.3): calib.vibration.decompose.
 
 Random Jacobians check the algebra and the statistics; the GE A4 geometry
 (ball1 at the thesis' 12 vibration postures 5-8, 17-20, 29-32) checks the
@@ -10,14 +10,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.a4 import a4_nominal, a4_posture_plan
+from bench.robot.a4 import a4_nominal, a4_posture_plan
 from calib.errors import CalibInputError
-from calib.identify import identify
-from calib.kinematics import site_positions
-from calib.measurements import MeasurementSet
-from calib.residuals import Problem
-from calib.spectral import inertance_to_receptance
-from calib.vibration import (
+from calib.frf.estimate import inertance_to_receptance
+from calib.kinematics.chain import site_positions
+from calib.static.identify import identify
+from calib.static.measurements import MeasurementSet
+from calib.static.residuals import Problem
+from calib.vibration.decompose import (
     decompose,
     matrix_weighted_truth,
     receptance_from_inertance,

@@ -1,0 +1,215 @@
+"""Structural compliance as stiff joints that are small changes of kinematic parameters.
+
+DESIGN.md: "compliance represented as stiff, damped joints that are
+themselves small changes of named kinematic parameters". A compliant joint
+sits in the body of slot ``i``, after the shape transform ``S_i`` and before
+the joint ``J_i``, so that its coordinate ``q`` turns ``S_i`` into
+``S_i C(q)``. For the A4's slots (no nominal rotation in slots 1-4) that is,
+to first order:
+
+============  ======  =================================================
+joint         axis    kinematic parameter it changes
+============  ======  =================================================
+slide         x/y/z   ``a_i`` / ``b_i`` / ``c_i``
+hinge         z       ``alpha_i`` (the same as ``theta0_i`` on a revolute
+                      joint: windup of the joint's drive)
+hinge         y / x   ``beta_i`` / ``gamma_i`` (tilts: bending and
+                      bearing compliance)
+============  ======  =================================================
+
+The joint's ``parameter`` records the name; the true parameter vibration
+(or static deflection) is then a coordinate of the MuJoCo model.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from calib.kinematics.transforms import euler_zyx_from_matrix, rot_x, rot_y
+
+__all__ = [
+    "A4_STATIC_COMPLIANCE",
+    "CompliantJoint",
+    "add_compliance",
+    "compliant_dofs",
+    "parameter_of_joint",
+]
+
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+_PARAM = {
+    ("slide", "x"): "a",
+    ("slide", "y"): "b",
+    ("slide", "z"): "c",
+    ("hinge", "z"): "alpha",
+    ("hinge", "y"): "beta",
+    ("hinge", "x"): "gamma",
+}
+
+
+_NAME = re.compile(r"^c(\d+)_(hinge|slide)_([xyz])$")
+
+
+def parameter_of_joint(name: str) -> str | None:
+    """The parameter a compliant joint named ``c<slot>_<kind>_<axis>`` changes, else None."""
+    m = _NAME.match(name)
+    return f"{_PARAM[(m[2], m[3])]}{m[1]}" if m else None
+
+
+@dataclass(frozen=True)
+class CompliantJoint:
+    """One compliant degree of freedom.
+
+    Attributes
+    ----------
+    slot : int
+        Body slot ``i`` (1..n) whose shape transform it follows.
+    kind : {"hinge", "slide"}
+    axis : {"x", "y", "z"}
+        Local axis of the frame after ``S_i``.
+    stiffness : float
+        [N m/rad] for a hinge, [N/m] for a slide.
+    damping : float
+        [N m s/rad] or [N s/m].
+    """
+
+    slot: int
+    kind: str
+    axis: str
+    stiffness: float
+    damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("hinge", "slide") or self.axis not in _AXES:
+            raise ValueError(
+                f"compliant joint: kind hinge/slide and axis x/y/z, got {self.kind!r} {self.axis!r}"
+            )
+        if not self.stiffness > 0 or self.damping < 0:
+            raise ValueError("compliant joint: stiffness must be > 0 and damping >= 0")
+
+    @property
+    def name(self) -> str:
+        return f"c{self.slot}_{self.kind}_{self.axis}"
+
+    @property
+    def parameter(self) -> str:
+        """The kinematic parameter (calib name) this joint changes, to first order."""
+        return f"{_PARAM[(self.kind, self.axis)]}{self.slot}"
+
+
+#: Static compliance of the A4 (plausible values, not measured). The pedestal's
+#: lateral give, drive windup (harmonic drives), bearing tilts of the two arms
+#: and the quill's bending:
+#: a 5 lb horizontal force at the end effector moves it by a few thousandths
+#: of an inch; gravity sags it by about a thousandth (varying with the posture).
+A4_STATIC_COMPLIANCE: tuple[CompliantJoint, ...] = (
+    CompliantJoint(1, "slide", "x", 2.0e5),  # pedestal and base mounting (a1, b1)
+    CompliantJoint(1, "slide", "y", 2.0e5),
+    CompliantJoint(1, "hinge", "z", 8.0e4),  # waist drive windup (theta01)
+    CompliantJoint(1, "hinge", "x", 4.0e6),  # base bearing tilt
+    CompliantJoint(1, "hinge", "y", 4.0e6),
+    CompliantJoint(2, "hinge", "z", 4.0e4),  # elbow drive windup (theta02)
+    CompliantJoint(2, "hinge", "x", 1.5e6),  # elbow bearing tilt
+    CompliantJoint(2, "hinge", "y", 1.5e6),
+    CompliantJoint(3, "hinge", "x", 3.0e5),  # quill bending
+    CompliantJoint(3, "hinge", "y", 3.0e5),
+    CompliantJoint(4, "hinge", "z", 1.5e4),  # wrist drive windup (theta04)
+)
+
+
+def _axis_in_body(cj: CompliantJoint, body: mujoco.MjsBody) -> np.ndarray:
+    """Axis in the body frame that makes the joint exactly a change of its parameter.
+
+    The body frame is ``parent Trans(a, b, c) Rz(alpha) Ry(beta) Rx(gamma)``,
+    and a joint listed before the body's own joint acts after all of it. So
+    that its coordinate changes one shape parameter exactly, for any nominal
+    rotation of the slot: translations along the parent's axes become
+    ``(Rz Ry Rx)^T e``; ``alpha`` rotates about ``(Ry Rx)^T z``, ``beta``
+    about ``Rx^T y``, ``gamma`` about ``x``.
+    """
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(body.quat, dtype=float))
+    R = R.reshape(3, 3)
+    _, beta, gamma = euler_zyx_from_matrix(R)
+    e = np.array(_AXES[cj.axis])
+    if cj.kind == "slide":
+        return R.T @ e
+    if cj.axis == "z":
+        return (rot_y(beta) @ rot_x(gamma)).T @ e
+    if cj.axis == "y":
+        return rot_x(gamma).T @ e
+    return e
+
+
+def add_compliance(spec: mujoco.MjSpec, joints: tuple[CompliantJoint, ...]) -> mujoco.MjSpec:
+    """Insert compliant joints before each body's own joint (edits ``spec`` in place).
+
+    The body's main joint is re-created after the compliant ones so that the
+    body frame is ``parent S_i C(q) J_i``. At ``q = 0`` every frame is
+    unchanged, and keyframes keep their values (0 for the new coordinates).
+    """
+    before = spec.compile()
+    names = [before.joint(j).name for j in range(before.njnt)]
+    keys = [
+        (k, dict(zip(names, np.array(k.qpos), strict=False)))
+        for k in spec.keys
+        if len(k.qpos) == before.nq
+    ]
+    by_slot: dict[int, list[CompliantJoint]] = {}
+    for cj in joints:
+        by_slot.setdefault(cj.slot, []).append(cj)
+    for slot, items in sorted(by_slot.items()):
+        body = spec.body(f"link{slot}")
+        if body is None:
+            raise ValueError(f"compliance: no body link{slot} in the spec")
+        mains = list(body.joints)
+        saved = [
+            dict(
+                name=j.name,
+                type=j.type,
+                axis=np.array(j.axis),
+                pos=np.array(j.pos),
+                range=np.array(j.range),
+                limited=j.limited,
+                ref=j.ref,
+                armature=j.armature,
+                damping=np.array(j.damping)[0],
+                stiffness=np.array(j.stiffness)[0],
+                frictionloss=j.frictionloss,
+            )
+            for j in mains
+        ]
+        for j in mains:
+            spec.delete(j)
+        for cj in items:
+            jt = mujoco.mjtJoint
+            kind = jt.mjJNT_HINGE if cj.kind == "hinge" else jt.mjJNT_SLIDE
+            body.add_joint(
+                name=cj.name,
+                type=kind,
+                axis=list(_axis_in_body(cj, body)),
+                stiffness=cj.stiffness,
+                damping=cj.damping,
+            )
+        for props in saved:
+            body.add_joint(**props)
+    if keys:
+        after = spec.compile()
+        order = [after.joint(j).name for j in range(after.njnt)]
+        for key, values in keys:
+            key.qpos = [values.get(n, 0.0) for n in order]
+    return spec
+
+
+def compliant_dofs(mj_model: mujoco.MjModel, joints: tuple[CompliantJoint, ...]) -> np.ndarray:
+    """Dof addresses of the compliant joints, in the order given."""
+    out = []
+    for cj in joints:
+        jid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, cj.name)
+        if jid < 0:
+            raise ValueError(f"compliance: joint {cj.name} is not in the model")
+        out.append(mj_model.jnt_dofadr[jid])
+    return np.array(out, dtype=int)

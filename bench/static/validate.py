@@ -1,0 +1,161 @@
+"""Closed-loop validation: identifications against the truth that generated the data.
+
+DESIGN.md, "Validation against truth": redundant parameters have no unique
+truth, and a physical change that is not a kinematic parameter (a moved CMA
+zero, warm-up, a load, gravity sag) changes the *effective* parameters. So
+each identification is compared with
+
+- the **expected estimate**: the same identification on the same postures with
+  the same physics and no noise; the noisy estimates must agree with it in
+  units of their own standard errors;
+- **held-out postures**: predicted positions against the exact ones;
+- the **declared noise**: a chi-square test of the residuals against the
+  measurement noise established by the preliminary runs, so that an effect the
+  model cannot absorb is flagged rather than hidden.
+
+Changes between runs are tested the same way: the difference of two
+estimates against the standard error of the difference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from calib.kinematics.model import RobotModel
+from calib.static.identify import CalibrationResult
+from calib.static.measurements import MeasurementSet
+from calib.static.results import position_errors
+
+__all__ = ["RunChange", "Validation", "compare_runs", "validate"]
+
+
+@dataclass(frozen=True)
+class Validation:
+    """One identification checked against its truth.
+
+    Attributes
+    ----------
+    z : dict
+        ``(estimate - expected) / std`` per identifiable estimated parameter.
+    holdout_rms_before, holdout_rms_after : float
+        RMS position error [m] on held-out postures against the exact positions,
+        nominal model and identified model.
+    noise_floor : float
+        ``sqrt(3) sigma sqrt(p / m)`` [m] with the declared noise ``sigma``.
+    chi2, dof, p_value : float, int, float
+        ``SSQ / sigma^2`` against chi-square with ``dof`` degrees of freedom.
+    declared_sigma : float
+        Noise per coordinate [m] the test assumes.
+    flagged : bool
+        ``p_value < alpha``: the residuals are larger than the noise explains.
+    """
+
+    z: dict[str, float]
+    holdout_rms_before: float
+    holdout_rms_after: float
+    noise_floor: float
+    chi2: float
+    dof: int
+    p_value: float
+    declared_sigma: float
+    flagged: bool
+
+    @property
+    def max_abs_z(self) -> float:
+        return float(max((abs(v) for v in self.z.values()), default=0.0))
+
+
+def validate(
+    result: CalibrationResult,
+    expected: CalibrationResult,
+    *,
+    nominal: RobotModel,
+    holdout_exact: MeasurementSet,
+    declared_sigma: float,
+    alpha: float = 1e-3,
+) -> Validation:
+    """Check ``result`` against the noise-free ``expected`` identification.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        From the noisy data.
+    expected : CalibrationResult
+        The same selection identified from exact data of the same postures.
+    nominal : RobotModel
+        Initial model (for the "before" error).
+    holdout_exact : MeasurementSet
+        Exact positions at held-out postures.
+    declared_sigma : float
+        Measurement noise per coordinate [m].
+    alpha : float
+        False-alarm rate of the chi-square flag.
+    """
+    if result.estimated != expected.estimated:
+        raise ValueError("validate: result and expected estimate different parameters")
+    z = {}
+    for col, idx in enumerate(result.estimated):
+        if result.identifiability.identifiable[col] and np.isfinite(result.std[col]):
+            d = result.model.vector()[idx] - expected.model.vector()[idx]
+            z[result.model.parameters[idx].name] = float(d / result.std[col])
+    e0 = position_errors(nominal, holdout_exact)
+    e1 = position_errors(result.model, holdout_exact)
+    L = result.model.length_factor
+    st = result.statistics
+    sigma_file = declared_sigma / L
+    chi2 = st.ssq / sigma_file**2
+    p = float(stats.chi2.sf(chi2, st.dof)) if st.dof > 0 else float("nan")
+    floor = np.sqrt(3) * declared_sigma * np.sqrt(result.identifiability.rank / st.n_res)
+    return Validation(
+        z,
+        float(np.sqrt(np.mean(e0**2))),
+        float(np.sqrt(np.mean(e1**2))),
+        float(floor),
+        float(chi2),
+        int(st.dof),
+        p,
+        float(declared_sigma),
+        bool(p < alpha),
+    )
+
+
+@dataclass(frozen=True)
+class RunChange:
+    """Parameter changes from run A to run B (same selection).
+
+    Attributes
+    ----------
+    names : tuple of str
+    delta, std, z : arrays
+        Change in the model file's units, its standard error, and their ratio.
+    threshold : float
+        ``|z|`` above which a change is significant (Bonferroni over the
+        parameters at family-wise rate ``alpha``).
+    """
+
+    names: tuple[str, ...]
+    delta: np.ndarray
+    std: np.ndarray
+    z: np.ndarray
+    threshold: float
+
+    @property
+    def significant(self) -> tuple[str, ...]:
+        return tuple(n for n, z in zip(self.names, self.z, strict=True) if abs(z) > self.threshold)
+
+
+def compare_runs(a: CalibrationResult, b: CalibrationResult, alpha: float = 0.01) -> RunChange:
+    """Which identifiable parameters changed between two independent runs."""
+    if a.estimated != b.estimated:
+        raise ValueError("compare_runs: the runs estimate different parameters")
+    ok = a.identifiability.identifiable & b.identifiability.identifiable
+    idx = np.array(a.estimated)[ok]
+    f = a.model.unit_factors()[idx]
+    delta = (b.model.vector()[idx] - a.model.vector()[idx]) / f
+    std = np.sqrt(a.std[ok] ** 2 + b.std[ok] ** 2) / f
+    names = tuple(a.model.parameters[i].name for i in idx)
+    thr = float(stats.norm.isf(alpha / (2 * max(len(idx), 1))))
+    return RunChange(names, delta, std, delta / std, thr)

@@ -1,0 +1,95 @@
+"""Vibrational calibration on the virtual lab, checked against the true parameter vibrations.
+
+At each vibration posture the end-effector accelerometer's inertance FRFs
+(three axes, in the end-effector frame) are turned into receptances in the
+world frame and stacked; with the Jacobian of the final static
+identification at those postures, :func:`calib.vibration.decompose.decompose` gives the
+vibration spectra of the selected parameters (thesis eqs. 3.2-3.3).
+
+The truth: every compliant joint of the model is a small change of one named
+parameter, so the true parameter vibration per newton at the load cell is
+the FRF of that joint's coordinate in the linearized model (summed over the
+joints that change the same parameter). Because it differs from posture to
+posture, the estimate must equal the matrix-weighted average of DESIGN.md,
+not any one posture's truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+
+from bench.dynamics.model import LinearModel, exact_frf
+from bench.robot.compliance import parameter_of_joint
+from bench.vibration.shaker_test import Rig
+from calib.frf.estimate import inertance_to_receptance
+from calib.kinematics.model import RobotModel, Site
+from calib.static.measurements import MeasurementSet
+from calib.static.residuals import Problem
+
+__all__ = ["parameter_truth", "posture_jacobian", "world_receptance"]
+
+
+def parameter_truth(
+    rig: Rig, lin: LinearModel, freq_hz: np.ndarray, names: tuple[str, ...]
+) -> np.ndarray:
+    """True parameter FRFs per unit load-cell force, shape (len(names), n_freq) [SI/N].
+
+    Compliant joints are named ``c<slot>_<kind>_<axis>`` and change the
+    parameter of :attr:`bench.robot.compliance.CompliantJoint.parameter`; a
+    parameter no compliant joint changes has a true vibration of zero.
+    """
+    m = rig.model
+    n = lin.A.shape[0]
+    Hf = (
+        rig.force_sign
+        * exact_frf(lin, freq_hz, rig.shaker_index, [rig.force_row], method="direct")[0]
+    )
+    out = np.zeros((len(names), len(freq_hz)), complex)
+    zs = np.exp(2j * np.pi * np.asarray(freq_hz, float) * lin.dt)
+    X = np.array([np.linalg.solve(z * np.eye(n) - lin.A, lin.B[:, rig.shaker_index]) for z in zs])
+    for j in range(m.njnt):
+        param = parameter_of_joint(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
+        if param in names:
+            out[names.index(param)] += X[:, m.jnt_dofadr[j]] / Hf
+    return out
+
+
+def world_receptance(
+    H: np.ndarray, outputs: tuple[str, ...], freq_hz: np.ndarray, rig: Rig, site: str = "ee"
+) -> np.ndarray:
+    """Receptance of an accelerometer site in the world frame, shape (3, n_freq) [m/N].
+
+    Parameters
+    ----------
+    H : array, shape (n_outputs, n_freq)
+        Inertance [(m/s^2)/N] of the outputs, at ``freq_hz``.
+    outputs : tuple of str
+        ``"<site>.<x|y|z>"`` per row of ``H`` (axes of the site's frame).
+    freq_hz : array, shape (n_freq,)
+    rig : Rig
+        Gives the site's attitude at the test's equilibrium.
+    """
+    rows = [outputs.index(f"{site}.{c}") for c in "xyz"]
+    rec = inertance_to_receptance(H[rows], freq_hz)
+    d = mujoco.MjData(rig.model)
+    d.qpos[:] = rig.qpos
+    mujoco.mj_kinematics(rig.model, d)
+    sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, site)
+    return d.site_xmat[sid].reshape(3, 3) @ rec
+
+
+def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """Jacobian of the end-effector origin's world position w.r.t. named parameters [m/SI], (3, m).
+
+    The Jacobian of the static model (the thesis uses the final static
+    iteration's) at the posture ``theta``.
+    """
+    m = replace(model, sites=(*model.sites, Site("vib_ee", model.n_joints + 1, np.zeros(3))))
+    V = m.readings_for(np.atleast_2d(theta))
+    data = MeasurementSet(("p",), ("vib_ee",), V, np.zeros((1, 3)))
+    idx = tuple(m.parameter(n).index for n in names)
+    prob = Problem(m, data, idx)
+    return prob.jacobian(prob.initial()) * m.length_factor

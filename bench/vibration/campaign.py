@@ -1,0 +1,245 @@
+"""Files, figures and the command-line jobs of the vibration lab.
+
+FRF files (``*.npz``, numpy-friendly, documented in the README): ``freq_hz``
+(n_freq,), ``H`` (n_outputs, n_freq) complex inertance [m/s^2/N], ``coherence``
+(n_outputs, n_freq), ``lines`` (excited DFT lines), ``exact`` (n_outputs,
+n_lines) complex, the exact inertance of the linearized model on those lines,
+``var_noise`` and ``var_distortion`` (n_outputs, n_freq), ``outputs`` (names
+``<site>.<x|y|z>``, accelerometer axes in the site's frame), ``fs``,
+``period``, ``skip_periods``, ``n_averages``, ``seed``, ``code_version``; the
+time series in ``force`` (n_realizations, n_samples) [N] and ``accel``
+(n_realizations, n_outputs, n_samples) [m/s^2] unless left out. Each FRF
+file has a UFF dataset 58 twin (``*.uff``) for modal-analysis tools.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from bench.dynamics.model import TABLE_3_1_HZ
+from bench.report.figures import _plt, save_figure
+from bench.robot.a4 import a4_nominal
+from bench.static.synthetic import perturb
+from bench.vibration.experiments import (
+    COLLECTION_POSTURES,
+    collection_run,
+    modal_test,
+    preliminary_tests,
+)
+from bench.vibration.shaker_test import Excitation, TestData
+from calib.frf.uff58 import write_uff58
+from calib.io.files import atomic_output, write_json
+from calib.static.results import code_version, parameter_values
+
+__all__ = ["plot_frfs", "run_modal", "run_vibration", "save_frf"]
+
+DEFAULT_SEED = 20261213
+_DIRS = {"x": 1, "y": 2, "z": 3}
+
+
+def save_frf(test: TestData, path: str | Path, *, seed: int, series: bool = True) -> Path:
+    """Write a test's FRFs (and time series) as ``.npz`` plus a UFF 58 twin, atomically."""
+    path = Path(path)
+    fields = dict(
+        freq_hz=test.frf.freq_hz,
+        H=test.frf.H,
+        coherence=test.frf.coherence,
+        lines=test.lines,
+        exact=test.exact,
+        var_noise=test.noise.var_noise,
+        var_distortion=test.noise.var_distortion,
+        outputs=np.array(test.accel_names),
+        fs=test.fs,
+        period=test.period,
+        skip_periods=test.skip_periods,
+        n_averages=test.frf.n_averages,
+        seed=seed,
+        code_version=code_version(),
+    )
+    if series:
+        fields.update(force=test.force, accel=test.accel)
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **fields)
+    lines = test.lines
+    nodes = []
+    names = list(dict.fromkeys(n.split(".")[0] for n in test.accel_names))
+    for n in test.accel_names:
+        site, axis = n.split(".")
+        nodes.append((names.index(site) + 1, _DIRS[axis]))
+    write_uff58(
+        path.with_suffix(".uff"),
+        test.frf.freq_hz[lines],
+        test.frf.H[:, lines],
+        node_ids=[a for a, _ in nodes],
+        directions=[b for _, b in nodes],
+        ref_node=1000,
+        ref_direction=3,
+        description=f"calbench inertance {path.stem}",
+    )
+    return path
+
+
+def plot_frfs(
+    tests: list[TestData], labels: list[str], row: int, path: str | Path, title: str
+) -> Path:
+    """Magnitude [dB re 1 m/s^2/N], phase and coherence of one output across tests."""
+    plt = _plt()
+    fig, axes = plt.subplots(
+        3, 1, figsize=(7, 7.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2]}
+    )
+    for t, lab in zip(tests, labels, strict=True):
+        f = t.frf.freq_hz[t.lines]
+        H = t.frf.H[row, t.lines]
+        axes[0].plot(f, 20 * np.log10(np.abs(H)), lw=0.9, label=lab)
+        axes[1].plot(f, np.degrees(np.angle(H)), lw=0.7)
+        axes[2].plot(f, t.frf.coherence[row, t.lines], lw=0.7)
+    t0 = tests[0]
+    f0 = t0.frf.freq_hz[t0.lines]
+    axes[0].plot(f0, 20 * np.log10(np.abs(t0.exact[row])), "k:", lw=0.8, label="exact (model)")
+    axes[0].set_ylabel("inertance [dB re 1 (m/s^2)/N]")
+    axes[1].set_ylabel("phase [deg]")
+    axes[2].set_ylabel("coherence")
+    axes[2].set_ylim(0, 1.05)
+    axes[2].set_xlabel("frequency [Hz]")
+    axes[0].set_title(title)
+    axes[0].legend(fontsize=7, ncol=3)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return save_figure(fig, path)
+
+
+def _truth(seed: int):
+    rng = np.random.default_rng(seed)
+    nominal = a4_nominal()
+    return perturb(nominal, rng), rng
+
+
+def run_modal(
+    out: str | Path,
+    *,
+    seed: int = DEFAULT_SEED,
+    exc: Excitation | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """The modal test; writes ``modal.json`` at ``out`` (a file path) and returns it."""
+    out = Path(out)
+    truth, rng = _truth(seed)
+    if progress:
+        progress("modal test: 20 triaxial accelerometers, posture of Figure 3.6")
+    mt = modal_test(truth, rng, exc=exc)
+    matched = {int(i): int(j) for i, j in mt.pairs}
+    record = {
+        "format": "calbench-modal/1",
+        "code_version": code_version(),
+        "seed": seed,
+        "frequencies_hz": mt.frequencies_hz.tolist(),
+        "damping_ratio": mt.damping_ratio.tolist(),
+        "truth_frequencies_hz": mt.model_frequencies_hz.tolist(),
+        "truth_damping_ratio": mt.model_damping_ratio.tolist(),
+        "thesis_frequencies_hz": list(TABLE_3_1_HZ),
+        "matches": [
+            {
+                "identified_hz": float(mt.frequencies_hz[i]),
+                "truth_hz": float(mt.model_frequencies_hz[j]),
+                "error_percent": float(
+                    100 * (mt.frequencies_hz[i] / mt.model_frequencies_hz[j] - 1)
+                ),
+                "mac": float(m),
+            }
+            for (i, j), m in zip(mt.pairs, mt.mac_diagonal, strict=True)
+        ],
+        "unmatched_truth_hz": [
+            float(f) for j, f in enumerate(mt.model_frequencies_hz) if j not in matched.values()
+        ],
+        "excitation": asdict(exc or Excitation()),
+    }
+    write_json(record, out)
+    save_frf(mt.test, out.with_name(out.stem + "-frf.npz"), seed=seed, series=False)
+    return record
+
+
+def run_vibration(
+    out: str | Path,
+    *,
+    seed: int = DEFAULT_SEED,
+    exc: Excitation | None = None,
+    preliminary: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Preliminary tests and the 12-posture data collection run, into folder ``out``."""
+    say = progress or (lambda m: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    truth, rng = _truth(seed)
+    exc = exc or Excitation()
+    summary: dict = {
+        "format": "calbench-vibration/1",
+        "code_version": code_version(),
+        "seed": seed,
+        "excitation": asdict(exc),
+        "preliminary": {},
+        "postures": {},
+    }
+    write_json(
+        {
+            "format": "calbench-truth/1",
+            "seed": seed,
+            "code_version": code_version(),
+            "parameters": parameter_values(truth),
+            "units": {"length": truth.length_unit, "angle": truth.angle_unit},
+        },
+        out / "truth.json",
+    )
+    if preliminary:
+        pre = preliminary_tests(truth, rng, exc=exc, progress=say)
+        thesis = {
+            "servos": "max about 4 dB (12-13 Hz), typical < 2 dB",
+            "power": "max about 5 dB (15-22 Hz), typical < 3 dB",
+            "orientation": "10 to 40 dB",
+        }
+        for name, group in pre.items():
+            sep = group["separation"]
+            row = group["tests"][0].accel_names.index("loc16.y")
+            plot_frfs(
+                group["tests"],
+                group["labels"],
+                row,
+                out / f"preliminary-{name}.png",
+                f"Preliminary test: {name} (location 16, local y)",
+            )
+            summary["preliminary"][name] = {
+                "labels": group["labels"],
+                "max_db": sep.max_db,
+                "typical_db": sep.typical_db,
+                "where_hz": sep.where_hz,
+                "thesis": thesis[name],
+            }
+    say("data collection: 12 postures")
+    tests = collection_run(truth, rng, exc=exc, progress=say)
+    for k, t in tests.items():
+        save_frf(t, out / f"posture-{k:02d}.npz", seed=seed)
+        ok = t.frf.coherence[:, t.lines] > 0.9
+        rel = np.abs(np.abs(t.frf.H[:, t.lines]) - np.abs(t.exact)) / np.abs(t.exact)
+        re = t.frf.random_error()[:, t.lines]
+        summary["postures"][str(k)] = {
+            "coherence_above_0.9": float(ok.mean()),
+            "magnitude_error_over_bound_rms": float(np.sqrt(np.mean((rel[ok] / re[ok]) ** 2))),
+            "skip_periods": t.skip_periods,
+        }
+    first = tests[COLLECTION_POSTURES[0]]
+    plot_frfs(
+        [first],
+        [f"posture {COLLECTION_POSTURES[0]}"],
+        0,
+        out / "posture-05-x.png",
+        "End-effector inertance, x (simulated test vs exact)",
+    )
+    summary["wall_time_s"] = time.perf_counter() - t0
+    write_json(summary, out / "summary.json")
+    return summary

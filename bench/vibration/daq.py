@@ -1,0 +1,112 @@
+"""Transducers and the data acquisition chain of the vibration tests (thesis Figure 3.3).
+
+Physical signals from the simulation (force [N], acceleration [m/s^2]) go
+through what a real measurement does to them, in this order:
+
+1. the transducer: sensitivity (load cell 5.73 mV/lb, triaxial accelerometer
+   0.25 mV/g), its electrical noise (white, rms in volts), and, on the force
+   (input) channel, 60 Hz hum from the 120 V mains;
+2. the analyser's anti-alias filter and the sampling at the analyser's rate
+   (a zero-phase FIR low-pass and decimation: :func:`calib.frf.estimate.decimate`);
+3. AC-coupled signal conditioning (the static part removed), a gain chosen so
+   the channel fills about half of +/- 10 V, and the ADC's quantization to
+   ``bits`` bits;
+4. back to physical units with the nominal sensitivity (what the analyser
+   displays).
+
+Every random draw comes from the generator passed in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.frf.estimate import decimate
+
+__all__ = ["ACCELEROMETER", "LOAD_CELL", "Transducer", "acquire"]
+
+G = 9.80665  # m/s^2
+LBF = 4.4482216152605  # N
+
+
+@dataclass(frozen=True)
+class Transducer:
+    """A sensor channel.
+
+    Attributes
+    ----------
+    name : str
+    sensitivity : float
+        Volts per physical unit [V/N] or [V/(m/s^2)].
+    noise_v : float
+        Electrical noise at the transducer output, rms over the simulation
+        bandwidth [V].
+    hum_v : float
+        Amplitude of 60 Hz mains hum [V].
+    """
+
+    name: str
+    sensitivity: float
+    noise_v: float
+    hum_v: float = 0.0
+
+
+#: piezoelectric load cell, 5.73 mV/lb (thesis 3.3.4.1)
+LOAD_CELL = Transducer("load cell", 5.73e-3 / LBF, noise_v=2e-6, hum_v=2e-5)
+#: triaxial piezoresistive accelerometer, 0.25 mV/g (thesis 3.3.4.1)
+ACCELEROMETER = Transducer("accelerometer", 0.25e-3 / G, noise_v=5e-7)
+
+
+def acquire(
+    x: np.ndarray,
+    fs_sim: float,
+    transducer: Transducer,
+    rng: np.random.Generator,
+    *,
+    decimation: int,
+    bits: int = 16,
+    full_scale_v: float = 10.0,
+    fill: float = 0.5,
+    noise: bool = True,
+) -> np.ndarray:
+    """Measure physical signals through transducer, anti-alias filter and ADC.
+
+    Parameters
+    ----------
+    x : array, shape (..., n_samples)
+        Physical signal sampled at ``fs_sim`` [N] or [m/s^2].
+    fs_sim : float
+        Simulation sample rate [Hz].
+    transducer : Transducer
+    rng : numpy.random.Generator
+    decimation : int
+        ``fs_sim / fs_analyser``.
+    bits, full_scale_v, fill : ADC resolution, range and the share of the
+        range the gain is set to fill (by the rms, times 4 for peaks).
+    noise : bool
+        ``False``: no noise, no hum, no quantization (the exact reference).
+
+    Returns
+    -------
+    array, shape (..., n_samples // decimation)
+        The reading in physical units, at ``fs_sim / decimation``.
+    """
+    x = np.asarray(x, dtype=float)
+    v = transducer.sensitivity * x
+    if noise:
+        v = v + transducer.noise_v * rng.standard_normal(v.shape)
+        if transducer.hum_v:
+            t = np.arange(v.shape[-1]) / fs_sim
+            v = v + transducer.hum_v * np.sin(2 * np.pi * 60.0 * t + rng.uniform(0, 2 * np.pi))
+    v = decimate(v, decimation, axis=-1) if decimation > 1 else v
+    # AC coupling: the static part (gravity in the accelerometer, the stinger's
+    # preload in the load cell) carries no vibration and would swamp the ADC
+    v = v - v.mean(axis=-1, keepdims=True)
+    if noise:
+        rms = np.sqrt(np.mean(v**2, axis=-1, keepdims=True))
+        gain = fill * full_scale_v / np.maximum(4 * rms, 1e-30)
+        lsb = 2 * full_scale_v / 2**bits
+        v = np.round(np.clip(v * gain, -full_scale_v, full_scale_v) / lsb) * lsb / gain
+    return v / transducer.sensitivity

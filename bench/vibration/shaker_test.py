@@ -1,0 +1,254 @@
+"""A shaker test on the simulated robot: periodic random excitation, rollout, acquisition, FRFs.
+
+One test = one posture, one shaker orientation, one amplifier gain, servos on
+or off. The excitation is a random-phase multisine on the DFT grid of the
+analyser (several realizations of several periods each); the amplifier has
+a 3 Hz low-frequency half-power point and a gain setting in dB; the shaker
+drives the robot through its stinger; MuJoCo's ``rollout`` integrates all
+realizations; the load cell and the accelerometers are read through the
+acquisition chain (:mod:`bench.vibration.daq`); the FRFs come from the robust method
+(:func:`calib.frf.estimate.estimate_frf_realizations`). The same model
+linearized at the test's equilibrium gives the exact FRF of every
+measurement (:func:`exact_inertance`).
+
+Transient: the periods skipped per realization follow
+``exp(-sigma_min n T) < tol`` with ``sigma_min`` the slowest modal decay
+rate ``min(zeta omega)`` of the linearized model (FACTS.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from bench.dynamics.model import LinearModel, exact_frf, linearize
+from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
+from bench.vibration.excitation import multisine, transient_periods
+from calib.frf.estimate import FRFEstimate, NoiseDistortion, estimate_frf_realizations
+
+__all__ = [
+    "Excitation",
+    "Rig",
+    "TestData",
+    "amplifier_response",
+    "exact_inertance",
+    "linear_model",
+    "run_test",
+    "slowest_decay",
+]
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """Periodic random excitation and analyser settings.
+
+    Attributes
+    ----------
+    f_min, f_max : float
+        Excited band [Hz].
+    fs : float
+        Analyser sample rate [Hz] (the simulation runs ``decimation`` times faster).
+    decimation : int
+    period_s : float
+        Period of the multisine, ``1 / resolution`` [s].
+    n_periods : int
+        Measured periods per realization.
+    n_realizations : int
+    skip_tol : float
+        Transient criterion ``exp(-sigma_min n T) < skip_tol``.
+    rms_v : float
+        RMS of the signal generator output [V].
+    gain_db : float
+        Amplifier gain setting [dB] (thesis: -4.8, -9.3, -17.0).
+    amp_cutoff_hz : float
+        Amplifier low-frequency half-power point [Hz] (thesis: 3 Hz).
+    amp_volts_per_volt : float
+        Amplifier gain at 0 dB [V/V].
+    """
+
+    f_min: float = 2.0
+    f_max: float = 100.0
+    fs: float = 500.0
+    decimation: int = 4
+    period_s: float = 8.0
+    n_periods: int = 3
+    n_realizations: int = 4
+    skip_tol: float = 1e-3
+    rms_v: float = 0.1
+    gain_db: float = -9.3
+    amp_cutoff_hz: float = 3.0
+    amp_volts_per_volt: float = 1.0
+
+    @property
+    def period(self) -> int:
+        """Samples per period at the analyser rate."""
+        return round(self.period_s * self.fs)
+
+    @property
+    def fs_sim(self) -> float:
+        return self.fs * self.decimation
+
+
+def amplifier_response(freq_hz: np.ndarray, exc: Excitation) -> np.ndarray:
+    """Complex gain of the power amplifier: first-order high-pass at its cutoff, times the gain."""
+    s = 1j * np.asarray(freq_hz, float)
+    return exc.amp_volts_per_volt * 10 ** (exc.gain_db / 20) * s / (s + exc.amp_cutoff_hz)
+
+
+@dataclass(frozen=True, eq=False)
+class Rig:
+    """A compiled model of robot, shaker and sensors at a test posture.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+    qpos, qvel : arrays
+        Static equilibrium state (servos holding, gravity on).
+    ctrl : array, shape (nu,)
+        Controls at equilibrium (servo targets; shaker 0).
+    shaker_index : int
+        Index of the shaker actuator in ``ctrl``.
+    force_rows : int
+        Row of the axial load-cell force in ``sensordata``.
+    accel_rows : array of int
+        Rows of the accelerometer components in ``sensordata``.
+    force_sign : float
+        Multiplies the sensor so that positive force pushes the structure
+        along the shaker axis.
+    accel_names : tuple of str
+        ``"<site>.x"``, ``.y``, ``.z`` for each accelerometer row.
+    """
+
+    model: mujoco.MjModel
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    shaker_index: int
+    force_row: int
+    accel_rows: np.ndarray
+    force_sign: float
+    accel_names: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class TestData:
+    """What a test produced.
+
+    Attributes
+    ----------
+    force : array, shape (n_realizations, n_samples)
+        Load cell reading [N] at the analyser rate.
+    accel : array, shape (n_realizations, n_outputs, n_samples)
+        Accelerometer readings [m/s^2].
+    fs : float
+    period, skip_periods : int
+    lines : array of int
+        Excited DFT lines.
+    frf : FRFEstimate
+        Inertance [m/s^2/N] per accelerometer row.
+    noise : NoiseDistortion
+    exact : array, shape (n_outputs, n_lines), complex
+        Exact inertance of the linearized model on the excited lines.
+    sigma_min : float
+        Slowest modal decay rate [1/s].
+    """
+
+    force: np.ndarray
+    accel: np.ndarray
+    fs: float
+    period: int
+    skip_periods: int
+    lines: np.ndarray
+    frf: FRFEstimate
+    noise: NoiseDistortion
+    exact: np.ndarray
+    sigma_min: float
+    accel_names: tuple[str, ...] = field(default=())
+
+
+def linear_model(rig: Rig, eps: float = 1e-6) -> LinearModel:
+    """The rig linearized at its equilibrium (:func:`bench.dynamics.model.linearize`), all sensors."""
+    return linearize(rig.model, rig.qpos, rig.ctrl, eps=eps)
+
+
+def exact_inertance(rig: Rig, lin: LinearModel, freq_hz: np.ndarray) -> np.ndarray:
+    """Exact accelerometer/load-cell FRFs of the linearized rig (same input), (n_out, n_freq)."""
+    Ha = exact_frf(lin, freq_hz, rig.shaker_index, rig.accel_rows, method="direct")
+    Hf = exact_frf(lin, freq_hz, rig.shaker_index, [rig.force_row], method="direct")
+    return Ha / (rig.force_sign * Hf)
+
+
+def slowest_decay(lin: LinearModel, f_max: float) -> float:
+    """``min(zeta omega)`` over the oscillatory poles below ``2 f_max`` [1/s]."""
+    p = lin.poles_continuous()
+    osc = p[(p.imag > 2 * np.pi * 0.5) & (p.imag < 2 * np.pi * 2 * f_max)]
+    return float(np.min(-osc.real)) if osc.size else float(np.min(-p.real))
+
+
+def _state(rig: Rig) -> np.ndarray:
+    m = rig.model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = rig.qpos, rig.qvel, rig.ctrl
+    mujoco.mj_forward(m, d)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    return state
+
+
+def run_test(
+    rig: Rig,
+    exc: Excitation,
+    rng: np.random.Generator,
+    *,
+    force_sensor: Transducer = LOAD_CELL,
+    accelerometer: Transducer = ACCELEROMETER,
+    noise: bool = True,
+    lin: LinearModel | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> TestData:
+    """Excite, simulate, acquire and estimate the inertance FRFs of one test."""
+    lin = lin if lin is not None else linear_model(rig)
+    sigma = slowest_decay(lin, exc.f_max)
+    skip = max(1, transient_periods(sigma, exc.period_s, exc.skip_tol))
+    P_sim = exc.period * exc.decimation
+    # one more period at the end: the anti-alias filter's tail must not reach the data
+    n_per = skip + exc.n_periods + 1
+    # the generator output, then the amplifier applied exactly on the periodic lines
+    drives, lines = [], None
+    for _ in range(exc.n_realizations):
+        ms = multisine(
+            rng, fs=exc.fs_sim, period=P_sim, f_min=exc.f_min, f_max=exc.f_max, rms=exc.rms_v
+        )
+        X = np.fft.rfft(ms.signal)
+        f = np.fft.rfftfreq(P_sim, 1 / exc.fs_sim)
+        amp = np.fft.irfft(X * amplifier_response(f, exc), n=P_sim)
+        drives.append(np.tile(amp, n_per))
+        lines = ms.lines
+    m = rig.model
+    ctrl = np.tile(rig.ctrl, (exc.n_realizations, n_per * P_sim, 1))
+    ctrl[:, :, rig.shaker_index] = np.array(drives)
+    if progress:
+        progress(f"rollout: {exc.n_realizations} x {n_per * P_sim} steps")
+    state0 = _state(rig)
+    data = [mujoco.MjData(m)]
+    _, sens = rollout.rollout(m, data, np.tile(state0, (exc.n_realizations, 1)), ctrl)
+    # sensordata at step k is for the state after step k; that is what the analyser samples
+    force = rig.force_sign * sens[:, :, rig.force_row]
+    accel = np.transpose(sens[:, :, rig.accel_rows], (0, 2, 1))
+    f_meas = acquire(force, exc.fs_sim, force_sensor, rng, decimation=exc.decimation, noise=noise)
+    a_meas = acquire(accel, exc.fs_sim, accelerometer, rng, decimation=exc.decimation, noise=noise)
+    keep = (n_per - 1) * exc.period
+    f_meas, a_meas = f_meas[..., :keep], a_meas[..., :keep]
+    # the analyser's lines are the multisine's lines (same period in its own samples)
+    frf, nd = estimate_frf_realizations(
+        f_meas, a_meas, exc.fs, period=exc.period, skip_periods=skip, lines=lines
+    )
+    exact = exact_inertance(rig, lin, frf.freq_hz[lines])
+    return TestData(
+        f_meas, a_meas, exc.fs, exc.period, skip, lines, frf, nd, exact, sigma, rig.accel_names
+    )

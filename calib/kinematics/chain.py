@@ -1,0 +1,98 @@
+"""Forward kinematics of a shape/pair chain, vectorized over postures.
+
+``T_world_slot(i) = S1 J1 ... Si Ji`` for ``i <= n`` and
+``S1 J1 ... Sn Jn S(n+1)`` for ``i = n + 1`` (thesis eq. 2.2 with the
+shape/pair matrices of Appendix A). The world frame is the frame the
+measurements are expressed in (the CMA's frame in the thesis).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.kinematics.model import RobotModel
+from calib.kinematics.transforms import euler_zyx_from_matrix, shape_transform
+
+__all__ = ["ChainFrames", "chain_frames", "site_positions", "slot_poses"]
+
+
+@dataclass(frozen=True, eq=False)
+class ChainFrames:
+    """All frames of a chain at ``N`` postures.
+
+    Attributes
+    ----------
+    T_world_slot : array, shape (n + 2, N, 4, 4)
+        Index 0 is the world frame itself; index ``i`` the frame of slot ``i``.
+    T_world_joint : array, shape (n, N, 4, 4)
+        Frame of joint ``i + 1`` (after ``S_(i+1)``, before its joint motion);
+        its z axis is the joint axis.
+    theta : array, shape (N, n)
+        Joint variables [rad] or [m].
+    readings : array, shape (N, n)
+    """
+
+    T_world_slot: np.ndarray
+    T_world_joint: np.ndarray
+    theta: np.ndarray
+    readings: np.ndarray
+
+
+def _joint_motion(kind: str, theta: np.ndarray) -> np.ndarray:
+    N = theta.shape[0]
+    J = np.tile(np.eye(4), (N, 1, 1))
+    if kind == "R":
+        c, s = np.cos(theta), np.sin(theta)
+        J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1] = c, -s, s, c
+    else:
+        J[:, 2, 3] = theta
+    return J
+
+
+def chain_frames(model: RobotModel, readings: np.ndarray) -> ChainFrames:
+    """Frames of every slot and joint at each posture.
+
+    Parameters
+    ----------
+    model : RobotModel
+    readings : array, shape (N, n)
+        Transducer readings per posture.
+    """
+    V = np.atleast_2d(np.asarray(readings, dtype=float))
+    n = model.n_joints
+    if V.shape[1] != n:
+        raise ValueError(f"readings: expected {n} columns, got {V.shape[1]}")
+    N = V.shape[0]
+    theta = model.joint_values(V)
+    S = shape_transform(model.shape)  # (n + 1, 4, 4)
+    T_slot = np.empty((n + 2, N, 4, 4))
+    T_joint = np.empty((n, N, 4, 4))
+    T_slot[0] = np.eye(4)
+    for i in range(n):
+        T_joint[i] = T_slot[i] @ S[i]
+        T_slot[i + 1] = T_joint[i] @ _joint_motion(model.joints[i], theta[:, i])
+    T_slot[n + 1] = T_slot[n] @ S[n]
+    return ChainFrames(T_slot, T_joint, theta, V)
+
+
+def slot_poses(model: RobotModel, readings: np.ndarray, slot: int | None = None) -> np.ndarray:
+    """4x4 pose of one slot's frame in the world, shape (N, 4, 4).
+
+    ``slot`` defaults to the end effector (``n + 1``).
+    """
+    slot = model.n_joints + 1 if slot is None else slot
+    return chain_frames(model, readings).T_world_slot[slot]
+
+
+def site_positions(model: RobotModel, readings: np.ndarray, site: str) -> np.ndarray:
+    """World position [m] of a named site at each posture, shape (N, 3)."""
+    s = model.site(site)
+    T = slot_poses(model, readings, s.link)
+    return T[:, :3, :3] @ s.xyz + T[:, :3, 3]
+
+
+def pose_vector(T: np.ndarray) -> np.ndarray:
+    """``{r1 r2 r3 phi1 phi2 phi3}`` (eq. 2.10) of poses ``(..., 4, 4)``, shape (..., 6)."""
+    return np.concatenate([T[..., :3, 3], euler_zyx_from_matrix(T[..., :3, :3])], axis=-1)

@@ -1,0 +1,174 @@
+"""Calibration measurements: one record per calibration point (posture, site).
+
+A calibration point (thesis glossary) is a site within a posture. Each point
+carries the transducer readings of its posture, the measured position of the
+site and/or the measured attitude of the site's link frame (ZYX Euler angles,
+eq. 2.3), and a weight. Values are SI inside; files are read and written by
+:mod:`calib.io.files`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+__all__ = ["MeasurementSet"]
+
+
+@dataclass(frozen=True, eq=False)
+class MeasurementSet:
+    """Measured calibration points.
+
+    Attributes
+    ----------
+    posture : tuple of str, length N
+        Posture label of each point; points of one posture share readings.
+    site : tuple of str, length N
+        Site name of each point (a site of the model).
+    readings : array, shape (N, n)
+        Transducer readings ``V`` of the posture.
+    position : array, shape (N, 3)
+        Measured site position in the world frame [m]; rows of NaN where
+        only the attitude was measured.
+    attitude : array, shape (N, 3)
+        Measured ZYX Euler angles of the site's link frame [rad]; rows of
+        NaN where not measured.
+    weight : array, shape (N,)
+        Weight of the point in the sum of squares (eq. 2.6-2.8), >= 0.
+    source : str
+        File the data came from (for messages).
+    lines : array of int, shape (N,)
+        Line of each point in ``source`` (1 is the header), or 0.
+    """
+
+    posture: tuple[str, ...]
+    site: tuple[str, ...]
+    readings: np.ndarray
+    position: np.ndarray
+    attitude: np.ndarray | None = None
+    weight: np.ndarray | None = None
+    source: str = "<memory>"
+    lines: np.ndarray | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        N = len(self.posture)
+        V = np.atleast_2d(np.asarray(self.readings, dtype=float))
+        if len(self.site) != N or V.shape[0] != N:
+            raise ValueError("posture, site and readings must have one entry per point")
+        pos = np.asarray(self.position, dtype=float).reshape(N, 3)
+        att = (
+            np.full((N, 3), np.nan)
+            if self.attitude is None
+            else np.asarray(self.attitude, dtype=float).reshape(N, 3)
+        )
+        w = np.ones(N) if self.weight is None else np.asarray(self.weight, dtype=float)
+        lines = np.zeros(N, dtype=int) if self.lines is None else np.asarray(self.lines, int)
+        if w.shape != (N,) or lines.shape != (N,):
+            raise ValueError("weight and lines must have one entry per point")
+        if not np.all(np.isfinite(V)):
+            raise ValueError("readings must be finite")
+        if np.any(~np.isfinite(w)) or np.any(w < 0):
+            raise ValueError("weights must be finite and >= 0")
+        for name, arr in (("position", pos), ("attitude", att)):
+            partial = np.isnan(arr).any(axis=1) & ~np.isnan(arr).all(axis=1)
+            if partial.any() or np.isinf(arr).any():
+                raise ValueError(f"{name}: each row must be three finite numbers or absent")
+        if np.any(np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)):
+            raise ValueError("every point needs a position or an attitude")
+        _check_postures(self.posture, self.site, V)
+        object.__setattr__(self, "posture", tuple(str(p) for p in self.posture))
+        object.__setattr__(self, "site", tuple(str(s) for s in self.site))
+        object.__setattr__(self, "readings", V)
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "attitude", att)
+        object.__setattr__(self, "weight", w)
+        object.__setattr__(self, "lines", lines)
+
+    def __len__(self) -> int:
+        return len(self.posture)
+
+    @property
+    def has_position(self) -> np.ndarray:
+        """Boolean mask of points with a measured position, shape (N,)."""
+        return ~np.isnan(self.position).any(axis=1)
+
+    @property
+    def has_attitude(self) -> np.ndarray:
+        """Boolean mask of points with a measured attitude, shape (N,)."""
+        return ~np.isnan(self.attitude).any(axis=1)
+
+    def postures(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Unique postures in order of appearance.
+
+        Returns
+        -------
+        labels : list of str, length Q
+        index : array of int, shape (N,)
+            Posture index of each point.
+        readings : array, shape (Q, n)
+        """
+        labels: list[str] = []
+        where: dict[str, int] = {}
+        first: list[int] = []
+        index = np.empty(len(self), dtype=int)
+        for i, p in enumerate(self.posture):
+            if p not in where:
+                where[p] = len(labels)
+                labels.append(p)
+                first.append(i)
+            index[i] = where[p]
+        return labels, index, self.readings[first]
+
+    def subset(self, mask: np.ndarray) -> MeasurementSet:
+        """The points selected by a boolean mask or index array."""
+        idx = np.arange(len(self))[mask]
+        return replace(
+            self,
+            posture=tuple(self.posture[i] for i in idx),
+            site=tuple(self.site[i] for i in idx),
+            readings=self.readings[idx],
+            position=self.position[idx],
+            attitude=self.attitude[idx],
+            weight=self.weight[idx],
+            lines=self.lines[idx],
+        )
+
+    def reweighted(
+        self, by_site: dict[str, float] | None = None, by_posture: dict[str, float] | None = None
+    ) -> MeasurementSet:
+        """A copy with point weights multiplied by per-site and per-posture factors."""
+        if not by_site and not by_posture:
+            return self
+        w = self.weight.copy()
+        for what, table, labels in (
+            ("site", by_site, self.site),
+            ("posture", by_posture, self.posture),
+        ):
+            for key, factor in (table or {}).items():
+                sel = np.array([lab == str(key) for lab in labels])
+                if not sel.any():
+                    raise ValueError(f"{what} weight: no {what} {key!r} in {self.source}")
+                if not (np.isfinite(factor) and factor >= 0):
+                    raise ValueError(f"{what} weight {key}: expected a number >= 0, got {factor}")
+                w[sel] *= factor
+        return replace(self, weight=w)
+
+    def point_label(self, i: int) -> str:
+        """``"posture P, site S (file:line)"`` for messages."""
+        where = f" ({self.source}:{self.lines[i]})" if self.lines[i] else ""
+        return f"posture {self.posture[i]}, site {self.site[i]}{where}"
+
+
+def _check_postures(posture, site, V: np.ndarray) -> None:
+    """Points of one posture share readings; each (posture, site) appears once."""
+    first: dict[str, int] = {}
+    seen: set[tuple[str, str]] = set()
+    for i, (p, s) in enumerate(zip(posture, site, strict=True)):
+        key = (str(p), str(s))
+        if key in seen:
+            raise ValueError(f"point {i}: posture {p}, site {s} appears twice")
+        seen.add(key)
+        j = first.setdefault(str(p), i)
+        if j != i and not np.array_equal(V[i], V[j]):
+            raise ValueError(f"point {i}: posture {p} has readings that differ from point {j}")

@@ -1,0 +1,240 @@
+"""The ``calbench-result/1`` record of an identification (RESULT.json).
+
+Contract (documented in the README): ``format``, ``converged``, ``status``,
+``message``, ``iterations`` (each with ``iteration``, ``ssq``, ``sigma``,
+``lambda`` and the estimated ``parameters``), ``sigma``, ``sigma_r``,
+``sigma_phi``, ``ssq``, ``ssq_r``, ``ssq_phi``, ``s``, ``rank``,
+``redundant_groups`` (lists of names), ``identifiable_combinations``,
+``units``, ``parameters`` (one entry for every model parameter: ``name``,
+``number``, ``unit``, ``initial``, ``estimate``, ``estimated``,
+``identifiable``, ``std``), ``correlation``, ``outliers``, ``counts``,
+``identifiability`` and, when held-out data were given, ``holdout``.
+Values are in the model file's units; attitude statistics in rad; ``null``
+where a value does not exist (the std of a redundant parameter).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+from calib.errors import CalibInputError
+from calib.io.files import file_value
+from calib.kinematics.chain import chain_frames
+from calib.kinematics.model import RobotModel
+from calib.static.identify import CalibrationResult
+from calib.static.measurements import MeasurementSet
+
+__all__ = [
+    "HoldoutCheck",
+    "code_version",
+    "holdout_check",
+    "parameter_values",
+    "position_errors",
+    "result_record",
+]
+
+RESULT_FORMAT = "calbench-result/1"
+
+
+def code_version() -> str:
+    """The installed calbench version (``unknown`` when run from a bare tree)."""
+    try:
+        return metadata.version("calbench")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _num(v) -> float | None:
+    v = float(v)
+    return v if np.isfinite(v) else None
+
+
+def parameter_values(model: RobotModel) -> dict[str, float]:
+    """Every parameter by name, in the model file's units (the truth files' ``parameters``)."""
+    f = model.unit_factors()
+    return {
+        p.name: float(v / f[p.index]) for p, v in zip(model.parameters, model.vector(), strict=True)
+    }
+
+
+def position_errors(model: RobotModel, data: MeasurementSet) -> np.ndarray:
+    """Distance [m] between measured and predicted site positions, per point.
+
+    Points without a measured position are skipped.
+    """
+    keep = data.has_position
+    _labels, index, readings = data.postures()
+    T = chain_frames(model, readings).T_world_slot
+    link = np.array([model.site(s).link for s in data.site])
+    xyz = np.array([model.site(s).xyz for s in data.site])
+    Tp = T[link, index]
+    pred = np.einsum("nij,nj->ni", Tp[:, :3, :3], xyz) + Tp[:, :3, 3]
+    return np.linalg.norm(data.position - pred, axis=1)[keep]
+
+
+@dataclass(frozen=True)
+class HoldoutCheck:
+    """RMS position error [m] on held-out points before and after calibration."""
+
+    n_points: int
+    rms_before: float
+    rms_after: float
+    max_before: float
+    max_after: float
+
+
+def holdout_check(initial: RobotModel, final: RobotModel, data: MeasurementSet) -> HoldoutCheck:
+    """Compare the initial and the calibrated model on data not used in the fit."""
+    e0, e1 = position_errors(initial, data), position_errors(final, data)
+    if len(e0) == 0:
+        raise CalibInputError("held-out data contain no positions", path=data.source)
+    return HoldoutCheck(
+        len(e0),
+        float(np.sqrt(np.mean(e0**2))),
+        float(np.sqrt(np.mean(e1**2))),
+        float(e0.max()),
+        float(e1.max()),
+    )
+
+
+def result_record(
+    result: CalibrationResult,
+    *,
+    holdout: HoldoutCheck | None = None,
+    inputs: dict[str, str] | None = None,
+) -> dict[str, Any]:
+    """The RESULT.json record (module docstring) as plain Python values."""
+    model, model0 = result.model, result.initial_model
+    f = model.unit_factors()
+    units = model.unit_labels()
+    est_col = {idx: c for c, idx in enumerate(result.estimated)}
+    v0, v1 = model0.vector(), model.vector()
+    params = []
+    for p in model.parameters:
+        c = est_col.get(p.index)
+        ident = bool(result.identifiability.identifiable[c]) if c is not None else False
+        std = result.std[c] / f[p.index] if c is not None and ident else None
+        params.append(
+            {
+                "name": p.name,
+                "number": p.number,
+                "unit": units[p.index],
+                "initial": file_value(v0[p.index], f[p.index]),
+                "estimate": file_value(v1[p.index], f[p.index]),
+                "estimated": c is not None,
+                "identifiable": ident,
+                "std": _num(std) if std is not None else None,
+            }
+        )
+    n = result.statistics.n_res
+    est_f = f[list(result.estimated)]
+    iterations = [
+        {
+            "iteration": lg.iteration,
+            "ssq": lg.ssq,
+            "sigma": float(np.sqrt(lg.ssq / n)),
+            "lambda": lg.lam,
+            "parameters": {
+                name: float(x / fac)
+                for name, x, fac in zip(result.estimated_names, lg.x, est_f, strict=True)
+            },
+        }
+        for lg in result.iterations
+    ]
+    st = result.statistics
+    rep = result.identifiability
+    corr = result.correlation()
+    record: dict[str, Any] = {
+        "format": RESULT_FORMAT,
+        "code_version": code_version(),
+        "inputs": inputs or {},
+        "converged": result.converged,
+        "status": result.status.name.lower(),
+        "message": result.message,
+        "warnings": list(result.warnings),
+        "jacobian": result.jacobian_method,
+        "loss": result.loss,
+        "iterations": iterations,
+        "ssq": st.ssq,
+        "ssq_r": st.ssq_r,
+        "ssq_phi": st.ssq_phi,
+        "sigma": _num(st.sigma),
+        "sigma_r": _num(st.sigma_r),
+        "sigma_phi": _num(st.sigma_phi),
+        "s": _num(st.s),
+        "counts": {
+            "postures": result.problem.n_postures,
+            "points": len(result.problem.data),
+            "residuals": n,
+            "position_rows": st.n_position_rows,
+            "attitude_rows": st.n_attitude_rows,
+            "estimated": len(result.estimated),
+            "dof": st.dof,
+        },
+        "rank": rep.rank,
+        "redundant_groups": rep.redundant_groups,
+        "identifiable_combinations": [
+            {
+                "expression": c.expression,
+                "names": list(c.names),
+                "coefficients": list(c.coefficients),
+                "value": c.value,
+                "std": _num(c.std),
+            }
+            for c in result.combinations
+        ],
+        "site_verdicts": list(result.site_notes),
+        "noise_check": None
+        if result.noise_check is None
+        else {
+            "chi2": result.noise_check.chi2,
+            "dof": result.noise_check.dof,
+            "p_value": result.noise_check.p_value,
+        },
+        "identifiability": {
+            "rank": rep.rank,
+            "n_params": rep.n_params,
+            "rtol": rep.rtol,
+            "min_singular_value": rep.min_singular_value,
+            "condition_number": _num(rep.condition_number),
+            "groups": [g.describe() for g in rep.groups],
+        },
+        "units": {
+            "length": model.length_unit,
+            "angle": model.angle_unit,
+            "attitude_residuals": "rad",
+            "ssq": f"{model.length_unit}^2 (position rows), rad^2 (attitude rows)",
+        },
+        "parameters": params,
+        "correlation": {
+            "names": list(result.estimated_names),
+            "matrix": [[_num(v) for v in row] for row in corr],
+        },
+        "outliers": [
+            {"posture": o.posture, "site": o.site, "line": o.line, "t": o.t}
+            for o in result.outliers
+        ],
+        "outlier_threshold": result.outlier_threshold,
+    }
+    if result.base_selection is not None:
+        record["base_selection"] = {
+            "note": result.selection_note,
+            "rank": result.base_selection.rank,
+            "candidates": list(result.base_selection.names),
+            "groups": [g.describe() for g in result.base_selection.groups],
+        }
+    if holdout is not None:
+        L = model.length_factor
+        record["holdout"] = {
+            "points": holdout.n_points,
+            "rms_before": holdout.rms_before / L,
+            "rms_after": holdout.rms_after / L,
+            "max_before": holdout.max_before / L,
+            "max_after": holdout.max_after / L,
+            "unit": model.length_unit,
+        }
+    return record

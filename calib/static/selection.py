@@ -1,0 +1,140 @@
+"""Selecting the parameters to estimate: by number, name, range or thesis case.
+
+A specification is a comma-separated list of items; each item is a thesis
+number (``8``), a range of numbers (``1-3``), a name (``b2``, ``theta01``,
+``ball1.x``) or a range of names of one kind (``a1-c1`` is not allowed:
+ranges are numeric only). ``case:N`` (or :func:`thesis_case`) gives the nine
+cases of Table 2.1 for the GE A4.
+"""
+
+from __future__ import annotations
+
+import re
+
+from calib.errors import CalibInputError
+from calib.kinematics.model import RobotModel
+
+__all__ = ["THESIS_CASES", "parse_selection", "preference_order", "thesis_case"]
+
+
+def _nums(spec: str) -> tuple[int, ...]:
+    out: list[int] = []
+    for item in spec.split(","):
+        a, _, b = item.partition("-")
+        out.extend(range(int(a), int(b or a) + 1))
+    return tuple(out)
+
+
+#: Table 2.1, "Optimized Parameter Cases", by thesis parameter number.
+THESIS_CASES: dict[int, tuple[int, ...]] = {
+    1: _nums("1-3,7-9,13-15,19-21,25-27,43-46,49-52"),
+    2: _nums("1-3,7-9,13-15,19-21,25-27,43-46"),
+    3: _nums("1-3,7-9,13-15,19-21,25-30,43-46"),
+    4: _nums("1-3,7-9,13-21,25-30,43-46"),
+    5: _nums("1-3,7-9,13-30,43-46"),
+    6: _nums("5-6,11-12,17-18,23-24,29-30,43-46"),
+    7: _nums("5-6,11-12,17-18,23-27,29-30,43-46"),
+    8: _nums("4-6,43-46"),
+    9: _nums("4-6,10-12,43-46"),
+}
+
+
+def thesis_case(model: RobotModel, case: int) -> tuple[int, ...]:
+    """Parameter indices of a Table 2.1 case (defined for a four-joint chain)."""
+    if case not in THESIS_CASES:
+        raise CalibInputError(f"case {case}: Table 2.1 defines cases 1 to 9")
+    if model.n_joints != 4:
+        raise CalibInputError(
+            f"case {case}: the Table 2.1 cases are defined for the four-joint GE A4, "
+            f"this model has {model.n_joints} joints"
+        )
+    return tuple(model.parameter(n).index for n in THESIS_CASES[case])
+
+
+_RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
+
+
+def parse_selection(model: RobotModel, spec: str) -> tuple[int, ...]:
+    """Parameter indices (sorted, unique) named by a selection specification.
+
+    Raises
+    ------
+    CalibInputError
+        For an unknown name or number, an empty or reversed range.
+    """
+    spec = spec.strip()
+    if spec.lower().startswith("case:"):
+        try:
+            return thesis_case(model, int(spec[5:]))
+        except ValueError as e:
+            if isinstance(e, CalibInputError):
+                raise
+            raise CalibInputError(f"--params {spec!r}: expected case:N with N in 1..9") from None
+    by_number = {p.number: p.index for p in model.parameters}
+    by_name = {p.name: p.index for p in model.parameters}
+    chosen: set[int] = set()
+    for raw in spec.split(","):
+        item = raw.strip()
+        if not item:
+            raise CalibInputError(f"--params {spec!r}: empty item")
+        m = _RANGE.match(item)
+        if m:
+            lo, hi = int(m.group(1)), int(m.group(2))
+            if hi < lo:
+                raise CalibInputError(f"--params: range {item!r} runs backwards")
+            numbers = [n for n in range(lo, hi + 1) if n in by_number]
+            if not numbers:
+                raise CalibInputError(f"--params: range {item!r} names no parameter of this model")
+            chosen.update(by_number[n] for n in numbers)
+        elif item.isdigit():
+            if int(item) not in by_number:
+                raise CalibInputError(
+                    f"--params: parameter number {item} does not exist in this model "
+                    f"({_number_ranges(model)})"
+                )
+            chosen.add(by_number[int(item)])
+        elif item in by_name:
+            chosen.add(by_name[item])
+        else:
+            raise CalibInputError(
+                f"--params: unknown parameter name {item!r} (names look like a1, alpha2, "
+                f"theta01, k3{', ' + model.sites[0].name + '.x' if model.sites else ''})"
+            )
+    return tuple(sorted(chosen))
+
+
+def _number_ranges(model: RobotModel) -> str:
+    n = model.n_joints
+    parts = [f"shape 1-{6 * (n + 1)}", f"theta0 43-{42 + n}", f"k 49-{48 + n}"]
+    sites = [p.number for p in model.parameters if p.kind == "site"]
+    if sites:
+        parts.append(f"sites {sites[0]}-{sites[-1]}")
+    poly = [p.number for p in model.parameters if p.kind == "poly"]
+    if poly:
+        parts.append(f"polynomial terms {poly[0]}-{poly[-1]}")
+    return ", ".join(parts)
+
+
+def preference_order(model: RobotModel) -> list[int]:
+    """Tie-break ranks for the automatic base set (lower is kept first).
+
+    Between parameters the data cannot separate, keep: the robot's place in
+    the measuring frame (``a1 b1 c1``: a moved CMA zero then shows there, as
+    in the thesis' run II), then joint zero offsets and slopes (a controller
+    takes them directly, and ``alpha_i`` trades with ``theta0_i`` on every
+    revolute axis), then the other lengths, then angles, each by thesis
+    number, then site coordinates.
+    """
+
+    def key(p):
+        if p.kind == "shape":
+            group = 0 if (p.slot == 1 and p.component < 3) else (4 if p.component < 3 else 5)
+        else:
+            group = {"theta0": 1, "k": 2, "poly": 3, "site": 6}[p.kind]
+        return (group, p.number)
+
+    ranked = sorted(model.parameters, key=key)
+    rank = [0] * len(ranked)
+    for r, p in enumerate(ranked):
+        rank[p.index] = r
+    return rank

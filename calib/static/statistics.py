@@ -1,0 +1,145 @@
+"""Fit statistics, covariance of the estimates, and outlier detection.
+
+The thesis' measures (eqs. 2.6-2.8, 2.12-2.14) generalized to any number of
+sites and measured quantities: ``sigma = (SSQ / n_res)^(1/2)`` where the
+thesis writes ``6 n`` for ``n`` postures with full poses, and ``sigma_r``,
+``sigma_phi`` over the position and attitude rows alone. The covariance is
+eq. 2.15, ``[V] = (X^T X)^-1 s^2``, with two deliberate refinements: the
+residual variance ``s^2 = SSQ / (n_res - rank)`` is corrected for the
+degrees of freedom the fit used, and the inverse is taken on the
+identifiable subspace only (a pseudo-inverse of the column-scaled normal
+matrix), so redundant parameters get no variance while every identifiable
+parameter and combination gets its exact one. The thesis' suggestion to sum
+the covariances of the successive updates is not used: the final
+iteration's covariance is the one that describes the converged estimate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from calib.static.linalg import scaled_svd
+
+__all__ = ["FitStatistics", "covariance", "fit_statistics", "studentized_residuals"]
+
+
+@dataclass(frozen=True)
+class FitStatistics:
+    """Sums of squares and mean residual deviations (file units; angles in rad).
+
+    Attributes
+    ----------
+    ssq, ssq_r, ssq_phi : float
+        Weighted sums of squares, all rows / position rows / attitude rows
+        (eqs. 2.8, 2.6, 2.7).
+    sigma, sigma_r, sigma_phi : float
+        ``sqrt(SSQ / rows)`` (eqs. 2.12-2.14); NaN where there are no rows.
+    s : float
+        ``sqrt(SSQ / (n_res - rank))``, the residual standard deviation
+        used for the covariance.
+    n_res, n_position_rows, n_attitude_rows, dof : int
+    """
+
+    ssq: float
+    ssq_r: float
+    ssq_phi: float
+    sigma: float
+    sigma_r: float
+    sigma_phi: float
+    s: float
+    n_res: int
+    n_position_rows: int
+    n_attitude_rows: int
+    dof: int
+
+
+def fit_statistics(Y_weighted: np.ndarray, is_position: np.ndarray, rank: int) -> FitStatistics:
+    """Statistics of weighted residuals ``sqrt(w) Y``.
+
+    Parameters
+    ----------
+    Y_weighted : array, shape (n_res,)
+    is_position : array of bool, shape (n_res,)
+    rank : int
+        Number of identifiable directions fitted.
+    """
+    Y = np.asarray(Y_weighted, dtype=float)
+    pos = np.asarray(is_position, dtype=bool)
+    ssq_r = float(Y[pos] @ Y[pos])
+    ssq_phi = float(Y[~pos] @ Y[~pos])
+    ssq = ssq_r + ssq_phi
+    n_r, n_phi = int(pos.sum()), int((~pos).sum())
+
+    def rms(total, rows):
+        return float(np.sqrt(total / rows)) if rows else float("nan")
+
+    dof = len(Y) - rank
+    s = float(np.sqrt(ssq / dof)) if dof > 0 else float("nan")
+    return FitStatistics(
+        ssq,
+        ssq_r,
+        ssq_phi,
+        rms(ssq, len(Y)),
+        rms(ssq_r, n_r),
+        rms(ssq_phi, n_phi),
+        s,
+        len(Y),
+        n_r,
+        n_phi,
+        dof,
+    )
+
+
+def covariance(X_weighted: np.ndarray, s: float, rtol: float = 1e-8) -> tuple[np.ndarray, int]:
+    """Covariance of the estimates (eq. 2.15) on the identifiable subspace.
+
+    Parameters
+    ----------
+    X_weighted : array, shape (n_res, m)
+        Weighted Jacobian with respect to the estimated parameters [SI].
+    s : float
+        Residual standard deviation.
+    rtol : float
+        Rank threshold on the column-scaled singular values.
+
+    Returns
+    -------
+    cov : array, shape (m, m)
+        ``D^-1 Vr Sr^-2 Vr^T D^-1 s^2`` [SI]; exact for identifiable
+        parameters and for combinations orthogonal to the null space.
+    rank : int
+    """
+    svd = scaled_svd(X_weighted, rtol)
+    V = svd.Vt[: len(svd.s)][svd.keep].T / svd.s[svd.keep]
+    cov_s = V @ V.T * s**2
+    return cov_s / np.outer(svd.D, svd.D), svd.rank
+
+
+def studentized_residuals(
+    Y_weighted: np.ndarray, X_weighted: np.ndarray, s: float | np.ndarray, rtol: float = 1e-8
+) -> np.ndarray:
+    """Internally studentized residuals ``Y_i / (s_i sqrt(1 - h_ii))``.
+
+    ``h_ii`` are the leverages, the diagonal of the hat matrix of the
+    identifiable part of the weighted Jacobian; ``s`` is one residual scale
+    or one per row (rows of a zero scale get 0).
+    """
+    s = np.broadcast_to(np.asarray(s, dtype=float), np.shape(Y_weighted))
+    if not np.any(s > 0):
+        return np.zeros_like(Y_weighted)
+    h = scaled_svd(X_weighted, rtol).leverages()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = Y_weighted / (s * np.sqrt(np.clip(1.0 - h, 1e-12, None)))
+    return np.where(s > 0, t, 0.0)
+
+
+def outlier_threshold(n: int, alpha: float = 0.05) -> float:
+    """Two-sided Bonferroni bound on ``|t|`` for ``n`` studentized residuals.
+
+    A point is flagged when any of its rows exceeds it; with Gaussian noise
+    the chance that a clean data set raises any flag is at most ``alpha``.
+    """
+    return float(stats.norm.isf(alpha / (2.0 * max(n, 1))))
