@@ -26,6 +26,8 @@ from enum import Enum
 
 import numpy as np
 
+from calib.units import ANGLE_UNITS, LENGTH_UNITS
+
 __all__ = [
     "ANGLE_UNITS",
     "LENGTH_UNITS",
@@ -39,8 +41,7 @@ __all__ = [
 
 MAX_JOINTS = 6
 SHAPE_NAMES = ("a", "b", "c", "alpha", "beta", "gamma")
-LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "in": 0.0254}
-ANGLE_UNITS = {"rad": 1.0, "deg": np.pi / 180.0}
+
 MAX_SITE_PARAMETERS = 45  # numbers 55..99, before the polynomial terms at 101
 
 
