@@ -1,33 +1,66 @@
-"""calib: static kinematic calibration of serial manipulators (numpy/scipy only).
+"""calib: calibration of serial manipulators from measurements, numpy/scipy only.
 
-Implements the static method of Bosnik's thesis (shape/pair kinematics,
-transducer model, Marquardt least squares, covariance of the estimates) with
-identifiability analysis on top. No MuJoCo import anywhere in this package.
+Static calibration after Bosnik's thesis (shape/pair kinematics, transducer
+model, Marquardt least squares, covariance of the estimates, identifiability),
+FRF estimation, modal identification and the vibrational decomposition. No
+MuJoCo import anywhere in this package.
+
+The names below are a lazy facade (PEP 562): ``import calib`` loads no
+sub-module; ``calib.identify`` (say) imports :mod:`calib.static.identify` on
+first use. Sub-modules: ``calib.kinematics``, ``calib.static``, ``calib.io``,
+``calib.frf``, ``calib.modal``, ``calib.vibration``, ``calib.history``,
+``calib.units``, ``calib.errors``, ``calib.version``.
 """
 
-from calib.errors import CalibInputError
-from calib.frf.estimate import FRFEstimate, estimate_frf, estimate_frf_realizations
-from calib.frf.uff58 import read_uff58, write_uff58
-from calib.io.files import (
-    read_measurements,
-    read_model,
-    write_json,
-    write_measurements,
-    write_model,
-)
-from calib.kinematics.chain import chain_frames, site_positions, slot_poses
-from calib.kinematics.inverse import inverse_kinematics
-from calib.kinematics.model import Parameter, Quantity, RobotModel, Site
-from calib.modal.lscf import ModalModel, extract_modes, mac
-from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
-from calib.static.identify import CalibrationResult, identify
-from calib.static.marquardt import IterationLog, Status, marquardt
-from calib.static.measurements import MeasurementSet
-from calib.static.noise import NoiseModel
-from calib.static.poses import fit_pose, points_to_poses
-from calib.static.residuals import Problem
-from calib.static.results import holdout_check, position_errors, result_record
-from calib.static.selection import THESIS_CASES, parse_selection, thesis_case
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: public name -> module that defines it
+_EXPORTS: dict[str, str] = {
+    "CalibInputError": "calib.errors",
+    "CalibrationResult": "calib.static.identify",
+    "FRFEstimate": "calib.frf.estimate",
+    "IdentifiabilityReport": "calib.static.identifiability",
+    "IterationLog": "calib.static.marquardt",
+    "MeasurementSet": "calib.static.measurements",
+    "ModalModel": "calib.modal.lscf",
+    "NoiseModel": "calib.static.noise",
+    "Parameter": "calib.kinematics.model",
+    "Problem": "calib.static.residuals",
+    "Quantity": "calib.kinematics.model",
+    "RedundantGroup": "calib.static.identifiability",
+    "RobotModel": "calib.kinematics.model",
+    "Site": "calib.kinematics.model",
+    "Status": "calib.static.marquardt",
+    "THESIS_CASES": "calib.static.selection",
+    "analyze": "calib.static.identifiability",
+    "chain_frames": "calib.kinematics.chain",
+    "estimate_frf": "calib.frf.estimate",
+    "estimate_frf_realizations": "calib.frf.estimate",
+    "extract_modes": "calib.modal.lscf",
+    "fit_pose": "calib.static.poses",
+    "holdout_check": "calib.static.results",
+    "identify": "calib.static.identify",
+    "inverse_kinematics": "calib.kinematics.inverse",
+    "mac": "calib.modal.lscf",
+    "marquardt": "calib.static.marquardt",
+    "parse_selection": "calib.static.selection",
+    "points_to_poses": "calib.static.poses",
+    "position_errors": "calib.static.results",
+    "read_measurements": "calib.io",
+    "read_model": "calib.io",
+    "read_uff58": "calib.frf.uff58",
+    "result_record": "calib.static.results",
+    "site_positions": "calib.kinematics.chain",
+    "slot_poses": "calib.kinematics.chain",
+    "thesis_case": "calib.static.selection",
+    "write_json": "calib.io",
+    "write_measurements": "calib.io",
+    "write_model": "calib.io",
+    "write_uff58": "calib.frf.uff58",
+}
 
 __all__ = [
     "THESIS_CASES",
@@ -72,3 +105,38 @@ __all__ = [
     "write_model",
     "write_uff58",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Import the sub-module that defines ``name`` on first access (PEP 562)."""
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'calib' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
+
+if TYPE_CHECKING:  # the same names for type checkers and IDEs, never imported at run time
+    from calib.errors import CalibInputError
+    from calib.frf.estimate import FRFEstimate, estimate_frf, estimate_frf_realizations
+    from calib.frf.uff58 import read_uff58, write_uff58
+    from calib.io import read_measurements, read_model, write_json, write_measurements, write_model
+    from calib.kinematics.chain import chain_frames, site_positions, slot_poses
+    from calib.kinematics.inverse import inverse_kinematics
+    from calib.kinematics.model import Parameter, Quantity, RobotModel, Site
+    from calib.modal.lscf import ModalModel, extract_modes, mac
+    from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
+    from calib.static.identify import CalibrationResult, identify
+    from calib.static.marquardt import IterationLog, Status, marquardt
+    from calib.static.measurements import MeasurementSet
+    from calib.static.noise import NoiseModel
+    from calib.static.poses import fit_pose, points_to_poses
+    from calib.static.residuals import Problem
+    from calib.static.results import holdout_check, position_errors, result_record
+    from calib.static.selection import THESIS_CASES, parse_selection, thesis_case

@@ -1,4 +1,4 @@
-"""The command-line contract (bench/cli.py), in-process through ``bench.cli.main.main``.
+"""The command-line contract (bench/cli/), in-process through ``bench.cli.main.main``.
 
 Exit status 0 success, 1 not converged (result still written), 2 bad input
 (one line on stderr naming the file and line or the parameter, no output file).
@@ -20,11 +20,12 @@ import numpy as np
 import pytest
 
 from bench.cli.main import main
-from calib.io.files import read_model
+from bench.examples import A4_EXAMPLE_DIR
+from calib.io import read_model
 from calib.kinematics.model import SHAPE_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "a4"
+EXAMPLE = A4_EXAMPLE_DIR
 MODEL, DATA, HOLDOUT = EXAMPLE / "model.toml", EXAMPLE / "data.csv", EXAMPLE / "holdout.csv"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: thesis numbers of the A4's 38 parameters: 30 shape, 4 theta0, 4 k

@@ -1,18 +1,17 @@
-"""The shipped A4 example (examples/a4/) is reproducible from its seed, byte for byte."""
+"""The shipped A4 example (bench/examples/a4/) is reproducible from its seed, byte for byte."""
 
 from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from bench.examples import DEFAULT_SEED, make_a4_example
-from calib.io.files import read_measurements, read_model
+from bench.examples import A4_EXAMPLE_DIR, DEFAULT_SEED, make_a4_example
+from calib.io import read_measurements, read_model
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "a4"
+EXAMPLE = A4_EXAMPLE_DIR
 BYTE_IDENTICAL = ("model.toml", "data.csv", "holdout.csv", "truth.toml")
 
 

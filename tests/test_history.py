@@ -37,7 +37,7 @@ from calib.static.identify import identify
 from calib.static.results import result_record
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "a4"
+EXAMPLE = ROOT / "bench" / "examples" / "a4"
 T0 = datetime(2026, 3, 2, 7, 15, tzinfo=UTC)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

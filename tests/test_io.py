@@ -1,4 +1,4 @@
-"""Tests of :mod:`calib.io.files`: model TOML, measurement CSV, JSON and atomic writes."""
+"""Tests of :mod:`calib.io`: model TOML, measurement CSV, JSON and atomic writes."""
 
 from __future__ import annotations
 
@@ -12,7 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import calib.io.files as cio
+import calib.io as cio
+import calib.io.atomic as atomic
+import calib.io.measurements_csv as measurements_csv
+import calib.io.model_toml as model_toml
 from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel, Site
 from calib.static.measurements import MeasurementSet
@@ -34,7 +37,7 @@ A4_SITES = {"ball1": (1.0, 0.0, 0.0), "ball2": (0.0, 1.0, 0.0), "ball3": (0.0, 0
 
 
 def a4_model(poly: np.ndarray | None = None, estimate: tuple[str, ...] = ()) -> RobotModel:
-    """The A4 from the tables above, converted to SI here (independently of calib.io.files)."""
+    """The A4 from the tables above, converted to SI here (independently of calib.io)."""
     joint = np.array([DEG, DEG, IN, DEG])
     shape = np.array(A4_SHAPE)
     shape[:, :3] *= IN
@@ -595,19 +598,24 @@ def test_write_json_numpy_and_nan(tmp_path):
 def writers(tmp_path: Path):
     data = random_measurements(True, True)
     return [
-        ("model_to_toml", lambda p: cio.write_model(A4, p), "m.toml"),
-        ("measurements_to_csv", lambda p: cio.write_measurements(data, A4, p), "d.csv"),
+        (model_toml, "model_to_toml", lambda p: cio.write_model(A4, p), "m.toml"),
+        (
+            measurements_csv,
+            "measurements_to_csv",
+            lambda p: cio.write_measurements(data, A4, p),
+            "d.csv",
+        ),
     ]
 
 
 @pytest.mark.parametrize("which", [0, 1])
 def test_atomic_write_serializer_fails(tmp_path, monkeypatch, which):
-    name, write, file = writers(tmp_path)[which]
+    module, name, write, file = writers(tmp_path)[which]
 
     def boom(*args, **kwargs):
         raise RuntimeError("serializer failed")
 
-    monkeypatch.setattr(cio, name, boom)
+    monkeypatch.setattr(module, name, boom)
     with pytest.raises(RuntimeError):
         write(tmp_path / file)
     assert os.listdir(tmp_path) == []
@@ -619,9 +627,9 @@ def test_atomic_write_serializer_fails(tmp_path, monkeypatch, which):
 
 @pytest.mark.parametrize("which", [0, 1])
 def test_atomic_write_fails_midway(tmp_path, monkeypatch, which):
-    name, write, file = writers(tmp_path)[which]
+    module, name, write, file = writers(tmp_path)[which]
     # a lone surrogate cannot be encoded: the temp file exists and is half written
-    monkeypatch.setattr(cio, name, lambda *a, **k: "x = 1\n" * 100_000 + "\udc80")
+    monkeypatch.setattr(module, name, lambda *a, **k: "x = 1\n" * 100_000 + "\udc80")
     with pytest.raises(UnicodeEncodeError):
         write(tmp_path / file)
     assert os.listdir(tmp_path) == []
@@ -639,7 +647,7 @@ def test_atomic_write_replace_fails(tmp_path, monkeypatch):
         assert Path(src).read_text()  # the temp file is fully written, then lost
         raise OSError("disk full")
 
-    monkeypatch.setattr(cio.os, "replace", no_replace)
+    monkeypatch.setattr(atomic.os, "replace", no_replace)
     with pytest.raises(OSError, match="disk full"):
         cio.write_model(A4, target)
     with pytest.raises(OSError, match="disk full"):

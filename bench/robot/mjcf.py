@@ -1,6 +1,6 @@
 """MuJoCo models built from calib parameter sets with ``mujoco.MjSpec``.
 
-The mapping is one to one (DESIGN.md, "Kinematic convention"): for a chain
+The mapping is one to one (docs/design.md, "Kinematic convention"): for a chain
 ``T = S1 J1 ... Sn Jn S(n+1)`` body ``link<i>`` (``i = 1..n``) sits at
 ``S_i = Trans(a_i, b_i, c_i) Rz(alpha_i) Ry(beta_i) Rx(gamma_i)`` relative to
 its parent (the world for ``link1``, ``link<i-1>`` otherwise) and carries joint
@@ -23,14 +23,15 @@ from __future__ import annotations
 
 import errno
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from importlib.resources import files
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from calib.io.atomic import atomic_write_text
 from calib.kinematics.model import RobotModel
 
 __all__ = [
@@ -48,8 +49,8 @@ __all__ = [
     "write_mjcf",
 ]
 
-#: MJCF assets at the repository root (``mjcf/`` is not a package).
-MJCF_DIR = Path(__file__).resolve().parents[2] / "mjcf"
+#: MJCF models shipped as package data (``bench/robot/models/``).
+MJCF_DIR = Path(str(files(__package__ or "bench.robot").joinpath("models")))
 #: The GE A4 SCARA with its coordinate reference device (sites ball1..ball3).
 A4_MJCF = MJCF_DIR / "a4.xml"
 #: Joint letters of the A4; ``build_spec(model)`` uses :data:`A4_MJCF` for them.
@@ -133,8 +134,7 @@ def load_spec(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
     if not path.is_file():
         raise FileNotFoundError(
             errno.ENOENT,
-            f"MJCF file not found: {path} (the A4 model lives in mjcf/a4.xml at the "
-            "repository root)",
+            f"MJCF file not found: {path} (the A4 model is package data: {A4_MJCF})",
             str(path),
         )
     return mujoco.MjSpec.from_file(str(path))
@@ -470,8 +470,18 @@ def write_mjcf(
     The file is the spec of :func:`build_spec` (``spec`` defaults as there)
     saved by ``MjSpec.to_xml``, with the chain's body frames, joint ranges and
     site positions in full precision, so that loading it reproduces the
-    model's kinematics to rounding. Written to a temporary file in the same
-    folder, then renamed over ``path``.
+    model's kinematics to rounding. Written with :func:`calib.io.atomic_write_text`
+    (temporary file in the same folder, then renamed over ``path``; a new
+    file gets the permissions of a normal file, ``0o666`` minus the umask).
+
+    Parameters
+    ----------
+    model : RobotModel
+        The robot (SI values).
+    path : str or path-like
+        The MJCF file to write.
+    spec : mujoco.MjSpec, optional
+        Base spec as for :func:`build_spec`.
 
     Returns
     -------
@@ -482,14 +492,5 @@ def write_mjcf(
     spec = build_spec(model, spec=spec)
     mj_model = spec.compile()
     xml = _restore_precision(spec.to_xml(), mj_model, model)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(xml)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, xml)
     return path

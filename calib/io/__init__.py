@@ -2,23 +2,23 @@
 
 Units are converted here, once: files carry the unit they declare; everything
 returned is SI (m, rad).
+
+Modules: :mod:`~calib.io.model_toml` (``calbench-model/1``),
+:mod:`~calib.io.measurements_csv`, :mod:`~calib.io.result_json`,
+:mod:`~calib.io.atomic` (the one atomic writer), :mod:`~calib.io.values`
+(exact decimal conversion) and :mod:`~calib.io.text` (reading).
 """
 
-from calib.io.files import (
-    atomic_output,
-    atomic_write_text,
-    file_value,
-    measurements_to_csv,
-    model_to_toml,
-    read_measurements,
-    read_model,
-    write_json,
-    write_measurements,
-    write_model,
-)
+from calib.io.atomic import atomic_output, atomic_write_bytes, atomic_write_text
+from calib.io.measurements_csv import measurements_to_csv, read_measurements, write_measurements
+from calib.io.model_toml import MODEL_FORMAT, model_to_toml, read_model, write_model
+from calib.io.result_json import write_json
+from calib.io.values import file_value
 
 __all__ = [
+    "MODEL_FORMAT",
     "atomic_output",
+    "atomic_write_bytes",
     "atomic_write_text",
     "file_value",
     "measurements_to_csv",

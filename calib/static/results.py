@@ -16,7 +16,6 @@ where a value does not exist (the std of a redundant parameter).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import metadata
 from typing import Any
 
 import numpy as np
@@ -27,6 +26,7 @@ from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 from calib.static.identify import CalibrationResult
 from calib.static.measurements import MeasurementSet
+from calib.version import code_version  # re-exported for the bench until it imports calib.version
 
 __all__ = [
     "HoldoutCheck",
@@ -38,14 +38,6 @@ __all__ = [
 ]
 
 RESULT_FORMAT = "calbench-result/1"
-
-
-def code_version() -> str:
-    """The installed calbench version (``unknown`` when run from a bare tree)."""
-    try:
-        return metadata.version("calbench")
-    except metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def _num(v) -> float | None:

@@ -10,32 +10,65 @@
 - ``truth.json``: the seed, the perturbation sizes, the instrument settings,
   the true parameters by name, and the code version.
 
-The same seed gives byte-identical files. ``examples/a4/`` in the repository
-is this function's output for the default seed (``examples/a4/make_data.py``).
+The same seed gives byte-identical files. The folder :data:`A4_EXAMPLE_DIR`
+(``bench/examples/a4/``, shipped as package data) is this function's output
+for the default seed (``bench/examples/a4/make_data.py`` regenerates it);
+``calbench example --out DIR`` writes the same files anywhere.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
 from bench.robot.a4 import a4_nominal, a4_posture_plan, a4_random_postures
 from bench.static.synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
-from calib.io.files import write_json, write_measurements, write_model
-from calib.static.results import code_version, parameter_values
+from calib.io import write_json, write_measurements, write_model
+from calib.static.results import parameter_values
+from calib.units import INCH
+from calib.version import code_version
 
-__all__ = ["DEFAULT_SEED", "ExampleData", "a4_example", "make_a4_example"]
+__all__ = [
+    "A4_EXAMPLE_DIR",
+    "DEFAULT_SEED",
+    "ExampleData",
+    "a4_example",
+    "make_a4_example",
+    "truth_record",
+]
 
+#: The shipped example (package data): model.toml, data.csv, holdout.csv,
+#: truth.toml, truth.json and make_data.py.
+A4_EXAMPLE_DIR = Path(str(files(__name__).joinpath("a4")))
 DEFAULT_SEED = 20260101
-IN = 0.0254
-CMA_NOISE = 0.001 * IN  # thesis 2.3.5.3: CMA repeatability +/- 0.001 in
+CMA_NOISE = 0.001 * INCH  # thesis 2.3.5.3: CMA repeatability +/- 0.001 in [m]
 N_HOLDOUT = 30
 
 
 class ExampleData:
-    """The example's models and data sets, in memory."""
+    """The example's models and data sets, in memory.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the one random generator used for the truth and the noise.
+    noise : float
+        CMA noise per axis [m].
+    sizes : PerturbationSizes
+        Standard deviations of the parameter perturbations (SI).
+
+    Attributes
+    ----------
+    nominal, truth : RobotModel
+        The nominal A4 (what the calibration starts from) and the true robot.
+    data, holdout : MeasurementSet
+        36 calibration and 30 held-out postures, three sites each, noisy.
+    holdout_exact : MeasurementSet
+        The held-out postures without noise.
+    """
 
     def __init__(self, seed: int, noise: float, sizes: PerturbationSizes):
         rng = np.random.default_rng(seed)
@@ -55,12 +88,38 @@ class ExampleData:
 def a4_example(
     seed: int = DEFAULT_SEED, *, noise: float = CMA_NOISE, sizes: PerturbationSizes | None = None
 ) -> ExampleData:
-    """Build the example in memory (see the module doc)."""
+    """Build the example in memory (see the module doc).
+
+    Parameters
+    ----------
+    seed : int, optional
+        Seed (default :data:`DEFAULT_SEED`, that of the shipped files).
+    noise : float, optional
+        CMA noise per axis [m] (default 0.001 in).
+    sizes : PerturbationSizes, optional
+        Perturbation sizes (default ``PerturbationSizes()``).
+
+    Returns
+    -------
+    ExampleData
+    """
     return ExampleData(seed, noise, sizes or PerturbationSizes())
 
 
 def truth_record(ex: ExampleData) -> dict:
-    """``truth.json``: what generated the data."""
+    """``truth.json``: what generated the data.
+
+    Parameters
+    ----------
+    ex : ExampleData
+
+    Returns
+    -------
+    dict
+        ``format``, ``code_version``, ``seed``, ``generator``, ``units``,
+        ``parameters`` (by name, in the model file's units), ``instruments``,
+        ``perturbation_sizes_si`` and ``postures``.
+    """
     t = ex.truth
     return {
         "format": "calbench-truth/1",
@@ -84,7 +143,21 @@ def truth_record(ex: ExampleData) -> dict:
 
 
 def make_a4_example(out_dir: str | Path, seed: int = DEFAULT_SEED) -> ExampleData:
-    """Write the example files into ``out_dir`` (created if needed)."""
+    """Write the example files into ``out_dir`` (created if needed).
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Folder for ``model.toml``, ``truth.toml``, ``data.csv``,
+        ``holdout.csv`` and ``truth.json`` (written atomically).
+    seed : int, optional
+        Seed (default :data:`DEFAULT_SEED`).
+
+    Returns
+    -------
+    ExampleData
+        What was written, in memory.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ex = a4_example(seed)

@@ -1,0 +1,246 @@
+"""The measurement file: CSV of postures, sites, readings, positions and attitudes.
+
+Values are in the model file's units in the file and SI in the
+:class:`MeasurementSet`, converted exactly (:mod:`calib.io.values`). Bad input
+raises :class:`CalibInputError` with file and line. Writes are atomic
+(:mod:`calib.io.atomic`).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+from collections.abc import Callable
+from decimal import Decimal, InvalidOperation
+from functools import partial
+
+import numpy as np
+
+from calib.errors import CalibInputError
+from calib.kinematics.model import RobotModel
+from calib.static.measurements import MeasurementSet
+
+from .atomic import atomic_write_text
+from .text import read_text
+from .values import format_value, to_si
+
+__all__ = ["measurements_to_csv", "read_measurements", "write_measurements"]
+
+_Path = str | os.PathLike
+_POS, _ATT = ("x", "y", "z"), ("phi1", "phi2", "phi3")
+
+
+def _v_names(n: int) -> list[str]:
+    return [f"V{j}" for j in range(1, n + 1)]
+
+
+def _expected_columns(n: int) -> str:
+    cols = ", ".join(["posture", "site", *_v_names(n), *_POS])
+    return f"expected columns {cols} (optional: phi1, phi2, phi3, weight)"
+
+
+def _csv_rows(text: str, path: str) -> list[tuple[int, list[str]]]:
+    """Non-blank, non-comment physical lines as ``(line number, stripped cells)``."""
+    rows = []
+    for no, line in enumerate(re.split(r"\r\n|\r|\n", text), 1):
+        if line.strip() and not line.lstrip().startswith("#"):
+            try:
+                cells = next(csv.reader([line], strict=True))
+            except csv.Error as exc:
+                raise CalibInputError(f"CSV syntax error: {exc}", path=path, line=no) from None
+            rows.append((no, [c.strip() for c in cells]))
+    return rows
+
+
+def _columns(header: list[str], n: int, err: Callable) -> dict[str, int]:
+    """Column index of each name, after checking the header against an ``n``-joint model."""
+    expected, cols = _expected_columns(n), {}
+    for i, name in enumerate(header):
+        if name in cols:
+            raise err(f"column {name!r} appears twice (columns {cols[name] + 1} and {i + 1})")
+        cols[name] = i
+    found = [c for c in header if re.fullmatch(r"[Vv]\d+", c)]
+    if sorted(found) != sorted(_v_names(n)):
+        want = ", ".join(_v_names(n))
+        found_s = ", ".join(found) or "none"
+        raise err(f"the model has {n} joints, so columns {want} are expected; found {found_s}")
+    unknown = [c for c in header if c not in {"posture", "site", *found, *_POS, *_ATT, "weight"}]
+    missing = [c for c in ("posture", "site", *_POS) if c not in cols]
+    for what, names in (("unknown", unknown), ("missing", missing)):
+        if names:
+            raise err(f"{what} column(s) {', '.join(map(repr, names))}; {expected}")
+    if 0 < len(phi := [c for c in _ATT if c in cols]) < 3:
+        raise err(f"columns phi1, phi2, phi3 go together; found only {', '.join(phi)}")
+    return cols
+
+
+def _number(text: str, column: str, factor: float, err: Callable) -> float:
+    try:
+        return to_si(Decimal(text), factor)
+    except (InvalidOperation, ValueError, OverflowError):
+        got = repr(text) if text else "an empty cell"
+        raise err(f"column {column!r}: expected a finite number, got {got}") from None
+
+
+def _triple(cells: list[str], cols: dict, names: tuple, factor: float, err: Callable):
+    """Array (3,) in SI, or NaN if all three cells are empty (or the columns absent)."""
+    texts = [cells[cols[c]] if c in cols else "" for c in names]
+    given = [c for c, t in zip(names, texts, strict=True) if t]
+    if 0 < len(given) < 3:
+        what, empty = ("position" if names == _POS else "attitude"), set(names) - set(given)
+        msg = (
+            f"{what} is partly empty: {', '.join(sorted(empty))} empty but {', '.join(given)} "
+            f"given; fill all of {', '.join(names)} or leave all three empty (not measured)"
+        )
+        raise err(msg)
+    if not given:
+        return np.full(3, np.nan)
+    return np.array([_number(t, c, factor, err) for c, t in zip(names, texts, strict=True)])
+
+
+def _point(cells: list[str], cols: dict, model: RobotModel, err: Callable) -> tuple:
+    """``(posture, site, V (n,), position (3,) [m], attitude (3,) [rad], weight)`` of a row."""
+    posture, site = cells[cols["posture"]], cells[cols["site"]]
+    names = [s.name for s in model.sites]
+    if not posture:
+        raise err("column 'posture': expected a posture label, got an empty cell")
+    if site not in names:
+        raise err(f"site {site!r} is not in the model (sites: {', '.join(names) or 'none'})")
+    V = np.array([_number(cells[cols[c]], c, 1.0, err) for c in _v_names(model.n_joints)])
+    pos = _triple(cells, cols, _POS, model.length_factor, err)
+    att = _triple(cells, cols, _ATT, model.angle_factor, err)
+    if np.isnan(pos).all() and np.isnan(att).all():
+        raise err("neither a position (x, y, z) nor an attitude (phi1, phi2, phi3) is given")
+    w_text = cells[cols["weight"]] if "weight" in cols else ""
+    w = _number(w_text, "weight", 1.0, err) if w_text else 1.0
+    if w < 0:
+        raise err(f"column 'weight': expected a weight >= 0, got {w_text!r}")
+    return posture, site, V, pos, att, w
+
+
+def read_measurements(path: _Path, model: RobotModel) -> MeasurementSet:
+    """Read a measurement CSV file for ``model``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        CSV with columns ``posture, site, V1..Vn, x, y, z`` and optionally
+        ``phi1, phi2, phi3`` and ``weight``; x, y, z in ``model.length_unit``,
+        phi in ``model.angle_unit``, V in reading units.
+    model : RobotModel
+        Gives the joint count, the units and the valid site names.
+
+    Returns
+    -------
+    MeasurementSet
+        N points in file order: readings (N, n), position (N, 3) [m] and
+        attitude (N, 3) [rad] with NaN rows where not measured, weight (N,),
+        ``source = str(path)``, ``lines`` the physical line of each point.
+
+    Raises
+    ------
+    CalibInputError
+        For any bad header, cell or inconsistency, with file and line.
+    """
+    src, n = str(path), model.n_joints
+    rows = _csv_rows(read_text(path), src)
+    if not rows:
+        raise CalibInputError(f"the file is empty; {_expected_columns(n)}", path=src)
+    hline, header = rows[0]
+    cols = _columns(header, n, partial(CalibInputError, path=src, line=hline))
+    if len(rows) == 1:
+        raise CalibInputError("no data rows after the header", path=src, line=hline)
+    points, lines = [], []
+    seen: dict[tuple[str, str], int] = {}
+    first: dict[str, tuple[int, np.ndarray, list[str]]] = {}  # posture -> line, V, V texts
+    for no, cells in rows[1:]:
+        err = partial(CalibInputError, path=src, line=no)
+        if len(cells) != len(header):
+            raise err(
+                f"expected {len(header)} cells as in the header (line {hline}), got {len(cells)}"
+            )
+        p = _point(cells, cols, model, err)
+        if p[:2] in seen:
+            raise err(f"posture {p[0]!r}, site {p[1]!r} already appears at line {seen[p[:2]]}")
+        seen[p[:2]] = no
+        texts = [cells[cols[c]] for c in _v_names(n)]
+        line0, V0, texts0 = first.setdefault(p[0], (no, p[2], texts))
+        if not np.array_equal(p[2], V0):
+            j = int(np.flatnonzero(p[2] != V0)[0])
+            msg = (
+                f"posture {p[0]!r}: readings differ from line {line0} (V{j + 1} = {texts[j]} here, "
+                f"{texts0[j]} there); all rows of a posture must carry identical readings"
+            )
+            raise err(msg)
+        points.append(p)
+        lines.append(no)
+    posture, site, V, pos, att, w = zip(*points, strict=True)
+    return MeasurementSet(
+        posture, site, np.array(V), np.array(pos), np.array(att), np.array(w), src, np.array(lines)
+    )
+
+
+def _csv_cell(s: str) -> str:
+    if not s or s[0] == "#" or any(c in s for c in ',"\r\n'):
+        return '"' + s.replace('"', '""') + '"'
+    return s
+
+
+def measurements_to_csv(
+    data: MeasurementSet, model: RobotModel, float_format: str | None = None
+) -> str:
+    """The measurements as CSV text in the model's units.
+
+    Parameters
+    ----------
+    data : MeasurementSet
+    model : RobotModel
+        Gives the units and the joint count.
+    float_format : str, optional
+        ``%``-format for every number (e.g. ``"%.6f"``) for human-sized files;
+        by default numbers read back bit-identically.
+
+    Returns
+    -------
+    str
+        Header ``posture,site,V1..Vn,x,y,z`` plus ``phi1..3`` if any attitude
+        is present and ``weight`` if any weight differs from 1; one row per
+        point in the order of ``data``, empty cells for absent values.
+    """
+    n = model.n_joints
+    if data.readings.shape[1] != n:
+        raise ValueError(f"data has {data.readings.shape[1]} readings per point, model {n} joints")
+    if float_format is None:
+        fmt = format_value
+    else:
+        try:
+            float_format % 1.0
+        except (TypeError, ValueError):
+            raise ValueError(f"float_format: expected e.g. '%.6f', got {float_format!r}") from None
+
+        def fmt(x: float, factor: float = 1.0) -> str:
+            return float_format % (x / factor)
+
+    with_att, with_w = bool(data.has_attitude.any()), bool(np.any(data.weight != 1.0))
+    header = ["posture", "site", *_v_names(n), *_POS, *(_ATT if with_att else ())]
+    lines = [",".join([*header, *(["weight"] if with_w else [])])]
+    has_pos, has_att = data.has_position, data.has_attitude
+    lf, af = model.length_factor, model.angle_factor
+    for i in range(len(data)):
+        cells = [_csv_cell(data.posture[i]), _csv_cell(data.site[i])]
+        cells += [fmt(v) for v in data.readings[i]]
+        cells += [fmt(v, lf) if has_pos[i] else "" for v in data.position[i]]
+        if with_att:
+            cells += [fmt(v, af) if has_att[i] else "" for v in data.attitude[i]]
+        if with_w:
+            cells.append(fmt(data.weight[i]))
+        lines.append(",".join(cells))
+    return "\n".join(lines) + "\n"
+
+
+def write_measurements(
+    data: MeasurementSet, model: RobotModel, path: _Path, float_format: str | None = None
+) -> None:
+    """Write :func:`measurements_to_csv` of ``data`` to ``path`` atomically."""
+    atomic_write_text(path, measurements_to_csv(data, model, float_format))

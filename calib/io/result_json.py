@@ -1,0 +1,40 @@
+"""JSON result files (RESULT.json, truth.json, summary.json ...), written atomically."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from .atomic import atomic_write_text
+
+__all__ = ["write_json"]
+
+_Path = str | os.PathLike
+
+
+def _plain(obj: Any, where: str) -> Any:
+    """``obj`` with numpy values turned into Python ones; ValueError on NaN or inf."""
+    if isinstance(obj, np.ndarray | np.generic):
+        obj = obj.tolist()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise ValueError(f"write_json: {obj} at {where}; JSON has no NaN/inf (use None)")
+    if isinstance(obj, dict):
+        return {_plain(k, where): _plain(v, f"{where}[{k!r}]") for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+    return obj
+
+
+def write_json(obj: Any, path: _Path) -> None:
+    """Write ``obj`` as JSON (indent 2) to ``path`` atomically.
+
+    numpy scalars and arrays become numbers and lists. NaN and inf are not
+    valid JSON: the caller must turn them into ``None``; a ``ValueError``
+    naming the place (e.g. ``$['rms'][2]``) is raised otherwise.
+    """
+    text = json.dumps(_plain(obj, "$"), indent=2, allow_nan=False)
+    atomic_write_text(path, text + "\n")
