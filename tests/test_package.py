@@ -1,14 +1,25 @@
-"""Package contracts: calib needs no MuJoCo; the facades export what they name."""
+"""Package contracts: calib needs no MuJoCo and imports light; the facades export what they
+name; package data ship; one code version; files are written atomically as normal files."""
 
 from __future__ import annotations
 
+import fnmatch
 import importlib
+import os
 import pkgutil
 import subprocess
 import sys
+import tomllib
+from importlib import metadata, resources
 from pathlib import Path
 
+import pytest
+
 import calib
+from bench.examples import A4_EXAMPLE_DIR
+from bench.robot.mjcf import A4_MJCF
+from calib.io import atomic_output, atomic_write_bytes, atomic_write_text
+from calib.version import code_version
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,3 +49,116 @@ def test_every_exported_name_exists():
         mod = importlib.import_module(m.name)
         for name in getattr(mod, "__all__", ()):
             assert hasattr(mod, name), f"{m.name}.{name}"
+
+
+def _fresh(code: str) -> str:
+    """stdout of ``code`` run in a fresh interpreter on this tree."""
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        check=True,
+    )
+    return out.stdout.strip()
+
+
+HEAVY = ("mujoco", "matplotlib", "scipy.stats")
+
+
+def test_import_calib_is_light():
+    """The facade is lazy: no sub-module, no heavy module (timing: benchmarks/bench_import.py)."""
+    code = (
+        "import sys, calib\n"
+        f"print(sorted(m for m in sys.modules if m in {HEAVY!r} or m.startswith('calib.')))\n"
+    )
+    assert _fresh(code) == "[]"
+
+
+def test_calbench_help_is_light():
+    code = f"import sys, bench.cli.main\nprint([m for m in {HEAVY!r} if m in sys.modules])\n"
+    assert _fresh(code) == "[]"
+
+
+def test_lazy_facade_names_resolve_to_their_modules():
+    assert sorted(calib.__all__) == sorted(calib._EXPORTS)
+    for name, module in calib._EXPORTS.items():
+        assert getattr(calib, name) is getattr(importlib.import_module(module), name), name
+    assert set(calib.__all__) <= set(dir(calib))
+    with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
+        calib.not_a_name  # noqa: B018
+
+
+def test_one_code_version():
+    from calib.static import results
+
+    assert results.code_version is code_version
+    assert code_version() == metadata.version("calbench")
+
+
+def test_package_data_is_inside_the_packages():
+    """The MJCF model and the example ship in the wheel (pyproject package-data globs)."""
+    with open(ROOT / "pyproject.toml", "rb") as f:
+        package_data = tomllib.load(f)["tool"]["setuptools"]["package-data"]
+    for path, package in (
+        (A4_MJCF, "bench.robot"),
+        (A4_EXAMPLE_DIR / "model.toml", "bench.examples"),
+    ):
+        assert path.is_file(), path
+        base = Path(str(resources.files(package)))
+        rel = path.relative_to(base).as_posix()
+        assert any(fnmatch.fnmatch(rel, g) for g in package_data[package]), rel
+    shipped = {p.name for p in A4_EXAMPLE_DIR.iterdir() if p.is_file()}
+    assert shipped == {
+        "model.toml",
+        "truth.toml",
+        "data.csv",
+        "holdout.csv",
+        "truth.json",
+        "make_data.py",
+    }
+    for name in shipped:
+        rel = f"a4/{name}"
+        assert any(fnmatch.fnmatch(rel, g) for g in package_data["bench.examples"]), rel
+    assert not (ROOT / "mjcf").exists() and not (ROOT / "examples").exists()
+
+
+@pytest.fixture
+def umask_022():
+    old = os.umask(0o022)
+    yield
+    os.umask(old)
+
+
+@pytest.mark.usefixtures("umask_022")
+def test_mjcf_writer_writes_a_normal_file(tmp_path):
+    from bench.robot.a4 import a4_nominal
+    from bench.robot.mjcf import write_mjcf
+
+    path = write_mjcf(a4_nominal(), tmp_path / "a4.xml")
+    assert path.stat().st_mode & 0o777 == 0o644  # 0o666 minus the umask, not mkstemp's 0o600
+    assert os.listdir(tmp_path) == ["a4.xml"]
+    path.chmod(0o640)
+    write_mjcf(a4_nominal(), path)
+    assert path.stat().st_mode & 0o777 == 0o640  # an existing file keeps its mode
+
+
+@pytest.mark.usefixtures("umask_022")
+def test_atomic_writers_make_normal_files(tmp_path):
+    atomic_write_text(tmp_path / "a.txt", "x\n")
+    atomic_write_bytes(tmp_path / "b.bin", b"\x00\x01")
+    with atomic_output(tmp_path / "c.npz") as tmp:
+        assert tmp.parent == tmp_path and tmp.suffix == ".npz"
+        tmp.write_bytes(b"npz")
+    for name in ("a.txt", "b.bin", "c.npz"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
+    assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+    assert sorted(os.listdir(tmp_path)) == ["a.txt", "b.bin", "c.npz"]
+    with pytest.raises(RuntimeError), atomic_output(tmp_path / "c.npz") as tmp:
+        tmp.write_bytes(b"half")
+        raise RuntimeError
+    assert (tmp_path / "c.npz").read_bytes() == b"npz"
+    assert sorted(os.listdir(tmp_path)) == ["a.txt", "b.bin", "c.npz"]
+    atomic_write_text(tmp_path / "a.txt", "1\n2\n", newline="\r\n")
+    assert (tmp_path / "a.txt").read_bytes() == b"1\r\n2\r\n"
