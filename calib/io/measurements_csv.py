@@ -55,7 +55,8 @@ def _csv_rows(text: str, path: str) -> list[tuple[int, list[str]]]:
 
 def _columns(header: list[str], n: int, err: Callable) -> dict[str, int]:
     """Column index of each name, after checking the header against an ``n``-joint model."""
-    expected, cols = _expected_columns(n), {}
+    expected = _expected_columns(n)
+    cols: dict[str, int] = {}
     for i, name in enumerate(header):
         if name in cols:
             raise err(f"column {name!r} appears twice (columns {cols[name] + 1} and {i + 1})")
@@ -226,15 +227,16 @@ def measurements_to_csv(
     header = ["posture", "site", *_v_names(n), *_POS, *(_ATT if with_att else ())]
     lines = [",".join([*header, *(["weight"] if with_w else [])])]
     has_pos, has_att = data.has_position, data.has_attitude
+    attitude, weight = np.asarray(data.attitude), np.asarray(data.weight)  # set by __post_init__
     lf, af = model.length_factor, model.angle_factor
     for i in range(len(data)):
         cells = [_csv_cell(data.posture[i]), _csv_cell(data.site[i])]
         cells += [fmt(v) for v in data.readings[i]]
         cells += [fmt(v, lf) if has_pos[i] else "" for v in data.position[i]]
         if with_att:
-            cells += [fmt(v, af) if has_att[i] else "" for v in data.attitude[i]]
+            cells += [fmt(v, af) if has_att[i] else "" for v in attitude[i]]
         if with_w:
-            cells.append(fmt(data.weight[i]))
+            cells.append(fmt(weight[i]))
         lines.append(",".join(cells))
     return "\n".join(lines) + "\n"
 
