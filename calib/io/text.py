@@ -34,4 +34,3 @@ def read_text(path: str | os.PathLike) -> str:
         raise CalibInputError(f"expected UTF-8 text: {exc.reason}", path=str(path)) from None
     except OSError as exc:
         raise CalibInputError(f"cannot read the file: {exc.strerror}", path=str(path)) from exc
-
