@@ -10,7 +10,7 @@
    end-effector receptances into the spectra of ``a2 b2 c2`` (thesis Figure
    3.11) and with ``theta01`` added (Figure 3.13), with the Jacobian of the
    final static identification, against the true parameter vibrations
-   (matrix-weighted over the postures, DESIGN.md);
+   (matrix-weighted over the postures, docs/design.md);
 4. the session recorded in the history store;
 5. ``out/report.html`` (self-contained, figures embedded), ``out/summary.json``
    and CSV tables.

@@ -126,7 +126,7 @@ def test_implicitfast_half_millisecond_vs_continuous(robot, discrete, continuous
     dz = discrete.damping_ratio[:12] / continuous.damping_ratio[:12] - 1
     print("\nfrequency [%]:", np.round(100 * df, 3), "\ndamping [%]:  ", np.round(100 * dz, 2))
     # measured: frequencies within 0.15 % (0.1 % up to 31 Hz), damping within 1.4 %
-    # (1 % but for mode 8); not the 0.1 % / 1 % of the lower-frequency chain in FACTS.md
+    # (1 % but for mode 8); not the 0.1 % / 1 % of the lower-frequency chain in docs/facts.md
     assert np.all(np.abs(df) < 0.002)
     assert np.all(np.abs(df[:6]) < 0.001)
     assert np.all(np.abs(dz) < 0.02)
@@ -142,7 +142,7 @@ def test_implicitfast_half_millisecond_vs_continuous(robot, discrete, continuous
 
 
 def test_discrete_integrator_inflates_damping(continuous):
-    """FACTS.md: ``discrete`` multiplies modal damping by several times at 0.5 ms."""
+    """docs/facts.md: ``discrete`` multiplies modal damping by several times at 0.5 ms."""
     m_d = dynamic_spec(a4_nominal()).compile()
     m_d.opt.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
     ratio = modes(linearize(m_d)).damping_ratio[:12] / continuous.damping_ratio[:12]

@@ -155,7 +155,7 @@ def test_band_limited_random_power_in_band():
 
 
 def test_transient_periods_formula():
-    # FACTS.md: slowest decay 0.82 1/s, T = 2 s
+    # docs/facts.md: slowest decay 0.82 1/s, T = 2 s
     assert transient_periods(0.82, 2.0) == 9  # exp(-0.82 * 9 * 2) = 3.9e-7 < 1e-6
     for sigma, T, tol in [(0.82, 2.0, 1e-6), (0.6, 2.0, 1e-10), (3.0, 0.5, 1e-3), (0.1, 1, 0.5)]:
         n = transient_periods(sigma, T, tol)

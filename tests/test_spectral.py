@@ -149,7 +149,7 @@ def test_h1_noise_free_periodic_equals_discrete_frf(structure, periodic_run):
 
 
 def test_transient_decays_as_the_slowest_mode(structure, periodic_run):
-    """Single-period H1 error after k periods follows exp(-sigma_min k T) (FACTS.md)."""
+    """Single-period H1 error after k periods follows exp(-sigma_min k T) (docs/facts.md)."""
     ms, skip, force, y = periodic_run
     decay = np.exp(-structure.sigma.min() * ms.period_s * np.arange(0, skip, 3))
     errors = []
@@ -406,7 +406,7 @@ def test_random_error_formula():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         eps = est.random_error()
-    assert eps[0, 0] == pytest.approx(0.0745, abs=1e-4)  # FACTS.md: 7.5 %
+    assert eps[0, 0] == pytest.approx(0.0745, abs=1e-4)  # docs/facts.md: 7.5 %
     assert eps[0, 1] == pytest.approx(np.sqrt(0.5 / (2 * 0.5 * 10)))
     assert eps[0, 2] == 0.0 and eps[0, 3] == np.inf and np.isnan(eps[0, 4])
 

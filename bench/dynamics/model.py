@@ -5,14 +5,14 @@ small change of a named kinematic parameter of calib
 (:class:`bench.robot.compliance.CompliantJoint`): a compliant joint in body
 ``link<i>`` turns the shape transform ``S_i`` into ``S_i C(q)``, so its
 coordinate *is* the vibration of ``a_i``, ``b_i``, ``c_i``, ``alpha_i``,
-``beta_i`` or ``gamma_i`` (DESIGN.md, "The virtual lab"). The true parameter
+``beta_i`` or ``gamma_i`` (docs/design.md, "The virtual lab"). The true parameter
 vibration is then a coordinate of the model and the vibrational
 identification (thesis 3.3.2, eq. 3.3) can be checked against it exactly.
 
 The model (:func:`dynamic_spec`)
 --------------------------------
 - Kinematics of any calib parameter set (:func:`bench.robot.mjcf.build_spec`),
-  masses and armatures of ``mjcf/a4.xml`` (not changed here), the
+  masses and armatures of ``bench/robot/models/a4.xml`` (not changed here), the
   compliant joints of :data:`A4_VIBRATION_COMPLIANCE`, gravity on.
 - Servos (:class:`ServoSettings`): a PD position servo on each chain joint
   (``servo<i>``, a MuJoCo ``general`` actuator with affine bias, the same as
@@ -30,7 +30,7 @@ The model (:func:`dynamic_spec`)
   gravity to their static equilibrium (:func:`bench.robot.statics.static_equilibrium`);
   the keyframe ``"equilibrium"`` holds that state. ``qpos0`` stays the
   reference configuration (``ref = 0``, so that ``qpos = theta``).
-- ``implicitfast`` at 0.5 ms (FACTS.md: ``discrete`` multiplies modal
+- ``implicitfast`` at 0.5 ms (docs/facts.md: ``discrete`` multiplies modal
   damping by 2.7-5.4; RK4 is refused by ``mjd_transitionFD``).
 
 Analysis
@@ -659,7 +659,7 @@ def linearize(
 
     Notes
     -----
-    FACTS.md: ``C`` has shape (nsensordata, 2 nv + na) and ``D`` (nsensordata,
+    docs/facts.md: ``C`` has shape (nsensordata, 2 nv + na) and ``D`` (nsensordata,
     nu) (the docstring of ``mjd_transitionFD`` swaps them).
     """
     if int(mj_model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4):

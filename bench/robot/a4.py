@@ -1,6 +1,6 @@
 """The GE A4 SCARA: nominal model, joint limits and posture plans.
 
-Nominal values are the initial estimates of thesis Table 2.2 (DESIGN.md):
+Nominal values are the initial estimates of thesis Table 2.2 (docs/design.md):
 joints R R P R with vertical axes; upper arm ``b2 = 15.750 in``, lower arm
 ``b3 = 11.810 in``, quill offset ``c4 = 1.500 in``; end-effector frame
 ``a5 0.875, b5 -0.125, c5 3.000 in, alpha5 171 deg, gamma5 90 deg``; base

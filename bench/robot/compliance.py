@@ -1,6 +1,6 @@
 """Structural compliance as stiff joints that are small changes of kinematic parameters.
 
-DESIGN.md: "compliance represented as stiff, damped joints that are
+docs/design.md: "compliance represented as stiff, damped joints that are
 themselves small changes of named kinematic parameters". A compliant joint
 sits in the body of slot ``i``, after the shape transform ``S_i`` and before
 the joint ``J_i``, so that its coordinate ``q`` turns ``S_i`` into

@@ -11,7 +11,7 @@ one-way and random approach) and calibration data collection runs I-IV:
 
 Each run returns its data (calibration plan and held-out postures) with the
 noise of the instruments, the same data without noise (the "expected
-effect" of DESIGN.md: what the identification finds from exact data with the
+effect" of docs/design.md: what the identification finds from exact data with the
 same physics), and the effective true rigid parameters.
 """
 

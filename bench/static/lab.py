@@ -234,7 +234,7 @@ class StaticLab:
             Overrides the servo's approach.
         noise : bool
             ``False`` gives the exact positions (no servo jitter, no CMA noise;
-            backlash stays): the "expected effect" of DESIGN.md.
+            backlash stays): the "expected effect" of docs/design.md.
         """
         return self.measure_counts(
             self.command(theta_cmd),

@@ -26,7 +26,7 @@ perturbed. Its exact equivalent in the base-set parametrization is what the
 noise-free fit finds (the redundancies are exact symmetries of the chain, so
 the fit reproduces every pose to rounding, also on held-out postures); the
 noisy estimates are compared with that, in units of their standard errors
-(DESIGN.md, "Validation against truth").
+(docs/design.md, "Validation against truth").
 
 Everything is SI inside; the model's file units (mm, deg) only set the
 scaling of the position residual rows, as in :mod:`calib.static.residuals`. Every

@@ -1,6 +1,6 @@
 """Closed-loop validation: identifications against the truth that generated the data.
 
-DESIGN.md, "Validation against truth": redundant parameters have no unique
+docs/design.md, "Validation against truth": redundant parameters have no unique
 truth, and a physical change that is not a kinematic parameter (a moved CMA
 zero, warm-up, a load, gravity sag) changes the *effective* parameters. So
 each identification is compared with

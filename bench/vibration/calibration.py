@@ -10,7 +10,7 @@ The truth: every compliant joint of the model is a small change of one named
 parameter, so the true parameter vibration per newton at the load cell is
 the FRF of that joint's coordinate in the linearized model (summed over the
 joints that change the same parameter). Because it differs from posture to
-posture, the estimate must equal the matrix-weighted average of DESIGN.md,
+posture, the estimate must equal the matrix-weighted average of docs/design.md,
 not any one posture's truth.
 """
 

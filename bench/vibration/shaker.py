@@ -11,7 +11,7 @@ it does on a real test:
   stiffness and a little damping (a real stinger is stiff axially and soft in
   bending; a tendon carries force along its line only);
 - the load cell: a small body fixed to the end effector, whose ``force``
-  sensor reads the force the stinger puts through it (FACTS.md: a force
+  sensor reads the force the stinger puts through it (docs/facts.md: a force
   applied directly by an actuator would be invisible to a force sensor).
 
 Orientations A-F of thesis Figure 3.4 are defined relative to the arm at the
@@ -245,7 +245,7 @@ def add_accelerometer(
     """A triaxial accelerometer (site plus ``accelerometer`` sensor) on a body.
 
     The sensor reads the site's linear acceleration in the site frame, gravity
-    included (FACTS.md); the site frame is the body's frame.
+    included (docs/facts.md); the site frame is the body's frame.
     """
     host = spec.body(body)
     if host is None:

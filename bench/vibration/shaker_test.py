@@ -13,7 +13,7 @@ measurement (:func:`exact_inertance`).
 
 Transient: the periods skipped per realization follow
 ``exp(-sigma_min n T) < tol`` with ``sigma_min`` the slowest modal decay
-rate ``min(zeta omega)`` of the linearized model (FACTS.md).
+rate ``min(zeta omega)`` of the linearized model (docs/facts.md).
 """
 
 from __future__ import annotations

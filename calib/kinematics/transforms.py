@@ -1,6 +1,6 @@
 """Homogeneous transforms, elementary rotations and ZYX Euler angles.
 
-Conventions (see DESIGN.md and the thesis, eq. 2.3): a pose ``T_a_b`` maps
+Conventions (see docs/design.md and the thesis, eq. 2.3): a pose ``T_a_b`` maps
 coordinates in frame ``b`` to frame ``a`` as ``p_a = T_a_b @ [p_b, 1]``; the
 translation sits in ``T[:3, 3]`` (the thesis writes it in the first column of
 a matrix acting on ``{1 x y z}``; the content is the same). Attitude is the

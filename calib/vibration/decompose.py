@@ -34,7 +34,7 @@ standard errors; ``identifiability.condition_number`` says how ill.
 Several postures. Stacking postures (:func:`stack_postures`) estimates one
 spectrum per parameter for all of them, while the true parameter vibration
 differs from posture to posture. The estimate then equals, up to noise, the
-matrix-weighted average of the per-posture truths (DESIGN.md, "Validation
+matrix-weighted average of the per-posture truths (docs/design.md, "Validation
 against truth"), :func:`matrix_weighted_truth`.
 """
 
@@ -633,7 +633,7 @@ def matrix_weighted_truth(
 
     With ``Y_p = X_p delta_p(w)`` at posture ``p``, the stacked least-squares
     solution is ``(sum_p X_p^T W_p X_p)^+ sum_p X_p^T W_p X_p delta_p`` at every
-    line (DESIGN.md, "Validation against truth"); a noisy :func:`decompose` of
+    line (docs/design.md, "Validation against truth"); a noisy :func:`decompose` of
     the stacked postures must equal it within its standard errors.
 
     Parameters

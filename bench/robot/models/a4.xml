@@ -1,7 +1,7 @@
 <!--
   GE A4 SCARA (joints R R P R, vertical axes) for the calbench virtual lab.
 
-  Frames follow calib's shape/pair convention (DESIGN.md): the world frame is the
+  Frames follow calib's shape/pair convention (docs/design.md): the world frame is the
   CMA frame; body linkI sits at S_I = Trans(a, b, c) Rz(alpha) Ry(beta) Rx(gamma)
   relative to its parent (eulerseq "zyx" is intrinsic: Rz Ry Rx), with its joint
   jointI at the body origin along local z; qpos_I is the joint variable theta_I.
