@@ -162,3 +162,13 @@ def test_atomic_writers_make_normal_files(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["a.txt", "b.bin", "c.npz"]
     atomic_write_text(tmp_path / "a.txt", "1\n2\n", newline="\r\n")
     assert (tmp_path / "a.txt").read_bytes() == b"1\r\n2\r\n"
+
+
+def test_ci_runs_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    setup = ".venv/bin/pip install -e . && .venv/bin/calbench run"
+    test = ".venv/bin/pip install -e '.[dev]' && .venv/bin/python -m pytest"
+    for command in (setup, test):
+        assert f"python3 -m venv .venv && {command}\n" in readme, command
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    assert ci[-1] == f"python3 -m venv .venv && {test}"
