@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import fnmatch
 import importlib
+import json
 import os
 import pkgutil
 import subprocess
 import sys
 import tomllib
+from functools import partial
 from importlib import metadata, resources
 from pathlib import Path
 
@@ -172,3 +174,45 @@ def test_ci_runs_the_readme_test_command():
         assert f"python3 -m venv .venv && {command}\n" in readme, command
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
     assert ci[-1] == f"python3 -m venv .venv && {test}"
+
+
+def test_the_packaged_example_through_the_cli(tmp_path, capsys):
+    """``calbench example`` writes the shipped files; ``calibrate`` runs on them."""
+    from bench.cli.main import main
+
+    out = tmp_path / "a4"
+    assert main(["example", "--out", str(out)]) == 0
+    for name in ("model.toml", "data.csv", "holdout.csv", "truth.toml"):
+        assert (out / name).read_bytes() == (A4_EXAMPLE_DIR / name).read_bytes(), name
+    result = tmp_path / "R.json"
+    argv = ["calibrate", str(out / "model.toml"), str(out / "data.csv"), "--out", str(result)]
+    assert main([*argv, "--holdout", str(out / "holdout.csv"), "--quiet"]) == 0
+    record = json.loads(result.read_text(encoding="utf-8"))
+    assert record["converged"] and record["code_version"] == code_version()
+    assert record["holdout"]["rms_after"] < record["holdout"]["rms_before"] / 50
+    capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_a_non_editable_install_runs_from_another_folder(tmp_path):
+    """Build a wheel, install it into a fresh venv, run static and calibrate outside the tree."""
+    venv, dist, work = tmp_path / "venv", tmp_path / "dist", tmp_path / "work"
+    work.mkdir()
+    run = partial(subprocess.run, check=True, capture_output=True, text=True, timeout=900)
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", str(ROOT), "-w", str(dist)])
+    (wheel,) = dist.glob("calbench-*.whl")
+    run([sys.executable, "-m", "venv", str(venv)])
+    run([str(venv / "bin" / "pip"), "install", "-q", str(wheel)])
+    calbench = str(venv / "bin" / "calbench")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    cli = partial(run, cwd=work, env=env)
+    cli([calbench, "static", "--out", "s1", "--quiet"])
+    assert (work / "s1" / "run-I" / "result.json").is_file()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (work / "s1" / "calibrated-run-I.xml").stat().st_mode & 0o777 == 0o666 & ~umask
+    cli([calbench, "example", "--out", "ex"])
+    cli([calbench, "calibrate", "ex/model.toml", "ex/data.csv", "--out", "r.json", "--quiet"])
+    assert json.loads((work / "r.json").read_text(encoding="utf-8"))["converged"]
+    where = cli([str(venv / "bin" / "python"), "-c", "import bench; print(bench.__file__)"])
+    assert str(ROOT) not in where.stdout

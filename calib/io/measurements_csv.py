@@ -196,6 +196,7 @@ def measurements_to_csv(
     Parameters
     ----------
     data : MeasurementSet
+        N points, SI values.
     model : RobotModel
         Gives the units and the joint count.
     float_format : str, optional
@@ -244,5 +245,17 @@ def measurements_to_csv(
 def write_measurements(
     data: MeasurementSet, model: RobotModel, path: _Path, float_format: str | None = None
 ) -> None:
-    """Write :func:`measurements_to_csv` of ``data`` to ``path`` atomically."""
+    """Write :func:`measurements_to_csv` of ``data`` to ``path`` atomically.
+
+    Parameters
+    ----------
+    data : MeasurementSet
+        N points, SI values.
+    model : RobotModel
+        Gives the units and the joint count.
+    path : str or path-like
+        The CSV file (replaced whole, or left as it was on failure).
+    float_format : str, optional
+        As for :func:`measurements_to_csv`.
+    """
     atomic_write_text(path, measurements_to_csv(data, model, float_format))

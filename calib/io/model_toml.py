@@ -253,6 +253,7 @@ def read_model(path: _Path) -> RobotModel:
     Parameters
     ----------
     path : str or path-like
+        The TOML file (UTF-8).
 
     Returns
     -------
@@ -290,6 +291,16 @@ def model_to_toml(model: RobotModel) -> str:
 
     Every number is the shortest decimal that :func:`read_model` converts back
     to exactly the model's float, so reading the text back is bit-identical.
+
+    Parameters
+    ----------
+    model : RobotModel
+        SI values; written in ``model.length_unit`` and ``model.angle_unit``.
+
+    Returns
+    -------
+    str
+        The file text, ending in a newline.
     """
     lf, af = model.length_factor, model.angle_factor
     out = [
@@ -318,5 +329,13 @@ def model_to_toml(model: RobotModel) -> str:
 
 
 def write_model(model: RobotModel, path: _Path) -> None:
-    """Write :func:`model_to_toml` of ``model`` to ``path`` atomically."""
+    """Write :func:`model_to_toml` of ``model`` to ``path`` atomically.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The model to write.
+    path : str or path-like
+        The TOML file (replaced whole, or left as it was on failure).
+    """
     atomic_write_text(path, model_to_toml(model))

@@ -33,8 +33,19 @@ def write_json(obj: Any, path: _Path) -> None:
     """Write ``obj`` as JSON (indent 2) to ``path`` atomically.
 
     numpy scalars and arrays become numbers and lists. NaN and inf are not
-    valid JSON: the caller must turn them into ``None``; a ``ValueError``
-    naming the place (e.g. ``$['rms'][2]``) is raised otherwise.
+    valid JSON: the caller must turn them into ``None``.
+
+    Parameters
+    ----------
+    obj : dict, list or scalar
+        JSON-able data; numpy values allowed.
+    path : str or path-like
+        The JSON file (replaced whole, or left as it was on failure).
+
+    Raises
+    ------
+    ValueError
+        On NaN or inf, naming the place (e.g. ``$['rms'][2]``).
     """
     text = json.dumps(_plain(obj, "$"), indent=2, allow_nan=False)
     atomic_write_text(path, text + "\n")
