@@ -25,7 +25,7 @@ from bench.dynamics.model import modal_posture
 from bench.robot.a4 import a4_nominal
 from bench.vibration.rig import build_rig
 from bench.vibration.shaker_test import Excitation, _state, linear_model, run_test
-from calib.frf.estimate import estimate_frf
+from calib.frf import estimate_frf
 
 
 def pipeline() -> None:

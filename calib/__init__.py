@@ -6,8 +6,7 @@ identifiability analysis on top. No MuJoCo import anywhere in this package.
 """
 
 from calib.errors import CalibInputError
-from calib.frf.estimate import FRFEstimate, estimate_frf, estimate_frf_realizations
-from calib.frf.uff58 import read_uff58, write_uff58
+from calib.frf import FRFEstimate, estimate_frf, estimate_frf_realizations, read_uff58, write_uff58
 from calib.io.files import (
     read_measurements,
     read_model,
@@ -18,7 +17,7 @@ from calib.io.files import (
 from calib.kinematics.chain import chain_frames, site_positions, slot_poses
 from calib.kinematics.inverse import inverse_kinematics
 from calib.kinematics.model import Parameter, Quantity, RobotModel, Site
-from calib.modal.lscf import ModalModel, extract_modes, mac
+from calib.modal import ModalModel, extract_modes, mac
 from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
 from calib.static.identify import CalibrationResult, identify
 from calib.static.marquardt import IterationLog, Status, marquardt

@@ -1,4 +1,4 @@
-"""Modal extraction (calib.modal.lscf) on the exact FRFs of a 4-DOF chain with two close modes.
+"""Modal extraction (calib.modal) on the exact FRFs of a 4-DOF chain with two close modes.
 
 The reference is a chain ground - k1 - m1 - k2 - m2 - k3 - m3 - k4 - m4 -
 k5 - ground with a damper parallel to each spring (not proportional to
@@ -16,10 +16,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.modal.lscf import (
+from calib.frf.forms import convert_frf
+from calib.modal import (
     ModalModel,
     StabilizationDiagram,
-    convert_frf,
     extract_modes,
     frequency_damping,
     lscf_poles,
@@ -116,7 +116,7 @@ def test_synthesis_reproduces_the_frfs(exact_fit):
     assert np.linalg.norm(H - H_ACC) / np.linalg.norm(H_ACC) < 1e-6
     # and in receptance form, from the same model
     H_rec = exact_fit.model.synthesize(FREQ, frf_form="receptance")
-    H_rec_exact = convert_frf(H_ACC, FREQ, from_form="accelerance", to_form="receptance")
+    H_rec_exact = convert_frf(H_ACC, FREQ, from_form="inertance", to_form="receptance")
     assert np.linalg.norm(H_rec - H_rec_exact) / np.linalg.norm(H_rec_exact) < 1e-6
 
 
@@ -131,12 +131,12 @@ def test_noisy_modes(noisy_fit):
 
 
 def test_receptance_input_gives_the_same_poles(exact_fit):
-    H_rec = convert_frf(H_ACC, FREQ, from_form="accelerance", to_form="receptance")
+    H_rec = convert_frf(H_ACC, FREQ, from_form="inertance", to_form="receptance")
     fit = extract_modes(FREQ, H_rec, f_min=2.0, f_max=120.0, frf_form="receptance")
     assert fit.model.frf_form == "receptance"
     np.testing.assert_allclose(fit.model.frequencies_hz, exact_fit.model.frequencies_hz, rtol=1e-7)
     np.testing.assert_allclose(fit.model.damping_ratio, exact_fit.model.damping_ratio, rtol=1e-4)
-    H = fit.model.synthesize(FREQ, frf_form="accelerance")
+    H = fit.model.synthesize(FREQ, frf_form="inertance")
     assert np.linalg.norm(H - H_ACC) / np.linalg.norm(H_ACC) < 1e-6
     # lscf_poles converts to one internal form: the same physical poles whatever the input
     # form, up to rounding (which sets the extra poles of an over-specified noise-free model
@@ -171,7 +171,7 @@ def test_stabilization_diagram_and_selection():
 
 
 def test_lsfd_with_exact_poles_and_residuals():
-    model = lsfd_residues(FREQ, H_ACC, POLES, frf_form="accelerance")
+    model = lsfd_residues(FREQ, H_ACC, POLES, frf_form="inertance")
     np.testing.assert_allclose(model.mode_shapes, RESIDUES, rtol=1e-8)
     assert np.all(np.abs(model.lower_residual) < 1e-8)
     # fit only the 52 and 56 Hz modes in 40-70 Hz: the residuals stand in for the others
@@ -216,7 +216,7 @@ def test_mac():
 
 
 def test_convert_frf_round_trip():
-    H_mob = convert_frf(H_ACC, FREQ, from_form="accelerance", to_form="mobility")
+    H_mob = convert_frf(H_ACC, FREQ, from_form="inertance", to_form="mobility")
     w = 2 * np.pi * FREQ
     np.testing.assert_allclose(H_mob, H_ACC / (1j * w), rtol=1e-14)
     back = convert_frf(H_mob, FREQ, from_form="mobility", to_form="inertance")

@@ -1,4 +1,4 @@
-"""FRF estimation (calib.frf.estimate) against the exact FRF of a simulated 3-DOF structure.
+"""FRF estimation (calib.frf) against the exact FRF of a simulated 3-DOF structure.
 
 The reference is a chain of three masses (1, 0.5, 0.8 kg) on springs to
 ground, with modal damping of 2, 1.5 and 1 % (modes near 4.8, 16 and 35 Hz),
@@ -22,16 +22,13 @@ from bench.vibration.excitation import (
     periodic_random,
     transient_periods,
 )
-from calib.frf.estimate import (
+from calib.frf import (
     FRFEstimate,
     antialias_lowpass,
+    convert_frf,
     decimate,
     estimate_frf,
     estimate_frf_realizations,
-    inertance_to_mobility,
-    inertance_to_receptance,
-    mobility_to_inertance,
-    receptance_to_inertance,
 )
 
 FS = 256.0  # [Hz]
@@ -432,16 +429,17 @@ def test_conversions_round_trip_and_dc_is_nan():
     w = 2 * np.pi * freq
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        mob = inertance_to_mobility(H, freq)
-        rec = inertance_to_receptance(H, freq)
-        back_m = mobility_to_inertance(mob, freq)
-        back_r = receptance_to_inertance(rec, freq)
+        mob = convert_frf(H, freq, from_form="inertance", to_form="mobility")
+        rec = convert_frf(H, freq, from_form="inertance", to_form="receptance")
+        back_m = convert_frf(mob, freq, from_form="mobility", to_form="inertance")
+        back_r = convert_frf(rec, freq, from_form="receptance", to_form="inertance")
     assert np.all(np.isnan(mob[:, 0])) and np.all(np.isnan(rec[:, 0]))
     np.testing.assert_allclose(mob[:, 1:], H[:, 1:] / (1j * w[1:]), rtol=1e-15)
     np.testing.assert_allclose(rec[:, 1:], -H[:, 1:] / w[1:] ** 2, rtol=1e-15)
     np.testing.assert_allclose(back_m[:, 1:], H[:, 1:], rtol=1e-14)
     np.testing.assert_allclose(back_r[:, 1:], H[:, 1:], rtol=1e-14)
-    np.testing.assert_allclose(mobility_to_inertance(H, freq)[:, 0], 0.0)
+    inertance_of_h = convert_frf(H, freq, from_form="mobility", to_form="inertance")
+    np.testing.assert_allclose(inertance_of_h[:, 0], 0.0)
 
 
 def _fit_sines(x, t, freqs):
@@ -545,9 +543,9 @@ def test_bad_data_named():
     with pytest.raises(ValueError, match="response: expected shape"):
         estimate_frf_realizations(F2, F2[:, None, :-1], 100.0, period=64)
     with pytest.raises(ValueError, match="H: expected the last axis"):
-        inertance_to_mobility(np.ones(3), [0.0, 1.0])
+        convert_frf(np.ones(3), [0.0, 1.0], from_form="inertance", to_form="mobility")
     with pytest.raises(ValueError, match="freq_hz"):
-        inertance_to_receptance(np.ones(2), [[0.0, 1.0]])
+        convert_frf(np.ones(2), [[0.0, 1.0]], from_form="inertance", to_form="receptance")
     with pytest.raises(ValueError, match="factor"):
         decimate(f, 0)
     with pytest.raises(ValueError, match="x: expected finite"):

@@ -1,4 +1,4 @@
-"""UFF dataset 58 (calib.frf.uff58): round trip, header columns of the standard, bad input, atomicity."""
+"""UFF dataset 58 (calib.frf.uff58): round trip, standard header columns, bad input, atomicity."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from datetime import datetime
 import numpy as np
 import pytest
 
-from calib.frf import uff58 as uff
 from calib.frf.uff58 import read_uff58, read_uff58_records, write_uff58
 
 FREQ = np.arange(2.0, 120.0 + 1e-9, 0.125)  # [Hz], 945 lines
@@ -174,7 +173,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path, frf, monkeypatch):
     def fail(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(uff.os, "replace", fail)
+    monkeypatch.setattr(os, "replace", fail)
     with pytest.raises(OSError, match="disk full"):
         _write(path, frf)
     assert path.read_text() == "old contents\n"

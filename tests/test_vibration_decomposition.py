@@ -12,7 +12,7 @@ import pytest
 
 from bench.robot.a4 import a4_nominal, a4_posture_plan
 from calib.errors import CalibInputError
-from calib.frf.estimate import inertance_to_receptance
+from calib.frf.forms import convert_frf
 from calib.kinematics.chain import site_positions
 from calib.static.identify import identify
 from calib.static.measurements import MeasurementSet
@@ -20,7 +20,6 @@ from calib.static.residuals import Problem
 from calib.vibration.decompose import (
     decompose,
     matrix_weighted_truth,
-    receptance_from_inertance,
     site_jacobian,
     stack_postures,
 )
@@ -424,14 +423,13 @@ def test_matrix_weighted_truth_redundant_selection_matches_decompose():
 def test_receptance_from_inertance_and_nan_at_zero_weight():
     f = np.array([0.0, 10.0, 20.0])
     H = np.array([[1.0 + 1j, 2.0, -3.0j]])
-    R = receptance_from_inertance(H, f)
-    np.testing.assert_array_equal(R, inertance_to_receptance(H, f))
+    R = convert_frf(H, f, from_form="inertance", to_form="receptance")
     np.testing.assert_allclose(R[0, 1:], H[0, 1:] / -((2 * np.pi * f[1:]) ** 2))
     assert np.isnan(R[0, 0])
     # the DC line of a receptance is NaN: accepted only with zero weight there
     _, X, delta = random_case(seed=9, m=2)
     A = (X @ delta[:, :3]) * -((2 * np.pi * f) ** 2)  # inertance of the coordinates
-    Y = receptance_from_inertance(A, f)
+    Y = convert_frf(A, f, from_form="inertance", to_form="receptance")
     with pytest.raises(CalibInputError, match="0 Hz"):
         decompose(X, Y)
     W = np.ones(Y.shape)

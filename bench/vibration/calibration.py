@@ -24,7 +24,7 @@ import numpy as np
 from bench.dynamics.model import LinearModel, exact_frf
 from bench.robot.compliance import parameter_of_joint
 from bench.vibration.shaker_test import Rig
-from calib.frf.estimate import inertance_to_receptance
+from calib.frf.forms import convert_frf
 from calib.kinematics.model import RobotModel, Site
 from calib.static.measurements import MeasurementSet
 from calib.static.residuals import Problem
@@ -73,7 +73,7 @@ def world_receptance(
         Gives the site's attitude at the test's equilibrium.
     """
     rows = [outputs.index(f"{site}.{c}") for c in "xyz"]
-    rec = inertance_to_receptance(H[rows], freq_hz)
+    rec = convert_frf(H[rows], freq_hz, from_form="inertance", to_form="receptance")
     d = mujoco.MjData(rig.model)
     d.qpos[:] = rig.qpos
     mujoco.mj_kinematics(rig.model, d)

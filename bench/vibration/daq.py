@@ -7,7 +7,7 @@ through what a real measurement does to them, in this order:
    0.25 mV/g), its electrical noise (white, rms in volts), and, on the force
    (input) channel, 60 Hz hum from the 120 V mains;
 2. the analyser's anti-alias filter and the sampling at the analyser's rate
-   (a zero-phase FIR low-pass and decimation: :func:`calib.frf.estimate.decimate`);
+   (a zero-phase FIR low-pass and decimation: :func:`calib.frf.filters.decimate`);
 3. AC-coupled signal conditioning (the static part removed), a gain chosen so
    the channel fills about half of +/- 10 V, and the ADC's quantization to
    ``bits`` bits;
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.frf.estimate import decimate
+from calib.frf.filters import decimate
 
 __all__ = ["ACCELEROMETER", "LOAD_CELL", "Transducer", "acquire"]
 

@@ -10,7 +10,7 @@ are the virtual lab's version of that excitation:
   window over whole periods is leakage-free.
 - :func:`periodic_random`: independent random-phase multisines
   (realizations), each repeated for several periods: the input of
-  :func:`calib.frf.estimate.estimate_frf_realizations`.
+  :func:`calib.frf.robust.estimate_frf_realizations`.
 - :func:`band_limited_random`: Gaussian noise for Welch averaging.
 - :func:`transient_periods` and :func:`choose_periodic_settings`: how long a
   period must be and how many periods to discard.
@@ -29,7 +29,7 @@ from numbers import Real
 import numpy as np
 
 from calib.errors import CalibInputError
-from calib.frf.estimate import _integer, _positive
+from calib.validation import integer, positive
 
 __all__ = [
     "Multisine",
@@ -59,7 +59,7 @@ def _band(f_min, f_max, fs: float) -> tuple[float, float]:
         raise CalibInputError(f"f_min: expected a finite number of Hz, got {f_min!r}")
     if f_min < 0:
         raise CalibInputError(f"f_min: expected >= 0 Hz, got {f_min}")
-    f_max = _positive(f_max, "f_max")
+    f_max = positive(f_max, "f_max")
     if f_max <= f_min:
         raise CalibInputError(f"f_max: expected > f_min = {f_min} Hz, got {f_max}")
     if f_max > fs / 2:
@@ -105,8 +105,8 @@ class Multisine:
     period: int
 
     def __post_init__(self) -> None:
-        fs = _positive(self.fs, "fs")
-        period = _integer(self.period, "period", 2)
+        fs = positive(self.fs, "fs")
+        period = integer(self.period, "period", 2)
         signal = np.asarray(self.signal, dtype=float)
         if signal.shape != (period,) or not np.all(np.isfinite(signal)):
             raise CalibInputError(
@@ -146,7 +146,7 @@ class Multisine:
 
     def tile(self, n_periods: int) -> np.ndarray:
         """The signal repeated ``n_periods`` times, shape (n_periods * period,)."""
-        return np.tile(self.signal, _integer(n_periods, "n_periods", 1))
+        return np.tile(self.signal, integer(n_periods, "n_periods", 1))
 
 
 def _amplitudes(amplitude_spectrum, freq_hz: np.ndarray) -> np.ndarray:
@@ -230,10 +230,10 @@ def multisine(
     -------
     Multisine
     """
-    fs = _positive(fs, "fs")
-    period = _integer(period, "period", 4)
+    fs = positive(fs, "fs")
+    period = integer(period, "period", 4)
     f_min, f_max = _band(f_min, f_max, fs)
-    rms = _positive(rms, "rms")
+    rms = positive(rms, "rms")
     if phases not in PHASES:
         raise CalibInputError(f"phases: expected one of {', '.join(PHASES)}, got {phases!r}")
     lines = _lines_in_band(f_min, f_max, fs, period)
@@ -291,8 +291,8 @@ def periodic_random(
         random phases.
     """
     _generator(rng)
-    n_periods = _integer(n_periods, "n_periods", 1)
-    n_realizations = _integer(n_realizations, "n_realizations", 1)
+    n_periods = integer(n_periods, "n_periods", 1)
+    n_realizations = integer(n_realizations, "n_realizations", 1)
     return np.stack(
         [
             multisine(
@@ -338,10 +338,10 @@ def band_limited_random(
     array, shape (n_samples,)
     """
     _generator(rng)
-    fs = _positive(fs, "fs")
-    n = _integer(n_samples, "n_samples", 4)
+    fs = positive(fs, "fs")
+    n = integer(n_samples, "n_samples", 4)
     f_min, f_max = _band(f_min, f_max, fs)
-    rms = _positive(rms, "rms")
+    rms = positive(rms, "rms")
     lines = _lines_in_band(f_min, f_max, fs, n)
     if lines.size == 0:
         raise CalibInputError(
@@ -374,9 +374,9 @@ def transient_periods(sigma_min: float, period_s: float, tol: float = 1e-6) -> i
     -------
     int
     """
-    sigma_min = _positive(sigma_min, "sigma_min")
-    period_s = _positive(period_s, "period_s")
-    tol = _positive(tol, "tol")
+    sigma_min = positive(sigma_min, "sigma_min")
+    period_s = positive(period_s, "period_s")
+    tol = positive(tol, "tol")
     if tol >= 1:
         raise CalibInputError(f"tol: expected 0 < tol < 1, got {tol}")
     return math.floor(-math.log(tol) / (sigma_min * period_s)) + 1
@@ -406,10 +406,10 @@ class PeriodicSettings:
     n_lines: int
 
     def __post_init__(self) -> None:
-        _integer(self.period, "period", 2)
-        _integer(self.skip_periods, "skip_periods", 0)
-        _positive(self.fs, "fs")
-        _integer(self.n_lines, "n_lines", 1)
+        integer(self.period, "period", 2)
+        integer(self.skip_periods, "skip_periods", 0)
+        positive(self.fs, "fs")
+        integer(self.n_lines, "n_lines", 1)
 
     @property
     def resolution_hz(self) -> float:
@@ -464,13 +464,13 @@ def choose_periodic_settings(
     PeriodicSettings
         Unpacks as ``(period, skip_periods)``.
     """
-    fs = _positive(fs, "fs")
+    fs = positive(fs, "fs")
     f_min, f_max = _band(f_min, f_max, fs)
-    sigma_min = _positive(sigma_min, "sigma_min")
+    sigma_min = positive(sigma_min, "sigma_min")
     if resolution_hz is None:
         period = math.ceil(3.0 * math.pi * fs / sigma_min)
     else:
-        period = round(fs / _positive(resolution_hz, "resolution_hz"))
+        period = round(fs / positive(resolution_hz, "resolution_hz"))
         if period < 2:
             raise CalibInputError(
                 f"resolution_hz: expected at most fs / 2 = {fs / 2} Hz, got {resolution_hz}"

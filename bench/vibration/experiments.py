@@ -6,7 +6,7 @@
   (local y response at accelerometer location 16);
 - the modal test at the posture of Figure 3.6 with 20 accelerometer
   locations: modes extracted from the measured FRFs (LSCF/LSFD,
-  :func:`calib.modal.lscf.extract_modes`) against the model's eigen-analysis and
+  :func:`calib.modal.extract.extract_modes`) against the model's eigen-analysis and
   Table 3.1;
 - the vibration data collection run: end-effector triaxial inertance FRFs at
   the 12 postures 5-8, 17-20 and 29-32 of the static plan.
@@ -27,7 +27,7 @@ from bench.robot.a4 import a4_posture_plan
 from bench.vibration.rig import EE_ACCELEROMETER, MODAL_LOCATIONS, build_rig, structure_model
 from bench.vibration.shaker_test import Excitation, TestData, linear_model, run_test
 from calib.kinematics.model import RobotModel
-from calib.modal.lscf import extract_modes, mac
+from calib.modal import extract_modes, mac
 
 __all__ = [
     "COLLECTION_POSTURES",
@@ -196,7 +196,7 @@ def modal_test(
     test = run_test(rig, exc, rng, lin=lin)
     f = test.frf.freq_hz
     H = np.where(np.isfinite(test.frf.H), test.frf.H, np.nan)
-    fit = extract_modes(f, H, f_min=f_min, f_max=f_max, frf_form="accelerance")
+    fit = extract_modes(f, H, f_min=f_min, f_max=f_max, frf_form="inertance")
     ident = fit.model
     order = np.argsort(ident.frequencies_hz)
     fi, zi = ident.frequencies_hz[order], ident.damping_ratio[order]

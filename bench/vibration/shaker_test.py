@@ -7,7 +7,7 @@ a 3 Hz low-frequency half-power point and a gain setting in dB; the shaker
 drives the robot through its stinger; MuJoCo's ``rollout`` integrates all
 realizations; the load cell and the accelerometers are read through the
 acquisition chain (:mod:`bench.vibration.daq`); the FRFs come from the robust method
-(:func:`calib.frf.estimate.estimate_frf_realizations`). The same model
+(:func:`calib.frf.robust.estimate_frf_realizations`). The same model
 linearized at the test's equilibrium gives the exact FRF of every
 measurement (:func:`exact_inertance`).
 
@@ -28,7 +28,8 @@ from mujoco import rollout
 from bench.dynamics.model import LinearModel, exact_frf, linearize
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
 from bench.vibration.excitation import multisine, transient_periods
-from calib.frf.estimate import FRFEstimate, NoiseDistortion, estimate_frf_realizations
+from calib.frf.estimate import FRFEstimate
+from calib.frf.robust import NoiseDistortion, estimate_frf_realizations
 
 __all__ = [
     "Excitation",

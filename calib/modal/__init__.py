@@ -1,1 +1,31 @@
-"""modal."""
+"""Experimental modal analysis of FRFs from one input: LSCF poles, LSFD residues, MAC.
+
+- :mod:`calib.modal.model`: conventions, :class:`ModalModel`;
+- :mod:`calib.modal.lscf`: LSCF (PolyMAX) poles of one model order;
+- :mod:`calib.modal.stabilization`: stabilization diagram, pole selection;
+- :mod:`calib.modal.lsfd`: residues and residuals for fixed poles;
+- :mod:`calib.modal.mac`: modal assurance criterion;
+- :mod:`calib.modal.extract`: :func:`extract_modes`, the whole chain in a band.
+
+FRF forms and their conversion are in :mod:`calib.frf.forms`.
+"""
+
+from .extract import ModalExtraction, extract_modes
+from .lscf import lscf_poles
+from .lsfd import lsfd_residues
+from .mac import mac
+from .model import ModalModel, frequency_damping
+from .stabilization import StabilizationDiagram, select_poles, stabilization
+
+__all__ = [
+    "ModalExtraction",
+    "ModalModel",
+    "StabilizationDiagram",
+    "extract_modes",
+    "frequency_damping",
+    "lscf_poles",
+    "lsfd_residues",
+    "mac",
+    "select_poles",
+    "stabilization",
+]

@@ -18,7 +18,7 @@ position rows are in the model file's length unit (inches for the GE A4), and
 :attr:`calib.static.identify.CalibrationResult.X` is also weighted; use
 :func:`site_jacobian`, which multiplies by ``model.length_factor``.
 Inertance FRFs [(m/s^2)/N], what the accelerometers give, become receptances
-with :func:`receptance_from_inertance`.
+with :func:`calib.frf.forms.convert_frf`.
 
 Redundancy. The thesis (section 3.4, Figure 3.13) saw the estimate of ``a2``
 grow by three orders of magnitude when the redundant ``theta01`` was added.
@@ -46,7 +46,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.errors import CalibInputError
-from calib.frf.estimate import inertance_to_receptance
 from calib.static.identifiability import (
     PROJECTOR_TOL,
     IdentifiabilityReport,
@@ -62,7 +61,6 @@ __all__ = [
     "WeightedTruth",
     "decompose",
     "matrix_weighted_truth",
-    "receptance_from_inertance",
     "site_jacobian",
     "stack_postures",
 ]
@@ -753,25 +751,3 @@ def site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np.ndarray:
             "measured positions)"
         )
     return problem.jacobian(xv)[pos] * problem.model.length_factor
-
-
-def receptance_from_inertance(H: np.ndarray, freq_hz: np.ndarray) -> np.ndarray:
-    """Receptance ``H / (-w^2)`` [m/N] from inertance [(m/s^2)/N].
-
-    Wrapper of :func:`calib.frf.estimate.inertance_to_receptance`, for feeding
-    accelerometer FRFs to :func:`decompose`.
-
-    Parameters
-    ----------
-    H : complex array, shape (..., n_freq)
-        Inertance FRFs [(m/s^2)/N].
-    freq_hz : array, shape (n_freq,)
-        Frequencies [Hz].
-
-    Returns
-    -------
-    complex array, shape (..., n_freq)
-        Receptance [m/N]; NaN at 0 Hz, which :func:`decompose` accepts only
-        with zero weight (or drop that line).
-    """
-    return inertance_to_receptance(H, freq_hz)
