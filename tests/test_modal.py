@@ -13,6 +13,8 @@ of ``A``.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -28,6 +30,7 @@ from calib.modal import (
     select_poles,
     stabilization,
 )
+from calib.modal.lscf import LSCFEstimator
 
 MASSES = np.array([2.0, 1.0, 1.5, 1.0])  # [kg]
 SPRINGS = np.array([2.036e5, 2.09e4, 1.534e5, 8.77e4, 9.03e3])  # [N/m]
@@ -213,6 +216,24 @@ def test_mac():
         mac(phi, phi[:3])
     with pytest.raises(ValueError, match="non-zero"):
         mac(np.zeros(4), phi)
+
+
+def test_lscf_poles_of_real_roots_are_finite_not_nan():
+    # a first-order low-pass: at order 2 both denominator roots are real, which made
+    # np.roots return a real array and np.log give NaN (with a RuntimeWarning)
+    f = np.linspace(1.0, 100.0, 200)
+    H = (1.0 / (1.0 + 1j * f / 10.0))[None]
+    est = LSCFEstimator(f, H, 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = est.poles(2)
+        assert lscf_poles(f, H, order=2, frf_form="mobility").size == 0  # no conjugate pair
+    assert s.dtype == complex and s.size == 2 and np.all(np.isfinite(s))
+    z = np.exp(s * est.Ts)  # back to the z-domain roots: real
+    np.testing.assert_allclose(z.imag, 0.0, atol=1e-12 * np.max(np.abs(z)))
+    neg = z.real < 0
+    assert neg.any()  # a negative real root maps to Im(s) = pi / Ts, not NaN
+    np.testing.assert_allclose(s[neg].imag, np.pi / est.Ts, rtol=1e-12)
 
 
 def test_convert_frf_round_trip():

@@ -72,3 +72,5 @@ def test_real_samples():
         real_samples(["a"], "force")
     with pytest.raises(CalibInputError, match=r"^force: expected finite samples, found 2 NaN"):
         real_samples([np.nan, 1.0, np.inf], "force")
+    with pytest.raises(CalibInputError, match=r"found 1 NaN or inf$"):
+        real_samples([1.0, -np.inf], "force")

@@ -107,7 +107,9 @@ class LSCFEstimator:
         except np.linalg.LinAlgError:
             rest = np.linalg.lstsq(M[1:, 1:], -M[1:, 0], rcond=None)[0]
         alpha = np.concatenate(([1.0], rest))
-        z = np.roots(alpha[::-1])
+        # np.roots returns a real array when every root is real; the complex log
+        # then maps a negative root to Im(s) = pi / Ts instead of NaN
+        z = np.roots(alpha[::-1]).astype(complex)
         z = z[np.abs(z) > 0]
         return np.log(z) / self.Ts
 
