@@ -53,15 +53,14 @@ def number(
     """
     if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
         raise CalibInputError(f"{name}: expected a finite number, got {value!r}")
+    v = float(value)
     bad = (
-        (gt is not None and value <= gt)
-        or (ge is not None and value < ge)
-        or (lt is not None and value >= lt)
+        (gt is not None and v <= gt) or (ge is not None and v < ge) or (lt is not None and v >= lt)
     )
     if bad:
         bounds = [f"{op} {b:g}" for op, b in ((">", gt), (">=", ge), ("<", lt)) if b is not None]
         raise CalibInputError(f"{name}: expected a value {' and '.join(bounds)}, got {value!r}")
-    return float(value)
+    return v
 
 
 def positive(value: object, name: str) -> float:
@@ -139,7 +138,7 @@ def integer_in(value: object, name: str, low: int, high: int) -> int:
     CalibInputError
         ``"<name>: expected an integer in <low> .. <high>, got <value>"``.
     """
-    if isinstance(value, bool) or not isinstance(value, Integral) or not low <= value <= high:
+    if isinstance(value, bool) or not isinstance(value, Integral) or not low <= int(value) <= high:
         raise CalibInputError(f"{name}: expected an integer in {low} .. {high}, got {value!r}")
     return int(value)
 

@@ -192,7 +192,7 @@ def _estimate_periodic(f, y, fs, period, skip, estimator, lines) -> FRFEstimate:
 
 def _estimate_welch(f, y, fs, estimator, window, nperseg, overlap, detrend) -> FRFEstimate:
     n = f.size
-    if isinstance(overlap, bool) or not isinstance(overlap, Real) or not 0 <= overlap < 1:
+    if isinstance(overlap, bool) or not isinstance(overlap, Real) or not 0 <= float(overlap) < 1:
         raise CalibInputError(f"overlap: expected a fraction 0 <= overlap < 1, got {overlap!r}")
     if detrend is None or detrend is False:
         detrend = False

@@ -167,7 +167,29 @@ def _record(r: _Reader, start: int, lines: list[str]) -> UFF58Record:
     if even:
         x0, dx = _exact_abscissa(ids[4], x0, dx)
         xs = x0 + dx * np.arange(n)
-    return UFF58Record(ids, *rec6, otype, even, zval, *axes, xs, data)
+    ftype, fid, version, load_case, r_ent, r_node, r_dir, q_ent, q_node, q_dir = rec6
+    return UFF58Record(
+        ids,
+        ftype,
+        fid,
+        version,
+        load_case,
+        r_ent,
+        r_node,
+        r_dir,
+        q_ent,
+        q_node,
+        q_dir,
+        otype,
+        even,
+        zval,
+        axes[0],
+        axes[1],
+        axes[2],
+        axes[3],
+        xs,
+        data,
+    )
 
 
 def read_uff58_records(path: PathLike) -> tuple[UFF58Record, ...]:

@@ -250,7 +250,7 @@ def write_uff58(
     dirs = list(directions) if not isinstance(directions, (str, bytes)) else None
     if dirs is None or len(dirs) != n_out:
         raise CalibInputError(f"directions: expected {n_out} directions, one per output")
-    dirs = [_direction(v, f"directions[{i}]") for i, v in enumerate(dirs)]
+    dir_codes = [_direction(v, f"directions[{i}]") for i, v in enumerate(dirs)]
     rnode = _node(ref_node, "ref_node")
     rdir = _direction(ref_direction, "ref_direction")
     ftype = _code(function_type, FUNCTION_TYPES, "function_type")
@@ -280,11 +280,13 @@ def write_uff58(
     exact = f"calbench abscissa {x0!r} {dx!r}"
     lines: list[str] = []
     for i in range(n_out):
-        label = description or f"{fname} {nodes[i]}:{_dir_text(dirs[i])}/{rnode}:{_dir_text(rdir)}"
+        label = (
+            description or f"{fname} {nodes[i]}:{_dir_text(dir_codes[i])}/{rnode}:{_dir_text(rdir)}"
+        )
         ids = (label.strip() or "NONE", comment.strip() or "NONE", stamp, "NONE", exact)
         record6 = (
             f"{ftype:5d}{i + 1:10d}{1:5d}{0:10d}"
-            f" {'NONE':<10s}{nodes[i]:10d}{dirs[i]:4d}"
+            f" {'NONE':<10s}{nodes[i]:10d}{dir_codes[i]:4d}"
             f" {'NONE':<10s}{rnode:10d}{rdir:4d}"
         )
         lines += _dataset(ids, record6, 6 if is_complex else 4, values[i], x0, dx, axes)

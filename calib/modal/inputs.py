@@ -68,11 +68,12 @@ def frf_matrix(H: object, n_freq: int, name: str = "H") -> np.ndarray:
         ``"<name>: expected shape ..."`` or ``"<name>: expected finite values ..."``.
     """
     arr = np.asarray(H)
+    given = arr.shape
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != n_freq or arr.shape[0] == 0:
         raise CalibInputError(
-            f"{name}: expected shape (n_outputs, {n_freq}) to match freq_hz, got {np.shape(H)}"
+            f"{name}: expected shape (n_outputs, {n_freq}) to match freq_hz, got {given}"
         )
     try:
         arr = arr.astype(complex)

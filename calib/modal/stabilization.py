@@ -163,19 +163,20 @@ def stabilization(
     """
     f = frequencies(freq_hz)
     Hm = convert_frf(frf_matrix(H, f.size), f, from_form=check_form(frf_form), to_form=FIT_FORM)
-    orders = _orders(orders)
+    order_list = _orders(orders)
     tol_f = number(tol_f, "tol_f", gt=0.0)
     tol_zeta = number(tol_zeta, "tol_zeta", gt=0.0)
-    model = LSCFEstimator(f, Hm, int(orders[-1]))
+    model = LSCFEstimator(f, Hm, int(order_list[-1]))
     out_order, out_poles, out_sf, out_s, out_run = [], [], [], [], []
-    prev_f = prev_z = prev_run = None
-    for n in orders:
+    prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # frequency, damping, run
+    for n in order_list:
         s = upper_half_poles(model.poles(int(n)), model.Ts)
         fr, z = frequency_damping(s)
         sf = np.zeros(s.size, dtype=bool)
         st = np.zeros(s.size, dtype=bool)
         run = np.ones(s.size, dtype=int)
-        if prev_f is not None and prev_f.size and s.size:
+        if prev is not None and prev[0].size and s.size:
+            prev_f, prev_z, prev_run = prev
             j = np.argmin(np.abs(fr[:, None] - prev_f[None, :]), axis=1)
             sf = np.abs(fr - prev_f[j]) <= tol_f * prev_f[j]
             st = sf & (np.abs(z - prev_z[j]) <= tol_zeta * np.abs(prev_z[j]))
@@ -185,9 +186,9 @@ def stabilization(
         out_sf.append(sf)
         out_s.append(st)
         out_run.append(run)
-        prev_f, prev_z, prev_run = fr, z, run
+        prev = (fr, z, run)
     return StabilizationDiagram(
-        orders=orders,
+        orders=order_list,
         order=np.concatenate(out_order),
         poles=np.concatenate(out_poles),
         stable_freq=np.concatenate(out_sf),
@@ -253,7 +254,7 @@ def select_poles(
     for i, c in enumerate(cand):
         if not alive[i]:
             continue
-        picked.append(c)
+        picked.append(int(c))
         alive &= np.abs(fr[cand] - fr[c]) > diagram.tol_f * fr[c]
     poles = diagram.poles[picked]
     return poles[np.argsort(np.abs(poles))]

@@ -441,7 +441,6 @@ def decompose(
     f = _unit_factors(unit_factors, m)
     W_full = np.ones((n, 1)) if W is None else (W[:, None] if W.ndim == 1 else W)
     Y = _clean_spectra(Y, np.broadcast_to(W_full, Y.shape), "spectra")
-    per_line = W is not None and W.ndim == 2
 
     # identifiability before the solve
     w_rep = np.ones(n) if W is None else (W if W.ndim == 1 else W.mean(axis=1))
@@ -450,7 +449,7 @@ def decompose(
     D = column_norms(Xr)
     A, groups = _combination_rows(report, f)
 
-    if not per_line:
+    if W is None or W.ndim == 1:  # one SVD for all lines
         sw = np.sqrt(w_rep)
         U, s, Vt = np.linalg.svd(Xr / D, full_matrices=False)
         k = min(report.rank, len(s))
@@ -655,7 +654,7 @@ def matrix_weighted_truth(
         raise CalibInputError(
             f"truths: expected one array per posture ({len(Xs)}), got {len(truths)}"
         )
-    T = []
+    T: list[np.ndarray] = []
     for p, t in enumerate(truths):
         a = np.asarray(t).astype(complex)
         if a.ndim != 2 or a.shape[0] != m or (T and a.shape != T[0].shape):
