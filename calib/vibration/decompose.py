@@ -164,14 +164,32 @@ class Decomposition:
 
     @property
     def n_params(self) -> int:
+        """Number of parameters (rows of :attr:`spectra`)."""
         return len(self.names)
 
     @property
     def n_freq(self) -> int:
+        """Number of spectral lines (columns of :attr:`spectra`)."""
         return self.spectra.shape[1]
 
     def index(self, name: str) -> int:
-        """Row of parameter ``name`` in :attr:`spectra`."""
+        """Row of parameter ``name`` in :attr:`spectra`.
+
+        Parameters
+        ----------
+        name : str
+            A parameter of :attr:`names`.
+
+        Returns
+        -------
+        int
+            Its row, 0 .. n_params - 1.
+
+        Raises
+        ------
+        CalibInputError
+            If ``name`` is not in the decomposition.
+        """
         try:
             return self.names.index(name)
         except ValueError:
@@ -180,7 +198,18 @@ class Decomposition:
             ) from None
 
     def spectrum(self, name: str) -> np.ndarray:
-        """Spectrum of one parameter, shape (n_freq,) [SI unit / N]."""
+        """Spectrum of one parameter.
+
+        Parameters
+        ----------
+        name : str
+            A parameter of :attr:`names`.
+
+        Returns
+        -------
+        complex array, shape (n_freq,)
+            Its row of :attr:`spectra` [SI unit of the parameter / N].
+        """
         return self.spectra[self.index(name)]
 
     def z_scores(self, truth: np.ndarray) -> np.ndarray:
@@ -188,6 +217,16 @@ class Decomposition:
 
         For a correct estimator and circular noise ``E|z|^2 = 1``, so the real
         and imaginary parts of ``sqrt(2) z`` are each about N(0, 1).
+
+        Parameters
+        ----------
+        truth : complex array, shape (n_params, n_freq)
+            True parameter spectra [SI unit / N], rows as :attr:`names`.
+
+        Returns
+        -------
+        complex array, shape (n_params, n_freq)
+            Dimensionless; NaN where :attr:`std` is NaN.
         """
         t = np.asarray(truth)
         if t.shape != self.spectra.shape:
