@@ -41,7 +41,8 @@ from bench.vibration.rig import EE_ACCELEROMETER, build_rig
 from bench.vibration.shaker_test import Excitation, linear_model, run_test
 from calib.io.files import atomic_write_text, write_json
 from calib.static.results import code_version
-from calib.vibration.decompose import decompose, matrix_weighted_truth, stack_postures
+from calib.vibration.decompose import decompose
+from calib.vibration.postures import matrix_weighted_truth, stack_postures
 
 __all__ = ["run_all"]
 

@@ -17,12 +17,8 @@ from calib.kinematics.chain import site_positions
 from calib.static.identify import identify
 from calib.static.measurements import MeasurementSet
 from calib.static.residuals import Problem
-from calib.vibration.decompose import (
-    decompose,
-    matrix_weighted_truth,
-    site_jacobian,
-    stack_postures,
-)
+from calib.vibration.decompose import decompose, site_jacobian
+from calib.vibration.postures import matrix_weighted_truth, stack_postures
 
 N_ROWS, N_PAR, N_FREQ = 36, 5, 200
 #: column scales as a unit change would give them (m/in, m/deg, ...)

@@ -26,7 +26,8 @@ from bench.vibration.calibration import posture_jacobian, world_receptance
 from bench.vibration.rig import EE_ACCELEROMETER, build_rig
 from bench.vibration.shaker_test import Excitation, run_test
 from calib.history.store import ParameterSpectrum, open_store
-from calib.vibration.decompose import decompose, stack_postures
+from calib.vibration.decompose import decompose
+from calib.vibration.postures import stack_postures
 
 __all__ = ["WearScenario", "run_wear_scenario"]
 

@@ -1,1 +1,12 @@
-"""vibration."""
+"""Vibrational calibration (thesis 3.3.2): parameter FRFs from end-effector FRFs.
+
+- :mod:`calib.vibration.decompose`: :func:`~calib.vibration.decompose.decompose`
+  (eq. 3.3 at every spectral line), :class:`~calib.vibration.decompose.Decomposition`;
+- :mod:`calib.vibration.postures`: several postures stacked, the expected estimate;
+- :mod:`calib.vibration.solver`: input checks and the column-scaled pseudo-inverse.
+
+The submodules are imported by name (``from calib.vibration.decompose import
+decompose``): the function ``decompose`` would shadow its module here.
+"""
+
+__all__: list[str] = []

@@ -31,11 +31,9 @@ identifiable combinations of each redundant group. A selection that is
 merely ill-conditioned is full rank: its estimates are valid but have large
 standard errors; ``identifiability.condition_number`` says how ill.
 
-Several postures. Stacking postures (:func:`stack_postures`) estimates one
-spectrum per parameter for all of them, while the true parameter vibration
-differs from posture to posture. The estimate then equals, up to noise, the
-matrix-weighted average of the per-posture truths (DESIGN.md, "Validation
-against truth"), :func:`matrix_weighted_truth`.
+Several postures are stacked into one problem by
+:mod:`calib.vibration.postures`, which also gives the estimate to expect when
+the true parameter vibration differs from posture to posture.
 """
 
 from __future__ import annotations
@@ -47,7 +45,6 @@ import numpy as np
 
 from calib.errors import CalibInputError
 from calib.static.identifiability import (
-    PROJECTOR_TOL,
     IdentifiabilityReport,
     analyze,
     format_combination,
@@ -55,19 +52,22 @@ from calib.static.identifiability import (
 from calib.static.linalg import column_norms
 from calib.static.residuals import Problem
 
+from .solver import (
+    ScaledPinv,
+    line_batches,
+    line_weights,
+    per_line_svd,
+    rank_rtol,
+    real_matrix,
+    spectra_matrix,
+)
+
 __all__ = [
     "CombinationSpectrum",
     "Decomposition",
-    "WeightedTruth",
     "decompose",
-    "matrix_weighted_truth",
     "site_jacobian",
-    "stack_postures",
 ]
-
-#: target number of float64 elements of one batch of per-line weighted Jacobians
-_BATCH_ELEMENTS = 2_000_000
-
 
 # ---------------------------------------------------------------- results
 
@@ -236,74 +236,7 @@ class Decomposition:
         return (self.spectra - t) / self.std
 
 
-@dataclass(frozen=True, eq=False)
-class WeightedTruth:
-    """What a stacked decomposition must find when each posture has its own truth.
-
-    Attributes
-    ----------
-    spectra : complex array, shape (n_params, n_freq)
-        ``(sum_p X_p^T W_p X_p)^+ sum_p X_p^T W_p X_p delta_p`` per line [SI / N]
-        (pseudo-inverse in the same column-scaled coordinates as
-        :func:`decompose`, so redundant parameters match too).
-    mean : complex array, shape (n_params, n_freq)
-        Plain mean of the per-posture truths.
-    spread : array, shape (n_params, n_freq)
-        ``sqrt(mean_p |delta_p - mean|^2)``: how much the truth differs between
-        postures, to report beside the estimate.
-    n_postures : int
-    """
-
-    spectra: np.ndarray
-    mean: np.ndarray
-    spread: np.ndarray
-    n_postures: int
-
-
 # ---------------------------------------------------------------- validation
-
-
-def _real_matrix(a, name: str) -> np.ndarray:
-    arr = np.asarray(a)
-    if np.iscomplexobj(arr):
-        raise CalibInputError(f"{name}: expected a real matrix, got complex values")
-    try:
-        arr = arr.astype(float)
-    except (TypeError, ValueError):
-        raise CalibInputError(f"{name}: expected an array of numbers") from None
-    if arr.ndim != 2 or arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise CalibInputError(f"{name}: expected shape (n_rows, n_params), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise CalibInputError(f"{name}: expected finite values, found NaN or inf")
-    return arr
-
-
-def _spectra_matrix(a, name: str, n_rows: int) -> np.ndarray:
-    try:
-        arr = np.asarray(a).astype(complex)
-    except (TypeError, ValueError):
-        raise CalibInputError(f"{name}: expected an array of (complex) numbers") from None
-    if arr.ndim != 2 or arr.shape[0] != n_rows or arr.shape[1] == 0:
-        raise CalibInputError(
-            f"{name}: expected shape ({n_rows}, n_freq), one row per Jacobian row, got {arr.shape}"
-        )
-    return arr
-
-
-def _weights(weights, n_rows: int, n_freq: int, name: str = "weights") -> np.ndarray | None:
-    if weights is None:
-        return None
-    try:
-        w = np.asarray(weights, dtype=float)
-    except (TypeError, ValueError):
-        raise CalibInputError(f"{name}: expected an array of numbers") from None
-    if w.shape not in ((n_rows,), (n_rows, n_freq)):
-        raise CalibInputError(
-            f"{name}: expected shape ({n_rows},) or ({n_rows}, {n_freq}), got {w.shape}"
-        )
-    if not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise CalibInputError(f"{name}: expected finite values >= 0 (e.g. coherence)")
-    return w
 
 
 def _clean_spectra(Y: np.ndarray, W: np.ndarray, name: str) -> np.ndarray:
@@ -340,73 +273,6 @@ def _unit_factors(unit_factors, m: int) -> np.ndarray:
             f"unit_factors: expected {m} finite values > 0 (SI value per file-unit value)"
         )
     return f
-
-
-def _rtol(rtol) -> float:
-    r = float(rtol)
-    if not (0.0 < r < 1.0):
-        raise CalibInputError(f"rtol: expected a value in (0, 1), got {rtol!r}")
-    return r
-
-
-# ---------------------------------------------------------------- solver core
-
-
-@dataclass(frozen=True, eq=False)
-class _Pinv:
-    """Kept right singular vectors of weighted, column-scaled Jacobians.
-
-    ``G^+ = D^-1 V S^-2 V^T D^-1`` with ``G = X^T W X``; one set (``Vt`` of
-    shape (k, m)) or one per line (shape (F, k, m), ``inv_s`` zero where not kept).
-    """
-
-    Vt: np.ndarray
-    inv_s: np.ndarray
-    D: np.ndarray
-
-    def apply_normal(self, b: np.ndarray) -> np.ndarray:
-        """``G^+ b`` for ``b`` of shape (m, F)."""
-        bs = b / self.D[:, None]
-        if self.Vt.ndim == 2:
-            t = (self.Vt @ bs) * (self.inv_s**2)[:, None]
-            return (self.Vt.T @ t) / self.D[:, None]
-        t = np.einsum("fkm,mf->fk", self.Vt, bs) * self.inv_s**2
-        return np.einsum("fkm,fk->mf", self.Vt, t) / self.D[:, None]
-
-    def quad(self, A: np.ndarray) -> np.ndarray:
-        """``diag(A G^+ A^T)`` for rows ``A`` (q, m): shape (q,) or (q, F)."""
-        As = A / self.D
-        if self.Vt.ndim == 2:
-            return np.sum((As @ self.Vt.T * self.inv_s) ** 2, axis=1)
-        t = np.einsum("fkm,qm->qfk", self.Vt, As) * self.inv_s
-        return np.sum(t**2, axis=2)
-
-    def estimable(self, A: np.ndarray) -> np.ndarray:
-        """Whether each row of ``A`` (in SI) lies in the row space: (q,) or (q, F)."""
-        As = A / self.D
-        As = As / np.maximum(np.linalg.norm(As, axis=1, keepdims=True), 1e-300)
-        kept = (self.inv_s > 0).astype(float)
-        if self.Vt.ndim == 2:
-            inside = np.sum((As @ self.Vt.T * kept) ** 2, axis=1)
-        else:
-            inside = np.sum((np.einsum("fkm,qm->qfk", self.Vt, As) * kept) ** 2, axis=2)
-        return 1.0 - inside < PROJECTOR_TOL
-
-
-def _batches(n_freq: int, n_rows: int, m: int):
-    size = max(1, _BATCH_ELEMENTS // max(1, n_rows * m))
-    for start in range(0, n_freq, size):
-        yield slice(start, min(n_freq, start + size))
-
-
-def _per_line_svd(X: np.ndarray, sw: np.ndarray, D: np.ndarray, rtol: float):
-    """Thin SVDs of ``diag(sw[:, f]) X D^-1`` for the lines of ``sw`` (n, F)."""
-    Xs = sw.T[:, :, None] * (X / D)[None]
-    U, s, Vt = np.linalg.svd(Xs, full_matrices=False)
-    smax = s[:, :1]
-    keep = (s > rtol * smax) & (smax > 0)
-    inv_s = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-    return U, inv_s, Vt
 
 
 # ---------------------------------------------------------------- decomposition
@@ -470,12 +336,12 @@ def decompose(
     ``s_f^2 = sum_i w_if |r_if|^2 / (n_f - rank_f)`` with ``n_f`` the rows of
     nonzero weight, and ``std = sqrt(diag((X^T W X)^+)) s_f``.
     """
-    X = _real_matrix(jacobian, "jacobian")
+    X = real_matrix(jacobian, "jacobian")
     n, m = X.shape
-    Y = _spectra_matrix(spectra, "spectra", n)
+    Y = spectra_matrix(spectra, "spectra", n)
     F = Y.shape[1]
-    W = _weights(weights, n, F)
-    rtol = _rtol(rtol)
+    W = line_weights(weights, n, F)
+    rtol = rank_rtol(rtol)
     names_t = _names(names, m)
     f = _unit_factors(unit_factors, m)
     W_full = np.ones((n, 1)) if W is None else (W[:, None] if W.ndim == 1 else W)
@@ -492,7 +358,7 @@ def decompose(
         sw = np.sqrt(w_rep)
         U, s, Vt = np.linalg.svd(Xr / D, full_matrices=False)
         k = min(report.rank, len(s))
-        pinv = _Pinv(Vt[:k], 1.0 / s[:k], D)
+        pinv = ScaledPinv(Vt[:k], 1.0 / s[:k], D)
         beta = (pinv.Vt.T @ (pinv.inv_s[:, None] * (U[:, :k].T @ (sw[:, None] * Y)))) / D[:, None]
         cdiag = np.broadcast_to(pinv.quad(np.eye(m))[:, None], (m, F))
         ident = np.broadcast_to(report.identifiable[:, None], (m, F))
@@ -509,9 +375,9 @@ def decompose(
         cvar = np.empty((len(A), F))
         cest = np.empty((len(A), F), bool)
         eye = np.eye(m)
-        for sl in _batches(F, n, m):
-            U, inv_s, Vt = _per_line_svd(X, sw_all[:, sl], D, rtol)
-            pinv = _Pinv(Vt, inv_s, D)
+        for sl in line_batches(F, n, m):
+            U, inv_s, Vt = per_line_svd(X, sw_all[:, sl], D, rtol)
+            pinv = ScaledPinv(Vt, inv_s, D)
             proj = np.einsum("fnk,nf->fk", U, sw_all[:, sl] * Y[:, sl]) * inv_s
             beta[:, sl] = np.einsum("fkm,fk->mf", Vt, proj) / D[:, None]
             cdiag[:, sl] = pinv.quad(eye)
@@ -570,168 +436,6 @@ def _combination_rows(report: IdentifiabilityReport, f: np.ndarray):
             info.append((g.names, c.copy(), c_si, format_combination(c, g.names)))
     A = np.array(rows) if rows else np.zeros((0, len(report.names)))
     return A, info
-
-
-# ---------------------------------------------------------------- postures
-
-
-def _posture_weights(weights, rows: Sequence[int], n_freq: int) -> list | None:
-    if weights is None:
-        return None
-    if len(weights) != len(rows):
-        raise CalibInputError(
-            f"weights: expected one entry (or None) per posture ({len(rows)}), got {len(weights)}"
-        )
-    return [
-        None if w is None else _weights(w, r, n_freq, f"weights[{p}]")
-        for p, (w, r) in enumerate(zip(weights, rows, strict=True))
-    ]
-
-
-def _stack_weights(ws: list | None, rows: Sequence[int], n_freq: int) -> np.ndarray | None:
-    if ws is None or all(w is None for w in ws):
-        return None
-    full = [np.ones(r) if w is None else w for w, r in zip(ws, rows, strict=True)]
-    if all(w.ndim == 1 for w in full):
-        return np.concatenate(full)
-    return np.concatenate(
-        [w if w.ndim == 2 else np.repeat(w[:, None], n_freq, axis=1) for w in full]
-    )
-
-
-def _posture_jacobians(jacobians) -> list[np.ndarray]:
-    if len(jacobians) == 0:
-        raise CalibInputError("jacobians: expected at least one posture")
-    Xs = [_real_matrix(X, f"jacobians[{p}]") for p, X in enumerate(jacobians)]
-    m = Xs[0].shape[1]
-    for p, X in enumerate(Xs):
-        if X.shape[1] != m:
-            raise CalibInputError(
-                f"jacobians[{p}]: {X.shape[1]} parameter columns, expected {m} like posture 0"
-            )
-    return Xs
-
-
-def stack_postures(
-    jacobians: Sequence[np.ndarray],
-    spectra: Sequence[np.ndarray],
-    weights: Sequence[np.ndarray | None] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Concatenate several postures into one decomposition problem.
-
-    Parameters
-    ----------
-    jacobians : sequence of arrays, shape (rows_p, n_params)
-        Per-posture Jacobians [m per SI parameter unit], same parameter columns.
-    spectra : sequence of complex arrays, shape (rows_p, n_freq)
-        Per-posture receptances [m/N] on a common frequency grid.
-    weights : sequence of (None or array of shape (rows_p,) or (rows_p, n_freq)), optional
-        Per-posture weights; ``None`` entries mean weight 1.
-
-    Returns
-    -------
-    jacobian : array, shape (sum rows_p, n_params)
-    spectra : complex array, shape (sum rows_p, n_freq)
-    weights : array, shape (sum rows_p,) or (sum rows_p, n_freq), or None
-        Per-row weights when all given weights are per row, else per row and line.
-
-    Examples
-    --------
-    >>> X, Y, W = stack_postures(Xs, Ys, Ws)  # doctest: +SKIP
-    >>> dec = decompose(X, Y, weights=W, names=names)  # doctest: +SKIP
-    """
-    Xs = _posture_jacobians(jacobians)
-    if len(spectra) != len(Xs):
-        raise CalibInputError(
-            f"spectra: expected one array per posture ({len(Xs)}), got {len(spectra)}"
-        )
-    Ys = [
-        _spectra_matrix(Y, f"spectra[{p}]", X.shape[0])
-        for p, (X, Y) in enumerate(zip(Xs, spectra, strict=True))
-    ]
-    F = Ys[0].shape[1]
-    for p, Y in enumerate(Ys):
-        if Y.shape[1] != F:
-            raise CalibInputError(f"spectra[{p}]: {Y.shape[1]} lines, expected {F} like posture 0")
-    rows = [X.shape[0] for X in Xs]
-    W = _stack_weights(_posture_weights(weights, rows, F), rows, F)
-    return np.concatenate(Xs), np.concatenate(Ys), W
-
-
-def matrix_weighted_truth(
-    jacobians: Sequence[np.ndarray],
-    truths: Sequence[np.ndarray],
-    weights: Sequence[np.ndarray | None] | None = None,
-    *,
-    rtol: float = 1e-8,
-) -> WeightedTruth:
-    """The stacked estimate's expectation when each posture has its own truth.
-
-    With ``Y_p = X_p delta_p(w)`` at posture ``p``, the stacked least-squares
-    solution is ``(sum_p X_p^T W_p X_p)^+ sum_p X_p^T W_p X_p delta_p`` at every
-    line (DESIGN.md, "Validation against truth"); a noisy :func:`decompose` of
-    the stacked postures must equal it within its standard errors.
-
-    Parameters
-    ----------
-    jacobians : sequence of arrays, shape (rows_p, n_params)
-        Per-posture Jacobians [m per SI parameter unit].
-    truths : sequence of complex arrays, shape (n_params, n_freq)
-        True parameter spectra at each posture [SI / N].
-    weights : sequence of (None or array of shape (rows_p,) or (rows_p, n_freq)), optional
-        As for :func:`stack_postures`.
-    rtol : float
-        Rank threshold, as in :func:`decompose` (same scaled pseudo-inverse).
-
-    Returns
-    -------
-    WeightedTruth
-    """
-    Xs = _posture_jacobians(jacobians)
-    m = Xs[0].shape[1]
-    if len(truths) != len(Xs):
-        raise CalibInputError(
-            f"truths: expected one array per posture ({len(Xs)}), got {len(truths)}"
-        )
-    T: list[np.ndarray] = []
-    for p, t in enumerate(truths):
-        a = np.asarray(t).astype(complex)
-        if a.ndim != 2 or a.shape[0] != m or (T and a.shape != T[0].shape):
-            want = f"({m}, n_freq)" if not T else str(T[0].shape)
-            raise CalibInputError(f"truths[{p}]: expected shape {want}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise CalibInputError(f"truths[{p}]: expected finite values")
-        T.append(a)
-    F = T[0].shape[1]
-    rtol = _rtol(rtol)
-    rows = [X.shape[0] for X in Xs]
-    ws = _posture_weights(weights, rows, F)
-    W = _stack_weights(ws, rows, F)
-    X = np.concatenate(Xs)
-    n = X.shape[0]
-    Wf = np.ones((n, 1)) if W is None else (W[:, None] if W.ndim == 1 else W)
-    # right-hand side sum_p X_p^T W_p X_p delta_p, posture by posture
-    b = np.zeros((m, F), complex)
-    start = 0
-    for Xp, t, r in zip(Xs, T, rows, strict=True):
-        b += Xp.T @ (Wf[start : start + r] * (Xp @ t))
-        start += r
-    w_rep = np.ones(n) if W is None else (W if W.ndim == 1 else W.mean(axis=1))
-    Xr = X * np.sqrt(w_rep)[:, None]
-    D = column_norms(Xr)
-    if W is None or W.ndim == 1:
-        _, s, Vt = np.linalg.svd(Xr / D, full_matrices=False)
-        k = int(np.count_nonzero(s > rtol * s[0])) if s[0] > 0 else 0
-        spectra = _Pinv(Vt[:k], 1.0 / s[:k], D).apply_normal(b)
-    else:
-        spectra = np.empty((m, F), complex)
-        for sl in _batches(F, n, m):
-            _, inv_s, Vt = _per_line_svd(X, np.sqrt(W[:, sl]), D, rtol)
-            spectra[:, sl] = _Pinv(Vt, inv_s, D).apply_normal(b[:, sl])
-    stack = np.stack(T)
-    mean = stack.mean(axis=0)
-    spread = np.sqrt(np.mean(np.abs(stack - mean) ** 2, axis=0))
-    return WeightedTruth(spectra, mean, spread, len(T))
 
 
 # ---------------------------------------------------------------- model interface
