@@ -53,7 +53,7 @@ def _state_space(damping: np.ndarray):
     return A, B
 
 
-def _accelerance(A, B, freq_hz) -> np.ndarray:
+def _inertance(A, B, freq_hz) -> np.ndarray:
     Ca, Da = A[4:], B[4:]
     jw = 2j * np.pi * freq_hz
     X = np.linalg.solve(jw[:, None, None] * np.eye(8) - A, np.broadcast_to(B, (jw.size, 8, 1)))
@@ -71,7 +71,7 @@ def _exact_modes(A, B):
 
 
 A_SYS, B_SYS = _state_space(_chain(DAMPERS))
-H_ACC = _accelerance(A_SYS, B_SYS, FREQ)
+H_ACC = _inertance(A_SYS, B_SYS, FREQ)
 POLES, RESIDUES = _exact_modes(A_SYS, B_SYS)
 F_EXACT, ZETA_EXACT = frequency_damping(POLES)
 
@@ -95,8 +95,8 @@ def noisy_fit():
 def test_reference_system():
     np.testing.assert_allclose(F_EXACT, [14.0, 52.0, 56.0, 88.0], rtol=2e-3)
     assert np.all((ZETA_EXACT > 0.005) & (ZETA_EXACT < 0.04))
-    # the accelerance tends to 1/m1 = 0.5 at the driving point far above the modes
-    far = _accelerance(A_SYS, B_SYS, np.array([1e5]))
+    # the inertance tends to 1/m1 = 0.5 at the driving point far above the modes
+    far = _inertance(A_SYS, B_SYS, np.array([1e5]))
     assert abs(far[0, 0] - 0.5) < 1e-4
 
 
@@ -193,7 +193,7 @@ def test_lsfd_with_exact_poles_and_residuals():
 def test_mass_normalized_shapes_with_proportional_damping():
     K = _chain(SPRINGS)
     A, B = _state_space(2e-5 * K)
-    H = _accelerance(A, B, FREQ)
+    H = _inertance(A, B, FREQ)
     fit = extract_modes(FREQ, H, f_min=2.0, f_max=120.0)
     phi = fit.model.mass_normalized_shapes(0)
     _, vec = np.linalg.eigh(np.diag(MASSES**-0.5) @ K @ np.diag(MASSES**-0.5))
