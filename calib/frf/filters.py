@@ -55,7 +55,8 @@ def decimate(x: np.ndarray, factor: int, *, axis: int = -1) -> np.ndarray:
     Returns
     -------
     array
-        ``ceil(n / factor)`` samples along ``axis``.
+        ``ceil(n / factor)`` samples along ``axis``, in the unit of ``x``,
+        sampled at ``fs / factor``.
     """
     x = real_samples(x, "x")
     q = integer(factor, "factor", 1)
@@ -92,6 +93,7 @@ def antialias_lowpass(x: np.ndarray, fs: float, cutoff_hz: float, *, axis: int =
     Returns
     -------
     array, same shape as x
+        Filtered samples, in the unit of ``x``.
     """
     x = real_samples(x, "x")
     fs = positive(fs, "fs")

@@ -24,6 +24,7 @@ def mac(phi_a: np.ndarray, phi_b: np.ndarray) -> np.ndarray:
     Returns
     -------
     array, shape (n_a, n_b)
+        ``MAC_ij``, dimensionless, in [0, 1].
     """
     a = np.asarray(phi_a, dtype=complex)
     b = np.asarray(phi_b, dtype=complex)

@@ -169,6 +169,7 @@ class ModalModel:
         Returns
         -------
         complex array, shape (n_outputs, n_freq)
+            FRFs in ``frf_form``: [m/N], [(m/s)/N] or [(m/s^2)/N].
         """
         f = frequencies(freq_hz)
         form = self.frf_form if frf_form is None else check_form(frf_form)
@@ -202,6 +203,7 @@ class ModalModel:
         Returns
         -------
         complex array, shape (n_outputs, n_modes)
+            Mode shapes [kg^-1/2].
         """
         q = integer(driving_point, "driving_point", 0)
         if q >= self.n_outputs:

@@ -112,7 +112,9 @@ def stack_postures(
     Returns
     -------
     jacobian : array, shape (sum rows_p, n_params)
+        The Jacobians one above the other [m per SI parameter unit].
     spectra : complex array, shape (sum rows_p, n_freq)
+        The receptances one above the other [m/N].
     weights : array, shape (sum rows_p,) or (sum rows_p, n_freq), or None
         Per-row weights when all given weights are per row, else per row and line.
 
