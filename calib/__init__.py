@@ -21,11 +21,11 @@ from typing import TYPE_CHECKING, Any
 _EXPORTS: dict[str, str] = {
     "CalibInputError": "calib.errors",
     "CalibrationResult": "calib.static.identify",
-    "FRFEstimate": "calib.frf.estimate",
+    "FRFEstimate": "calib.frf",
     "IdentifiabilityReport": "calib.static.identifiability",
     "IterationLog": "calib.static.marquardt",
     "MeasurementSet": "calib.static.measurements",
-    "ModalModel": "calib.modal.lscf",
+    "ModalModel": "calib.modal",
     "NoiseModel": "calib.static.noise",
     "Parameter": "calib.kinematics.model",
     "Problem": "calib.static.residuals",
@@ -37,21 +37,21 @@ _EXPORTS: dict[str, str] = {
     "THESIS_CASES": "calib.static.selection",
     "analyze": "calib.static.identifiability",
     "chain_frames": "calib.kinematics.chain",
-    "estimate_frf": "calib.frf.estimate",
-    "estimate_frf_realizations": "calib.frf.estimate",
-    "extract_modes": "calib.modal.lscf",
+    "estimate_frf": "calib.frf",
+    "estimate_frf_realizations": "calib.frf",
+    "extract_modes": "calib.modal",
     "fit_pose": "calib.static.poses",
     "holdout_check": "calib.static.results",
     "identify": "calib.static.identify",
     "inverse_kinematics": "calib.kinematics.inverse",
-    "mac": "calib.modal.lscf",
+    "mac": "calib.modal",
     "marquardt": "calib.static.marquardt",
     "parse_selection": "calib.static.selection",
     "points_to_poses": "calib.static.poses",
     "position_errors": "calib.static.results",
     "read_measurements": "calib.io",
     "read_model": "calib.io",
-    "read_uff58": "calib.frf.uff58",
+    "read_uff58": "calib.frf",
     "result_record": "calib.static.results",
     "site_positions": "calib.kinematics.chain",
     "slot_poses": "calib.kinematics.chain",
@@ -59,7 +59,7 @@ _EXPORTS: dict[str, str] = {
     "write_json": "calib.io",
     "write_measurements": "calib.io",
     "write_model": "calib.io",
-    "write_uff58": "calib.frf.uff58",
+    "write_uff58": "calib.frf",
 }
 
 __all__ = [
@@ -124,13 +124,12 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # the same names for type checkers and IDEs, never imported at run time
     from calib.errors import CalibInputError
-    from calib.frf.estimate import FRFEstimate, estimate_frf, estimate_frf_realizations
-    from calib.frf.uff58 import read_uff58, write_uff58
+    from calib.frf import FRFEstimate, estimate_frf, estimate_frf_realizations, read_uff58, write_uff58
     from calib.io import read_measurements, read_model, write_json, write_measurements, write_model
     from calib.kinematics.chain import chain_frames, site_positions, slot_poses
     from calib.kinematics.inverse import inverse_kinematics
     from calib.kinematics.model import Parameter, Quantity, RobotModel, Site
-    from calib.modal.lscf import ModalModel, extract_modes, mac
+    from calib.modal import ModalModel, extract_modes, mac
     from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
     from calib.static.identify import CalibrationResult, identify
     from calib.static.marquardt import IterationLog, Status, marquardt

@@ -1,4 +1,4 @@
-"""Modal extraction (calib.modal.lscf) on the exact FRFs of a 4-DOF chain with two close modes.
+"""Modal extraction (calib.modal) on the exact FRFs of a 4-DOF chain with two close modes.
 
 The reference is a chain ground - k1 - m1 - k2 - m2 - k3 - m3 - k4 - m4 -
 k5 - ground with a damper parallel to each spring (not proportional to
@@ -13,13 +13,15 @@ of ``A``.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
-from calib.modal.lscf import (
+from calib.frf.forms import convert_frf
+from calib.modal import (
     ModalModel,
     StabilizationDiagram,
-    convert_frf,
     extract_modes,
     frequency_damping,
     lscf_poles,
@@ -28,6 +30,7 @@ from calib.modal.lscf import (
     select_poles,
     stabilization,
 )
+from calib.modal.lscf import LSCFEstimator
 
 MASSES = np.array([2.0, 1.0, 1.5, 1.0])  # [kg]
 SPRINGS = np.array([2.036e5, 2.09e4, 1.534e5, 8.77e4, 9.03e3])  # [N/m]
@@ -50,7 +53,7 @@ def _state_space(damping: np.ndarray):
     return A, B
 
 
-def _accelerance(A, B, freq_hz) -> np.ndarray:
+def _inertance(A, B, freq_hz) -> np.ndarray:
     Ca, Da = A[4:], B[4:]
     jw = 2j * np.pi * freq_hz
     X = np.linalg.solve(jw[:, None, None] * np.eye(8) - A, np.broadcast_to(B, (jw.size, 8, 1)))
@@ -68,7 +71,7 @@ def _exact_modes(A, B):
 
 
 A_SYS, B_SYS = _state_space(_chain(DAMPERS))
-H_ACC = _accelerance(A_SYS, B_SYS, FREQ)
+H_ACC = _inertance(A_SYS, B_SYS, FREQ)
 POLES, RESIDUES = _exact_modes(A_SYS, B_SYS)
 F_EXACT, ZETA_EXACT = frequency_damping(POLES)
 
@@ -92,8 +95,8 @@ def noisy_fit():
 def test_reference_system():
     np.testing.assert_allclose(F_EXACT, [14.0, 52.0, 56.0, 88.0], rtol=2e-3)
     assert np.all((ZETA_EXACT > 0.005) & (ZETA_EXACT < 0.04))
-    # the accelerance tends to 1/m1 = 0.5 at the driving point far above the modes
-    far = _accelerance(A_SYS, B_SYS, np.array([1e5]))
+    # the inertance tends to 1/m1 = 0.5 at the driving point far above the modes
+    far = _inertance(A_SYS, B_SYS, np.array([1e5]))
     assert abs(far[0, 0] - 0.5) < 1e-4
 
 
@@ -116,7 +119,7 @@ def test_synthesis_reproduces_the_frfs(exact_fit):
     assert np.linalg.norm(H - H_ACC) / np.linalg.norm(H_ACC) < 1e-6
     # and in receptance form, from the same model
     H_rec = exact_fit.model.synthesize(FREQ, frf_form="receptance")
-    H_rec_exact = convert_frf(H_ACC, FREQ, from_form="accelerance", to_form="receptance")
+    H_rec_exact = convert_frf(H_ACC, FREQ, from_form="inertance", to_form="receptance")
     assert np.linalg.norm(H_rec - H_rec_exact) / np.linalg.norm(H_rec_exact) < 1e-6
 
 
@@ -131,12 +134,12 @@ def test_noisy_modes(noisy_fit):
 
 
 def test_receptance_input_gives_the_same_poles(exact_fit):
-    H_rec = convert_frf(H_ACC, FREQ, from_form="accelerance", to_form="receptance")
+    H_rec = convert_frf(H_ACC, FREQ, from_form="inertance", to_form="receptance")
     fit = extract_modes(FREQ, H_rec, f_min=2.0, f_max=120.0, frf_form="receptance")
     assert fit.model.frf_form == "receptance"
     np.testing.assert_allclose(fit.model.frequencies_hz, exact_fit.model.frequencies_hz, rtol=1e-7)
     np.testing.assert_allclose(fit.model.damping_ratio, exact_fit.model.damping_ratio, rtol=1e-4)
-    H = fit.model.synthesize(FREQ, frf_form="accelerance")
+    H = fit.model.synthesize(FREQ, frf_form="inertance")
     assert np.linalg.norm(H - H_ACC) / np.linalg.norm(H_ACC) < 1e-6
     # lscf_poles converts to one internal form: the same physical poles whatever the input
     # form, up to rounding (which sets the extra poles of an over-specified noise-free model
@@ -171,7 +174,7 @@ def test_stabilization_diagram_and_selection():
 
 
 def test_lsfd_with_exact_poles_and_residuals():
-    model = lsfd_residues(FREQ, H_ACC, POLES, frf_form="accelerance")
+    model = lsfd_residues(FREQ, H_ACC, POLES, frf_form="inertance")
     np.testing.assert_allclose(model.mode_shapes, RESIDUES, rtol=1e-8)
     assert np.all(np.abs(model.lower_residual) < 1e-8)
     # fit only the 52 and 56 Hz modes in 40-70 Hz: the residuals stand in for the others
@@ -190,7 +193,7 @@ def test_lsfd_with_exact_poles_and_residuals():
 def test_mass_normalized_shapes_with_proportional_damping():
     K = _chain(SPRINGS)
     A, B = _state_space(2e-5 * K)
-    H = _accelerance(A, B, FREQ)
+    H = _inertance(A, B, FREQ)
     fit = extract_modes(FREQ, H, f_min=2.0, f_max=120.0)
     phi = fit.model.mass_normalized_shapes(0)
     _, vec = np.linalg.eigh(np.diag(MASSES**-0.5) @ K @ np.diag(MASSES**-0.5))
@@ -215,8 +218,26 @@ def test_mac():
         mac(np.zeros(4), phi)
 
 
+def test_lscf_poles_of_real_roots_are_finite_not_nan():
+    # a first-order low-pass: at order 2 both denominator roots are real, which made
+    # np.roots return a real array and np.log give NaN (with a RuntimeWarning)
+    f = np.linspace(1.0, 100.0, 200)
+    H = (1.0 / (1.0 + 1j * f / 10.0))[None]
+    est = LSCFEstimator(f, H, 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = est.poles(2)
+        assert lscf_poles(f, H, order=2, frf_form="mobility").size == 0  # no conjugate pair
+    assert s.dtype == complex and s.size == 2 and np.all(np.isfinite(s))
+    z = np.exp(s * est.Ts)  # back to the z-domain roots: real
+    np.testing.assert_allclose(z.imag, 0.0, atol=1e-12 * np.max(np.abs(z)))
+    neg = z.real < 0
+    assert neg.any()  # a negative real root maps to Im(s) = pi / Ts, not NaN
+    np.testing.assert_allclose(s[neg].imag, np.pi / est.Ts, rtol=1e-12)
+
+
 def test_convert_frf_round_trip():
-    H_mob = convert_frf(H_ACC, FREQ, from_form="accelerance", to_form="mobility")
+    H_mob = convert_frf(H_ACC, FREQ, from_form="inertance", to_form="mobility")
     w = 2 * np.pi * FREQ
     np.testing.assert_allclose(H_mob, H_ACC / (1j * w), rtol=1e-14)
     back = convert_frf(H_mob, FREQ, from_form="mobility", to_form="inertance")
