@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.dynamics.model import A4_VIBRATION_COMPLIANCE, TABLE_3_1_HZ, ServoSettings
+from bench.dynamics import A4_VIBRATION_COMPLIANCE, TABLE_3_1_HZ, ServoSettings
 from bench.report.figures import _plt, save_figure
 from bench.report.html import Report
 from bench.robot.a4 import a4_posture_plan

@@ -21,7 +21,7 @@ import numpy as np
 from mujoco import rollout
 from scipy import signal
 
-from bench.dynamics.model import modal_posture
+from bench.dynamics import modal_posture
 from bench.robot.a4 import a4_nominal
 from bench.vibration.rig import build_rig
 from bench.vibration.shaker_test import Excitation, _state, linear_model, run_test

@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from bench.dynamics.model import (
+from bench.dynamics import (
     A4_VIBRATION_COMPLIANCE,
-    A4_VIBRATION_DESIGN,
     QUILL_LATERAL,
     QUILL_LONGITUDINAL,
     TABLE_3_1_HZ,
@@ -22,7 +21,6 @@ from bench.dynamics.model import (
     mck,
     modal_posture,
     modes,
-    tune_to_table_3_1,
 )
 from bench.robot.a4 import a4_nominal, a4_random_postures
 from bench.robot.mjcf import qpos_from_theta, site_positions_mujoco
@@ -48,13 +46,6 @@ def continuous(robot):
 def discrete(robot):
     m, _, _ = robot
     return modes(linearize(m), sites=SITES)
-
-
-def test_compliance_matches_design():
-    assert [c.name for c in A4_VIBRATION_COMPLIANCE] == [j.name for j in A4_VIBRATION_DESIGN]
-    assert {c.parameter for c in A4_VIBRATION_COMPLIANCE} >= {"a2", "b2", "c2", "beta3", "gamma3"}
-    for cj in A4_VIBRATION_COMPLIANCE:
-        assert cj.stiffness > 0 and cj.damping > 0
 
 
 def test_table_3_1_at_modal_posture_servos_on(continuous):
@@ -295,17 +286,3 @@ def test_servo_settings():
         ServoSettings(mode="off")
     with pytest.raises(ValueError):
         s.gains(0.0)
-
-
-def test_tuning_reproduces_the_committed_constants():
-    result = tune_to_table_3_1()
-    print(f"\n{result.message}; {result.nfev} evaluations in {result.seconds:.2f} s")
-    assert result.success
-    assert result.seconds < 20.0
-    for got, committed in zip(result.compliance, A4_VIBRATION_COMPLIANCE, strict=True):
-        assert got.name == committed.name
-        assert got.stiffness == pytest.approx(committed.stiffness, rel=1e-3)
-        assert got.damping == pytest.approx(committed.damping, rel=1e-2)
-    assert np.all(np.abs(result.freq_hz[:12] / TABLE - 1) < 0.05)
-    assert np.all(result.dominance > 0.58)
-    assert result.sag < 1.05e-3

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bench.dynamics.model import modal_posture
+from bench.dynamics import modal_posture
 from bench.robot.a4 import a4_nominal
 from bench.vibration.campaign import save_frf
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, acquire
@@ -117,7 +117,7 @@ def test_noise_and_nonlinear_distortion_are_told_apart(rig, lin):
 def test_servos_matter_little_and_orientation_a_lot():
     nom = a4_nominal()
     acc = {"loc16": ("link3", (0.015, 0.0, -0.05))}
-    from bench.dynamics.model import ServoSettings
+    from bench.dynamics import ServoSettings
 
     rng = np.random.default_rng(4)
     on = run_test(build_rig(nom, modal_posture(), accelerometers=acc), SHORT, rng)

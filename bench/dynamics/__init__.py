@@ -1,1 +1,62 @@
-"""dynamics."""
+"""The compliant dynamic A4 of the vibration tests: model, equilibrium, linear models, modes.
+
+- :mod:`bench.dynamics.spec`: the compliant, servo-held MjSpec/model
+  (:func:`dynamic_spec`, :func:`dynamic_model`), :class:`ServoSettings`, the
+  committed stiffnesses :data:`A4_VIBRATION_COMPLIANCE` (output of the offline
+  tuner ``tools/tune_a4_stiffness.py``) and Table 3.1;
+- :mod:`bench.dynamics.equilibrium`: the static equilibrium with the servos
+  holding (:func:`hold_equilibrium`);
+- :mod:`bench.dynamics.linear`: :func:`linearize` (``mjd_transitionFD``),
+  the continuous :func:`mck`, the exact FRF :func:`exact_frf`;
+- :mod:`bench.dynamics.modes`: natural frequencies, damping and shapes (:func:`modes`).
+"""
+
+from __future__ import annotations
+
+from .equilibrium import Equilibrium, hold_equilibrium
+from .linear import (
+    ElasticElement,
+    LinearModel,
+    bias_jacobians,
+    elastic_elements,
+    exact_frf,
+    linearize,
+    mck,
+)
+from .modes import Modes, modes
+from .spec import (
+    A4_VIBRATION_COMPLIANCE,
+    QUILL_LATERAL,
+    QUILL_LONGITUDINAL,
+    TABLE_3_1_HZ,
+    ServoSettings,
+    compliant_spec,
+    dynamic_model,
+    dynamic_spec,
+    equilibrium_keyframe,
+    modal_posture,
+)
+
+__all__ = [
+    "A4_VIBRATION_COMPLIANCE",
+    "QUILL_LATERAL",
+    "QUILL_LONGITUDINAL",
+    "TABLE_3_1_HZ",
+    "ElasticElement",
+    "Equilibrium",
+    "LinearModel",
+    "Modes",
+    "ServoSettings",
+    "bias_jacobians",
+    "compliant_spec",
+    "dynamic_model",
+    "dynamic_spec",
+    "elastic_elements",
+    "equilibrium_keyframe",
+    "exact_frf",
+    "hold_equilibrium",
+    "linearize",
+    "mck",
+    "modal_posture",
+    "modes",
+]

@@ -21,7 +21,7 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 
-from bench.dynamics.model import LinearModel, exact_frf
+from bench.dynamics import LinearModel, exact_frf
 from bench.robot.compliance import parameter_of_joint
 from bench.vibration.shaker_test import Rig
 from calib.frf.estimate import inertance_to_receptance

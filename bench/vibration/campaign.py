@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.dynamics.model import TABLE_3_1_HZ
+from bench.dynamics import TABLE_3_1_HZ
 from bench.report.figures import _plt, save_figure
 from bench.robot.a4 import a4_nominal
 from bench.static.synthetic import perturb
@@ -31,7 +31,7 @@ from bench.vibration.experiments import (
     modal_test,
     preliminary_tests,
 )
-from bench.vibration.shaker_test import Excitation, TestData
+from bench.vibration.shaker_test import Excitation, ShakerRecording
 from calib.frf.uff58 import write_uff58
 from calib.io.files import atomic_output, write_json
 from calib.static.results import code_version, parameter_values
@@ -42,7 +42,7 @@ DEFAULT_SEED = 20261213
 _DIRS = {"x": 1, "y": 2, "z": 3}
 
 
-def save_frf(test: TestData, path: str | Path, *, seed: int, series: bool = True) -> Path:
+def save_frf(test: ShakerRecording, path: str | Path, *, seed: int, series: bool = True) -> Path:
     """Write a test's FRFs (and time series) as ``.npz`` plus a UFF 58 twin, atomically."""
     path = Path(path)
     fields = dict(
@@ -85,7 +85,7 @@ def save_frf(test: TestData, path: str | Path, *, seed: int, series: bool = True
 
 
 def plot_frfs(
-    tests: list[TestData], labels: list[str], row: int, path: str | Path, title: str
+    tests: list[ShakerRecording], labels: list[str], row: int, path: str | Path, title: str
 ) -> Path:
     """Magnitude [dB re 1 m/s^2/N], phase and coherence of one output across tests."""
     plt = _plt()

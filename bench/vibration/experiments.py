@@ -22,10 +22,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from bench.dynamics.model import TABLE_3_1_HZ, ServoSettings, linearize, modal_posture, modes
+from bench.dynamics import TABLE_3_1_HZ, ServoSettings, linearize, modal_posture, modes
 from bench.robot.a4 import a4_posture_plan
 from bench.vibration.rig import EE_ACCELEROMETER, MODAL_LOCATIONS, build_rig, structure_model
-from bench.vibration.shaker_test import Excitation, TestData, linear_model, run_test
+from bench.vibration.shaker_test import Excitation, ShakerRecording, linear_model, run_test
 from calib.kinematics.model import RobotModel
 from calib.modal.lscf import extract_modes, mac
 
@@ -64,7 +64,7 @@ class Separation:
 
 
 def separation_db(
-    tests: list[TestData], row: int, *, f_min: float = 3.0, coherence: float = 0.9
+    tests: list[ShakerRecording], row: int, *, f_min: float = 3.0, coherence: float = 0.9
 ) -> Separation:
     """Separation between the FRFs of several tests at one output row (all pairs)."""
     lines = tests[0].lines
@@ -86,7 +86,7 @@ def separation_db(
     return Separation(float(d[k]), float(np.median(d)), float(fr[k]), len(d))
 
 
-def _row(test: TestData, name: str) -> int:
+def _row(test: ShakerRecording, name: str) -> int:
     return test.accel_names.index(name)
 
 
@@ -100,7 +100,7 @@ def preliminary_tests(
 ) -> dict:
     """Servos on/off, three power levels, six orientations (thesis Figures 3.7-3.9).
 
-    Returns a dict with, per group, the tests (``TestData``) and the
+    Returns a dict with, per group, the tests (``ShakerRecording``) and the
     :class:`Separation` of their local-y response at location 16.
     """
     say = progress or (lambda m: None)
@@ -156,7 +156,7 @@ class ModalTest:
 
     Attributes
     ----------
-    test : TestData
+    test : ShakerRecording
         FRFs at the 20 locations (60 channels).
     frequencies_hz, damping_ratio : arrays
         Identified modes in the band, ascending.
@@ -170,7 +170,7 @@ class ModalTest:
         Table 3.1.
     """
 
-    test: TestData
+    test: ShakerRecording
     frequencies_hz: np.ndarray
     damping_ratio: np.ndarray
     model_frequencies_hz: np.ndarray
@@ -238,7 +238,7 @@ def collection_run(
     exc: Excitation | None = None,
     orientation: str = "A",
     progress: Callable[[str], None] | None = None,
-) -> dict[int, TestData]:
+) -> dict[int, ShakerRecording]:
     """End-effector triaxial inertance FRFs at the 12 vibration postures."""
     exc = exc or Excitation()
     plan = a4_posture_plan()

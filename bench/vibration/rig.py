@@ -1,6 +1,6 @@
 """The vibration test set-up: compliant A4, shaker at an orientation, accelerometers.
 
-:func:`build_rig` puts together :func:`bench.dynamics.model.dynamic_spec` (the
+:func:`build_rig` puts together :func:`bench.dynamics.dynamic_spec` (the
 compliant, servo-held robot at a posture), the shaker with stinger and load
 cell (:mod:`bench.vibration.shaker`) at the end effector, and triaxial accelerometers
 at named places, compiles the model, solves the static equilibrium with the
@@ -17,7 +17,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from bench.dynamics.model import A4_VIBRATION_COMPLIANCE, ServoSettings, dynamic_spec
+from bench.dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings, dynamic_spec
 from bench.robot.statics import full_equilibrium
 from bench.vibration.shaker import (
     ShakerSettings,

@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from bench.dynamics.model import LinearModel, exact_frf, linearize
+from bench.dynamics import LinearModel, exact_frf, linearize
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
 from bench.vibration.excitation import multisine, transient_periods
 from calib.frf.estimate import FRFEstimate, NoiseDistortion, estimate_frf_realizations
@@ -33,7 +33,7 @@ from calib.frf.estimate import FRFEstimate, NoiseDistortion, estimate_frf_realiz
 __all__ = [
     "Excitation",
     "Rig",
-    "TestData",
+    "ShakerRecording",
     "amplifier_response",
     "exact_inertance",
     "linear_model",
@@ -135,7 +135,7 @@ class Rig:
 
 
 @dataclass(frozen=True, eq=False)
-class TestData:
+class ShakerRecording:
     """What a test produced.
 
     Attributes
@@ -171,7 +171,7 @@ class TestData:
 
 
 def linear_model(rig: Rig, eps: float = 1e-6) -> LinearModel:
-    """The rig linearized at its equilibrium (:func:`bench.dynamics.model.linearize`), all sensors."""
+    """The rig linearized at its equilibrium (:func:`bench.dynamics.linearize`), all sensors."""
     return linearize(rig.model, rig.qpos, rig.ctrl, eps=eps)
 
 
@@ -210,7 +210,7 @@ def run_test(
     noise: bool = True,
     lin: LinearModel | None = None,
     progress: Callable[[str], None] | None = None,
-) -> TestData:
+) -> ShakerRecording:
     """Excite, simulate, acquire and estimate the inertance FRFs of one test."""
     lin = lin if lin is not None else linear_model(rig)
     sigma = slowest_decay(lin, exc.f_max)
@@ -249,6 +249,6 @@ def run_test(
         f_meas, a_meas, exc.fs, period=exc.period, skip_periods=skip, lines=lines
     )
     exact = exact_inertance(rig, lin, frf.freq_hz[lines])
-    return TestData(
+    return ShakerRecording(
         f_meas, a_meas, exc.fs, exc.period, skip, lines, frf, nd, exact, sigma, rig.accel_names
     )

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.dynamics.model import A4_VIBRATION_COMPLIANCE
+from bench.dynamics import A4_VIBRATION_COMPLIANCE
 from bench.robot.a4 import a4_nominal, a4_posture_plan
 from bench.vibration.calibration import posture_jacobian, world_receptance
 from bench.vibration.rig import EE_ACCELEROMETER, build_rig
