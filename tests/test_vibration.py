@@ -68,9 +68,35 @@ def test_acquisition_chain_sensitivity_quantization_and_hum():
     hum = spec[np.argmin(np.abs(f - 60.0))]
     assert hum == pytest.approx(LOAD_CELL.hum_v / LOAD_CELL.sensitivity, rel=0.1)
     # quantization: 16 bits over +/- 10 V at a gain filling half the range with 4 rms
-    acc = acquire(np.sin(2 * np.pi * 10 * t), fs, ACCELEROMETER, rng, decimation=4)
-    steps = np.diff(np.unique(np.round(acc * ACCELEROMETER.sensitivity, 15)))
-    assert steps.size > 10
+    for bits in (16, 12):
+        acc = acquire(np.sin(2 * np.pi * 10 * t), fs, ACCELEROMETER, rng, decimation=4, bits=bits)
+        _assert_quantized(acc * ACCELEROMETER.sensitivity, bits=bits)
+    _assert_quantized(meas * LOAD_CELL.sensitivity, bits=16)
+    # the exact reference is not quantized
+    with pytest.raises(AssertionError, match="multiples"):
+        _assert_quantized(exact * LOAD_CELL.sensitivity, bits=16)
+
+
+def _assert_quantized(volts, *, bits, full_scale_v=10.0, fill=0.5):
+    """Readings [V at the transducer] are whole multiples of the ADC's LSB over the gain.
+
+    The gain fills ``fill`` of the +/- ``full_scale_v`` range with 4 rms, so one LSB
+    ``2 full_scale_v / 2**bits`` at the ADC is ``lsb 4 rms / (fill full_scale_v)``
+    at the transducer. The rms of the reading differs from that of the signal the
+    gain was set from by the quantization noise (~1e-6 relative for 2000 samples),
+    so the step is refined on the codes and must agree with it to 1e-4; then every
+    reading is a whole number of steps to rounding.
+    """
+    lsb = 2 * full_scale_v / 2**bits
+    step0 = lsb * 4 * np.sqrt(np.mean(volts**2)) / (fill * full_scale_v)
+    codes = np.round(volts / step0)
+    step = np.sum(volts * codes) / np.sum(codes**2)
+    assert step == pytest.approx(step0, rel=1e-4)
+    k = volts / step
+    assert np.max(np.abs(k - codes)) < 1e-6, "readings are not whole multiples of the LSB"
+    levels = np.unique(codes)
+    assert np.min(np.diff(levels)) == 1  # neighbouring codes occur: the step is one LSB
+    assert np.max(np.abs(levels)) <= 2**bits / 2  # within the ADC's range
 
 
 def test_noise_free_frf_equals_the_exact_linearized_frf(rig, lin):

@@ -24,11 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.frf.estimate import decimate
+from calib.units import LBF, G
 
 __all__ = ["ACCELEROMETER", "LOAD_CELL", "Transducer", "acquire"]
-
-G = 9.80665  # m/s^2
-LBF = 4.4482216152605  # N
 
 
 @dataclass(frozen=True)
@@ -38,6 +36,7 @@ class Transducer:
     Attributes
     ----------
     name : str
+        Label of the channel.
     sensitivity : float
         Volts per physical unit [V/N] or [V/(m/s^2)].
     noise_v : float
@@ -73,6 +72,11 @@ def acquire(
 ) -> np.ndarray:
     """Measure physical signals through transducer, anti-alias filter and ADC.
 
+    The ADC's gain is set per channel (per row of ``x``) so that 4 rms fill
+    ``fill`` of the +/- ``full_scale_v`` range; its LSB ``2 full_scale_v / 2**bits``
+    is then ``2 full_scale_v / 2**bits / gain / sensitivity`` in physical
+    units, and every noisy reading is a whole multiple of that.
+
     Parameters
     ----------
     x : array, shape (..., n_samples)
@@ -80,11 +84,17 @@ def acquire(
     fs_sim : float
         Simulation sample rate [Hz].
     transducer : Transducer
+        Sensitivity, noise and hum of the channel.
     rng : numpy.random.Generator
+        Source of the noise and of the hum's phase.
     decimation : int
-        ``fs_sim / fs_analyser``.
-    bits, full_scale_v, fill : ADC resolution, range and the share of the
-        range the gain is set to fill (by the rms, times 4 for peaks).
+        ``fs_sim / fs_analyser`` (1: no anti-alias filter).
+    bits : int
+        ADC resolution [bits].
+    full_scale_v : float
+        ADC range +/- ``full_scale_v`` [V].
+    fill : float
+        Share of the range the gain is set to fill by 4 rms [-].
     noise : bool
         ``False``: no noise, no hum, no quantization (the exact reference).
 

@@ -32,8 +32,6 @@ from calib.kinematics.model import RobotModel
 
 __all__ = ["EE_ACCELEROMETER", "MODAL_LOCATIONS", "build_rig", "structure_model"]
 
-IN = 0.0254
-
 #: the triaxial accelerometer of the calibration runs, "a point near the end effector"
 EE_ACCELEROMETER = {"ee": ("ee", (0.0, 0.0, 0.0))}
 
