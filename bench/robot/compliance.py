@@ -54,7 +54,19 @@ _NAME = re.compile(r"^c(\d+)_(hinge|slide)_([xyz])$")
 
 
 def parameter_of_joint(name: str) -> str | None:
-    """The parameter a compliant joint named ``c<slot>_<kind>_<axis>`` changes, else None."""
+    """The parameter a compliant joint named ``c<slot>_<kind>_<axis>`` changes.
+
+    Parameters
+    ----------
+    name : str
+        MuJoCo joint name.
+
+    Returns
+    -------
+    str or None
+        The calib parameter name (``c1_hinge_z`` -> ``"alpha1"``), or None
+        when ``name`` is no compliant joint's.
+    """
     m = _NAME.match(name)
     return f"{_PARAM[(m[2], m[3])]}{m[1]}" if m else None
 
@@ -68,6 +80,7 @@ class CompliantJoint:
     slot : int
         Body slot ``i`` (1..n) whose shape transform it follows.
     kind : {"hinge", "slide"}
+        Rotation or translation.
     axis : {"x", "y", "z"}
         Local axis of the frame after ``S_i``.
     stiffness : float
@@ -92,6 +105,7 @@ class CompliantJoint:
 
     @property
     def name(self) -> str:
+        """MuJoCo joint name ``c<slot>_<kind>_<axis>``."""
         return f"c{self.slot}_{self.kind}_{self.axis}"
 
     @property
@@ -150,6 +164,19 @@ def add_compliance(spec: mujoco.MjSpec, joints: tuple[CompliantJoint, ...]) -> m
     The body's main joint is re-created after the compliant ones so that the
     body frame is ``parent S_i C(q) J_i``. At ``q = 0`` every frame is
     unchanged, and keyframes keep their values (0 for the new coordinates).
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+        A robot of :func:`bench.robot.mjcf.build_spec` (bodies ``link<i>``);
+        edited in place.
+    joints : tuple of CompliantJoint
+        The compliant joints, in the order they are inserted per body.
+
+    Returns
+    -------
+    mujoco.MjSpec
+        ``spec`` itself, edited.
     """
     before = spec.compile()
     names = [before.joint(j).name for j in range(before.njnt)]
@@ -205,7 +232,20 @@ def add_compliance(spec: mujoco.MjSpec, joints: tuple[CompliantJoint, ...]) -> m
 
 
 def compliant_dofs(mj_model: mujoco.MjModel, joints: tuple[CompliantJoint, ...]) -> np.ndarray:
-    """Dof addresses of the compliant joints, in the order given."""
+    """Dof addresses of the compliant joints, in the order given.
+
+    Parameters
+    ----------
+    mj_model : mujoco.MjModel
+        A model with the compliant joints.
+    joints : tuple of CompliantJoint
+        Which joints.
+
+    Returns
+    -------
+    array of int, shape (len(joints),)
+        ``jnt_dofadr`` of each (for hinges and slides also its ``qpos`` address).
+    """
     out = []
     for cj in joints:
         jid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, cj.name)

@@ -30,11 +30,13 @@ class EquilibriumResult:
     Attributes
     ----------
     qpos : array, shape (nq,)
+        Every coordinate at equilibrium [rad] or [m].
     deflection : array, shape (n_compliant,)
         Compliant coordinates [rad] or [m].
     residual : float
         Largest remaining generalized force on a compliant dof [N m] or [N].
     iterations : int
+        Newton iterations taken.
     """
 
     qpos: np.ndarray
@@ -58,7 +60,10 @@ def static_equilibrium(
 
     Parameters
     ----------
-    mj_model, data : MuJoCo model and a scratch data
+    mj_model : mujoco.MjModel
+        The model.
+    data : mujoco.MjData
+        Scratch data (overwritten).
     qpos : array, shape (nq,)
         Positions of every coordinate; the compliant ones are the start.
     dofs : array of int
@@ -68,7 +73,15 @@ def static_equilibrium(
     point_body : (array (3,), int), optional
         Where the force acts: a point given in the body's frame, and the body id.
     tol : float
-        Convergence on the largest generalized force residual [N m].
+        Convergence on the largest generalized force residual [N m] or [N].
+    max_iter : int
+        Largest number of Newton iterations.
+
+    Returns
+    -------
+    EquilibriumResult
+        The deflected configuration (the last iterate if not converged:
+        check ``residual``).
     """
     dofs = np.asarray(dofs, dtype=int)
     qadr = np.array([mj_model.jnt_qposadr[mj_model.dof_jntid[d]] for d in dofs])
@@ -116,6 +129,26 @@ def full_equilibrium(
     differences (hinge and slide joints only: ``qpos`` and ``qvel`` have the
     same layout). Used for the vibration tests, where the servoed joints are
     themselves springs (PD servos) rather than held fixed.
+
+    Parameters
+    ----------
+    mj_model : mujoco.MjModel
+        Hinge and slide joints only (``nq == nv``).
+    qpos : array, shape (nq,)
+        Start [rad] or [m].
+    ctrl : array, shape (nu,)
+        Controls held during the solve.
+    tol : float
+        Convergence on the largest generalized force [N m] or [N].
+    max_iter : int
+        Largest number of Newton iterations.
+    eps : float
+        Central-difference step of the stiffness matrix [rad] or [m].
+
+    Returns
+    -------
+    EquilibriumResult
+        ``deflection`` is the whole ``qpos`` here (every dof is free).
     """
     if mj_model.nq != mj_model.nv:
         raise ValueError("full_equilibrium: only hinge and slide joints are supported")

@@ -177,6 +177,12 @@ def pose_data(model: RobotModel, readings: np.ndarray) -> MeasurementSet:
         The arm that produces the poses.
     readings : array, shape (N, n_joints)
         Transducer readings of each posture.
+
+    Returns
+    -------
+    MeasurementSet
+        Postures ``"1" .. "N"``, site :data:`FLANGE`, positions (N, 3) [m] and
+        ZYX attitudes (N, 3) [rad].
     """
     V = np.atleast_2d(np.asarray(readings, dtype=float))
     T = chain_frames(model, V).T_world_slot[model.site(FLANGE).link]

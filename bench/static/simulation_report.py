@@ -188,7 +188,13 @@ class SimulationReport:
     seconds: float
 
     def text(self) -> str:
-        """The report for people."""
+        """The report for people.
+
+        Returns
+        -------
+        str
+            Multi-line text: the set-up, the IK checks, one line per calibration.
+        """
         lines = [
             f"Numerical simulation (thesis 2.3.4): {self.robot}, {self.n_postures} postures, "
             f"full flange pose (position + ZYX attitude)",

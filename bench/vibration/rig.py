@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from bench.dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings, dynamic_spec
+from bench.robot.compliance import CompliantJoint
 from bench.robot.statics import full_equilibrium
 from bench.vibration.shaker import (
     ShakerSettings,
@@ -70,7 +71,7 @@ def build_rig(
     servo: ServoSettings | None = None,
     accelerometers: dict[str, tuple[str, tuple[float, float, float]]] | None = None,
     shaker: ShakerSettings | None = None,
-    compliance=A4_VIBRATION_COMPLIANCE,
+    compliance: tuple[CompliantJoint, ...] = A4_VIBRATION_COMPLIANCE,
     gear_friction: float = 0.0,
 ) -> Rig:
     """The robot at posture ``theta`` with the shaker and accelerometers, at rest.
@@ -86,13 +87,23 @@ def build_rig(
     servo : ServoSettings, optional
         Servos on (default) or brakes.
     accelerometers : dict, optional
-        ``name -> (body, position in the body's frame)``; default one at the
-        end effector.
+        ``name -> (body, position in the body's frame [m])``; default one at the
+        end effector (:data:`EE_ACCELEROMETER`).
+    shaker : ShakerSettings, optional
+        Physical shaker parameters; default ``ShakerSettings()``.
+    compliance : tuple of CompliantJoint
+        Compliant joints; default :data:`bench.dynamics.A4_VIBRATION_COMPLIANCE`.
     gear_friction : float
         Dry friction in the drive trains [N m]: MuJoCo ``frictionloss`` on the
         compliant windup joints (hinges about z), the nonlinearity the thesis
         suspects behind its 38 Hz notch ("Coulomb friction and deformation
         between gear teeth"). 0: a linear structure.
+
+    Returns
+    -------
+    Rig
+        The compiled model at its static equilibrium with the shaker
+        attached, and the rows of its load cell and accelerometers.
     """
     theta = np.asarray(theta, dtype=float)
     accelerometers = EE_ACCELEROMETER if accelerometers is None else accelerometers
@@ -172,18 +183,38 @@ def structure_model(
     *,
     accelerometers: dict[str, tuple[str, tuple[float, float, float]]],
     servo: ServoSettings | None = None,
-    compliance=A4_VIBRATION_COMPLIANCE,
+    compliance: tuple[CompliantJoint, ...] = A4_VIBRATION_COMPLIANCE,
     shaker: ShakerSettings | None = None,
-):
+) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
     """The structure a modal test measures: the robot with the load cell, without the shaker.
 
     An inertance measured against the load cell's force is an FRF of the
     structure beyond the load cell: the shaker's armature and stinger drop out
     of it, so its modes are those of this model, not of the rig with the shaker.
 
+    Parameters
+    ----------
+    model : RobotModel
+        Kinematic parameters of the robot [SI].
+    theta : array, shape (n,)
+        Posture (servo targets) [rad, m].
+    accelerometers : dict
+        ``name -> (body, position in the body's frame [m])``.
+    servo : ServoSettings, optional
+        Servos on (default) or brakes.
+    compliance : tuple of CompliantJoint
+        Compliant joints; default :data:`bench.dynamics.A4_VIBRATION_COMPLIANCE`.
+    shaker : ShakerSettings, optional
+        Gives the load cell's mass; default ``ShakerSettings()``.
+
     Returns
     -------
-    (mujoco.MjModel, qpos, ctrl) at static equilibrium.
+    mj_model : mujoco.MjModel
+        The compiled structure.
+    qpos : array, shape (nq,)
+        Its static equilibrium [rad] or [m].
+    ctrl : array, shape (nu,)
+        Controls at equilibrium (servo targets).
     """
     s = shaker or ShakerSettings()
     spec = dynamic_spec(

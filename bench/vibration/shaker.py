@@ -80,10 +80,16 @@ def orientation_vector(name: str, p_ee: np.ndarray, p_axis: np.ndarray) -> np.nd
     Parameters
     ----------
     name : {"A", ..., "F"}
+        Orientation of thesis Figure 3.4.
     p_ee : array, shape (3,)
-        Where the stinger meets the robot [m].
+        Where the stinger meets the robot, world frame [m].
     p_axis : array, shape (3,)
-        A point on the waist axis [m].
+        A point on the waist axis, world frame [m].
+
+    Returns
+    -------
+    array, shape (3,)
+        Unit vector in the world frame [-].
     """
     if name not in ORIENTATIONS:
         raise ValueError(f"orientation: one of {', '.join(ORIENTATIONS)}, got {name!r}")
@@ -135,7 +141,13 @@ def add_load_cell(
     settings : ShakerSettings
         Gives ``load_cell_mass``.
     site_quat : array, shape (4,), optional
-        Attitude of site ``load_cell`` in the body (its z axis is the measuring axis).
+        Attitude (w, x, y, z) of site ``load_cell`` in the body (its z axis is
+        the measuring axis); default the body's attitude.
+
+    Returns
+    -------
+    mujoco.MjsBody
+        The new body ``load_cell`` (child of ``host``).
     """
     cell = host.add_body(name="load_cell", pos=list(np.asarray(point, float)))
     cell.add_geom(
@@ -181,7 +193,16 @@ def add_shaker(
     R_world_body : array, shape (3, 3)
         Attitude of ``body`` at the test posture, so that the load cell's
         axis is the stinger's.
+    settings : ShakerSettings, optional
+        Physical parameters; default ``ShakerSettings()``.
 
+    Returns
+    -------
+    mujoco.MjSpec
+        ``spec`` itself, edited.
+
+    Notes
+    -----
     The model gains: bodies ``shaker_armature`` and ``load_cell``, joint
     ``shaker_slide``, tendon ``stinger``, actuator ``shaker`` (ctrl in volts
     of amplifier output) and force sensor ``load_cell_force`` (3 components in
@@ -246,6 +267,22 @@ def add_accelerometer(
 
     The sensor reads the site's linear acceleration in the site frame, gravity
     included (FACTS.md); the site frame is the body's frame.
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+        Edited in place.
+    name : str
+        Name of the site; the sensor is ``<name>_acc`` (3 rows [m/s^2]).
+    body : str
+        Body carrying it.
+    pos : array, shape (3,)
+        Position in the body's frame [m].
+
+    Returns
+    -------
+    mujoco.MjSpec
+        ``spec`` itself, edited.
     """
     host = spec.body(body)
     if host is None:

@@ -53,11 +53,13 @@ class Excitation:
     fs : float
         Analyser sample rate [Hz] (the simulation runs ``decimation`` times faster).
     decimation : int
+        Simulation steps per analyser sample.
     period_s : float
         Period of the multisine, ``1 / resolution`` [s].
     n_periods : int
         Measured periods per realization.
     n_realizations : int
+        Realizations (independent random-phase multisines).
     skip_tol : float
         Transient criterion ``exp(-sigma_min n T) < skip_tol``.
     rms_v : float
@@ -85,16 +87,30 @@ class Excitation:
 
     @property
     def period(self) -> int:
-        """Samples per period at the analyser rate."""
+        """Samples per period at the analyser rate [-]."""
         return round(self.period_s * self.fs)
 
     @property
     def fs_sim(self) -> float:
+        """Simulation sample rate ``fs * decimation`` [Hz]."""
         return self.fs * self.decimation
 
 
 def amplifier_response(freq_hz: np.ndarray, exc: Excitation) -> np.ndarray:
-    """Complex gain of the power amplifier: first-order high-pass at its cutoff, times the gain."""
+    """Complex gain of the power amplifier: first-order high-pass at its cutoff, times the gain.
+
+    Parameters
+    ----------
+    freq_hz : array, shape (n_freq,)
+        Frequencies [Hz].
+    exc : Excitation
+        Gives ``gain_db``, ``amp_cutoff_hz`` and ``amp_volts_per_volt``.
+
+    Returns
+    -------
+    array, shape (n_freq,), complex
+        Amplifier output per generator volt [V/V].
+    """
     s = 1j * np.asarray(freq_hz, float)
     return exc.amp_volts_per_volt * 10 ** (exc.gain_db / 20) * s / (s + exc.amp_cutoff_hz)
 
@@ -106,13 +122,16 @@ class Rig:
     Attributes
     ----------
     model : mujoco.MjModel
-    qpos, qvel : arrays
-        Static equilibrium state (servos holding, gravity on).
+        Robot, shaker and sensors.
+    qpos : array, shape (nq,)
+        Static equilibrium (servos holding, gravity on) [rad] or [m].
+    qvel : array, shape (nv,)
+        Zero velocities.
     ctrl : array, shape (nu,)
         Controls at equilibrium (servo targets; shaker 0).
     shaker_index : int
         Index of the shaker actuator in ``ctrl``.
-    force_rows : int
+    force_row : int
         Row of the axial load-cell force in ``sensordata``.
     accel_rows : array of int
         Rows of the accelerometer components in ``sensordata``.
@@ -136,7 +155,7 @@ class Rig:
 
 @dataclass(frozen=True, eq=False)
 class ShakerRecording:
-    """What a test produced.
+    """What one shaker test recorded and estimated (:func:`run_test`).
 
     Attributes
     ----------
@@ -145,16 +164,23 @@ class ShakerRecording:
     accel : array, shape (n_realizations, n_outputs, n_samples)
         Accelerometer readings [m/s^2].
     fs : float
-    period, skip_periods : int
+        Analyser sample rate [Hz].
+    period : int
+        Samples per period at the analyser rate.
+    skip_periods : int
+        Periods skipped per realization (transient).
     lines : array of int
         Excited DFT lines.
     frf : FRFEstimate
         Inertance [m/s^2/N] per accelerometer row.
     noise : NoiseDistortion
+        Noise and nonlinear distortion of the robust method.
     exact : array, shape (n_outputs, n_lines), complex
-        Exact inertance of the linearized model on the excited lines.
+        Exact inertance of the linearized model on the excited lines [m/s^2/N].
     sigma_min : float
         Slowest modal decay rate [1/s].
+    accel_names : tuple of str
+        ``"<site>.x"``, ``.y``, ``.z`` per accelerometer row.
     """
 
     force: np.ndarray
@@ -171,19 +197,61 @@ class ShakerRecording:
 
 
 def linear_model(rig: Rig, eps: float = 1e-6) -> LinearModel:
-    """The rig linearized at its equilibrium (:func:`bench.dynamics.linearize`), all sensors."""
+    """The rig linearized at its equilibrium (:func:`bench.dynamics.linearize`), all sensors.
+
+    Parameters
+    ----------
+    rig : Rig
+        The test set-up.
+    eps : float
+        Finite-difference step of ``mjd_transitionFD``.
+
+    Returns
+    -------
+    LinearModel
+        Discrete model at the rig's timestep, every sensor row an output.
+    """
     return linearize(rig.model, rig.qpos, rig.ctrl, eps=eps)
 
 
 def exact_inertance(rig: Rig, lin: LinearModel, freq_hz: np.ndarray) -> np.ndarray:
-    """Exact accelerometer/load-cell FRFs of the linearized rig (same input), (n_out, n_freq)."""
+    """Exact accelerometer/load-cell FRFs of the linearized rig (same input).
+
+    Parameters
+    ----------
+    rig : Rig
+        The test set-up.
+    lin : LinearModel
+        Its linearization (:func:`linear_model`).
+    freq_hz : array, shape (n_freq,)
+        Frequencies [Hz].
+
+    Returns
+    -------
+    array, shape (n_accel_rows, n_freq), complex
+        Inertance of each accelerometer row against the load cell's force [m/s^2/N].
+    """
     Ha = exact_frf(lin, freq_hz, rig.shaker_index, rig.accel_rows, method="direct")
     Hf = exact_frf(lin, freq_hz, rig.shaker_index, [rig.force_row], method="direct")
     return Ha / (rig.force_sign * Hf)
 
 
 def slowest_decay(lin: LinearModel, f_max: float) -> float:
-    """``min(zeta omega)`` over the oscillatory poles below ``2 f_max`` [1/s]."""
+    """The slowest modal decay rate ``min(zeta omega)`` below ``2 f_max``.
+
+    Parameters
+    ----------
+    lin : LinearModel
+        The linearized rig.
+    f_max : float
+        Top of the excited band [Hz].
+
+    Returns
+    -------
+    float
+        ``min(-Re s)`` over the oscillatory poles between 0.5 Hz and ``2 f_max``
+        (all poles if there are none) [1/s].
+    """
     p = lin.poles_continuous()
     osc = p[(p.imag > 2 * np.pi * 0.5) & (p.imag < 2 * np.pi * 2 * f_max)]
     return float(np.min(-osc.real)) if osc.size else float(np.min(-p.real))
@@ -211,7 +279,32 @@ def run_test(
     lin: LinearModel | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> ShakerRecording:
-    """Excite, simulate, acquire and estimate the inertance FRFs of one test."""
+    """Excite, simulate, acquire and estimate the inertance FRFs of one test.
+
+    Parameters
+    ----------
+    rig : Rig
+        The test set-up (:func:`bench.vibration.rig.build_rig`).
+    exc : Excitation
+        Excitation and analyser settings.
+    rng : numpy.random.Generator
+        Source of the multisine phases and of the acquisition noise.
+    force_sensor : Transducer
+        The load cell's channel.
+    accelerometer : Transducer
+        The accelerometers' channels.
+    noise : bool
+        ``False``: exact acquisition (no noise, hum or quantization).
+    lin : LinearModel, optional
+        The rig's linearization, if already computed (:func:`linear_model`).
+    progress : callable, optional
+        Called with a one-line message before the rollout.
+
+    Returns
+    -------
+    ShakerRecording
+        Readings, the estimated and the exact inertance FRFs.
+    """
     lin = lin if lin is not None else linear_model(rig)
     sigma = slowest_decay(lin, exc.f_max)
     skip = max(1, transient_periods(sigma, exc.period_s, exc.skip_tol))
