@@ -296,7 +296,7 @@ class TuningProblem:
         cdof = self.dof[self.comp]
         dq = np.zeros(self.mj_model.nv)
         dq[cdof] = np.linalg.solve(K[np.ix_(cdof, cdof)], self.gravity[cdof])
-        sag = max((np.linalg.norm(jp @ dq) for jp in self.jac), default=0.0)
+        sag = float(max((np.linalg.norm(jp @ dq) for jp in self.jac), default=0.0))
         return f, strain, sag, k
 
     def x_of(self, compliance: Sequence[CompliantJoint]) -> np.ndarray:

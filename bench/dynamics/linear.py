@@ -192,7 +192,8 @@ def linearize(
     C = np.zeros((mj_model.nsensordata, nx))
     D = np.zeros((mj_model.nsensordata, mj_model.nu))
     mujoco.mjd_transitionFD(mj_model, d, eps, centered, A, B, C, D)
-    rows, names = [], []
+    rows: list[int] = []
+    names: list[str] = []
     wanted = None if sensors is None else list(sensors)
     available = _sensor_rows(mj_model)
     if wanted is not None:
@@ -206,7 +207,7 @@ def linearize(
         rows.extend(idx)
         labels = "xyz" if len(idx) == 3 else [f"[{k}]" for k in range(len(idx))]
         names.extend(f"{name}.{c}" if len(idx) == 3 else f"{name}{c}" for c in labels)
-    rows = np.array(rows, dtype=int)
+    out = np.array(rows, dtype=int)
     inputs = tuple(
         mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"
         for a in range(mj_model.nu)
@@ -214,8 +215,8 @@ def linearize(
     return LinearModel(
         A,
         B,
-        C[rows],
-        D[rows],
+        C[out],
+        D[out],
         float(mj_model.opt.timestep),
         qpos.copy(),
         ctrl.copy(),
@@ -420,7 +421,7 @@ def exact_frf(
     lin: LinearModel,
     freq_hz: np.ndarray,
     input_index: int,
-    output_indices: Sequence[int],
+    output_indices: Sequence[int] | np.ndarray,
     *,
     method: str = "control",
 ) -> np.ndarray:
@@ -434,7 +435,7 @@ def exact_frf(
         Frequencies [Hz] (any order), below the Nyquist frequency ``1 / (2 dt)``.
     input_index : int
         Column of ``B`` (actuator).
-    output_indices : sequence of int
+    output_indices : sequence or array of int
         Rows of ``C``.
     method : {"control", "direct"}
         python-control (``control.ss`` and ``control.frequency_response``) or

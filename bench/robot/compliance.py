@@ -144,9 +144,9 @@ def _axis_in_body(cj: CompliantJoint, body: mujoco.MjsBody) -> np.ndarray:
     ``(Rz Ry Rx)^T e``; ``alpha`` rotates about ``(Ry Rx)^T z``, ``beta``
     about ``Rx^T y``, ``gamma`` about ``x``.
     """
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.asarray(body.quat, dtype=float))
-    R = R.reshape(3, 3)
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, np.asarray(body.quat, dtype=float))
+    R = flat.reshape(3, 3)
     _, beta, gamma = euler_zyx_from_matrix(R)
     e = np.array(_AXES[cj.axis])
     if cj.kind == "slide":
