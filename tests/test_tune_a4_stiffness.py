@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -17,15 +16,8 @@ SCRIPT = ROOT / "tools" / "tune_a4_stiffness.py"
 TABLE = np.array(TABLE_3_1_HZ)
 
 
-def _load_tuner():
-    spec = importlib.util.spec_from_file_location("tune_a4_stiffness", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve their module by name
-    spec.loader.exec_module(module)
-    return module
-
-
-tuner = _load_tuner()
+sys.path.insert(0, str(SCRIPT.parent))  # the script imports its sibling modules
+import tune_a4_stiffness as tuner  # noqa: E402
 
 
 def test_compliance_matches_design():
@@ -107,3 +99,17 @@ def test_script_check_runs_from_the_command_line():
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "FAIL" not in out.stdout and out.stdout.count("ok ") == 7
+
+
+def test_write_restores_the_committed_constants(tmp_path, monkeypatch, capsys):
+    """``--write`` on a spec.py whose constants were edited brings back the tuner's output."""
+    source = (ROOT / "bench" / "dynamics" / "spec.py").read_text(encoding="utf-8")
+    edited = list(A4_VIBRATION_COMPLIANCE)
+    c = edited[2]
+    edited[2] = type(c)(c.slot, c.kind, c.axis, 99999.0, 1.0)
+    target = tmp_path / "spec.py"
+    target.write_text(tuner.replace_constants(source, edited), encoding="utf-8")
+    monkeypatch.setattr(tuner, "SPEC_PATH", target)
+    assert tuner.main(["--write"]) == 0
+    assert target.read_text(encoding="utf-8") == source
+    assert f"# wrote {target}" in capsys.readouterr().out
