@@ -13,7 +13,12 @@
 
 from __future__ import annotations
 
-from .equilibrium import Equilibrium, hold_equilibrium
+from .equilibrium import (
+    HINGE_SLIDE,
+    Equilibrium,
+    hold_equilibrium,
+    servo_actuators,
+)
 from .linear import (
     ElasticElement,
     LinearModel,
@@ -23,25 +28,34 @@ from .linear import (
     linearize,
     mck,
 )
-from .modes import Modes, modes
+from .modes import (
+    Modes,
+    modes,
+)
 from .spec import (
     A4_VIBRATION_COMPLIANCE,
+    EQUILIBRIUM_KEY,
     QUILL_LATERAL,
     QUILL_LONGITUDINAL,
     TABLE_3_1_HZ,
+    TIMESTEP,
     ServoSettings,
     compliant_spec,
     dynamic_model,
     dynamic_spec,
     equilibrium_keyframe,
     modal_posture,
+    servo_name,
 )
 
 __all__ = [
     "A4_VIBRATION_COMPLIANCE",
+    "EQUILIBRIUM_KEY",
+    "HINGE_SLIDE",
     "QUILL_LATERAL",
     "QUILL_LONGITUDINAL",
     "TABLE_3_1_HZ",
+    "TIMESTEP",
     "ElasticElement",
     "Equilibrium",
     "LinearModel",
@@ -59,4 +73,6 @@ __all__ = [
     "mck",
     "modal_posture",
     "modes",
+    "servo_actuators",
+    "servo_name",
 ]
