@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bench.dynamics.model import modal_posture
+from bench.dynamics import modal_posture
 from bench.robot.a4 import a4_nominal
 from bench.vibration.campaign import save_frf
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, acquire
@@ -68,9 +68,35 @@ def test_acquisition_chain_sensitivity_quantization_and_hum():
     hum = spec[np.argmin(np.abs(f - 60.0))]
     assert hum == pytest.approx(LOAD_CELL.hum_v / LOAD_CELL.sensitivity, rel=0.1)
     # quantization: 16 bits over +/- 10 V at a gain filling half the range with 4 rms
-    acc = acquire(np.sin(2 * np.pi * 10 * t), fs, ACCELEROMETER, rng, decimation=4)
-    steps = np.diff(np.unique(np.round(acc * ACCELEROMETER.sensitivity, 15)))
-    assert steps.size > 10
+    for bits in (16, 12):
+        acc = acquire(np.sin(2 * np.pi * 10 * t), fs, ACCELEROMETER, rng, decimation=4, bits=bits)
+        _assert_quantized(acc * ACCELEROMETER.sensitivity, bits=bits)
+    _assert_quantized(meas * LOAD_CELL.sensitivity, bits=16)
+    # the exact reference is not quantized
+    with pytest.raises(AssertionError, match="multiples"):
+        _assert_quantized(exact * LOAD_CELL.sensitivity, bits=16)
+
+
+def _assert_quantized(volts, *, bits, full_scale_v=10.0, fill=0.5):
+    """Readings [V at the transducer] are whole multiples of the ADC's LSB over the gain.
+
+    The gain fills ``fill`` of the +/- ``full_scale_v`` range with 4 rms, so one LSB
+    ``2 full_scale_v / 2**bits`` at the ADC is ``lsb 4 rms / (fill full_scale_v)``
+    at the transducer. The rms of the reading differs from that of the signal the
+    gain was set from by the quantization noise (~1e-6 relative for 2000 samples),
+    so the step is refined on the codes and must agree with it to 1e-4; then every
+    reading is a whole number of steps to rounding.
+    """
+    lsb = 2 * full_scale_v / 2**bits
+    step0 = lsb * 4 * np.sqrt(np.mean(volts**2)) / (fill * full_scale_v)
+    codes = np.round(volts / step0)
+    step = np.sum(volts * codes) / np.sum(codes**2)
+    assert step == pytest.approx(step0, rel=1e-4)
+    k = volts / step
+    assert np.max(np.abs(k - codes)) < 1e-6, "readings are not whole multiples of the LSB"
+    levels = np.unique(codes)
+    assert np.min(np.diff(levels)) == 1  # neighbouring codes occur: the step is one LSB
+    assert np.max(np.abs(levels)) <= 2**bits / 2  # within the ADC's range
 
 
 def test_noise_free_frf_equals_the_exact_linearized_frf(rig, lin):
@@ -117,7 +143,7 @@ def test_noise_and_nonlinear_distortion_are_told_apart(rig, lin):
 def test_servos_matter_little_and_orientation_a_lot():
     nom = a4_nominal()
     acc = {"loc16": ("link3", (0.015, 0.0, -0.05))}
-    from bench.dynamics.model import ServoSettings
+    from bench.dynamics import ServoSettings
 
     rng = np.random.default_rng(4)
     on = run_test(build_rig(nom, modal_posture(), accelerometers=acc), SHORT, rng)

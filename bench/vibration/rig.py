@@ -1,6 +1,6 @@
 """The vibration test set-up: compliant A4, shaker at an orientation, accelerometers.
 
-:func:`build_rig` puts together :func:`bench.dynamics.model.dynamic_spec` (the
+:func:`build_rig` puts together :func:`bench.dynamics.dynamic_spec` (the
 compliant, servo-held robot at a posture), the shaker with stinger and load
 cell (:mod:`bench.vibration.shaker`) at the end effector, and triaxial accelerometers
 at named places, compiles the model, solves the static equilibrium with the
@@ -17,7 +17,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from bench.dynamics.model import A4_VIBRATION_COMPLIANCE, ServoSettings, dynamic_spec
+from bench.dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings, dynamic_spec
+from bench.robot.compliance import CompliantJoint
 from bench.robot.statics import full_equilibrium
 from bench.vibration.shaker import (
     ShakerSettings,
@@ -31,8 +32,6 @@ from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 
 __all__ = ["EE_ACCELEROMETER", "MODAL_LOCATIONS", "build_rig", "structure_model"]
-
-IN = 0.0254
 
 #: the triaxial accelerometer of the calibration runs, "a point near the end effector"
 EE_ACCELEROMETER = {"ee": ("ee", (0.0, 0.0, 0.0))}
@@ -72,7 +71,7 @@ def build_rig(
     servo: ServoSettings | None = None,
     accelerometers: dict[str, tuple[str, tuple[float, float, float]]] | None = None,
     shaker: ShakerSettings | None = None,
-    compliance=A4_VIBRATION_COMPLIANCE,
+    compliance: tuple[CompliantJoint, ...] = A4_VIBRATION_COMPLIANCE,
     gear_friction: float = 0.0,
 ) -> Rig:
     """The robot at posture ``theta`` with the shaker and accelerometers, at rest.
@@ -88,13 +87,23 @@ def build_rig(
     servo : ServoSettings, optional
         Servos on (default) or brakes.
     accelerometers : dict, optional
-        ``name -> (body, position in the body's frame)``; default one at the
-        end effector.
+        ``name -> (body, position in the body's frame [m])``; default one at the
+        end effector (:data:`EE_ACCELEROMETER`).
+    shaker : ShakerSettings, optional
+        Physical shaker parameters; default ``ShakerSettings()``.
+    compliance : tuple of CompliantJoint
+        Compliant joints; default :data:`bench.dynamics.A4_VIBRATION_COMPLIANCE`.
     gear_friction : float
         Dry friction in the drive trains [N m]: MuJoCo ``frictionloss`` on the
         compliant windup joints (hinges about z), the nonlinearity the thesis
         suspects behind its 38 Hz notch ("Coulomb friction and deformation
         between gear teeth"). 0: a linear structure.
+
+    Returns
+    -------
+    Rig
+        The compiled model at its static equilibrium with the shaker
+        attached, and the rows of its load cell and accelerometers.
     """
     theta = np.asarray(theta, dtype=float)
     accelerometers = EE_ACCELEROMETER if accelerometers is None else accelerometers
@@ -174,18 +183,38 @@ def structure_model(
     *,
     accelerometers: dict[str, tuple[str, tuple[float, float, float]]],
     servo: ServoSettings | None = None,
-    compliance=A4_VIBRATION_COMPLIANCE,
+    compliance: tuple[CompliantJoint, ...] = A4_VIBRATION_COMPLIANCE,
     shaker: ShakerSettings | None = None,
-):
+) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
     """The structure a modal test measures: the robot with the load cell, without the shaker.
 
     An inertance measured against the load cell's force is an FRF of the
     structure beyond the load cell: the shaker's armature and stinger drop out
     of it, so its modes are those of this model, not of the rig with the shaker.
 
+    Parameters
+    ----------
+    model : RobotModel
+        Kinematic parameters of the robot [SI].
+    theta : array, shape (n,)
+        Posture (servo targets) [rad, m].
+    accelerometers : dict
+        ``name -> (body, position in the body's frame [m])``.
+    servo : ServoSettings, optional
+        Servos on (default) or brakes.
+    compliance : tuple of CompliantJoint
+        Compliant joints; default :data:`bench.dynamics.A4_VIBRATION_COMPLIANCE`.
+    shaker : ShakerSettings, optional
+        Gives the load cell's mass; default ``ShakerSettings()``.
+
     Returns
     -------
-    (mujoco.MjModel, qpos, ctrl) at static equilibrium.
+    mj_model : mujoco.MjModel
+        The compiled structure.
+    qpos : array, shape (nq,)
+        Its static equilibrium [rad] or [m].
+    ctrl : array, shape (nu,)
+        Controls at equilibrium (servo targets).
     """
     s = shaker or ShakerSettings()
     spec = dynamic_spec(
