@@ -64,7 +64,7 @@ def test_exact_recovery_of_a4_base_set_from_noise_free_data():
     err = (res.model.vector() - truth.vector())[list(base)]
     scale = np.where(nominal.unit_factors()[list(base)] == IN, 1.0, 1.0)
     assert np.max(np.abs(err / scale)) < 1e-8
-    assert res.statistics.sigma_r < 1e-10
+    assert res.statistics.sigma_r / IN < 1e-10
     # strong convergence within a few iterations, as Table 2.2
     assert len(res.iterations) - 1 <= 6
 
@@ -106,10 +106,11 @@ def _pose_data(model, V, site):
 # -- statistics against truth ------------------------------------------------------------
 
 
-def _true_std(truth, data, base, sigma_file):
+def _true_std(truth, data, base, sigma):
+    """Standard errors [SI] from the true Jacobian [m/SI] and the noise ``sigma`` [m]."""
     prob = Problem(truth, data, base)
     X = prob.jacobian(prob.initial())
-    cov = np.linalg.inv(X.T @ X) * sigma_file**2
+    cov = np.linalg.inv(X.T @ X) * sigma**2
     return np.sqrt(np.diag(cov))
 
 
@@ -124,7 +125,7 @@ def test_noisy_estimates_within_three_std_and_std_matches_true_jacobian():
     err = (res.model.vector() - truth.vector())[list(base)]
     z = err / res.std
     assert np.all(np.abs(z) < 3.0), z
-    ref = _true_std(truth, data, base, CMA / IN)
+    ref = _true_std(truth, data, base, CMA)
     assert np.all(np.abs(res.std / ref - 1.0) < 0.2)
 
 
@@ -152,7 +153,7 @@ def test_a4_automatic_base_set_reaches_the_noise_floor():
     res = identify(nominal, data)
     assert res.converged
     assert res.identifiability.rank == len(res.estimated)
-    rms_fit = np.sqrt(3) * res.statistics.sigma_r  # 3-D RMS [in]
+    rms_fit = np.sqrt(3) * res.statistics.sigma_r / IN  # 3-D RMS [in]
     assert rms_fit == pytest.approx(np.sqrt(3) * 0.001, rel=0.2)
     rng = np.random.default_rng(99)
     V = readings_for_postures(truth, a4_random_postures(rng, 200))

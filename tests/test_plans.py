@@ -6,22 +6,13 @@ import numpy as np
 import pytest
 
 from bench.robot.a4 import A4_JOINT_LIMITS, a4_nominal
-from bench.static.plans import (
-    INDEX_KINDS,
-    a4_limits,
-    automatic_base_set,
-    compare_plans,
-    observability_index,
-    optimal_plan,
-    plan_index,
-    plan_jacobian,
-    thesis_plan,
-    uniform_plan,
-)
+from bench.static.plans import a4_limits, compare_plans, thesis_plan, uniform_plan
 from bench.static.synthetic import perturb
+from calib.static.observability import INDEX_KINDS, observability_index
+from calib.static.plan_design import automatic_base_set, optimal_plan, plan_index, plan_jacobian
+from calib.units import DEG, INCH
 
-IN = 0.0254
-DEG = np.pi / 180.0
+IN = INCH
 
 
 @pytest.fixture(scope="module")

@@ -14,14 +14,15 @@ from bench.robot.a4 import a4_nominal, a4_posture_plan
 from calib.errors import CalibInputError
 from calib.frf.estimate import inertance_to_receptance
 from calib.kinematics.chain import site_positions
+from calib.kinematics.jacobian import site_jacobian as kin_site_jacobian
 from calib.static.identify import identify
 from calib.static.measurements import MeasurementSet
 from calib.static.residuals import Problem
 from calib.vibration.decompose import (
     decompose,
     matrix_weighted_truth,
+    measured_site_jacobian,
     receptance_from_inertance,
-    site_jacobian,
     stack_postures,
 )
 
@@ -244,10 +245,12 @@ def a4_abc():
 
 def test_site_jacobian_is_in_metres(a4_abc):
     model, prob = a4_abc
-    X = site_jacobian(prob)
+    X = measured_site_jacobian(prob)
     assert X.shape == (3 * len(THESIS_POSTURES), 3)
-    # Problem.jacobian's rows are inches: the unit trap
-    np.testing.assert_allclose(X, prob.jacobian(prob.initial()) * 0.0254, rtol=1e-14)
+    # Problem.jacobian is SI: its position rows are these rows, and the kinematics' ones
+    np.testing.assert_array_equal(X, prob.jacobian(prob.initial()))
+    J = kin_site_jacobian(model, prob.data.readings, "ball1", params=["a2", "b2", "c2"])
+    np.testing.assert_allclose(X, J.reshape(-1, 3), rtol=1e-14)
     # against central differences of the site positions in metres
     V = prob.data.readings
     for col, j in enumerate(prob.estimate):
@@ -266,19 +269,21 @@ def test_site_jacobian_is_in_metres(a4_abc):
 def test_site_jacobian_from_a_calibration_result(a4_abc):
     model, prob = a4_abc
     res = identify(model, prob.data, params=list(prob.estimate), use_attitude=False)
-    X = site_jacobian(res)
-    np.testing.assert_allclose(X, site_jacobian(res.problem, res.model.vector()[[6, 7, 8]]))
-    # result.X is weighted and in inches: not what the decomposition needs
-    np.testing.assert_allclose(res.X * 0.0254, X, rtol=1e-8)
+    X = measured_site_jacobian(res)
+    np.testing.assert_allclose(
+        X, measured_site_jacobian(res.problem, res.model.vector()[[6, 7, 8]])
+    )
+    # result.X is weighted (unit weights here) and SI: at the solution it is this Jacobian
+    np.testing.assert_allclose(res.X, X, rtol=1e-8)
     with pytest.raises(CalibInputError, match="expected 3 estimated"):
-        site_jacobian(prob, np.zeros(2))
+        measured_site_jacobian(prob, np.zeros(2))
     with pytest.raises(CalibInputError, match="Problem or CalibrationResult"):
-        site_jacobian(np.zeros((3, 3)))
+        measured_site_jacobian(np.zeros((3, 3)))
 
 
 def test_a4_twelve_postures_exact_recovery(a4_abc):
     model, prob = a4_abc
-    X = site_jacobian(prob)
+    X = measured_site_jacobian(prob)
     truth = np.array([sdof(FREQ, 26.0), sdof(FREQ, 48.0, static=5e-8), sdof(FREQ, 71.0)])
     # posture by posture, stacked as the thesis' 12 vibration postures
     Xs = [X[3 * p : 3 * p + 3] for p in range(12)]
@@ -309,7 +314,7 @@ def test_a4_theta01_with_a2_is_correlated_not_redundant():
     """
     sel = ("a2", "b2", "c2", "theta01")
     model, prob = a4_problem(sel)
-    X = site_jacobian(prob)
+    X = measured_site_jacobian(prob)
     f = model.unit_factors()[list(prob.estimate)]
     truth = np.array(
         [sdof(FREQ, 26.0), sdof(FREQ, 48.0), sdof(FREQ, 71.0), np.zeros(N_FREQ, complex)]
@@ -331,7 +336,7 @@ def test_a4_theta01_with_a2_is_correlated_not_redundant():
     theta = a4_posture_plan()[[p - 1 for p in THESIS_POSTURES]]
     theta[:, 1], theta[:, 3] = theta[0, 1], theta[0, 3]
     _, held = a4_problem(sel, theta)
-    dec_h = decompose(site_jacobian(held), np.zeros((36, 1)), names=sel, unit_factors=f)
+    dec_h = decompose(measured_site_jacobian(held), np.zeros((36, 1)), names=sel, unit_factors=f)
     assert dec_h.identifiability.rank == 3
     assert dec_h.identifiability.redundant_groups == [["a2", "b2", "theta01"]]
     labels = [c.label for c in dec_h.combinations]
@@ -340,7 +345,7 @@ def test_a4_theta01_with_a2_is_correlated_not_redundant():
     theta = a4_posture_plan()[[p - 1 for p in THESIS_POSTURES]]
     theta[:, 1] = theta[0, 1]
     _, wrist = a4_problem(sel, theta)
-    rep_w = decompose(site_jacobian(wrist), np.zeros((36, 1)), names=sel).identifiability
+    rep_w = decompose(measured_site_jacobian(wrist), np.zeros((36, 1)), names=sel).identifiability
     assert rep_w.rank == 4 and 20 < rep_w.condition_number < 30
 
 
@@ -349,7 +354,7 @@ def test_a4_theta01_with_a2_is_correlated_not_redundant():
 
 def test_matrix_weighted_truth(a4_abc):
     _, prob = a4_abc
-    X = site_jacobian(prob)
+    X = measured_site_jacobian(prob)
     Xs = [X[3 * p : 3 * p + 3] for p in range(12)]
     base = np.array([sdof(FREQ, 26.0), sdof(FREQ, 48.0), sdof(FREQ, 71.0)])
     same = matrix_weighted_truth(Xs, [base] * 12)
@@ -391,7 +396,7 @@ def test_matrix_weighted_truth(a4_abc):
 
     # with theta01 the postures weigh differently (its column depends on the elbow)
     _, prob4 = a4_problem(("a2", "b2", "c2", "theta01"))
-    X4 = site_jacobian(prob4)
+    X4 = measured_site_jacobian(prob4)
     Xs4 = [X4[3 * p : 3 * p + 3] for p in range(12)]
     truths4 = posture_truths(4)
     mw4 = matrix_weighted_truth(Xs4, truths4)

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
-
-import numpy as np
 
 from bench.cli.common import EXIT_NOT_CONVERGED, EXIT_OK, check_writable, progress
 from calib.errors import CalibInputError
@@ -50,7 +49,13 @@ def _weights(items: list[str], option: str) -> dict[str, float]:
     return out
 
 
-def _fit_kwargs(args) -> dict:
+def _fit_kwargs(args, model) -> dict:
+    """The fit options of ``calibrate`` and ``identifiability``, SI.
+
+    ``--attitude-weight`` is per file unit ``[length_unit^2/rad^2]``: in SI it
+    is ``W * length_factor ** 2`` [m^2/rad^2]; the ``--sigma-*`` options are
+    in the model file's units.
+    """
     return dict(
         site_weights=_weights(args.site_weight, "--site-weight"),
         posture_weights=_weights(args.posture_weight, "--posture-weight"),
@@ -58,9 +63,23 @@ def _fit_kwargs(args) -> dict:
         use_position=args.use in ("both", "position"),
         use_attitude=args.use in ("both", "attitude"),
         attitude_form=args.attitude_form,
-        attitude_weight=args.attitude_weight,
+        attitude_weight=args.attitude_weight * model.length_factor**2,
         rank_rtol=args.rank_rtol,
+        noise=_noise(args, model),
     )
+
+
+def _file_progress(args, header: str, model, whitened: bool):
+    """Progress lines with the SSQ in the file's units, as Table 2.2 prints it."""
+    show = progress(args.quiet, header)
+    if show is None:
+        return None
+    scale = 1.0 if whitened else model.length_factor**2
+
+    def callback(log):
+        show(replace(log, ssq=log.ssq / scale))
+
+    return callback
 
 
 def _noise(args, model):
@@ -97,6 +116,7 @@ def _noise(args, model):
 
 def cmd_calibrate(args) -> int:
     from calib.io.files import read_measurements, read_model, write_json, write_model
+    from calib.static.base import select_base
     from calib.static.identify import identify
     from calib.static.report import convergence_table, estimates_table, statistics_text, xtx_table
     from calib.static.results import holdout_check, result_record
@@ -109,15 +129,18 @@ def cmd_calibrate(args) -> int:
     if holdout is not None and not holdout.has_position.any():
         raise CalibInputError("held-out data contain no positions", path=args.holdout)
     header = f"calibrating {model.name}: {len(data)} calibration points from {args.data}"
+    kw = _fit_kwargs(args, model)
+    spec = _selection(args, model)
+    # no --params/--case: the base set of `calbench identifiability` with the same options
+    params = spec if spec else select_base(model, data, **kw)
     result = identify(
         model,
         data,
-        params=_selection(args, model),
+        params=params,
         loss=args.loss,
         max_iter=args.max_iter,
-        noise=_noise(args, model),
-        callback=progress(args.quiet, header),
-        **_fit_kwargs(args),
+        callback=_file_progress(args, header, model, kw["noise"] is not None),
+        **kw,
     )
     check = holdout_check(model, result.model, holdout) if holdout is not None else None
     if result.selection_note:
@@ -169,44 +192,20 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_identifiability(args) -> int:
-    from calib.static.identifiability import analyze
+    from calib.static.base import select_base
     from calib.static.report import format_xtx
-    from calib.static.residuals import Problem
-    from calib.static.selection import parse_selection, preference_order
 
     model, data = _load(args)
     spec = _selection(args, model)
-    idx = parse_selection(model, spec) if spec else tuple(range(len(model.parameters)))
-    kw = _fit_kwargs(args)
-    try:
-        data = data.reweighted(kw["site_weights"], kw["posture_weights"])
-        prob = Problem(
-            model,
-            data,
-            idx,
-            kw["use_position"],
-            kw["use_attitude"],
-            kw["attitude_form"],
-            kw["attitude_weight"],
-        )
-    except ValueError as e:
-        raise CalibInputError(str(e)) from None
-    X = prob.jacobian(prob.initial(), kw["jacobian"]) * np.sqrt(prob.row_weights)[:, None]
-    names = tuple(model.parameters[i].name for i in idx)
-    rep = analyze(
-        X,
-        names,
-        unit_factors=model.unit_factors()[list(idx)],
-        preference=np.array(preference_order(model))[list(idx)],
-        rtol=args.rank_rtol,
-    )
+    sel = select_base(model, data, params=spec or None, **_fit_kwargs(args, model))
     print(
-        f"{model.name}: {prob.n_postures} postures, {len(data)} calibration points "
-        f"(at the model's initial values)"
+        f"{model.name}: {sel.problem.n_postures} postures, {len(sel.problem.data)} calibration "
+        f"points (at the model's initial values)"
     )
-    print(rep.text())
-    print("  a base set: " + " ".join(rep.base_names()))
+    print(sel.report.text())
+    print("  a base set: " + " ".join(sel.names))
     if args.xtx:
         print("\nX^T X (lengths in the model unit, angles in rad):")
-        print(format_xtx(X, model, idx))
+        row_scale = 1.0 if sel.whitened else model.length_factor
+        print(format_xtx(sel.jacobian, model, sel.candidates, row_scale=row_scale))
     return EXIT_OK

@@ -88,6 +88,26 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         metavar="R",
         help="relative singular-value threshold for rank and redundancy",
     )
+    p.add_argument(
+        "--sigma-position",
+        type=float,
+        metavar="S",
+        help="declared measurement noise per coordinate [length unit]: residuals are "
+        "whitened and the result gets a chi-square check against it",
+    )
+    p.add_argument(
+        "--sigma-attitude",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="declared noise of a measured Euler angle [angle unit] (with --sigma-position)",
+    )
+    p.add_argument(
+        "--sigma-joints",
+        metavar="S1,S2,...",
+        help="declared servo holding noise per joint [angle or length unit] (with "
+        "--sigma-position): it moves all sites of a posture together",
+    )
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -115,26 +135,6 @@ def _build_parser() -> argparse.ArgumentParser:
         help="robust loss against gross measurement errors (default linear)",
     )
     c.add_argument("--max-iter", type=int, default=20, metavar="N", help="iteration cap")
-    c.add_argument(
-        "--sigma-position",
-        type=float,
-        metavar="S",
-        help="declared measurement noise per coordinate [length unit]: residuals are "
-        "whitened and the result gets a chi-square check against it",
-    )
-    c.add_argument(
-        "--sigma-attitude",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="declared noise of a measured Euler angle [angle unit] (with --sigma-position)",
-    )
-    c.add_argument(
-        "--sigma-joints",
-        metavar="S1,S2,...",
-        help="declared servo holding noise per joint [angle or length unit] (with "
-        "--sigma-position): it moves all sites of a posture together",
-    )
     c.add_argument(
         "--write-model",
         metavar="MODEL.toml",

@@ -116,7 +116,8 @@ def declared_noise(lab: StaticLab) -> NoiseModel:
 
 
 def _plan(config: StaticCampaignConfig, lab: StaticLab, rng: np.random.Generator) -> np.ndarray:
-    from bench.static.plans import a4_limits, optimal_plan, thesis_plan, uniform_plan
+    from bench.static.plans import a4_limits, thesis_plan, uniform_plan
+    from calib.static.plan_design import optimal_plan
 
     limits = a4_limits()
     if config.plan == "thesis":
@@ -360,7 +361,7 @@ def run_static_campaign(
         "runs": {
             name: {
                 "description": runs[name].spec.description,
-                "sigma_r_in": main[name].statistics.sigma_r,
+                "sigma_r_in": main[name].statistics.sigma_r / L,
                 "rank": main[name].identifiability.rank,
                 "max_abs_z_vs_expected": v.max_abs_z,
                 "holdout_rms_before_in": v.holdout_rms_before / L,
@@ -372,7 +373,7 @@ def run_static_campaign(
                 "flagged": main[name].noise_check.p_value < 1e-3,
                 "cases": {
                     sel: {
-                        "sigma_r_in": r.statistics.sigma_r,
+                        "sigma_r_in": r.statistics.sigma_r / L,
                         "rank": r.identifiability.rank,
                         "converged": r.converged,
                         "p_value": r.noise_check.p_value,

@@ -482,7 +482,12 @@ def _calibrate(nominal, data, base, *, jacobian, weight, repeats, max_iter=20):
     for _ in range(max(1, repeats)):
         t0 = time.perf_counter()
         res = identify(
-            nominal, data, params=base, jacobian=jacobian, attitude_weight=weight, max_iter=max_iter
+            nominal,
+            data,
+            params=base,
+            jacobian=jacobian,
+            attitude_weight=weight * nominal.length_factor**2,  # [file unit^2/rad^2] -> SI
+            max_iter=max_iter,
         )
         best = min(best, time.perf_counter() - t0)
     return res, best
@@ -508,9 +513,8 @@ def _run_record(
         d = x - reference
         z_max = float(np.nanmax(np.abs(d / res.std)))
         chi2 = float(d @ np.linalg.pinv(res.covariance, rcond=1e-12, hermitian=True) @ d)
-    # unweighted residuals: position rows in the file's length unit, attitude rows in rad
+    # unweighted residuals: position rows in m, attitude rows in rad
     pos = res.problem.rows.is_position
-    L = res.model.length_factor
     holdout_rms = (
         float(np.sqrt(np.mean(position_errors(res.model, holdout) ** 2))) if finite else np.nan
     )
@@ -525,7 +529,7 @@ def _run_record(
         seconds=seconds,
         n_estimated=len(est),
         finite=finite,
-        sigma_r=float(np.sqrt(np.mean(res.residuals[pos] ** 2))) * L,
+        sigma_r=float(np.sqrt(np.mean(res.residuals[pos] ** 2))),
         sigma_phi=float(np.sqrt(np.mean(res.residuals[~pos] ** 2))),
         holdout_rms=holdout_rms,
         max_abs_z=z_max,
@@ -615,7 +619,7 @@ def run_simulation(
     holdout = pose_data(truth, nominal.readings_for(theta_hold))
 
     # 5. calibrations from the nominal model
-    probe = identify(nominal, data, attitude_weight=weight, max_iter=1)
+    probe = identify(nominal, data, attitude_weight=weight * L**2, max_iter=1)
     base = probe.estimated
     res, t = _calibrate(nominal, data_perfect, base, jacobian="exact", weight=weight, repeats=1)
     perfect = _run_record("step 1 data (perfect arm)", res, t, pose_data(nominal, V))

@@ -103,10 +103,8 @@ def validate(
             z[result.model.parameters[idx].name] = float(d / result.std[col])
     e0 = position_errors(nominal, holdout_exact)
     e1 = position_errors(result.model, holdout_exact)
-    L = result.model.length_factor
     st = result.statistics
-    sigma_file = declared_sigma / L
-    chi2 = st.ssq / sigma_file**2
+    chi2 = st.ssq / declared_sigma**2
     p = float(stats.chi2.sf(chi2, st.dof)) if st.dof > 0 else float("nan")
     floor = np.sqrt(3) * declared_sigma * np.sqrt(result.identifiability.rank / st.n_res)
     return Validation(

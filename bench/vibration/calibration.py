@@ -25,9 +25,8 @@ from bench.dynamics.model import LinearModel, exact_frf
 from bench.robot.compliance import parameter_of_joint
 from bench.vibration.shaker_test import Rig
 from calib.frf.estimate import inertance_to_receptance
+from calib.kinematics.jacobian import site_jacobian
 from calib.kinematics.model import RobotModel, Site
-from calib.static.measurements import MeasurementSet
-from calib.static.residuals import Problem
 
 __all__ = ["parameter_truth", "posture_jacobian", "world_receptance"]
 
@@ -89,7 +88,4 @@ def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...
     """
     m = replace(model, sites=(*model.sites, Site("vib_ee", model.n_joints + 1, np.zeros(3))))
     V = m.readings_for(np.atleast_2d(theta))
-    data = MeasurementSet(("p",), ("vib_ee",), V, np.zeros((1, 3)))
-    idx = tuple(m.parameter(n).index for n in names)
-    prob = Problem(m, data, idx)
-    return prob.jacobian(prob.initial()) * m.length_factor
+    return site_jacobian(m, V, "vib_ee", params=names)[0]

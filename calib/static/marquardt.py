@@ -16,7 +16,8 @@ redundant selection converges to the minimum SSQ without wandering off.
 Stopping (checked after each accepted step):
 
 - ``ftol``: relative reduction ``(SSQ_old - SSQ_new) / SSQ_old <= ftol``;
-- ``xtol``: scaled step ``|beta_s| <= xtol * (xtol + |D x|)``;
+- ``xtol``: scaled step ``|beta_s| <= xtol * (xtol * residual_scale + |D x|)``
+  (``residual_scale`` gives the absolute part the unit of the residuals);
 - ``SSQ`` below ``ssq_floor`` (noise-free data fitted exactly);
 - ``max_iter`` accepted iterations, or ``lam`` growing past ``lam_max``
   without any decrease (no descent left: reported as converged only when the
@@ -37,6 +38,8 @@ __all__ = ["IterationLog", "MarquardtResult", "Status", "marquardt"]
 
 
 class Status(Enum):
+    """Why Marquardt's iteration stopped; the value is the sentence shown."""
+
     CONVERGED_FTOL = "relative SSQ change below ftol"
     CONVERGED_XTOL = "step size below xtol"
     CONVERGED_EXACT = "SSQ at the floor (data fitted exactly)"
@@ -46,6 +49,7 @@ class Status(Enum):
 
     @property
     def converged(self) -> bool:
+        """True for the ``CONVERGED_*`` statuses."""
         return self.name.startswith("CONVERGED")
 
 
@@ -78,6 +82,26 @@ class IterationLog:
 
 @dataclass(frozen=True)
 class MarquardtResult:
+    """Outcome of :func:`marquardt`.
+
+    Attributes
+    ----------
+    x : array, shape (m,)
+        Final estimates.
+    Y : array, shape (n,)
+        Weighted residuals at ``x``.
+    X : array, shape (n, m)
+        Weighted Jacobian at ``x``.
+    ssq : float
+        ``|Y|^2`` (eq. 2.8).
+    status : Status
+        Why the iteration stopped.
+    iterations : tuple of IterationLog
+        Accepted iterations, the initial estimate first.
+    evaluations : int
+        Residual evaluations.
+    """
+
     x: np.ndarray
     Y: np.ndarray
     X: np.ndarray
@@ -88,10 +112,12 @@ class MarquardtResult:
 
     @property
     def converged(self) -> bool:
+        """True when the status is a convergence."""
         return self.status.converged
 
     @property
     def message(self) -> str:
+        """The status in words."""
         return self.status.value
 
 
@@ -116,6 +142,7 @@ def marquardt(
     rtol: float = 1e-8,
     callback: Callable[[IterationLog], None] | None = None,
     first: tuple[np.ndarray, np.ndarray] | None = None,
+    residual_scale: float = 1.0,
 ) -> MarquardtResult:
     """Run Marquardt's algorithm.
 
@@ -143,6 +170,17 @@ def marquardt(
         Called with each :class:`IterationLog` as it is accepted (progress).
     first : (Y, X), optional
         ``fun(x0)`` when the caller has it already.
+    residual_scale : float
+        Size of one residual unit, for the absolute part of the ``xtol``
+        test (the step ``|beta_s|`` has the unit of the residuals): e.g. the
+        model file's length unit [m] when residuals in metres are to stop as
+        the thesis' residuals in that unit do.
+
+    Returns
+    -------
+    MarquardtResult
+        The solution ``x`` (m,), its residuals ``Y`` (n,) and Jacobian ``X``
+        (n, m), ``SSQ``, the stopping status and the iteration log.
     """
     res = residual if residual is not None else (lambda x: fun(x)[0])
     x = np.array(x0, dtype=float)
@@ -192,7 +230,7 @@ def marquardt(
         if reduction <= ftol:
             status = Status.CONVERGED_FTOL
             break
-        if step <= xtol * (xtol + size):
+        if step <= xtol * (xtol * residual_scale + size):
             status = Status.CONVERGED_XTOL
             break
     return MarquardtResult(x, Y, X, ssq, status, tuple(logs), evals)

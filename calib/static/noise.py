@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from calib.static.residuals import Problem
+from calib.static.residuals import Problem, thesis_attitude_weight
 
-__all__ = ["NoiseModel", "whitening_matrix"]
+__all__ = ["NoiseModel", "Weighting", "fit_weighting", "whitening_matrix"]
 
 
 @dataclass(frozen=True)
@@ -68,45 +68,47 @@ class NoiseModel:
 def whitening_matrix(problem: Problem, x: np.ndarray, noise: NoiseModel) -> sp.csr_matrix:
     """Block-diagonal ``W`` with ``W Sigma W^T = I`` for the residuals of ``problem``.
 
+    ``Sigma_q = diag(sigma^2) + X_theta,q diag(sigma_theta^2) X_theta,q^T``
+    for each posture ``q`` (module docstring), factored ``Sigma_q = L_q L_q^T``;
+    ``W_q = L_q^-1``.
+
     Parameters
     ----------
     problem : Problem
-        Its rows are in the file's length unit (position) and rad (attitude).
-    x : array
+        Its residual rows [m, rad].
+    x : array, shape (n_estimated,)
         Estimated parameters at which the joint derivatives are taken [SI].
     noise : NoiseModel
+        The declared noise [SI].
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (n_res, n_res)
+        ``W`` [1/m on position rows, 1/rad on attitude rows].
     """
     rows = problem.rows
-    L = problem.model.length_factor
-    var = np.where(rows.is_position, (noise.position / L) ** 2, noise.attitude**2)
+    var = np.where(rows.is_position, noise.position**2, noise.attitude**2)
     if np.any(var[~rows.is_position] == 0):
         raise ValueError("noise: attitude rows need an attitude standard deviation > 0")
     n_res = problem.n_residuals
     model = problem.model.with_vector(problem.full_vector(x))
     Xt = None
-    if noise.joints is not None:
-        if len(noise.joints) != model.n_joints:
+    joints = noise.joints
+    if joints is not None:
+        if len(joints) != model.n_joints:
             raise ValueError(f"noise: {model.n_joints} joint standard deviations expected")
         # d theta0 = d theta: the theta0 columns are the joint derivatives
         theta0 = tuple(p.index for p in model.parameters if p.kind == "theta0")
-        joint_problem = Problem(
-            model,
-            problem.data,
-            theta0,
-            problem.use_position,
-            problem.use_attitude,
-            problem.attitude_form,
-            problem.attitude_weight,
-        )
+        joint_problem = problem.with_estimate(theta0, model)
         Xt = joint_problem.jacobian(joint_problem.initial())
-    posture = problem._posture_index[rows.point]  # type: ignore[attr-defined]
+    posture = problem.posture_of_row
     data_i, row_i, col_i = [], [], []
     for q in np.unique(posture):
         r = np.flatnonzero(posture == q)
         S = np.diag(var[r])
-        if Xt is not None:
+        if Xt is not None and joints is not None:
             J = Xt[r]
-            S = S + (J * noise.joints**2) @ J.T
+            S = S + (J * joints**2) @ J.T
         Lq = np.linalg.cholesky(S)
         Wq = np.linalg.solve(Lq, np.eye(len(r)))
         rr, cc = np.meshgrid(r, r, indexing="ij")
@@ -117,3 +119,70 @@ def whitening_matrix(problem: Problem, x: np.ndarray, noise: NoiseModel) -> sp.c
         (np.concatenate(data_i), (np.concatenate(row_i), np.concatenate(col_i))),
         shape=(n_res, n_res),
     )
+
+
+class Weighting:
+    """The row scaling of a fit: ``A -> sr * W (sw * A)``.
+
+    Without declared noise ``sw = sqrt(row_weights)`` (data weights, and the
+    attitude weight [m^2/rad^2] on attitude rows) and the weighted residuals
+    are in metres. With declared noise the residuals are whitened, ``W``
+    (:func:`whitening_matrix`), and so dimensionless; the data weights and the
+    attitude weight relative to the thesis' (``thesis_attitude_weight``) are
+    then extra factors ``sw`` before the whitening.
+
+    Parameters
+    ----------
+    sw : array, shape (n_res,)
+        Square roots of the row weights before the whitening.
+    W : scipy.sparse matrix, shape (n_res, n_res), optional
+        Whitening matrix.
+    sr : array, shape (n_res,), optional
+        Square roots of robust (IRLS) weights, after the whitening.
+    """
+
+    def __init__(self, sw: np.ndarray, W: sp.csr_matrix | None = None, sr=None) -> None:
+        self.sw = np.asarray(sw, dtype=float)
+        self.W = W
+        self.sr = None if sr is None else np.asarray(sr, dtype=float)
+
+    @property
+    def whitened(self) -> bool:
+        """True when the rows are whitened by a declared noise."""
+        return self.W is not None
+
+    def with_robust(self, sr: np.ndarray) -> Weighting:
+        """The same weighting followed by robust weights ``sr ** 2``."""
+        return Weighting(self.sw, self.W, sr)
+
+    def __call__(self, A: np.ndarray) -> np.ndarray:
+        """Weighted residuals (n_res,) or Jacobian rows (n_res, m)."""
+        A = A * (self.sw if A.ndim == 1 else self.sw[:, None])
+        if self.W is not None:
+            A = self.W @ A
+        if self.sr is not None:
+            A = A * (self.sr if A.ndim == 1 else self.sr[:, None])
+        return A
+
+
+def fit_weighting(problem: Problem, x: np.ndarray, noise: NoiseModel | None) -> Weighting:
+    """The row scaling of a fit of ``problem`` (:class:`Weighting`).
+
+    Parameters
+    ----------
+    problem : Problem
+        Rows and weights.
+    x : array, shape (n_estimated,)
+        Estimated parameters [SI] at which a noise's joint term is linearized.
+    noise : NoiseModel, optional
+        Declared noise; ``None`` for weighted least squares.
+
+    Returns
+    -------
+    Weighting
+    """
+    if noise is None:
+        return Weighting(np.sqrt(problem.row_weights))
+    rel = problem.row_weights.copy()
+    rel[~problem.rows.is_position] /= thesis_attitude_weight(problem.model)
+    return Weighting(np.sqrt(rel), whitening_matrix(problem, x, noise))

@@ -46,8 +46,9 @@ def convergence_table(result: CalibrationResult, max_columns: int = 8) -> str:
         label = f"{p.name} ({units[idx]})".ljust(22)
         lines.append(label + "".join(_fmt(lg.x[col] / f[idx], width) for lg in logs))
     n = result.statistics.n_res
-    lines.append("SSQ".ljust(22) + "".join(_fmt(lg.ssq, width) for lg in logs))
-    lines.append("sigma".ljust(22) + "".join(_fmt(np.sqrt(lg.ssq / n), width) for lg in logs))
+    ssq = [result.file_ssq(lg.ssq) for lg in logs]
+    lines.append("SSQ".ljust(22) + "".join(_fmt(v, width) for v in ssq))
+    lines.append("sigma".ljust(22) + "".join(_fmt(np.sqrt(v / n), width) for v in ssq))
     mark = "* converged" if result.converged else "! not converged"
     lines.append(f"{mark}: {result.message}")
     return "\n".join(lines)
@@ -55,7 +56,7 @@ def convergence_table(result: CalibrationResult, max_columns: int = 8) -> str:
 
 def statistics_text(result: CalibrationResult) -> str:
     """SSQ, sigma, sigma_r, sigma_phi (eqs. 2.6-2.8, 2.12-2.14) and residual checks."""
-    s = result.statistics
+    s = result.file_statistics()
     L = result.model.length_unit
     prob = result.problem
     lines = [
@@ -118,16 +119,35 @@ def estimates_table(result: CalibrationResult) -> str:
 
 def xtx_table(result: CalibrationResult) -> str:
     """``[X]^T [X]`` at the solution, printed like Appendix C."""
-    return format_xtx(result.X, result.model, result.estimated)
+    return format_xtx(
+        result.X, result.model, result.estimated, row_scale=np.sqrt(result.objective_scale)
+    )
 
 
-def format_xtx(X: np.ndarray, model: RobotModel, indices) -> str:
+def format_xtx(X: np.ndarray, model: RobotModel, indices, *, row_scale: float | None = None) -> str:
     """``[X]^T [X]`` of a Jacobian ``(n_res, len(indices))``, printed like Appendix C.
 
-    The columns of ``X`` are per SI unit; they are shown per length unit of the
-    model for lengths and per radian for angles, as in the thesis.
+    Parameters
+    ----------
+    X : array, shape (n_res, len(indices))
+        Weighted Jacobian; rows [m] (or whitened), columns per SI unit.
+    model : RobotModel
+        Supplies names and the file's length unit.
+    indices : sequence of int
+        Parameter index of each column.
+    row_scale : float, optional
+        Size of one row unit in the rows shown: default ``model.length_factor``
+        (SI rows shown in the file's length unit, as the thesis' are); 1 for
+        whitened rows.
+
+    Returns
+    -------
+    str
+        The matrix with rows per file length unit and columns per file length
+        unit for lengths and per radian for angles, as in the thesis.
     """
     idx = list(indices)
+    X = np.asarray(X, dtype=float) / (model.length_factor if row_scale is None else row_scale)
     per_length = (Quantity.LENGTH, Quantity.SLOPE_LENGTH)
     f = np.array(
         [model.length_factor if model.parameters[i].quantity in per_length else 1.0 for i in idx]

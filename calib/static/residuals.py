@@ -5,17 +5,16 @@
 (site coordinates), attitude rows (ZYX Euler angles, wrapped; or the nine
 rotation-matrix elements, the thesis' 4x4 form of section 2.3.4).
 
-Row scaling: position rows are expressed in the model file's length unit and
-attitude rows in radians, as the thesis' sums of squares are (Table 2.2
-mixes inches and radians). Parameters are SI; :class:`Problem` maps the
-estimated subset into the full model.
+Everything is SI: position rows in metres, attitude rows in radians (Euler
+angles) or dimensionless (matrix elements), parameters in m, rad and
+reading-unit slopes. :class:`Problem` maps the estimated subset into the
+full model. The analytic derivatives come from
+:mod:`calib.kinematics.jacobian` (parameter twists).
 
-Analytic derivatives use the spatial twist of each parameter: a parameter
-``q`` that enters the chain as an elementary rotation about a unit axis
-``u`` through ``o`` (or a translation along ``u``) moves every frame after
-it by ``omega = u, v = o x u`` (or ``omega = 0, v = u``) per unit ``q``, so a
-point ``p`` after it moves by ``omega x p + v`` and the frame's attitude by
-``omega``. ``k`` and polynomial terms scale the joint's twist by ``V ** p``.
+The thesis' sums of squares mix inches and radians (Table 2.2) with equal
+weight per file length unit and per radian; that is the default attitude
+weight here, ``attitude_weight = length_factor ** 2`` [m^2/rad^2], so that the
+SI sums of squares are the thesis' ones times ``length_factor ** 2``.
 """
 
 from __future__ import annotations
@@ -25,18 +24,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.kinematics.chain import ChainFrames, chain_frames
+from calib.kinematics.jacobian import parameter_twists, point_jacobian
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import (
     euler_rate_matrix,
     euler_zyx_from_matrix,
     matrix_from_euler_zyx,
-    rot_y,
-    rot_z,
     wrap_angle,
 )
 from calib.static.measurements import MeasurementSet
 
-__all__ = ["Problem", "RowInfo", "parameter_twists"]
+__all__ = ["ATTITUDE_FORMS", "Problem", "RowInfo", "thesis_attitude_weight"]
 
 ATTITUDE_FORMS = ("euler", "matrix")
 
@@ -60,65 +58,21 @@ class RowInfo:
     is_position: np.ndarray
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the first axis (component-major arrays), broadcasting the rest."""
-    return np.stack(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+def thesis_attitude_weight(model: RobotModel) -> float:
+    """The thesis' attitude weight in SI: one file length unit weighs as one radian.
 
-
-def parameter_twists(model: RobotModel, frames: ChainFrames) -> tuple[np.ndarray, np.ndarray]:
-    """World-frame twist of every chain parameter at every posture.
+    Parameters
+    ----------
+    model : RobotModel
+        Supplies the file length unit.
 
     Returns
     -------
-    twist : array, shape (6, N, n_params)
-        Component-major ``(omega, v)`` per unit change of each parameter [SI];
-        zero for site coordinates (handled separately).
-    first_slot : array of int, shape (n_params,)
-        The parameter moves the frames of slots ``>= first_slot``; site
-        coordinates get ``n + 2`` (they move no frame).
+    float
+        ``length_factor ** 2`` [m^2/rad^2]: Table 2.2's SSQ adds inches^2
+        and rad^2 with weight 1 each (section 2.3.2).
     """
-    n = model.n_joints
-    N = frames.theta.shape[0]
-    ex, ey, ez = np.eye(3)
-    twist = np.zeros((6, N, len(model.parameters)))
-    # shape parameters, slot by slot: a, b, c translate along the axes of the
-    # previous slot's frame; alpha, beta, gamma rotate about the successive
-    # axes z, Rz(alpha) y, Rz(alpha) Ry(beta) x through the translated origin
-    for i in range(n + 1):
-        A = frames.T_world_slot[i]
-        R_A = A[:, :3, :3]
-        alpha, beta = model.shape[i, 3], model.shape[i, 4]
-        origin = (A[:, :3, 3] + R_A @ model.shape[i, :3]).T  # (3, N)
-        local = np.stack([ez, rot_z(alpha) @ ey, rot_z(alpha) @ rot_y(beta) @ ex])
-        u = np.einsum("nij,kj->ink", R_A, local)  # (3, N, 3): axes of alpha, beta, gamma
-        twist[3:, :, 6 * i : 6 * i + 3] = R_A.transpose(1, 0, 2)
-        twist[:3, :, 6 * i + 3 : 6 * i + 6] = u
-        twist[3:, :, 6 * i + 3 : 6 * i + 6] = _cross(origin[:, :, None], u)
-    # transducer parameters: the joint's twist times d theta / d parameter
-    # (1 for theta0, V for k, V ** p for a polynomial term; eq. 2.4)
-    axis = frames.T_world_joint[:, :, :3, 2].transpose(2, 1, 0)  # (3, N, n)
-    origin = frames.T_world_joint[:, :, :3, 3].transpose(2, 1, 0)
-    rev = np.array([j == "R" for j in model.joints])
-    joint = np.concatenate([axis * rev, np.where(rev, _cross(origin, axis), axis)])  # (6, N, n)
-    V = frames.readings
-    i0 = 6 * (n + 1)
-    twist[:, :, i0 : i0 + n] = joint
-    twist[:, :, i0 + n : i0 + 2 * n] = joint * V
-    for p in model.parameters:
-        if p.kind == "poly":
-            twist[:, :, p.index] = joint[:, :, p.slot - 1] * V[:, p.slot - 1] ** p.component
-    return twist, _first_slots(model)
-
-
-def _first_slots(model: RobotModel) -> np.ndarray:
-    n = model.n_joints
-    first = np.full(len(model.parameters), n + 2, dtype=int)
-    for p in model.parameters:
-        if p.kind != "site":
-            first[p.index] = p.slot
-    return first
+    return model.length_factor**2
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,14 +84,16 @@ class Problem:
     model : RobotModel
         Supplies the structure and the values of the parameters not estimated.
     data : MeasurementSet
+        The calibration points [SI].
     estimate : tuple of int
         Indices (into ``model.parameters``) of the estimated parameters.
     use_position, use_attitude : bool
         Which measured quantities enter the residuals.
     attitude_form : {"euler", "matrix"}
         Euler-angle residuals (eq. 2.10, wrapped) or rotation-matrix elements.
-    attitude_weight : float
-        Extra weight of attitude rows relative to position rows (section 2.3.2).
+    attitude_weight : float, optional
+        Weight of attitude rows relative to position rows [m^2/rad^2]
+        (section 2.3.2); default :func:`thesis_attitude_weight`.
     """
 
     model: RobotModel
@@ -146,13 +102,17 @@ class Problem:
     use_position: bool = True
     use_attitude: bool = True
     attitude_form: str = "euler"
-    attitude_weight: float = 1.0
+    attitude_weight: float | None = None
 
     def __post_init__(self) -> None:
         if self.attitude_form not in ATTITUDE_FORMS:
             raise ValueError(f"attitude_form: expected one of {ATTITUDE_FORMS}")
-        if not self.attitude_weight > 0:
+        w = self.attitude_weight
+        w_att = thesis_attitude_weight(self.model) if w is None else float(w)
+        if not w_att > 0:
             raise ValueError("attitude_weight must be > 0")
+        object.__setattr__(self, "attitude_weight", w_att)
+        object.__setattr__(self, "_w_att", w_att)
         names = {s.name for s in self.model.sites}
         for i, s in enumerate(self.data.site):
             if s not in names:
@@ -193,21 +153,29 @@ class Problem:
 
     @property
     def rows(self) -> RowInfo:
+        """What each residual row is (:class:`RowInfo`)."""
         return self._row_info  # type: ignore[attr-defined]
 
     @property
     def n_residuals(self) -> int:
+        """Number of residual rows."""
         return len(self.rows.point)
 
     @property
     def n_postures(self) -> int:
+        """Number of distinct postures in the data."""
         return len(self._posture_readings)  # type: ignore[attr-defined]
 
     @property
+    def posture_of_row(self) -> np.ndarray:
+        """Posture index of each residual row, shape (n_res,)."""
+        return self._posture_index[self.rows.point]  # type: ignore[attr-defined]
+
+    @property
     def row_weights(self) -> np.ndarray:
-        """Weight of each residual row, shape (n_res,)."""
+        """Weight of each residual row, shape (n_res,) [1 for position rows, m^2/rad^2]."""
         w = self.data.weight[self.rows.point].copy()
-        w[~self.rows.is_position] *= self.attitude_weight
+        w[~self.rows.is_position] *= self._w_att  # type: ignore[attr-defined]
         return w
 
     def full_vector(self, x: np.ndarray) -> np.ndarray:
@@ -220,36 +188,79 @@ class Problem:
         """The estimated parameters' values in ``model`` [SI]."""
         return self.model.vector()[list(self.estimate)]
 
+    def with_estimate(self, estimate: tuple[int, ...], model: RobotModel | None = None) -> Problem:
+        """The same data and residual options with other estimated parameters.
+
+        Parameters
+        ----------
+        estimate : tuple of int
+            Indices of the parameters to estimate.
+        model : RobotModel, optional
+            Replaces the model (same structure); default this problem's.
+
+        Returns
+        -------
+        Problem
+        """
+        return Problem(
+            self.model if model is None else model,
+            self.data,
+            tuple(estimate),
+            self.use_position,
+            self.use_attitude,
+            self.attitude_form,
+            self.attitude_weight,
+        )
+
     # -- evaluation ---------------------------------------------------------
-    def _predict(self, model: RobotModel):
-        frames = chain_frames(model, self._posture_readings)  # type: ignore[attr-defined]
+    def _frames(self, model: RobotModel) -> ChainFrames:
+        return chain_frames(model, self._posture_readings)  # type: ignore[attr-defined]
+
+    def _attitude_frames(self, frames: ChainFrames) -> np.ndarray:
+        ap = self._att_points  # type: ignore[attr-defined]
         q, link = self._posture_index, self._link  # type: ignore[attr-defined]
-        T = frames.T_world_slot[link, q]  # (N_points, 4, 4)
-        xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[self._site_index]  # type: ignore[attr-defined]
-        p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
-        return frames, T, p_world
+        return frames.T_world_slot[link[ap], q[ap]]
+
+    def _positions(self, model: RobotModel, frames: ChainFrames) -> np.ndarray:
+        pp = self._pos_points  # type: ignore[attr-defined]
+        q = self._posture_index[pp]  # type: ignore[attr-defined]
+        T = frames.T_world_slot[self._link[pp], q]  # type: ignore[attr-defined]
+        site_index = self._site_index[pp]  # type: ignore[attr-defined]
+        xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
+        return np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
 
     def residuals(self, x: np.ndarray, model: RobotModel | None = None) -> np.ndarray:
-        """Unweighted residuals ``measured - predicted``, shape (n_res,).
+        """Unweighted residuals ``measured - predicted`` (eqs. 2.6, 2.7).
 
-        Position rows in the file's length unit, attitude rows in rad.
+        Parameters
+        ----------
+        x : array, shape (n_estimated,)
+            Estimated parameter values [SI].
+        model : RobotModel, optional
+            Evaluate this model instead of ``x``.
+
+        Returns
+        -------
+        array, shape (n_res,)
+            Position rows [m], attitude rows [rad] (Euler) or matrix elements.
         """
         m = self.model.with_vector(self.full_vector(x)) if model is None else model
-        _, T, p_world = self._predict(m)
-        return self._residuals_from(T, p_world)
+        frames = self._frames(m)
+        return self._residuals_from(self._positions(m, frames), self._attitude_frames(frames))
 
-    def _residuals_from(self, T: np.ndarray, p_world: np.ndarray) -> np.ndarray:
+    def _residuals_from(self, p_world: np.ndarray, T_att: np.ndarray) -> np.ndarray:
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
-        L = self.model.length_factor
-        r_pos = (self.data.position[pp] - p_world[pp]) / L
+        r_pos = self.data.position[pp] - p_world
         if self.attitude_form == "euler":
-            r_att = wrap_angle(self.data.attitude[ap] - euler_zyx_from_matrix(T[ap, :3, :3]))
+            r_att = wrap_angle(self.data.attitude[ap] - euler_zyx_from_matrix(T_att[:, :3, :3]))
         else:
-            r_att = (matrix_from_euler_zyx(self.data.attitude[ap]) - T[ap, :3, :3]).reshape(-1, 9)
+            r_att = (matrix_from_euler_zyx(self.data.attitude[ap]) - T_att[:, :3, :3]).reshape(
+                -1, 9
+            )
         return np.concatenate([r_pos.ravel(), r_att.ravel()])
 
     def jacobian(self, x: np.ndarray, method: str = "exact") -> np.ndarray:
-        """``X = d predicted / d x``, shape (n_res, n_estimated), unweighted.
+        """``X = d predicted / d x`` (eq. 2.11), unweighted.
 
         Parameters
         ----------
@@ -257,6 +268,11 @@ class Problem:
             Estimated parameter values [SI].
         method : {"exact", "numeric"}
             Analytic derivatives, or central differences (section 2.3.4).
+
+        Returns
+        -------
+        array, shape (n_res, n_estimated)
+            Position rows [m per SI unit], attitude rows [rad per SI unit].
         """
         if method == "exact":
             return self.residuals_and_jacobian(x)[1]
@@ -265,40 +281,59 @@ class Problem:
         raise ValueError(f"jacobian method: expected 'exact' or 'numeric', got {method!r}")
 
     def evaluate(self, x: np.ndarray, method: str = "exact") -> tuple[np.ndarray, np.ndarray]:
-        """Residuals and Jacobian (``"exact"`` or ``"numeric"``) at ``x``."""
+        """Residuals and Jacobian at ``x``.
+
+        Parameters
+        ----------
+        x : array, shape (n_estimated,)
+            Estimated parameter values [SI].
+        method : {"exact", "numeric"}
+            As in :meth:`jacobian`.
+
+        Returns
+        -------
+        Y : array, shape (n_res,)
+            :meth:`residuals`.
+        X : array, shape (n_res, n_estimated)
+            :meth:`jacobian`.
+        """
         if method == "numeric":
             return self.residuals(x), self.numeric_jacobian(x)
         return self.residuals_and_jacobian(x)
 
     def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals and the analytic Jacobian at ``x`` in one pass."""
+        """Residuals and the analytic Jacobian at ``x`` in one pass.
+
+        Parameters
+        ----------
+        x : array, shape (n_estimated,)
+            Estimated parameter values [SI].
+
+        Returns
+        -------
+        Y : array, shape (n_res,)
+            :meth:`residuals` [m, rad].
+        X : array, shape (n_res, n_estimated)
+            :meth:`jacobian` [m or rad per SI unit].
+        """
         model = self.model.with_vector(self.full_vector(x))
-        frames, T, p_world = self._predict(model)
-        Y = self._residuals_from(T, p_world)
+        frames = self._frames(model)
         est = np.asarray(self.estimate, dtype=int)
-        twist, first = parameter_twists(model, frames)
-        first = first[est]
-        tw_c = twist[:, :, est]  # (6, N, m): one contiguous (N, m) array per component
-        q, link = self._posture_index, self._link  # type: ignore[attr-defined]
+        twists = parameter_twists(model, frames)
+        q = self._posture_index  # type: ignore[attr-defined]
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
-        L = self.model.length_factor
-        blocks = []
-        if len(pp):
-            qp = q[pp]
-            mask = first[None, :] <= link[pp, None]  # (Np, m)
-            wx, wy, wz, vx, vy, vz = (tw_c[c][qp] for c in range(6))
-            px, py, pz = (p_world[pp, c, None] for c in range(3))
-            # dp = omega x p + v, one component at a time: (Np, 3, m)
-            dp = np.empty((len(pp), 3, len(est)))
-            dp[:, 0] = (wy * pz - wz * py + vx) * mask
-            dp[:, 1] = (wz * px - wx * pz + vy) * mask
-            dp[:, 2] = (wx * py - wy * px + vz) * mask
-            self._site_columns(dp, pp, T, est)
-            blocks.append(dp.reshape(-1, len(est)) / L)
+        p_world, dp = point_jacobian(
+            model, frames, twists, est, q[pp], list(np.asarray(self.data.site, dtype=object)[pp])
+        )
+        T_att = self._attitude_frames(frames)
+        Y = self._residuals_from(p_world, T_att)
+        blocks = [dp.reshape(-1, len(est))]
         if len(ap):
-            mask = first[None, :] <= link[ap, None]
+            twist, first = twists
+            mask = first[est][None, :] <= self._link[ap, None]  # type: ignore[attr-defined]
+            tw_c = twist[:3, :, est]
             omega = np.stack([tw_c[c][q[ap]] * mask for c in range(3)], axis=-1)  # (Na, m, 3)
-            R = T[ap, :3, :3]
+            R = T_att[:, :3, :3]
             if self.attitude_form == "euler":
                 E = euler_rate_matrix(euler_zyx_from_matrix(R))
                 dphi = np.linalg.solve(E[:, None], omega[..., None])[..., 0]
@@ -308,23 +343,21 @@ class Problem:
                 dRt = np.cross(omega[:, :, None, :], R.transpose(0, 2, 1)[:, None], axis=-1)
                 dR = dRt.transpose(0, 1, 3, 2).reshape(len(ap), len(est), 9)
                 blocks.append(dR.transpose(0, 2, 1).reshape(-1, len(est)))
-        X = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, len(est)))
-        return Y, X
-
-    def _site_columns(self, dp, pp, T, est) -> None:
-        """Fill in ``dp`` (Np, 3, m): derivatives w.r.t. estimated site coordinates."""
-        params = self.model.parameters
-        site_of_point = np.array(self.data.site, dtype=object)[pp]
-        for col, idx in enumerate(est):
-            p = params[idx]
-            if p.kind != "site":
-                continue
-            name = p.name.rsplit(".", 1)[0]
-            sel = site_of_point == name
-            dp[sel, :, col] = T[pp[sel], :3, p.component]
+        return Y, np.concatenate(blocks, axis=0)
 
     def numeric_jacobian(self, x: np.ndarray) -> np.ndarray:
-        """Central-difference Jacobian of the predictions (section 2.3.4)."""
+        """Central-difference Jacobian of the predictions (section 2.3.4).
+
+        Parameters
+        ----------
+        x : array, shape (n_estimated,)
+            Estimated parameter values [SI].
+
+        Returns
+        -------
+        array, shape (n_res, n_estimated)
+            As :meth:`jacobian`.
+        """
         x = np.asarray(x, dtype=float)
         params = [self.model.parameters[i] for i in self.estimate]
         h = np.empty(len(x))

@@ -9,7 +9,8 @@ Contract (documented in the README): ``format``, ``converged``, ``status``,
 ``number``, ``unit``, ``initial``, ``estimate``, ``estimated``,
 ``identifiable``, ``std``), ``correlation``, ``outliers``, ``counts``,
 ``identifiability`` and, when held-out data were given, ``holdout``.
-Values are in the model file's units; attitude statistics in rad; ``null``
+Values are in the model file's units (converted here from the SI result);
+attitude statistics in rad; ``null``
 where a value does not exist (the std of a redundant parameter).
 """
 
@@ -135,8 +136,8 @@ def result_record(
     iterations = [
         {
             "iteration": lg.iteration,
-            "ssq": lg.ssq,
-            "sigma": float(np.sqrt(lg.ssq / n)),
+            "ssq": result.file_ssq(lg.ssq),
+            "sigma": float(np.sqrt(result.file_ssq(lg.ssq) / n)),
             "lambda": lg.lam,
             "parameters": {
                 name: float(x / fac)
@@ -145,7 +146,7 @@ def result_record(
         }
         for lg in result.iterations
     ]
-    st = result.statistics
+    st = result.file_statistics()
     rep = result.identifiability
     corr = result.correlation()
     record: dict[str, Any] = {

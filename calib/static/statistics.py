@@ -19,28 +19,44 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from calib.static.linalg import scaled_svd
 
-__all__ = ["FitStatistics", "covariance", "fit_statistics", "studentized_residuals"]
+__all__ = [
+    "FitStatistics",
+    "covariance",
+    "fit_statistics",
+    "outlier_threshold",
+    "studentized_residuals",
+]
 
 
 @dataclass(frozen=True)
 class FitStatistics:
-    """Sums of squares and mean residual deviations (file units; angles in rad).
+    """Sums of squares and mean residual deviations, SI.
 
     Attributes
     ----------
-    ssq, ssq_r, ssq_phi : float
-        Weighted sums of squares, all rows / position rows / attitude rows
-        (eqs. 2.8, 2.6, 2.7).
-    sigma, sigma_r, sigma_phi : float
-        ``sqrt(SSQ / rows)`` (eqs. 2.12-2.14); NaN where there are no rows.
+    ssq : float
+        ``SSQ_r + w_phi SSQ_phi`` (eq. 2.8) with the attitude weight ``w_phi``
+        [m^2/rad^2] [m^2].
+    ssq_r : float
+        Weighted sum of squares of the position rows (eq. 2.6) [m^2].
+    ssq_phi : float
+        Weighted sum of squares of the attitude rows (eq. 2.7), without the
+        attitude weight [rad^2].
+    sigma : float
+        ``sqrt(SSQ / n_res)`` (eq. 2.14) [m].
+    sigma_r : float
+        ``sqrt(SSQ_r / n_position_rows)`` (eq. 2.12) [m]; NaN without rows.
+    sigma_phi : float
+        ``sqrt(SSQ_phi / n_attitude_rows)`` (eq. 2.13) [rad]; NaN without rows.
     s : float
         ``sqrt(SSQ / (n_res - rank))``, the residual standard deviation
-        used for the covariance.
+        used for the covariance (of the whitened residuals when a noise was
+        declared: then dimensionless).
     n_res, n_position_rows, n_attitude_rows, dof : int
+        Rows, position rows, attitude rows, and ``n_res - rank``.
     """
 
     ssq: float
@@ -56,21 +72,32 @@ class FitStatistics:
     dof: int
 
 
-def fit_statistics(Y_weighted: np.ndarray, is_position: np.ndarray, rank: int) -> FitStatistics:
-    """Statistics of weighted residuals ``sqrt(w) Y``.
+def fit_statistics(
+    Y_weighted: np.ndarray, is_position: np.ndarray, rank: int, attitude_weight: float = 1.0
+) -> FitStatistics:
+    """Statistics of data-weighted residuals ``sqrt(w) Y`` (eqs. 2.6-2.8, 2.12-2.14).
 
     Parameters
     ----------
     Y_weighted : array, shape (n_res,)
+        Residuals times the square roots of the data weights, without the
+        attitude weight [m, rad].
     is_position : array of bool, shape (n_res,)
+        Which rows are position rows.
     rank : int
         Number of identifiable directions fitted.
+    attitude_weight : float
+        Weight of the attitude rows in ``SSQ`` [m^2/rad^2].
+
+    Returns
+    -------
+    FitStatistics
     """
     Y = np.asarray(Y_weighted, dtype=float)
     pos = np.asarray(is_position, dtype=bool)
     ssq_r = float(Y[pos] @ Y[pos])
     ssq_phi = float(Y[~pos] @ Y[~pos])
-    ssq = ssq_r + ssq_phi
+    ssq = ssq_r + attitude_weight * ssq_phi
     n_r, n_phi = int(pos.sum()), int((~pos).sum())
 
     def rms(total, rows):
@@ -126,6 +153,22 @@ def studentized_residuals(
     ``h_ii`` are the leverages, the diagonal of the hat matrix of the
     identifiable part of the weighted Jacobian; ``s`` is one residual scale
     or one per row (rows of a zero scale get 0).
+
+    Parameters
+    ----------
+    Y_weighted : array, shape (n_res,)
+        Weighted residuals.
+    X_weighted : array, shape (n_res, m)
+        Weighted Jacobian.
+    s : float or array, shape (n_res,)
+        Residual scale, in the unit of ``Y_weighted``.
+    rtol : float
+        Rank threshold on the column-scaled singular values.
+
+    Returns
+    -------
+    array, shape (n_res,)
+        Studentized residuals [dimensionless].
     """
     s = np.broadcast_to(np.asarray(s, dtype=float), np.shape(Y_weighted))
     if not np.any(s > 0):
@@ -141,5 +184,19 @@ def outlier_threshold(n: int, alpha: float = 0.05) -> float:
 
     A point is flagged when any of its rows exceeds it; with Gaussian noise
     the chance that a clean data set raises any flag is at most ``alpha``.
+
+    Parameters
+    ----------
+    n : int
+        Number of studentized residuals.
+    alpha : float
+        Family-wise false-alarm rate.
+
+    Returns
+    -------
+    float
+        The bound on ``|t|``.
     """
+    from scipy import stats  # lazy: scipy.stats is slow to import
+
     return float(stats.norm.isf(alpha / (2.0 * max(n, 1))))

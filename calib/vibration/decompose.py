@@ -13,10 +13,10 @@ factorization of the Jacobian serves all lines at once.
 Units. The Jacobian is in metres of measured coordinate per SI unit of
 parameter (m/m, m/rad) and the spectra are receptances [m/N], so the
 parameter spectra come out in SI units of the parameter per newton [m/N,
-rad/N]. :meth:`calib.static.residuals.Problem.jacobian` is *not* in metres: its
-position rows are in the model file's length unit (inches for the GE A4), and
-:attr:`calib.static.identify.CalibrationResult.X` is also weighted; use
-:func:`site_jacobian`, which multiplies by ``model.length_factor``.
+rad/N]. :func:`calib.kinematics.jacobian.site_jacobian` gives that Jacobian for
+any sites and postures, and :func:`measured_site_jacobian` the rows of a
+calibration problem's measured positions (:attr:`CalibrationResult.X` is
+weighted, so not this).
 Inertance FRFs [(m/s^2)/N], what the accelerometers give, become receptances
 with :func:`receptance_from_inertance`.
 
@@ -62,8 +62,8 @@ __all__ = [
     "WeightedTruth",
     "decompose",
     "matrix_weighted_truth",
+    "measured_site_jacobian",
     "receptance_from_inertance",
-    "site_jacobian",
     "stack_postures",
 ]
 
@@ -393,8 +393,8 @@ def decompose(
     ----------
     jacobian : array, shape (n_rows, n_params)
         Unweighted Jacobian of the measured coordinates [m per SI unit of the
-        parameter], e.g. from :func:`site_jacobian` (not ``Problem.jacobian``
-        directly, whose rows are in the model file's length unit).
+        parameter], e.g. from :func:`calib.kinematics.jacobian.site_jacobian`
+        or :func:`measured_site_jacobian`.
     spectra : complex array, shape (n_rows, n_freq)
         Receptance FRFs of the measured coordinates [m/N], rows as in ``jacobian``.
         Non-finite values are allowed only where the weight is zero.
@@ -701,15 +701,12 @@ def matrix_weighted_truth(
 # ---------------------------------------------------------------- model interface
 
 
-def site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np.ndarray:
-    """Unweighted Jacobian of the measured site positions in metres per SI parameter.
+def measured_site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np.ndarray:
+    """Unweighted Jacobian of a calibration problem's measured site positions, SI.
 
-    The unit trap: :meth:`Problem.jacobian` returns position rows in the model
-    file's length unit (inches for the GE A4: per metre of ``a2`` the site moves
-    ``1 / 0.0254`` "rows"), and :attr:`CalibrationResult.X` is moreover
-    weighted by ``sqrt(w)``. Receptances are in m/N, so the decomposition needs
-    ``Problem.jacobian(x) * model.length_factor`` on the position rows; this
-    function returns exactly that.
+    The position rows of :meth:`Problem.jacobian` (eq. 2.11), which is SI:
+    the rows of :func:`calib.kinematics.jacobian.site_jacobian` for the points
+    of the problem with a measured position, stacked.
 
     Parameters
     ----------
@@ -736,7 +733,7 @@ def site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np.ndarray:
         model = getattr(result_or_problem, "model", None)
         if not isinstance(problem, Problem) or model is None:
             raise CalibInputError(
-                "site_jacobian: expected a calib Problem or CalibrationResult, got "
+                "measured_site_jacobian: expected a calib Problem or CalibrationResult, got "
                 f"{type(result_or_problem).__name__}"
             )
         default = model.vector()[list(problem.estimate)]
@@ -749,10 +746,10 @@ def site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np.ndarray:
     pos = problem.rows.is_position
     if not pos.any():
         raise CalibInputError(
-            "site_jacobian: the problem has no position rows (use_position=False or no "
-            "measured positions)"
+            "measured_site_jacobian: the problem has no position rows (use_position=False or "
+            "no measured positions)"
         )
-    return problem.jacobian(xv)[pos] * problem.model.length_factor
+    return problem.jacobian(xv)[pos]
 
 
 def receptance_from_inertance(H: np.ndarray, freq_hz: np.ndarray) -> np.ndarray:
