@@ -25,12 +25,12 @@ from bench.robot.a4 import a4_nominal, a4_posture_plan, a4_random_postures
 from bench.static.synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
 from calib.io.files import write_json, write_measurements, write_model
 from calib.static.results import code_version, parameter_values
+from calib.units import INCH
 
 __all__ = ["DEFAULT_SEED", "ExampleData", "a4_example", "make_a4_example"]
 
 DEFAULT_SEED = 20260101
-IN = 0.0254
-CMA_NOISE = 0.001 * IN  # thesis 2.3.5.3: CMA repeatability +/- 0.001 in
+CMA_NOISE = 0.001 * INCH  # thesis 2.3.5.3: CMA repeatability +/- 0.001 in
 N_HOLDOUT = 30
 
 

@@ -31,8 +31,7 @@ from bench.robot.a4 import a4_nominal, a4_posture_plan, a4_random_postures
 from bench.static.synthetic import measure_sites, perturb, readings_for_postures
 from calib.static.identify import identify
 from calib.static.residuals import Problem
-
-IN = 0.0254
+from calib.units import INCH
 
 
 def problem(n_postures: int | None, seed: int = 1):
@@ -40,7 +39,7 @@ def problem(n_postures: int | None, seed: int = 1):
     nominal = a4_nominal()
     truth = perturb(nominal, rng)
     theta = a4_posture_plan() if n_postures is None else a4_random_postures(rng, n_postures)
-    data = measure_sites(truth, readings_for_postures(truth, theta), rng, noise=0.001 * IN)
+    data = measure_sites(truth, readings_for_postures(truth, theta), rng, noise=0.001 * INCH)
     return nominal, data
 
 
@@ -51,7 +50,7 @@ def straightforward_residuals(prob: Problem):
     model0 = prob.model
     _labels, index, readings = prob.data.postures()
     sites = [model0.site(s) for s in prob.data.site]
-    measured = prob.data.position / model0.length_factor
+    measured = prob.data.position  # [m], as Problem.residuals
 
     def fun(x):
         m = model0.with_vector(prob.full_vector(x))
@@ -73,7 +72,7 @@ def straightforward_residuals(prob: Problem):
             frames.append(T @ S[-1])
             for i in np.flatnonzero(index == q):
                 F = frames[sites[i].link - 1]
-                out[i] = measured[i] - (F[:3, :3] @ sites[i].xyz + F[:3, 3]) / model0.length_factor
+                out[i] = measured[i] - (F[:3, :3] @ sites[i].xyz + F[:3, 3])
         return out.ravel()
 
     return fun

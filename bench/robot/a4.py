@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from calib.kinematics.model import RobotModel, Site
+from calib.units import DEG, INCH
 
 __all__ = [
     "A4_JOINT_LIMITS",
@@ -32,11 +33,9 @@ __all__ = [
     "a4_random_postures",
 ]
 
-IN = 0.0254
-DEG = np.pi / 180.0
 COUNTS_PER_REV = 50_000
 K_REVOLUTE = 2 * np.pi / COUNTS_PER_REV  # rad/count
-K_QUILL = 2e-5 * IN  # m/count
+K_QUILL = 2e-5 * INCH  # m/count
 
 #: travel of the joint variables theta (not readings): deg, deg, in, deg. The
 #: thesis gives none; these span the A4's workspace (Figure 2.4) about the
@@ -49,7 +48,7 @@ def _crd_sites() -> tuple[Site, ...]:
     sites = []
     for i, h in enumerate((1.0, 1.5, 2.0)):
         ang = 2 * np.pi * i / 3
-        xyz = np.array([2.5 * np.cos(ang), 2.5 * np.sin(ang), h]) * IN
+        xyz = np.array([2.5 * np.cos(ang), 2.5 * np.sin(ang), h]) * INCH
         sites.append(Site(f"ball{i + 1}", 5, xyz))
     return tuple(sites)
 
@@ -57,14 +56,14 @@ def _crd_sites() -> tuple[Site, ...]:
 def a4_nominal(length_unit: str = "in", angle_unit: str = "deg") -> RobotModel:
     """The A4 with the thesis' nominal values and the three CRD balls."""
     shape = np.zeros((5, 6))
-    shape[0, :3] = np.array([15.080, -8.500, 10.540]) * IN
-    shape[1, 1] = 15.750 * IN
-    shape[2, 1] = 11.810 * IN
-    shape[3, 2] = 1.500 * IN
-    shape[4, :3] = np.array([0.875, -0.125, 3.000]) * IN
+    shape[0, :3] = np.array([15.080, -8.500, 10.540]) * INCH
+    shape[1, 1] = 15.750 * INCH
+    shape[2, 1] = 11.810 * INCH
+    shape[3, 2] = 1.500 * INCH
+    shape[4, :3] = np.array([0.875, -0.125, 3.000]) * INCH
     shape[4, 3] = 171.0 * DEG
     shape[4, 5] = 90.0 * DEG
-    theta0 = np.array([90.0 * DEG, -117.0 * DEG, 0.250 * IN, 200.0 * DEG])
+    theta0 = np.array([90.0 * DEG, -117.0 * DEG, 0.250 * INCH, 200.0 * DEG])
     k = np.array([K_REVOLUTE, K_REVOLUTE, K_QUILL, K_REVOLUTE])
     return RobotModel(
         "GE A4",
@@ -80,7 +79,7 @@ def a4_nominal(length_unit: str = "in", angle_unit: str = "deg") -> RobotModel:
 
 def _to_si(theta: np.ndarray) -> np.ndarray:
     """Joint variables (deg, deg, in, deg) to SI."""
-    return np.asarray(theta, dtype=float) * np.array([DEG, DEG, IN, DEG])
+    return np.asarray(theta, dtype=float) * np.array([DEG, DEG, INCH, DEG])
 
 
 def a4_posture_plan() -> np.ndarray:

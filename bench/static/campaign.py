@@ -47,10 +47,10 @@ from calib.static.noise import NoiseModel
 from calib.static.report import convergence_table
 from calib.static.results import code_version, holdout_check, parameter_values, result_record
 from calib.static.selection import THESIS_CASES
+from calib.units import INCH
 
 __all__ = ["StaticCampaignConfig", "run_static_campaign"]
 
-IN = 0.0254
 COMPARISONS = (
     ("I", "II", "CMA zero shift"),
     ("II", "III", "warm-up (zeroed cold)"),
@@ -84,7 +84,7 @@ class StaticCampaignConfig:
     scenario: str = "full"
     plan: str = "thesis"
     cases: tuple[int, ...] = tuple(THESIS_CASES)
-    cma_noise: float = 0.001 * IN
+    cma_noise: float = 0.001 * INCH
     n_holdout: int = 30
 
     def __post_init__(self) -> None:
@@ -212,7 +212,7 @@ def _warmup_figure(drift, path: Path) -> None:
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    ax.plot(drift.t_s / 3600, np.linalg.norm(drift.displacement, axis=1) / IN, "o-")
+    ax.plot(drift.t_s / 3600, np.linalg.norm(drift.displacement, axis=1) / INCH, "o-")
     ax.set_xlabel("time since cold start [h]")
     ax.set_ylabel("distance from the warm position [in]")
     ax.set_title(f"Warm-up drift (fitted time constant {drift.time_constant_s / 60:.0f} min)")

@@ -22,9 +22,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from bench.robot.a4 import a4_posture_plan, a4_random_postures
-from bench.static.lab import LBF, WARM, Load, StaticLab
+from bench.static.lab import WARM, Load, StaticLab
 from calib.kinematics.model import RobotModel
 from calib.static.measurements import MeasurementSet
+from calib.units import INCH, LBF
 
 __all__ = [
     "CalibrationRun",
@@ -38,11 +39,9 @@ __all__ = [
     "warmup_drift",
 ]
 
-IN = 0.0254
-DEG = np.pi / 180
 
 #: the thesis' run II moves the CMA zero "by a small amount"
-DEFAULT_CMA_SHIFT = np.array([0.050, -0.030, 0.020]) * IN
+DEFAULT_CMA_SHIFT = np.array([0.050, -0.030, 0.020]) * INCH
 #: Figure 2.7 shows the 5 lb force horizontal; its direction in the CMA frame is ours
 DEFAULT_LOAD = Load(force=np.array([5.0 * LBF, 0.0, 0.0]))
 

@@ -44,12 +44,9 @@ from bench.robot.mjcf import build_spec, joint_qpos_addresses
 from bench.robot.statics import static_equilibrium
 from calib.kinematics.model import RobotModel
 from calib.static.measurements import MeasurementSet
+from calib.units import INCH, LBF
 
 __all__ = ["CMA", "LBF", "Load", "Servo", "StaticLab", "WarmUp", "a4_lab"]
-
-IN = 0.0254
-DEG = np.pi / 180
-LBF = 4.4482216152605  # N per pound-force
 
 
 @dataclass(frozen=True)
@@ -66,7 +63,7 @@ class CMA:
         readings are ``p - zero_shift`` (run II).
     """
 
-    noise: float = 0.001 * IN
+    noise: float = 0.001 * INCH
     zero_shift: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def read(self, p_world: np.ndarray, rng: np.random.Generator) -> np.ndarray:

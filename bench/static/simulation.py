@@ -48,6 +48,7 @@ from calib.kinematics.transforms import euler_zyx_from_matrix, matrix_from_euler
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.results import position_errors
+from calib.units import DEG
 
 __all__ = [
     "FLANGE",
@@ -61,7 +62,6 @@ __all__ = [
     "simulation_postures",
 ]
 
-DEG = np.pi / 180.0
 #: name of the measurement site at the origin of the flange frame (slot 7)
 FLANGE = "flange"
 #: joint travel [rad] (PUMA 560 limits as in Corke's Robotics Toolbox, degrees converted)

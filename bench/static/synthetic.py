@@ -18,11 +18,9 @@ import numpy as np
 from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 from calib.static.measurements import MeasurementSet
+from calib.units import DEG, INCH
 
 __all__ = ["PerturbationSizes", "measure_sites", "perturb", "readings_for_postures"]
-
-IN = 0.0254
-DEG = np.pi / 180.0
 
 
 @dataclass(frozen=True)
@@ -43,13 +41,13 @@ class PerturbationSizes:
     - ``site`` 0: site coordinates (the thesis assumes a precise CRD).
     """
 
-    base_length: float = 0.25 * IN
+    base_length: float = 0.25 * INCH
     base_angle: float = 0.2 * DEG
-    length: float = 0.03 * IN
+    length: float = 0.03 * INCH
     alpha: float = 0.5 * DEG
     tilt: float = 0.05 * DEG
     theta0_angle: float = 0.5 * DEG
-    theta0_length: float = 0.05 * IN
+    theta0_length: float = 0.05 * INCH
     k_relative: float = 2e-4
     site: float = 0.0
 
