@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 from bench.pipeline import run_all
@@ -98,8 +99,51 @@ def test_decomposition_against_the_true_parameter_vibrations(quick_run):
     biased = d["bias_where_compliance_is_elsewhere_too"]
     assert exact["b2"]["z_rms"] < biased["b2"]["z_rms"]
     assert d["explained_median"] < d["selected_only"]["explained_median"]
-    # theta01 added: the analysis of the selection is reported before the solve
-    assert d["redundant_case"]["rank"] in (3, 4) and d["redundant_case"]["condition_number"] > 1
+    # theta01 added: the analysis of the selection is reported before the solve; its rank
+    # and condition number are those of the coherence-weighted, column-scaled Jacobian,
+    # computed here independently. Postures 5, 17, 29 differ only in theta1: the end
+    # effector is then fixed in link 1's frame, where a base rotation (theta01) moves it
+    # along a constant horizontal direction, a combination of a2 and b2: rank 3, not 4
+    out, _ = quick_run
+    rc = d["redundant_case"]
+    assert rc["parameters"] == ["a2", "b2", "c2", "theta01"]
+    s = _weighted_singular_values(out, (5, 17, 29), rc["parameters"])
+    rank = int(np.sum(s > 1e-8 * s[0]))
+    assert rank == 3 and rc["rank"] == rank, s
+    assert rc["condition_number"] == pytest.approx(s[0] / s[rank - 1], rel=1e-9)
+
+
+def _weighted_singular_values(out, postures, names):
+    """Singular values of ``sqrt(w) X D^-1`` from the run's files and the kinematics.
+
+    ``X``: end-effector origin Jacobian of the static estimates (static-estimates.csv on
+    the run-I model) at each vibration posture; ``w``: mean coherence of each row over the
+    analysed lines (the saved FRF files).
+    """
+    import csv
+    from dataclasses import replace
+
+    from bench.robot.a4 import a4_posture_plan
+    from calib.io.files import read_model
+    from calib.kinematics.jacobian import site_jacobian
+    from calib.kinematics.model import Site
+
+    model = read_model(out / "static" / "run-I" / "model.toml")
+    v, f = model.vector(), model.unit_factors()
+    with open(out / "static-estimates.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            i = model.parameter(row["name"]).index
+            v[i] = float(row["estimate"]) * f[i]
+    model = model.with_vector(v)
+    model = replace(model, sites=(*model.sites, Site("ee0", model.n_joints + 1, np.zeros(3))))
+    X, w = [], []
+    for k in postures:
+        V = model.readings_for(a4_posture_plan()[k - 1][None])
+        X.append(site_jacobian(model, V, "ee0", params=names)[0])
+        z = np.load(out / "vibration" / f"posture-{k:02d}.npz")
+        w.append(np.clip(z["coherence"][:, z["lines"]], 0, 1).mean(axis=1))
+    Xw = np.vstack(X) * np.sqrt(np.concatenate(w))[:, None]
+    return np.linalg.svd(Xw / np.linalg.norm(Xw, axis=0), compute_uv=False)
 
 
 @pytest.mark.slow
