@@ -13,6 +13,7 @@ kept singular triplets ``U = Xs V S^-1``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -39,9 +40,14 @@ def triangular_factor(X: np.ndarray) -> np.ndarray:
     if n <= m:
         return X
     if n <= 2 * BLOCK_ROWS:
-        return np.linalg.qr(X, mode="r")
-    Rs = [np.linalg.qr(X[i : i + BLOCK_ROWS], mode="r") for i in range(0, n, BLOCK_ROWS)]
-    return np.linalg.qr(np.vstack(Rs), mode="r")
+        return _r_factor(X)
+    Rs = [_r_factor(X[i : i + BLOCK_ROWS]) for i in range(0, n, BLOCK_ROWS)]
+    return _r_factor(np.vstack(Rs))
+
+
+def _r_factor(X: np.ndarray) -> np.ndarray:
+    """The ``R`` of a Householder QR (``mode="r"`` returns the array itself)."""
+    return cast(np.ndarray, np.linalg.qr(X, mode="r"))
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,7 +9,7 @@ eq. 2.3), and a weight. Values are SI inside; files are read and written by
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -46,10 +46,11 @@ class MeasurementSet:
     site: tuple[str, ...]
     readings: np.ndarray
     position: np.ndarray
-    attitude: np.ndarray | None = None
-    weight: np.ndarray | None = None
+    # None (not measured / unit weights / no file) is normalized to arrays in __post_init__
+    attitude: np.ndarray = None  # type: ignore[assignment]
+    weight: np.ndarray = None  # type: ignore[assignment]
     source: str = "<memory>"
-    lines: np.ndarray | None = field(default=None)
+    lines: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         N = len(self.posture)
@@ -121,7 +122,17 @@ class MeasurementSet:
         return labels, index, self.readings[first]
 
     def subset(self, mask: np.ndarray) -> MeasurementSet:
-        """The points selected by a boolean mask or index array."""
+        """The points selected by a boolean mask or index array.
+
+        Parameters
+        ----------
+        mask : array of bool, shape (N,), or array of int
+            Points to keep.
+
+        Returns
+        -------
+        MeasurementSet
+        """
         idx = np.arange(len(self))[mask]
         return replace(
             self,
@@ -137,7 +148,17 @@ class MeasurementSet:
     def reweighted(
         self, by_site: dict[str, float] | None = None, by_posture: dict[str, float] | None = None
     ) -> MeasurementSet:
-        """A copy with point weights multiplied by per-site and per-posture factors."""
+        """A copy with point weights multiplied by per-site and per-posture factors.
+
+        Parameters
+        ----------
+        by_site, by_posture : dict of str to float, optional
+            Factors >= 0 by site name and by posture label (section 2.3.2).
+
+        Returns
+        -------
+        MeasurementSet
+        """
         if not by_site and not by_posture:
             return self
         w = self.weight.copy()
@@ -155,7 +176,17 @@ class MeasurementSet:
         return replace(self, weight=w)
 
     def point_label(self, i: int) -> str:
-        """``"posture P, site S (file:line)"`` for messages."""
+        """``"posture P, site S (file:line)"`` for messages.
+
+        Parameters
+        ----------
+        i : int
+            Point index.
+
+        Returns
+        -------
+        str
+        """
         where = f" ({self.source}:{self.lines[i]})" if self.lines[i] else ""
         return f"posture {self.posture[i]}, site {self.site[i]}{where}"
 
