@@ -59,6 +59,11 @@ def chain_frames(model: RobotModel, readings: np.ndarray) -> ChainFrames:
     model : RobotModel
     readings : array, shape (N, n)
         Transducer readings per posture.
+
+    Returns
+    -------
+    ChainFrames
+        Slot and joint frames [m, rad] at the ``N`` postures.
     """
     V = np.atleast_2d(np.asarray(readings, dtype=float))
     n = model.n_joints
@@ -78,16 +83,43 @@ def chain_frames(model: RobotModel, readings: np.ndarray) -> ChainFrames:
 
 
 def slot_poses(model: RobotModel, readings: np.ndarray, slot: int | None = None) -> np.ndarray:
-    """4x4 pose of one slot's frame in the world, shape (N, 4, 4).
+    """4x4 pose of one slot's frame in the world (eq. 2.2).
 
-    ``slot`` defaults to the end effector (``n + 1``).
+    Parameters
+    ----------
+    model : RobotModel
+        The chain.
+    readings : array, shape (N, n)
+        Transducer readings per posture.
+    slot : int, optional
+        Slot ``0 .. n + 1``; default the end effector (``n + 1``).
+
+    Returns
+    -------
+    array, shape (N, 4, 4)
+        ``T_world_slot`` [m].
     """
     slot = model.n_joints + 1 if slot is None else slot
     return chain_frames(model, readings).T_world_slot[slot]
 
 
 def site_positions(model: RobotModel, readings: np.ndarray, site: str) -> np.ndarray:
-    """World position [m] of a named site at each posture, shape (N, 3)."""
+    """World position of a named site at each posture (eq. 2.2 applied to the site).
+
+    Parameters
+    ----------
+    model : RobotModel
+        The chain and its sites.
+    readings : array, shape (N, n)
+        Transducer readings per posture.
+    site : str
+        Site name.
+
+    Returns
+    -------
+    array, shape (N, 3)
+        Positions in the world frame [m].
+    """
     s = model.site(site)
     T = slot_poses(model, readings, s.link)
     return T[:, :3, :3] @ s.xyz + T[:, :3, 3]

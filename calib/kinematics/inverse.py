@@ -100,9 +100,10 @@ def inverse_kinematics(
         Starting joint variables (they select the solution branch, e.g. the
         elbow configuration of a SCARA).
     R_target : array, shape (N, 3, 3), optional
-        Target attitudes of the site's frame. With ``yaw_only`` only the
-        rotation about the world z axis is matched (a SCARA's fourth degree
-        of freedom).
+        Target attitudes of the site's frame.
+    yaw_only : bool
+        Match only the rotation about the world z axis of ``R_target`` (a
+        SCARA's fourth degree of freedom).
     tol : float
         Convergence on the error norm [m, rad].
     max_step : float
@@ -110,6 +111,12 @@ def inverse_kinematics(
         a Gauss-Newton step far from the solution can otherwise jump to
         another solution branch of the same pose.
     max_iter : int
+        Iteration cap.
+
+    Returns
+    -------
+    IKResult
+        Joint variables [rad, m], remaining errors and convergence flags.
     """
     theta = np.array(theta_start, dtype=float, copy=True)
     p_target = np.atleast_2d(p_target)
@@ -156,8 +163,20 @@ def inverse_kinematics(
 def readings_for_theta(model: RobotModel, theta: np.ndarray, *, counts: bool = True) -> np.ndarray:
     """Readings to command for joint variables (eq. 2.4 inverted; linear transducers).
 
-    With ``counts`` the readings are rounded to whole encoder counts, as a
-    servo controller commands them.
+    Parameters
+    ----------
+    model : RobotModel
+        The controller's model (linear transducers).
+    theta : array, shape (N, n)
+        Joint variables [rad] or [m].
+    counts : bool
+        Round the readings to whole encoder counts, as a servo controller
+        commands them.
+
+    Returns
+    -------
+    array, shape (N, n)
+        Readings ``V = (theta - theta0) / k`` in reading units.
     """
     V = model.readings_for(theta)
     return np.round(V) if counts else V

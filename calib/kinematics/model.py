@@ -190,6 +190,7 @@ class RobotModel:
     # -- structure ---------------------------------------------------------
     @property
     def n_joints(self) -> int:
+        """Number of joints ``n``."""
         return len(self.joints)
 
     @property
@@ -198,6 +199,22 @@ class RobotModel:
         return 1 + self.poly.shape[1]
 
     def site(self, name: str) -> Site:
+        """The site called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Site name.
+
+        Returns
+        -------
+        Site
+
+        Raises
+        ------
+        KeyError
+            When the model has no such site.
+        """
         for s in self.sites:
             if s.name == name:
                 return s
@@ -210,7 +227,22 @@ class RobotModel:
         return self._parameters  # type: ignore[attr-defined]
 
     def parameter(self, key: str | int) -> Parameter:
-        """Look a parameter up by name or thesis number."""
+        """Look a parameter up by name or thesis number (Table 2.1).
+
+        Parameters
+        ----------
+        key : str or int
+            Name (``"a2"``) or thesis number (``7``).
+
+        Returns
+        -------
+        Parameter
+
+        Raises
+        ------
+        KeyError
+            When no parameter has that name or number.
+        """
         for p in self.parameters:
             if p.name == key or p.number == key:
                 return p
@@ -218,10 +250,17 @@ class RobotModel:
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
+        """Names of :attr:`parameters`, in order."""
         return tuple(p.name for p in self.parameters)
 
     def vector(self) -> np.ndarray:
-        """All parameter values [SI] in the order of :attr:`parameters`."""
+        """All parameter values in the order of :attr:`parameters`.
+
+        Returns
+        -------
+        array, shape (n_params,)
+            Values [SI: m, rad, SI per reading unit].
+        """
         est = [s.xyz for s in self.sites if s.estimate]
         return np.concatenate(
             [
@@ -234,7 +273,17 @@ class RobotModel:
         )
 
     def with_vector(self, values: np.ndarray) -> RobotModel:
-        """A copy with all parameters replaced by ``values`` [SI]."""
+        """A copy with all parameters replaced.
+
+        Parameters
+        ----------
+        values : array, shape (n_params,)
+            New values [SI] in the order of :attr:`parameters`.
+
+        Returns
+        -------
+        RobotModel
+        """
         v = np.asarray(values, dtype=float)
         if v.shape != (len(self.parameters),):
             raise ValueError(f"expected {len(self.parameters)} values, got shape {v.shape}")
@@ -266,7 +315,14 @@ class RobotModel:
         return ANGLE_UNITS[self.angle_unit]
 
     def unit_factors(self) -> np.ndarray:
-        """SI value per file-unit value for each parameter, shape (n_params,)."""
+        """SI value per file-unit value of each parameter.
+
+        Returns
+        -------
+        array, shape (n_params,)
+            ``length_factor`` [m per file unit] or ``angle_factor`` [rad per
+            file unit] by the parameter's quantity.
+        """
         f = {
             Quantity.LENGTH: self.length_factor,
             Quantity.ANGLE: self.angle_factor,
@@ -276,7 +332,13 @@ class RobotModel:
         return np.array([f[p.quantity] for p in self.parameters])
 
     def unit_labels(self) -> tuple[str, ...]:
-        """Display unit of each parameter in the model file's units."""
+        """Display unit of each parameter in the model file's units.
+
+        Returns
+        -------
+        tuple of str, length n_params
+            E.g. ``"in"``, ``"deg"``, ``"in/reading"``.
+        """
         lab = {
             Quantity.LENGTH: self.length_unit,
             Quantity.ANGLE: self.angle_unit,
@@ -305,7 +367,18 @@ class RobotModel:
         return theta
 
     def readings_for(self, theta: np.ndarray) -> np.ndarray:
-        """Invert eq. 2.4 for the linear transducer model (no polynomial terms)."""
+        """Invert eq. 2.4 for the linear transducer model (no polynomial terms).
+
+        Parameters
+        ----------
+        theta : array, shape (N, n)
+            Joint variables [rad] or [m].
+
+        Returns
+        -------
+        array, shape (N, n)
+            Readings ``(theta - theta0) / k`` in reading units.
+        """
         if self.poly.shape[1] and np.any(self.poly):
             raise ValueError("readings_for: only defined for a linear transducer model")
         return (np.asarray(theta, dtype=float) - self.theta0) / self.k

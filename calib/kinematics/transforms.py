@@ -26,21 +26,51 @@ __all__ = [
 
 
 def rot_z(angle: np.ndarray | float) -> np.ndarray:
-    """Rotation matrix about z, shape ``(..., 3, 3)``; ``angle`` in [rad]."""
+    """Rotation matrix about z (the elementary rotations of Appendix A).
+
+    Parameters
+    ----------
+    angle : float or array, shape (...)
+        Rotation angle [rad].
+
+    Returns
+    -------
+    array, shape (..., 3, 3)
+    """
     c, s = np.cos(angle), np.sin(angle)
     z, o = np.zeros_like(c), np.ones_like(c)
     return np.stack([c, -s, z, s, c, z, z, z, o], axis=-1).reshape((*np.shape(c), 3, 3))
 
 
 def rot_y(angle: np.ndarray | float) -> np.ndarray:
-    """Rotation matrix about y, shape ``(..., 3, 3)``; ``angle`` in [rad]."""
+    """Rotation matrix about y (the elementary rotations of Appendix A).
+
+    Parameters
+    ----------
+    angle : float or array, shape (...)
+        Rotation angle [rad].
+
+    Returns
+    -------
+    array, shape (..., 3, 3)
+    """
     c, s = np.cos(angle), np.sin(angle)
     z, o = np.zeros_like(c), np.ones_like(c)
     return np.stack([c, z, s, z, o, z, -s, z, c], axis=-1).reshape((*np.shape(c), 3, 3))
 
 
 def rot_x(angle: np.ndarray | float) -> np.ndarray:
-    """Rotation matrix about x, shape ``(..., 3, 3)``; ``angle`` in [rad]."""
+    """Rotation matrix about x (the elementary rotations of Appendix A).
+
+    Parameters
+    ----------
+    angle : float or array, shape (...)
+        Rotation angle [rad].
+
+    Returns
+    -------
+    array, shape (..., 3, 3)
+    """
     c, s = np.cos(angle), np.sin(angle)
     z, o = np.zeros_like(c), np.ones_like(c)
     return np.stack([o, z, z, z, c, -s, z, s, c], axis=-1).reshape((*np.shape(c), 3, 3))
@@ -117,12 +147,36 @@ def euler_rate_matrix(phi: np.ndarray) -> np.ndarray:
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap angles [rad] into (-pi, pi], for Euler-angle residuals."""
+    """Wrap angles into (-pi, pi], for Euler-angle residuals (eq. 2.7).
+
+    Parameters
+    ----------
+    angle : float or array, shape (...)
+        Angles [rad].
+
+    Returns
+    -------
+    array, shape (...)
+        The same angles in (-pi, pi] [rad].
+    """
     return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
 
 
 def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Homogeneous 4x4 transform(s) from rotation ``(..., 3, 3)`` and translation ``(..., 3)``."""
+    """Homogeneous 4x4 transform(s) from a rotation and a translation.
+
+    Parameters
+    ----------
+    R : array, shape (..., 3, 3)
+        Rotation.
+    p : array, shape (..., 3)
+        Translation [m].
+
+    Returns
+    -------
+    array, shape (..., 4, 4)
+        ``[[R, p], [0, 1]]``, batch shapes broadcast.
+    """
     R = np.asarray(R, dtype=float)
     p = np.asarray(p, dtype=float)
     batch = np.broadcast_shapes(R.shape[:-2], p.shape[:-1])

@@ -201,7 +201,18 @@ class CalibrationResult:
         return 1.0 if self.noise_check is not None else self.initial_model.length_factor**2
 
     def file_ssq(self, ssq: float) -> float:
-        """An SSQ of the fitted objective (e.g. an iteration's) in the file's units."""
+        """An SSQ of the fitted objective (e.g. an iteration's) in the file's units.
+
+        Parameters
+        ----------
+        ssq : float
+            SSQ of the fitted objective [m^2, or dimensionless when whitened].
+
+        Returns
+        -------
+        float
+            ``ssq / objective_scale`` (Table 2.2's SSQ).
+        """
         return ssq / self.objective_scale
 
     def file_statistics(self) -> FitStatistics:
@@ -230,7 +241,13 @@ class CalibrationResult:
         )
 
     def correlation(self) -> np.ndarray:
-        """Correlation matrix of the estimates, shape (m, m) (NaN for non-identifiable ones)."""
+        """Correlation matrix of the estimates.
+
+        Returns
+        -------
+        array, shape (m, m)
+            Dimensionless; NaN rows and columns for non-identifiable parameters.
+        """
         d = np.sqrt(np.diag(self.covariance))
         with np.errstate(invalid="ignore", divide="ignore"):
             c = self.covariance / np.outer(d, d)

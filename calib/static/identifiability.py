@@ -53,7 +53,13 @@ class RedundantGroup:
     no_effect: bool = False
 
     def describe(self) -> str:
-        """The verdict in words, e.g. ``"c2, c3: only c2 + c3 is identifiable"``."""
+        """The verdict in words.
+
+        Returns
+        -------
+        str
+            E.g. ``"c2, c3: only c2 + c3 is identifiable"``.
+        """
         head = ", ".join(self.names)
         if self.no_effect:
             return f"{head}: has no effect on the measured quantities"
@@ -66,7 +72,22 @@ class RedundantGroup:
 
 
 def format_combination(coefficients: np.ndarray, names: tuple[str, ...], digits: int = 4) -> str:
-    """Write ``sum c_j p_j`` readably, e.g. ``"a2 - 0.2749 theta01"``."""
+    """Write ``sum c_j p_j`` readably.
+
+    Parameters
+    ----------
+    coefficients : array, shape (k,)
+        ``c_j`` (terms below 1e-9 are left out).
+    names : tuple of str, length k
+        ``p_j``.
+    digits : int
+        Significant digits of the coefficients.
+
+    Returns
+    -------
+    str
+        E.g. ``"a2 - 0.2749 theta01"``.
+    """
     terms = []
     for c, name in zip(coefficients, names, strict=True):
         if abs(c) < 1e-9:
@@ -145,6 +166,7 @@ class IdentifiabilityReport:
 
     @property
     def n_params(self) -> int:
+        """Number of analysed parameters."""
         return len(self.names)
 
     @property
@@ -161,13 +183,26 @@ class IdentifiabilityReport:
 
     @property
     def redundant_groups(self) -> list[list[str]]:
+        """Names of the members of each redundant group."""
         return [list(g.names) for g in self.groups]
 
     def base_names(self) -> tuple[str, ...]:
+        """Names of the chosen base set.
+
+        Returns
+        -------
+        tuple of str
+        """
         return tuple(self.names[i] for i in self.base)
 
     def text(self) -> str:
-        """The report for people (CLI and logs)."""
+        """The report for people (CLI and logs).
+
+        Returns
+        -------
+        str
+            Rank, observability and the redundant groups, several lines.
+        """
         lines = [
             f"Identifiability: {self.n_params} parameters, {self.n_rows} residuals "
             "(column-scaled Jacobian, unit-independent)",
@@ -207,6 +242,10 @@ def analyze(
         tie (within 1 %); default: column order.
     rtol : float
         Relative singular-value threshold for the numerical rank.
+
+    Returns
+    -------
+    IdentifiabilityReport
     """
     X = np.asarray(X, dtype=float)
     n_rows, m = X.shape

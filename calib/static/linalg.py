@@ -24,7 +24,18 @@ BLOCK_ROWS = 4096
 
 
 def column_norms(X: np.ndarray) -> np.ndarray:
-    """Euclidean norm of each column, with zero columns given norm 1 (shape (m,))."""
+    """Euclidean norm of each column, with zero columns given norm 1.
+
+    Parameters
+    ----------
+    X : array, shape (n, m)
+        A Jacobian.
+
+    Returns
+    -------
+    array, shape (m,)
+        ``D = diag(|X_j|)`` in the unit of ``X``'s columns.
+    """
     D = np.linalg.norm(X, axis=0)
     D[D == 0] = 1.0
     return D
@@ -35,6 +46,16 @@ def triangular_factor(X: np.ndarray) -> np.ndarray:
 
     Blocked Householder QR: factor row blocks, stack their ``R`` and factor
     again; as stable as a single QR.
+
+    Parameters
+    ----------
+    X : array, shape (n, m)
+        A tall matrix.
+
+    Returns
+    -------
+    array, shape (min(n, m), m)
+        Upper-triangular ``R`` (or ``X`` when ``n <= m``).
     """
     n, m = X.shape
     if n <= m:
@@ -57,10 +78,13 @@ class ScaledSVD:
     Attributes
     ----------
     Xs : array, shape (n, m)
+        The column-scaled matrix.
     D : array, shape (m,)
+        Column norms of ``X``.
     s : array, shape (k,)
         Singular values, descending (``k = m`` for tall ``X``).
     Vt : array, shape (m, m) or (k, m)
+        Right singular vectors (rows).
     keep : array of bool, shape (k,)
         ``s > rtol * s_max``.
     """
@@ -73,14 +97,31 @@ class ScaledSVD:
 
     @property
     def rank(self) -> int:
+        """Number of kept singular values."""
         return int(self.keep.sum())
 
     def project(self, y: np.ndarray) -> np.ndarray:
-        """``U^T y`` for the kept singular vectors (``U = Xs V S^-1``)."""
+        """``U^T y`` for the kept singular vectors (``U = Xs V S^-1``).
+
+        Parameters
+        ----------
+        y : array, shape (n,) or (n, k)
+            Vector(s) in the row space of ``X``.
+
+        Returns
+        -------
+        array, shape (rank,) or (rank, k)
+        """
         return (self.Vt[: len(self.s)][self.keep] @ (self.Xs.T @ y)) / self.s[self.keep]
 
     def leverages(self) -> np.ndarray:
-        """Diagonal of the hat matrix of the kept part, shape (n,)."""
+        """Diagonal of the hat matrix of the kept part.
+
+        Returns
+        -------
+        array, shape (n,)
+            Leverages ``h_ii`` in [0, 1].
+        """
         U = self.Xs @ (self.Vt[: len(self.s)][self.keep].T / self.s[self.keep])
         return np.einsum("ij,ij->i", U, U)
 
@@ -91,11 +132,16 @@ def scaled_svd(X: np.ndarray, rtol: float, *, full_v: bool = False) -> ScaledSVD
     Parameters
     ----------
     X : array, shape (n, m)
+        The matrix (e.g. a weighted Jacobian).
     rtol : float
         Singular values at or below ``rtol * s_max`` are not kept.
     full_v : bool
         Return all ``m`` right singular vectors (null space included) even
         when ``n < m``.
+
+    Returns
+    -------
+    ScaledSVD
     """
     D = column_norms(X)
     Xs = X / D

@@ -152,11 +152,32 @@ class Weighting:
         return self.W is not None
 
     def with_robust(self, sr: np.ndarray) -> Weighting:
-        """The same weighting followed by robust weights ``sr ** 2``."""
+        """The same weighting followed by robust weights.
+
+        Parameters
+        ----------
+        sr : array, shape (n_res,)
+            Square roots of the IRLS weights.
+
+        Returns
+        -------
+        Weighting
+        """
         return Weighting(self.sw, self.W, sr)
 
     def __call__(self, A: np.ndarray) -> np.ndarray:
-        """Weighted residuals (n_res,) or Jacobian rows (n_res, m)."""
+        """Apply the weighting.
+
+        Parameters
+        ----------
+        A : array, shape (n_res,) or (n_res, m)
+            Residuals [m, rad] or Jacobian rows.
+
+        Returns
+        -------
+        array, same shape
+            Weighted rows [m], or whitened rows [dimensionless].
+        """
         A = A * (self.sw if A.ndim == 1 else self.sw[:, None])
         if self.W is not None:
             A = self.W @ A

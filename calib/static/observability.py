@@ -119,6 +119,16 @@ def scaled_gram(G: np.ndarray) -> np.ndarray:
 
     Its eigenvalues are the squared singular values of the column-scaled ``X``
     when ``G = X^T X``.
+
+    Parameters
+    ----------
+    G : array, shape (..., m, m)
+        Gram matrices ``X^T X``.
+
+    Returns
+    -------
+    array, shape (..., m, m)
+        Unit-diagonal (dimensionless) Gram matrices.
     """
     d = np.sqrt(np.clip(np.einsum("...ii->...i", G), 0.0, None))
     d = np.where(d > 0, d, 1.0)
@@ -126,7 +136,19 @@ def scaled_gram(G: np.ndarray) -> np.ndarray:
 
 
 def regularized_logdet(Gs: np.ndarray, delta: float) -> np.ndarray:
-    """``log det(Gs + delta I)`` by batched Cholesky, shape ``Gs.shape[:-2]``."""
+    """``log det(Gs + delta I)`` by batched Cholesky.
+
+    Parameters
+    ----------
+    Gs : array, shape (..., m, m)
+        Scaled Gram matrices (:func:`scaled_gram`).
+    delta : float
+        Shift of the diagonal, > 0.
+
+    Returns
+    -------
+    array, shape (...)
+    """
     L = np.linalg.cholesky(Gs + delta * np.eye(Gs.shape[-1]))
     return 2.0 * np.sum(np.log(np.einsum("...ii->...i", L)), axis=-1)
 
@@ -138,6 +160,20 @@ def gram_index(G: np.ndarray, rows, kind: str) -> np.ndarray:
     than an eigenvalue decomposition); the tiny shift changes the index of a
     full-rank plan negligibly and ranks rank-deficient plans by their
     nonzero singular values, which guides the greedy start.
+
+    Parameters
+    ----------
+    G : array, shape (..., m, m)
+        Gram matrices ``X^T X`` of plans.
+    rows : int or array, shape (...)
+        Jacobian rows behind each ``G``.
+    kind : {"min_sv", "det", "condition"}
+        The index (:func:`observability_index`).
+
+    Returns
+    -------
+    array, shape (...)
+        The index of each plan (dimensionless).
     """
     Gs = scaled_gram(G)
     m = Gs.shape[-1]

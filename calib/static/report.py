@@ -29,7 +29,18 @@ def _fmt(v: float, width: int = 12) -> str:
 def convergence_table(result: CalibrationResult, max_columns: int = 8) -> str:
     """Estimates at every iteration with SSQ and sigma, laid out as Table 2.2.
 
-    With more iterations than ``max_columns`` the middle ones are omitted.
+    Parameters
+    ----------
+    result : CalibrationResult
+        The identification.
+    max_columns : int
+        With more iterations than this the middle ones are omitted.
+
+    Returns
+    -------
+    str
+        Estimates in the model file's units, SSQ and sigma (eqs. 2.8, 2.14)
+        in the file's length unit.
     """
     model = result.model
     f = model.unit_factors()
@@ -55,7 +66,18 @@ def convergence_table(result: CalibrationResult, max_columns: int = 8) -> str:
 
 
 def statistics_text(result: CalibrationResult) -> str:
-    """SSQ, sigma, sigma_r, sigma_phi (eqs. 2.6-2.8, 2.12-2.14) and residual checks."""
+    """SSQ, sigma, sigma_r, sigma_phi (eqs. 2.6-2.8, 2.12-2.14) and residual checks.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        The identification.
+
+    Returns
+    -------
+    str
+        The statistics in the model file's units (attitude in rad).
+    """
     s = result.file_statistics()
     L = result.model.length_unit
     prob = result.problem
@@ -82,7 +104,18 @@ def statistics_text(result: CalibrationResult) -> str:
 
 
 def estimates_table(result: CalibrationResult) -> str:
-    """Final estimates with standard errors, and identifiable combinations."""
+    """Final estimates with standard errors (eq. 2.15), and identifiable combinations.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        The identification.
+
+    Returns
+    -------
+    str
+        A table in the model file's units.
+    """
     model = result.model
     f = model.unit_factors()
     units = model.unit_labels()
@@ -118,7 +151,18 @@ def estimates_table(result: CalibrationResult) -> str:
 
 
 def xtx_table(result: CalibrationResult) -> str:
-    """``[X]^T [X]`` at the solution, printed like Appendix C."""
+    """``[X]^T [X]`` at the solution, printed like Appendix C.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        The identification.
+
+    Returns
+    -------
+    str
+        :func:`format_xtx` of the weighted Jacobian at the solution.
+    """
     return format_xtx(
         result.X, result.model, result.estimated, row_scale=np.sqrt(result.objective_scale)
     )

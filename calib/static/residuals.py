@@ -179,13 +179,30 @@ class Problem:
         return w
 
     def full_vector(self, x: np.ndarray) -> np.ndarray:
-        """All parameter values [SI] with the estimated ones set to ``x``."""
+        """All parameter values with the estimated ones set to ``x``.
+
+        Parameters
+        ----------
+        x : array, shape (n_estimated,)
+            Estimated parameter values [SI].
+
+        Returns
+        -------
+        array, shape (n_params,)
+            Values [SI] in the order of ``model.parameters``.
+        """
         p = self.model.vector()
         p[list(self.estimate)] = x
         return p
 
     def initial(self) -> np.ndarray:
-        """The estimated parameters' values in ``model`` [SI]."""
+        """The estimated parameters' values in ``model``.
+
+        Returns
+        -------
+        array, shape (n_estimated,)
+            Values [SI].
+        """
         return self.model.vector()[list(self.estimate)]
 
     def with_estimate(self, estimate: tuple[int, ...], model: RobotModel | None = None) -> Problem:

@@ -42,7 +42,13 @@ RESULT_FORMAT = "calbench-result/1"
 
 
 def code_version() -> str:
-    """The installed calbench version (``unknown`` when run from a bare tree)."""
+    """The installed calbench version.
+
+    Returns
+    -------
+    str
+        The version, ``unknown`` when run from a bare tree.
+    """
     try:
         return metadata.version("calbench")
     except metadata.PackageNotFoundError:
@@ -55,7 +61,18 @@ def _num(v) -> float | None:
 
 
 def parameter_values(model: RobotModel) -> dict[str, float]:
-    """Every parameter by name, in the model file's units (the truth files' ``parameters``)."""
+    """Every parameter by name, in the model file's units (the truth files' ``parameters``).
+
+    Parameters
+    ----------
+    model : RobotModel
+        The model.
+
+    Returns
+    -------
+    dict of str to float
+        Values in the model file's units.
+    """
     f = model.unit_factors()
     return {
         p.name: float(v / f[p.index]) for p, v in zip(model.parameters, model.vector(), strict=True)
@@ -63,9 +80,19 @@ def parameter_values(model: RobotModel) -> dict[str, float]:
 
 
 def position_errors(model: RobotModel, data: MeasurementSet) -> np.ndarray:
-    """Distance [m] between measured and predicted site positions, per point.
+    """Distance between measured and predicted site positions, per point.
 
-    Points without a measured position are skipped.
+    Parameters
+    ----------
+    model : RobotModel
+        The model that predicts.
+    data : MeasurementSet
+        The measurements [SI].
+
+    Returns
+    -------
+    array, shape (n_position_points,)
+        Distances [m]; points without a measured position are skipped.
     """
     keep = data.has_position
     _labels, index, readings = data.postures()
@@ -89,7 +116,20 @@ class HoldoutCheck:
 
 
 def holdout_check(initial: RobotModel, final: RobotModel, data: MeasurementSet) -> HoldoutCheck:
-    """Compare the initial and the calibrated model on data not used in the fit."""
+    """Compare the initial and the calibrated model on data not used in the fit.
+
+    Parameters
+    ----------
+    initial, final : RobotModel
+        Initial and calibrated models.
+    data : MeasurementSet
+        Held-out measurements with positions [SI].
+
+    Returns
+    -------
+    HoldoutCheck
+        RMS and largest position errors [m].
+    """
     e0, e1 = position_errors(initial, data), position_errors(final, data)
     if len(e0) == 0:
         raise CalibInputError("held-out data contain no positions", path=data.source)
@@ -108,7 +148,24 @@ def result_record(
     holdout: HoldoutCheck | None = None,
     inputs: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """The RESULT.json record (module docstring) as plain Python values."""
+    """The RESULT.json record (module docstring) as plain Python values.
+
+    The SI result is converted to the model file's units here.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        The identification.
+    holdout : HoldoutCheck, optional
+        Held-out check to record.
+    inputs : dict of str to str, optional
+        Input file names to record.
+
+    Returns
+    -------
+    dict
+        JSON-ready values.
+    """
     model, model0 = result.model, result.initial_model
     f = model.unit_factors()
     units = model.unit_labels()

@@ -40,7 +40,20 @@ THESIS_CASES: dict[int, tuple[int, ...]] = {
 
 
 def thesis_case(model: RobotModel, case: int) -> tuple[int, ...]:
-    """Parameter indices of a Table 2.1 case (defined for a four-joint chain)."""
+    """Parameter indices of a Table 2.1 case (defined for a four-joint chain).
+
+    Parameters
+    ----------
+    model : RobotModel
+        A four-joint model (the GE A4's structure).
+    case : int
+        Case 1 to 9 of Table 2.1.
+
+    Returns
+    -------
+    tuple of int
+        Indices into ``model.parameters``, sorted.
+    """
     if case not in THESIS_CASES:
         raise CalibInputError(f"case {case}: Table 2.1 defines cases 1 to 9")
     if model.n_joints != 4:
@@ -56,6 +69,18 @@ _RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
 
 def parse_selection(model: RobotModel, spec: str) -> tuple[int, ...]:
     """Parameter indices (sorted, unique) named by a selection specification.
+
+    Parameters
+    ----------
+    model : RobotModel
+        Supplies names and thesis numbers.
+    spec : str
+        Items separated by commas (module docstring), or ``case:N``.
+
+    Returns
+    -------
+    tuple of int
+        Indices into ``model.parameters``.
 
     Raises
     ------
@@ -124,6 +149,16 @@ def preference_order(model: RobotModel) -> list[int]:
     takes them directly, and ``alpha_i`` trades with ``theta0_i`` on every
     revolute axis), then the other lengths, then angles, each by thesis
     number, then site coordinates.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The model whose parameters are ranked.
+
+    Returns
+    -------
+    list of int
+        Rank of each parameter, in the order of ``model.parameters``.
     """
 
     def key(p):

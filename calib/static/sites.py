@@ -46,6 +46,12 @@ def site_verdicts(report: IdentifiabilityReport, model: RobotModel) -> list[str]
     report : IdentifiabilityReport
         Analysis of a Jacobian whose columns are named parameters of ``model``.
     model : RobotModel
+        The model the sites belong to.
+
+    Returns
+    -------
+    list of str
+        The verdicts in words.
     """
     out = []
     # null space on unscaled parameters: N_u = D^-1 N
