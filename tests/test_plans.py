@@ -10,9 +10,10 @@ from bench.static.plans import a4_limits, compare_plans, thesis_plan, uniform_pl
 from bench.static.synthetic import perturb
 from calib.static.observability import INDEX_KINDS, observability_index
 from calib.static.plan_design import automatic_base_set, optimal_plan, plan_index, plan_jacobian
-from calib.units import DEG, INCH
 
-IN = INCH
+# the tests' own unit constants (independent of calib.units, as in tests/models.py)
+IN = 0.0254
+DEG = np.pi / 180.0
 
 
 @pytest.fixture(scope="module")

@@ -22,6 +22,7 @@ def cmd_example(args) -> int:
 def cmd_static(args) -> int:
     """The virtual static campaign (bench.static.campaign) with progress on stderr."""
     from bench.static.campaign import StaticCampaignConfig, run_static_campaign, summary_markdown
+    from calib.units import INCH
 
     try:
         cases = tuple(n for item in args.cases.split(",") if item.strip() for n in _range(item))
@@ -30,7 +31,7 @@ def cmd_static(args) -> int:
             scenario=args.scenario,
             plan=args.plan,
             cases=cases,
-            cma_noise=args.cma_noise_in * 0.0254,
+            cma_noise=args.cma_noise_in * INCH,
         )
     except ValueError as e:
         raise CalibInputError(f"--cases/--seed: {e}") from None

@@ -117,6 +117,7 @@ def declared_noise(lab: StaticLab) -> NoiseModel:
 
 def _plan(config: StaticCampaignConfig, lab: StaticLab, rng: np.random.Generator) -> np.ndarray:
     from bench.static.plans import a4_limits, thesis_plan, uniform_plan
+    from calib.static.base import select_base
     from calib.static.plan_design import optimal_plan
 
     limits = a4_limits()
@@ -124,9 +125,7 @@ def _plan(config: StaticCampaignConfig, lab: StaticLab, rng: np.random.Generator
         return thesis_plan()
     if config.plan == "uniform":
         return uniform_plan(rng, 36, limits)
-    base = identify(
-        lab.controller, lab.measure(thesis_plan(), rng, noise=False), max_iter=1
-    ).estimated
+    base = select_base(lab.controller, lab.measure(thesis_plan(), rng, noise=False)).indices
     return optimal_plan(lab.controller, uniform_plan(rng, 400, limits), 36, base).theta
 
 

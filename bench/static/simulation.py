@@ -45,6 +45,7 @@ from calib.kinematics.chain import chain_frames
 from calib.kinematics.inverse import inverse_kinematics
 from calib.kinematics.model import RobotModel, Site
 from calib.kinematics.transforms import euler_zyx_from_matrix, matrix_from_euler_zyx, wrap_angle
+from calib.static.base import select_base
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.results import position_errors
@@ -619,8 +620,8 @@ def run_simulation(
     holdout = pose_data(truth, nominal.readings_for(theta_hold))
 
     # 5. calibrations from the nominal model
-    probe = identify(nominal, data, attitude_weight=weight * L**2, max_iter=1)
-    base = probe.estimated
+    probe = select_base(nominal, data, attitude_weight=weight * L**2)
+    base = probe.indices
     res, t = _calibrate(nominal, data_perfect, base, jacobian="exact", weight=weight, repeats=1)
     perfect = _run_record("step 1 data (perfect arm)", res, t, pose_data(nominal, V))
     res_e, t_e = _calibrate(
@@ -669,7 +670,7 @@ def run_simulation(
         robot=nominal.name,
         n_postures=len(theta),
         n_parameters=len(nominal.parameters),
-        base=probe.estimated_names,
+        base=probe.names,
         attitude_weight=weight,
         position_noise=position_noise,
         attitude_noise=attitude_noise,
