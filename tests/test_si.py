@@ -260,3 +260,42 @@ def test_result_json_in_inches_and_mm_agree_after_unit_conversion(inch_and_mm, t
         assert pb["estimate"] == pytest.approx(pa["estimate"] * g, rel=1e-9, abs=1e-12)
         if pa["std"] is not None:
             assert pb["std"] == pytest.approx(pa["std"] * g, rel=1e-6)
+
+
+# -- Marquardt: the absolute tolerances follow the unit of the residuals --------------------
+
+
+def test_marquardt_runs_the_same_on_residuals_in_another_unit():
+    """Residuals times ``c`` with ``residual_scale=c`` and ``ssq_floor * c^2``: same run.
+
+    The SI fit's residuals are the thesis' file-unit ones times ``length_factor``;
+    the stopping must not see the difference (the ``xtol`` test has an absolute
+    part in the unit of the residuals).
+    """
+    from calib.static.marquardt import marquardt
+
+    # parameters near zero: the absolute part of the xtol test decides when to stop
+    t = np.linspace(0.0, 3.0, 40)
+    y = 1e-5 * np.sin(7 * t)  # the solution is near x = 0
+
+    def fun(x, c=1.0):
+        Y = c * (y - (np.expm1(x[0] * t) + x[1] * t**2))
+        X = c * np.column_stack([t * np.exp(x[0] * t), t**2])
+        return Y, X
+
+    c = INCH / MM  # e.g. inches -> millimetres
+    kw = dict(max_iter=50, ftol=0.0, xtol=1e-2)
+    a = marquardt(fun, np.array([0.01, 0.0]), ssq_floor=1e-30, **kw)
+    assert a.status.name == "CONVERGED_XTOL"
+    b = marquardt(
+        lambda x: fun(x, c),
+        np.array([0.01, 0.0]),
+        ssq_floor=1e-30 * c**2,
+        residual_scale=c,
+        **kw,
+    )
+    assert a.status == b.status and len(a.iterations) == len(b.iterations)
+    np.testing.assert_allclose(b.x, a.x, rtol=1e-12)
+    np.testing.assert_allclose(
+        [lg.ssq for lg in b.iterations], [lg.ssq * c**2 for lg in a.iterations], rtol=1e-10
+    )
