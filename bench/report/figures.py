@@ -41,7 +41,7 @@ def plot_convergence(result: CalibrationResult, path: str | Path) -> Path:
     """SSQ and sigma per iteration (log scale), as Table 2.2 shows them."""
     plt = _plt()
     it = [lg.iteration for lg in result.iterations]
-    ssq = np.array([lg.ssq for lg in result.iterations])
+    ssq = np.array([result.file_ssq(lg.ssq) for lg in result.iterations])  # file units
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     ax.semilogy(it, ssq, "o-", label="SSQ")
     ax.semilogy(it, np.sqrt(ssq / result.statistics.n_res), "s--", label="sigma")
@@ -61,11 +61,12 @@ def plot_residual_histograms(result: CalibrationResult, path: str | Path) -> Pat
     likewise, as in the thesis' Figures 2.10-2.11.
     """
     plt = _plt()
-    Y = result.residuals
+    Y = result.residuals  # [m, rad]
     pos = result.problem.rows.is_position
-    groups = [("position", Y[pos], result.model.length_unit, result.statistics.sigma_r)]
+    st, L = result.file_statistics(), result.model.length_factor
+    groups = [("position", Y[pos] / L, result.model.length_unit, st.sigma_r)]
     if (~pos).any():
-        groups.append(("attitude", Y[~pos], "rad", result.statistics.sigma_phi))
+        groups.append(("attitude", Y[~pos], "rad", st.sigma_phi))
     fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 3.6), squeeze=False)
     for ax, (label, r, unit, sigma) in zip(axes[0], groups, strict=True):
         bins = max(10, min(40, int(np.sqrt(len(r)) * 1.5)))
