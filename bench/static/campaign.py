@@ -47,10 +47,10 @@ from calib.static.noise import NoiseModel
 from calib.static.report import convergence_table
 from calib.static.results import code_version, holdout_check, parameter_values, result_record
 from calib.static.selection import THESIS_CASES
+from calib.units import INCH
 
 __all__ = ["StaticCampaignConfig", "run_static_campaign"]
 
-IN = 0.0254
 COMPARISONS = (
     ("I", "II", "CMA zero shift"),
     ("II", "III", "warm-up (zeroed cold)"),
@@ -84,7 +84,7 @@ class StaticCampaignConfig:
     scenario: str = "full"
     plan: str = "thesis"
     cases: tuple[int, ...] = tuple(THESIS_CASES)
-    cma_noise: float = 0.001 * IN
+    cma_noise: float = 0.001 * INCH
     n_holdout: int = 30
 
     def __post_init__(self) -> None:
@@ -116,16 +116,16 @@ def declared_noise(lab: StaticLab) -> NoiseModel:
 
 
 def _plan(config: StaticCampaignConfig, lab: StaticLab, rng: np.random.Generator) -> np.ndarray:
-    from bench.static.plans import a4_limits, optimal_plan, thesis_plan, uniform_plan
+    from bench.static.plans import a4_limits, thesis_plan, uniform_plan
+    from calib.static.base import select_base
+    from calib.static.plan_design import optimal_plan
 
     limits = a4_limits()
     if config.plan == "thesis":
         return thesis_plan()
     if config.plan == "uniform":
         return uniform_plan(rng, 36, limits)
-    base = identify(
-        lab.controller, lab.measure(thesis_plan(), rng, noise=False), max_iter=1
-    ).estimated
+    base = select_base(lab.controller, lab.measure(thesis_plan(), rng, noise=False)).indices
     return optimal_plan(lab.controller, uniform_plan(rng, 400, limits), 36, base).theta
 
 
@@ -211,7 +211,7 @@ def _warmup_figure(drift, path: Path) -> None:
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    ax.plot(drift.t_s / 3600, np.linalg.norm(drift.displacement, axis=1) / IN, "o-")
+    ax.plot(drift.t_s / 3600, np.linalg.norm(drift.displacement, axis=1) / INCH, "o-")
     ax.set_xlabel("time since cold start [h]")
     ax.set_ylabel("distance from the warm position [in]")
     ax.set_title(f"Warm-up drift (fitted time constant {drift.time_constant_s / 60:.0f} min)")
@@ -360,7 +360,7 @@ def run_static_campaign(
         "runs": {
             name: {
                 "description": runs[name].spec.description,
-                "sigma_r_in": main[name].statistics.sigma_r,
+                "sigma_r_in": main[name].statistics.sigma_r / L,
                 "rank": main[name].identifiability.rank,
                 "max_abs_z_vs_expected": v.max_abs_z,
                 "holdout_rms_before_in": v.holdout_rms_before / L,
@@ -372,7 +372,7 @@ def run_static_campaign(
                 "flagged": main[name].noise_check.p_value < 1e-3,
                 "cases": {
                     sel: {
-                        "sigma_r_in": r.statistics.sigma_r,
+                        "sigma_r_in": r.statistics.sigma_r / L,
                         "rank": r.identifiability.rank,
                         "converged": r.converged,
                         "p_value": r.noise_check.p_value,

@@ -9,7 +9,8 @@ Contract (documented in the README): ``format``, ``converged``, ``status``,
 ``number``, ``unit``, ``initial``, ``estimate``, ``estimated``,
 ``identifiable``, ``std``), ``correlation``, ``outliers``, ``counts``,
 ``identifiability`` and, when held-out data were given, ``holdout``.
-Values are in the model file's units; attitude statistics in rad; ``null``
+Values are in the model file's units (converted here from the SI result);
+attitude statistics in rad; ``null``
 where a value does not exist (the std of a redundant parameter).
 """
 
@@ -46,7 +47,18 @@ def _num(v) -> float | None:
 
 
 def parameter_values(model: RobotModel) -> dict[str, float]:
-    """Every parameter by name, in the model file's units (the truth files' ``parameters``)."""
+    """Every parameter by name, in the model file's units (the truth files' ``parameters``).
+
+    Parameters
+    ----------
+    model : RobotModel
+        The model.
+
+    Returns
+    -------
+    dict of str to float
+        Values in the model file's units.
+    """
     f = model.unit_factors()
     return {
         p.name: float(v / f[p.index]) for p, v in zip(model.parameters, model.vector(), strict=True)
@@ -54,9 +66,19 @@ def parameter_values(model: RobotModel) -> dict[str, float]:
 
 
 def position_errors(model: RobotModel, data: MeasurementSet) -> np.ndarray:
-    """Distance [m] between measured and predicted site positions, per point.
+    """Distance between measured and predicted site positions, per point.
 
-    Points without a measured position are skipped.
+    Parameters
+    ----------
+    model : RobotModel
+        The model that predicts.
+    data : MeasurementSet
+        The measurements [SI].
+
+    Returns
+    -------
+    array, shape (n_position_points,)
+        Distances [m]; points without a measured position are skipped.
     """
     keep = data.has_position
     _labels, index, readings = data.postures()
@@ -80,7 +102,20 @@ class HoldoutCheck:
 
 
 def holdout_check(initial: RobotModel, final: RobotModel, data: MeasurementSet) -> HoldoutCheck:
-    """Compare the initial and the calibrated model on data not used in the fit."""
+    """Compare the initial and the calibrated model on data not used in the fit.
+
+    Parameters
+    ----------
+    initial, final : RobotModel
+        Initial and calibrated models.
+    data : MeasurementSet
+        Held-out measurements with positions [SI].
+
+    Returns
+    -------
+    HoldoutCheck
+        RMS and largest position errors [m].
+    """
     e0, e1 = position_errors(initial, data), position_errors(final, data)
     if len(e0) == 0:
         raise CalibInputError("held-out data contain no positions", path=data.source)
@@ -99,7 +134,24 @@ def result_record(
     holdout: HoldoutCheck | None = None,
     inputs: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """The RESULT.json record (module docstring) as plain Python values."""
+    """The RESULT.json record (module docstring) as plain Python values.
+
+    The SI result is converted to the model file's units here.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        The identification.
+    holdout : HoldoutCheck, optional
+        Held-out check to record.
+    inputs : dict of str to str, optional
+        Input file names to record.
+
+    Returns
+    -------
+    dict
+        JSON-ready values.
+    """
     model, model0 = result.model, result.initial_model
     f = model.unit_factors()
     units = model.unit_labels()
@@ -127,8 +179,8 @@ def result_record(
     iterations = [
         {
             "iteration": lg.iteration,
-            "ssq": lg.ssq,
-            "sigma": float(np.sqrt(lg.ssq / n)),
+            "ssq": result.file_ssq(lg.ssq),
+            "sigma": float(np.sqrt(result.file_ssq(lg.ssq) / n)),
             "lambda": lg.lam,
             "parameters": {
                 name: float(x / fac)
@@ -137,7 +189,7 @@ def result_record(
         }
         for lg in result.iterations
     ]
-    st = result.statistics
+    st = result.file_statistics()
     rep = result.identifiability
     corr = result.correlation()
     record: dict[str, Any] = {
