@@ -35,7 +35,7 @@ from calib.units import DEG, INCH, LENGTH_UNITS, MM
 from tests.models import rprprr_random
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "a4"
+EXAMPLE = ROOT / "bench" / "examples" / "a4"
 MODEL, DATA = EXAMPLE / "model.toml", EXAMPLE / "data.csv"
 
 
