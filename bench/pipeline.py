@@ -344,7 +344,7 @@ def _cached_json(path: Path) -> dict | None:
 
 def _record_history(path, static_result, dec, freq, seed) -> dict:
     """Record this session (static estimates with covariance, parameter spectra)."""
-    from calib.history.store import ParameterSpectrum, open_store
+    from calib.history import ParameterSpectrum, open_store
     from calib.static.results import result_record
 
     spectra = []

@@ -1,4 +1,5 @@
-"""Tests of :mod:`calib.history.store`: the SQLite session store, its safety, change detection."""
+"""Tests of :mod:`calib.history`: the SQLite session store, its safety, change detection,
+the trend plot and the ``calbench history`` command."""
 
 from __future__ import annotations
 
@@ -19,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench.cli.main import main as calbench
 from calib.errors import CalibInputError
-from calib.history.store import (
+from calib.history import (
     MIGRATIONS,
     SCHEMA_VERSION,
     ParameterSpectrum,
     RobotInfo,
     change_z,
-    main,
     open_store,
     plot_trends,
     spectrum_threshold,
@@ -316,8 +317,12 @@ def test_migration_from_v1_keeps_the_data(tmp_path, a4):
 
 
 def _writer(path: str, worker: int, rec: dict, robot: RobotInfo, barrier) -> None:
-    store = open_store(path)  # the store may not exist yet: created concurrently
-    barrier.wait()
+    try:
+        store = open_store(path)  # the store may not exist yet: created concurrently
+    except BaseException:
+        barrier.abort()  # the others fail too instead of waiting for this one forever
+        raise
+    barrier.wait(60)
     for j in range(10):
         taken = T0 + timedelta(minutes=10 * worker + j)
         store.record_session(robot, taken_at=taken, result_record=rec, label=f"w{worker}.{j}")
@@ -338,8 +343,12 @@ def test_concurrent_writers(tmp_path, a4):
     ]
     for p in procs:
         p.start()
-    for p in procs:
-        p.join(60)
+    try:
+        for p in procs:
+            p.join(60)
+    finally:
+        for p in procs:
+            p.kill()  # a stuck writer must not hang the test run at exit
     assert [p.exitcode for p in procs] == [0, 0, 0, 0]
     with open_store(path) as store:
         sessions = store.sessions("GE A4")
@@ -352,9 +361,44 @@ def test_concurrent_writers(tmp_path, a4):
         assert store.integrity_check() == "ok"
 
 
+def _opener(path: str, barrier, results) -> None:
+    barrier.wait(60)
+    try:
+        open_store(path).close()
+        results.put("ok")
+    except Exception as e:
+        results.put(f"{type(e).__name__}: {e}")
+
+
+def test_concurrent_creation_of_a_new_store(tmp_path):
+    """Processes that open a store that does not exist yet all get it (none sees it foreign).
+
+    Before the open read the application id, the version and the table count in one
+    read transaction, an opener could read the id and version before another's first
+    migration committed and the tables after it (about one trial in eight here).
+    """
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    outcomes = []
+    for trial in range(24):
+        path = str(tmp_path / f"new{trial}.sqlite")
+        barrier, results = ctx.Barrier(4), ctx.Queue()
+        procs = [ctx.Process(target=_opener, args=(path, barrier, results)) for _ in range(4)]
+        for p in procs:
+            p.start()
+        try:
+            outcomes += [results.get(timeout=60) for _ in procs]
+            for p in procs:
+                p.join(60)
+        finally:
+            for p in procs:
+                p.kill()
+    assert outcomes == ["ok"] * len(outcomes)
+
+
 CRASH_SCRIPT = """
 import json, pathlib, sys, time
-from calib.history.store import open_store
+from calib.history import open_store
 from calib.io.files import read_model
 store = open_store(sys.argv[1])
 rec = json.loads(pathlib.Path(sys.argv[3]).read_text())
@@ -420,6 +464,9 @@ def test_static_changes_flag_the_shifted_parameter_only(tmp_path, a4):
 
     healthy = [f for f in store.flag_changes(model) if f.session_id in ids[:10]]
     assert healthy == []
+    # the healthy sessions 2..10 are tested, not skipped: at a loose rate some of them flag
+    loose = {f.session_id for f in store.flag_changes(model, alpha=0.5)}
+    assert ids[0] not in loose and loose & set(ids[1:10])
     flags = store.flag_changes(model, baseline=10, alpha=0.01)
     assert [(f.session_id, f.parameter, f.kind) for f in flags] == [
         (ids[10], "b2", "static"),
@@ -514,26 +561,235 @@ def test_resonance_drop_flagged_at_its_frequency(tmp_path, a4):
         assert abs(f.delta + peak) <= 4 * f.std  # the change is minus 30 % of the mode
     assert store.flag_changes(model, baseline=6) != []
     assert [f for f in store.flag_changes(model, baseline=3) if f.session_id in ids[:6]] == []
+    # the healthy sessions after the baseline (ids[3:6]) are tested: at a loose rate they flag
+    loose = {f.session_id for f in store.flag_changes(model, baseline=3, alpha=0.9)}
+    assert loose.isdisjoint(ids[:3]) and loose & set(ids[3:6])
     store.close()
 
 
-# -- commands --------------------------------------------------------------------------
+# -- the baseline scatter (Birge ratio) ------------------------------------------------
+
+
+def test_change_z_against_a_hand_computation():
+    """Weighted baseline mean, Birge ratio R^2 = chi2 / (k - 1), its floor at 1, exclusions."""
+    nan = np.nan
+    # columns: unequal weights that scatter; scatter below the stds; an unusable baseline
+    # entry; a session entry with no std (not tested)
+    values = np.array([[1.0, 1.0, 100.0, 0.0], [4.0, 1.1, 2.0, 0.0], [5.0, 3.05, 4.0, 9.0]])
+    std = np.array([[1.0, 1.0, nan, 1.0], [2.0, 1.0, 1.0, 1.0], [0.5, 1.0, 1.0, 0.0]])
+    z, delta, sigma = change_z(values, std, baseline=2)
+    assert z.shape == delta.shape == sigma.shape == (1, 4)
+    # column 0: w = (1, 1/4), m = (1 + 1) / 1.25 = 1.6, chi2 = 0.6^2 + 2.4^2 / 4 = 1.8 = R^2,
+    # v = R^2 / sum(w) = 1.44, sigma = sqrt(0.5^2 + 1.44) = 1.3, z = 3.4 / 1.3
+    assert delta[0, 0] == pytest.approx(3.4, rel=1e-12)
+    assert sigma[0, 0] == pytest.approx(1.3, rel=1e-12)
+    assert z[0, 0] == pytest.approx(3.4 / 1.3, rel=1e-12)  # 1.05**-0.5 * 3.4 without scatter
+    # column 1: R^2 = 0.005 < 1 counts as 1: v = 1 / 2, z = 2 / sqrt(1.5)
+    assert z[0, 1] == pytest.approx(2.0 / math.sqrt(1.5), rel=1e-12)
+    # column 2: the NaN-std baseline entry is out: m = 2, no dof, v = 1, z = 2 / sqrt(2)
+    assert z[0, 2] == pytest.approx(math.sqrt(2.0), rel=1e-12)
+    assert np.isnan(z[0, 3])  # std 0 in the session: not tested
+
+
+def test_pooled_scatter_of_a_spectrum_against_a_hand_computation():
+    """One Birge ratio over the lines of a spectrum: sum(chi2) / sum(dof)."""
+    values = np.array([[0.0, 1j], [4.0, 1j], [5.0, 3.0 + 1j]])  # 2 baseline sessions, 2 lines
+    std = np.ones(values.shape)
+    z, delta, sigma = change_z(values, std, baseline=2, pool_scatter=True)
+    # line 0: m = 2, chi2 = 8; line 1: m = 1j, chi2 = 0; pooled R^2 = 8 / 2 = 4, v = 4 / 2 = 2
+    assert np.allclose(delta, [[3.0, 3.0]], rtol=0, atol=1e-12)
+    assert np.allclose(sigma, [[math.sqrt(3.0)] * 2], rtol=1e-12, atol=0)
+    assert np.allclose(z, [[math.sqrt(3.0)] * 2], rtol=1e-12, atol=0)
+    # per line (not pooled) the ratios are 8 and 1 (floor): v = 4 and 0.5
+    z_line, _d, _s = change_z(values, std, baseline=2)
+    assert np.allclose(z_line, [[3 / math.sqrt(5.0), 3 / math.sqrt(1.5)]], rtol=1e-12, atol=0)
+
+
+def test_baseline_scatter_decides_the_flag(tmp_path, a4):
+    """A scattered baseline of b2 (0, 3, -3, 0 with stds 1) widens its sigma to sqrt(2.5).
+
+    Then a later b2 of 5 has z = 5 / sqrt(2.5) = 3.16, below the Bonferroni threshold
+    3.649 for 38 parameters (without the scatter term z = 5 / sqrt(1.25) = 4.47 would
+    flag it), and a b2 of 7 has z = 4.43 and is flagged.
+    """
+    model, rec = a4
+    n_par = len(model.parameter_names)
+    j = model.parameter_names.index("b2")
+    b2 = [0.0, 3.0, -3.0, 0.0, 5.0, 7.0]
+    store = open_store(tmp_path / "h.sqlite")
+    ids = []
+    for i, b in enumerate(b2):
+        values = np.zeros(n_par)
+        values[j] = b
+        r = synthetic_record(rec, values, np.ones(n_par))
+        ids.append(store.record_session(model, taken_at=T0 + timedelta(days=i), result_record=r))
+    c = static_threshold(n_par, 0.01)
+    assert 5 / math.sqrt(2.5) < c < 5 / math.sqrt(1.25)
+    flags = store.flag_changes(model, baseline=4)
+    assert [(f.session_id, f.parameter) for f in flags] == [(ids[5], "b2")]
+    (f,) = flags
+    assert f.std == pytest.approx(math.sqrt(2.5), rel=1e-12)
+    assert f.z == pytest.approx(7 / math.sqrt(2.5), rel=1e-12) and f.threshold == pytest.approx(c)
+    store.close()
+
+
+# -- the trend plot: no side effects, the atomic writer ----------------------------------
+
+
+NO_SIDE_EFFECTS_SCRIPT = """
+import sys
+import calib.history
+assert "matplotlib" not in sys.modules, "import calib.history loaded matplotlib"
+import matplotlib
+matplotlib.use("svg")
+from calib.history import open_store, plot_trends
+from calib.io import read_model
+model = read_model(sys.argv[2])
+store = open_store(sys.argv[1])
+plot_trends(store, model.name, ["a1"], sys.argv[3])
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+print("ok")
+"""
+
+
+def test_plot_leaves_matplotlib_alone_and_writes_atomically(tmp_path, a4):
+    model, rec = a4
+    db = tmp_path / "h.sqlite"
+    with open_store(db) as store:
+        for d in range(2):
+            store.record_session(model, taken_at=T0 + timedelta(days=d), result_record=rec)
+    png = tmp_path / "trend.png"
+    png.write_bytes(b"old")
+    png.chmod(0o640)  # an existing target keeps its mode (the atomic writer's contract)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    args = [str(db), str(EXAMPLE / "model.toml"), str(png)]
+    proc = subprocess.run(
+        [sys.executable, "-c", NO_SIDE_EFFECTS_SCRIPT, *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0 and proc.stdout == "ok\n", proc.stderr[-2000:]
+    assert png.read_bytes()[:8] == PNG_SIGNATURE  # the format of the target's suffix
+    assert png.stat().st_mode & 0o777 == 0o640
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+# -- calbench history ------------------------------------------------------------------
+
+
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    rc = calbench(["history", *map(str, argv)])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def assert_input_error(result, match: str) -> None:
+    rc, _out, err = result
+    assert rc == 2
+    assert err.startswith("calbench: error: ") and err.count("\n") == 1, err
+    assert match in err, err
 
 
 def test_commands(tmp_path, a4, capsys):
     _model, rec = a4
     db, res = tmp_path / "h.sqlite", tmp_path / "R.json"
     res.write_text(json.dumps(rec))
-    toml = str(EXAMPLE / "model.toml")
+    toml = EXAMPLE / "model.toml"
     for d in range(3):
         at = (T0 + timedelta(days=d)).isoformat()
-        assert main(["record", str(db), toml, "--taken-at", at, "--result", str(res)]) == 0
-    assert main(["record", str(db), toml, "--taken-at", T0.isoformat(), "--result", str(res)]) == 2
-    assert "already has a session" in capsys.readouterr().err
-    assert main(["list", str(db), "GE A4"]) == 0
-    out = capsys.readouterr().out.splitlines()
-    assert len(out) == 3 and out[0].split("\t")[1] == "2026-03-02T07:15:00.000000Z"
-    assert main(["flag", str(db), "GE A4"]) == 0  # identical sessions: no change
-    assert main(["plot", str(db), "GE A4", "a1", "k1", "--out", str(tmp_path / "t.png")]) == 0
-    assert (tmp_path / "t.png").read_bytes()[:8] == PNG_SIGNATURE
-    assert main(["list", str(tmp_path / "none.sqlite"), "GE A4"]) == 2
+        rc, out, _err = run_cli(capsys, "record", db, toml, "--taken-at", at, "--result", res)
+        assert (rc, out) == (0, f"session {d + 1}\n")
+    assert_input_error(
+        run_cli(capsys, "record", db, toml, "--taken-at", T0.isoformat(), "--result", res),
+        "already has a session",
+    )
+    rc, out, _err = run_cli(capsys, "list", db, "GE A4")
+    lines = out.splitlines()
+    assert rc == 0 and len(lines) == 3
+    assert lines[0].split("\t") == ["1", "2026-03-02T07:15:00.000000Z", "", "static"]
+    assert run_cli(capsys, "flag", db, "GE A4")[:2] == (0, "")  # identical sessions: no change
+    rc, _out, _err = run_cli(capsys, "plot", db, "GE A4", "a1", "k1", "--out", tmp_path / "t.png")
+    assert rc == 0 and (tmp_path / "t.png").read_bytes()[:8] == PNG_SIGNATURE
+    assert_input_error(run_cli(capsys, "list", tmp_path / "none.sqlite", "GE A4"), "no such store")
+    assert_input_error(run_cli(capsys, "list", db, "KUKA"), "robot 'KUKA' is not in the store")
+    assert_input_error(run_cli(capsys, "flag", db, "GE A4", "--baseline", "x"), "--baseline")
+    assert_input_error(run_cli(capsys, "flag", db, "GE A4", "--baseline", "0"), "baseline")
+    assert_input_error(run_cli(capsys, "flag", db, "GE A4", "--alpha", "2"), "alpha")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    at = (T0 + timedelta(days=9)).isoformat()
+    assert_input_error(
+        run_cli(capsys, "record", db, toml, "--taken-at", at, "--result", bad), "bad.json"
+    )
+    assert_input_error(
+        run_cli(capsys, "record", db, toml, "--taken-at", at, "--result", tmp_path / "no.json"),
+        "no.json",
+    )
+    assert [ln.split("\t")[0] for ln in run_cli(capsys, "list", db, "GE A4")[1].splitlines()] == [
+        "1",
+        "2",
+        "3",
+    ]  # nothing of the refused records
+
+
+def test_flag_command_exits_1_with_the_flags(tmp_path, a4, capsys):
+    model, rec = a4
+    n_par = len(model.parameter_names)
+    j = model.parameter_names.index("b2")
+    db, toml = tmp_path / "h.sqlite", EXAMPLE / "model.toml"
+    for d, b2 in enumerate([0.0, 0.0, 0.0, 9.0]):
+        values = np.zeros(n_par)
+        values[j] = b2
+        res = tmp_path / f"R{d}.json"
+        res.write_text(json.dumps(synthetic_record(rec, values, np.ones(n_par))))
+        at = (T0 + timedelta(days=d)).isoformat()
+        assert run_cli(capsys, "record", db, toml, "--taken-at", at, "--result", res)[0] == 0
+    rc, out, err = run_cli(capsys, "flag", db, "GE A4", "--baseline", "3", "--alpha", "0.05")
+    assert (rc, err) == (1, "")
+    (line,) = out.splitlines()
+    z = 9 / math.sqrt(1 + 1 / 3)
+    assert line.startswith("2026-03-05T07:15:00.000000Z session 4: static b2 changed by +9 in")
+    assert f"z {z:.2f}, threshold {static_threshold(n_par, 0.05):.2f})" in line
+    # the console script's exit status is the command's
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "bench", "history", "flag", str(db), "GE A4", "--baseline", "3"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 1 and "static b2 changed by +9" in proc.stdout, proc.stderr
+
+
+def test_record_command_with_spectra_and_settings(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    db, toml = tmp_path / "h.sqlite", EXAMPLE / "model.toml"
+    spectra = noisy_spectra(rng, {"a2": (1.0, 0.5), "b2": (0.2, 0.4)}, 0.05)
+    npz = tmp_path / "spectra.npz"
+    arrays = {"freq_hz": FREQ_HZ}
+    for sp in spectra:
+        arrays[f"value:{sp.name}"] = sp.value
+        arrays[f"std:{sp.name}"] = sp.std
+    np.savez(npz, **arrays)
+    settings = tmp_path / "settings.json"
+    settings.write_text(json.dumps({"shaker": "B&K 4809", "level_n": 2.5}))
+    argv = ["record", db, toml, "--taken-at", "2026-03-02T07:15:00Z", "--spectra", npz]
+    rc, out, _err = run_cli(capsys, *argv, "--settings", settings, "--label", "month 1")
+    assert (rc, out) == (0, "session 1\n")
+    rc, out, _err = run_cli(capsys, "list", db, "GE A4")
+    assert out == "1\t2026-03-02T07:15:00.000000Z\tmonth 1\ta2 b2\n"
+    with open_store(db) as store:
+        (s,) = store.sessions("GE A4")
+        assert s.settings == {"shaker": "B&K 4809", "level_n": 2.5} and not s.has_static
+        got = store.spectra(s.id)
+        assert np.array_equal(got["b2"].value, spectra[1].value) and got["b2"].unit == ""
+    np.savez(tmp_path / "broken.npz", freq_hz=FREQ_HZ, **{"value:a2": spectra[0].value})
+    argv = ["record", db, toml, "--taken-at", "2026-03-03T07:15:00Z"]
+    assert_input_error(
+        run_cli(capsys, *argv, "--spectra", tmp_path / "broken.npz"), "no array 'std:a2'"
+    )

@@ -21,6 +21,7 @@ from bench.cli.campaigns import (
     cmd_wear,
 )
 from bench.cli.common import EXIT_INPUT
+from bench.cli.history import add_history_parser, cmd_history
 from calib.errors import CalibInputError
 
 __all__ = ["main"]
@@ -230,6 +231,7 @@ def _build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("example", help="write the seeded A4 example data set")
     e.add_argument("--out", required=True, metavar="DIR")
     e.add_argument("--seed", type=int, default=None)
+    add_history_parser(sub)
     return parser
 
 
@@ -242,6 +244,7 @@ COMMANDS = {
     "vibration": cmd_vibration,
     "wear": cmd_wear,
     "example": cmd_example,
+    "history": cmd_history,
 }
 
 

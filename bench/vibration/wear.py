@@ -6,7 +6,7 @@ joints ``c2_slide_x`` and ``c2_slide_y``, vibrations of ``a2`` and ``b2``),
 while its thrust stiffness (``c2_slide_z``, ``c2``) stays. Every month a
 vibrational calibration is run (shaker tests at a few vibration postures, the
 decomposition into the spectra of ``a2 b2 c2``) and recorded in the history
-store; :meth:`calib.history.store.HistoryStore.flag_changes` must then flag the
+store; :meth:`calib.history.HistoryStore.flag_changes` must then flag the
 radial parameters at the frequency where the change appears, early, and
 neither the thrust parameter nor any healthy month.
 """
@@ -25,7 +25,7 @@ from bench.robot.a4 import a4_nominal, a4_posture_plan
 from bench.vibration.calibration import posture_jacobian, world_receptance
 from bench.vibration.rig import EE_ACCELEROMETER, build_rig
 from bench.vibration.shaker_test import Excitation, run_test
-from calib.history.store import ParameterSpectrum, open_store
+from calib.history import ParameterSpectrum, open_store
 from calib.vibration.decompose import decompose, stack_postures
 
 __all__ = ["WearScenario", "run_wear_scenario"]
