@@ -13,6 +13,7 @@ import signal
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -361,39 +362,65 @@ def test_concurrent_writers(tmp_path, a4):
         assert store.integrity_check() == "ok"
 
 
-def _opener(path: str, barrier, results) -> None:
-    barrier.wait(60)
-    try:
-        open_store(path).close()
-        results.put("ok")
-    except Exception as e:
-        results.put(f"{type(e).__name__}: {e}")
+def _connect_with(monkeypatch, hook):
+    """Make the next ``sqlite3.connect`` return a connection that calls ``hook(sql)`` first."""
+    real = sqlite3.connect
+
+    class Hooked(sqlite3.Connection):
+        def execute(self, sql, *args):
+            hook(sql)
+            return super().execute(sql, *args)
+
+    def connect(*args, **kw):
+        monkeypatch.setattr(sqlite3, "connect", real)  # only the first connection is hooked
+        return real(*args, factory=Hooked, **kw)
+
+    monkeypatch.setattr(sqlite3, "connect", connect)
 
 
-def test_concurrent_creation_of_a_new_store(tmp_path):
-    """Processes that open a store that does not exist yet all get it (none sees it foreign).
+def test_a_store_created_while_it_is_being_opened_is_not_foreign(tmp_path, monkeypatch):
+    """Another process creates the store between this opener's reads of id and tables.
 
-    Before the open read the application id, the version and the table count in one
-    read transaction, an opener could read the id and version before another's first
-    migration committed and the tables after it (about one trial in eight here).
+    The opener reads the application id, the version and the table count in one read
+    transaction, so it sees the file before or after the other's first migration, never
+    half of each (it would call a fresh store "not a calbench history store").
     """
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    outcomes = []
-    for trial in range(24):
-        path = str(tmp_path / f"new{trial}.sqlite")
-        barrier, results = ctx.Barrier(4), ctx.Queue()
-        procs = [ctx.Process(target=_opener, args=(path, barrier, results)) for _ in range(4)]
-        for p in procs:
-            p.start()
-        try:
-            outcomes += [results.get(timeout=60) for _ in procs]
-            for p in procs:
-                p.join(60)
-        finally:
-            for p in procs:
-                p.kill()
-    assert outcomes == ["ok"] * len(outcomes)
+    path = tmp_path / "new.sqlite"
+    other: dict = {}
+
+    def open_and_close():
+        with open_store(path, timeout_s=30) as s:
+            other["version"] = s.version
+
+    def create_meanwhile(sql):
+        if sql.startswith("SELECT count(*) FROM sqlite_schema") and not other:
+            other["thread"] = t = threading.Thread(target=open_and_close)
+            t.start()
+            t.join(1.0)  # done at once when nothing holds it up
+
+    _connect_with(monkeypatch, create_meanwhile)
+    with open_store(path) as store:
+        assert store.version == SCHEMA_VERSION
+    other["thread"].join(30)
+    assert other["version"] == SCHEMA_VERSION
+
+
+def test_open_retries_the_switch_to_wal_while_another_opener_holds_the_lock(tmp_path, monkeypatch):
+    """Two openers switching a new file to WAL at once: SQLite refuses one without waiting."""
+    refusals = []
+
+    def busy(sql):
+        if sql == "PRAGMA journal_mode = WAL" and len(refusals) < 3:
+            refusals.append(sql)
+            raise sqlite3.OperationalError("database is locked")
+
+    _connect_with(monkeypatch, busy)
+    with open_store(tmp_path / "h.sqlite") as store:
+        assert store.version == SCHEMA_VERSION and len(refusals) == 3
+    _connect_with(monkeypatch, busy)
+    refusals.clear()
+    with pytest.raises(sqlite3.OperationalError, match="locked"):
+        open_store(tmp_path / "g.sqlite", timeout_s=0.0)  # no time to wait: the error
 
 
 CRASH_SCRIPT = """

@@ -26,6 +26,7 @@ import contextlib
 import json
 import os
 import sqlite3
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
@@ -270,6 +271,23 @@ class HistoryStore(HistoryReader):
             )
 
 
+def _journal_mode_wal(conn: sqlite3.Connection, timeout_s: float) -> str:
+    """``PRAGMA journal_mode = WAL``, retried while another opener holds the lock.
+
+    Two connections switching a new file to WAL at once: SQLite refuses one of them
+    at once (SQLITE_BUSY without calling the busy handler, which could deadlock), so
+    the retry is here, up to ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return str(conn.execute("PRAGMA journal_mode = WAL").fetchone()[0])
+        except sqlite3.OperationalError as e:
+            if "locked" not in str(e) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.01)
+
+
 def open_store(path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> HistoryStore:
     """Open the history store at ``path``, creating or migrating it.
 
@@ -306,7 +324,7 @@ def open_store(path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> Hist
         conn.execute("COMMIT")
         if app not in (0, APPLICATION_ID) or (app == version == 0 and n_objects):
             raise CalibInputError("not a calbench history store", path=path)  # left untouched
-        if conn.execute("PRAGMA journal_mode = WAL").fetchone()[0].lower() != "wal":
+        if _journal_mode_wal(conn, timeout_s).lower() != "wal":
             raise CalibInputError("store: WAL journal mode is not available here", path=path)
         conn.execute("PRAGMA synchronous = FULL")
         conn.execute("PRAGMA foreign_keys = ON")
