@@ -688,6 +688,7 @@ def test_plot_leaves_matplotlib_alone_and_writes_atomically(tmp_path, a4):
     png = tmp_path / "trend.png"
     png.write_bytes(b"old")
     png.chmod(0o640)  # an existing target keeps its mode (the atomic writer's contract)
+    old_inode = png.stat().st_ino
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     args = [str(db), str(EXAMPLE / "model.toml"), str(png)]
     proc = subprocess.run(
@@ -701,6 +702,7 @@ def test_plot_leaves_matplotlib_alone_and_writes_atomically(tmp_path, a4):
     assert proc.returncode == 0 and proc.stdout == "ok\n", proc.stderr[-2000:]
     assert png.read_bytes()[:8] == PNG_SIGNATURE  # the format of the target's suffix
     assert png.stat().st_mode & 0o777 == 0o640
+    assert png.stat().st_ino != old_inode  # a new file renamed into place, not overwritten
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
 
