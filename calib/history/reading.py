@@ -31,7 +31,18 @@ _SPECTRUM_COLUMNS = "name, unit, n_freq, freq_hz, real, imag, std"
 
 
 def row_robot(r: Sequence[Any]) -> RobotInfo:
-    """The :class:`RobotInfo` of a ``robots`` row (:data:`ROBOT_COLUMNS`, without id)."""
+    """The identity stored in a ``robots`` row.
+
+    Parameters
+    ----------
+    r : sequence
+        The row's :data:`ROBOT_COLUMNS`, in that order (without ``id``).
+
+    Returns
+    -------
+    RobotInfo
+        With the JSON lists of names and units decoded.
+    """
     return RobotInfo(r[0], r[1], r[2], r[3], tuple(json.loads(r[4])), tuple(json.loads(r[5])))
 
 

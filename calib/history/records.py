@@ -235,7 +235,25 @@ class StaticParts:
 
 
 def as_utc(taken_at: datetime | str, what: str = "taken_at") -> datetime:
-    """A time-zone aware time (or ISO-8601 text) in UTC; naive times are refused."""
+    """A time-zone aware time (or ISO-8601 text) in UTC; naive times are refused.
+
+    Parameters
+    ----------
+    taken_at : datetime or str
+        Time-zone aware, or ISO-8601 text with ``Z`` or an offset.
+    what : str
+        The argument's name, for the error message.
+
+    Returns
+    -------
+    datetime
+        The same instant in UTC.
+
+    Raises
+    ------
+    CalibInputError
+        Not a time, not ISO-8601, or without a time zone.
+    """
     if isinstance(taken_at, str):
         try:
             dt = datetime.fromisoformat(taken_at.strip())
@@ -253,7 +271,25 @@ def as_utc(taken_at: datetime | str, what: str = "taken_at") -> datetime:
 
 
 def json_text(obj: Any, what: str) -> str:
-    """Strict JSON (no NaN) of ``obj``; CalibInputError naming ``what`` otherwise."""
+    """Strict JSON of ``obj`` (no NaN or infinity).
+
+    Parameters
+    ----------
+    obj : object
+        JSON-serializable data.
+    what : str
+        The argument's name, for the error message.
+
+    Returns
+    -------
+    str
+        The JSON text.
+
+    Raises
+    ------
+    CalibInputError
+        When ``obj`` is not storable as strict JSON.
+    """
     try:
         return json.dumps(obj, allow_nan=False)
     except (TypeError, ValueError) as e:
@@ -277,7 +313,21 @@ def _unit_diff(names: Sequence[str], given: Sequence[str], stored: Sequence[str]
 
 
 def robot_diffs(given: RobotInfo, stored: RobotInfo, *, given_is: str, stored_is: str) -> list[str]:
-    """What differs between two robot identities, one phrase each (empty when equal)."""
+    """What differs between two robot identities.
+
+    Parameters
+    ----------
+    given, stored : RobotInfo
+        The identities compared (the name is not).
+    given_is, stored_is : str
+        How the messages call them (e.g. ``"given"``, ``"stored"``).
+
+    Returns
+    -------
+    list of str
+        One phrase per difference (joints, units, parameter names or their
+        units); empty when they agree.
+    """
     out = []
     if given.joints != stored.joints:
         out.append(f"joints {given.joints!r} {given_is}, {stored.joints!r} {stored_is}")
@@ -295,7 +345,18 @@ def robot_diffs(given: RobotInfo, stored: RobotInfo, *, given_is: str, stored_is
 
 
 def robot_info(robot: RobotModel | RobotInfo) -> RobotInfo:
-    """The identity of a model, or the identity itself."""
+    """The identity of a model, or the identity itself.
+
+    Parameters
+    ----------
+    robot : RobotModel or RobotInfo
+        The robot.
+
+    Returns
+    -------
+    RobotInfo
+        ``robot`` itself, or :meth:`RobotInfo.from_model` of it.
+    """
     if isinstance(robot, RobotInfo):
         return robot
     if isinstance(robot, RobotModel):
@@ -304,7 +365,18 @@ def robot_info(robot: RobotModel | RobotInfo) -> RobotInfo:
 
 
 def robot_name(robot: str | RobotModel | RobotInfo) -> str:
-    """The name of a robot given by name, model or identity."""
+    """The name of a robot given by name, model or identity.
+
+    Parameters
+    ----------
+    robot : str, RobotModel or RobotInfo
+        The robot.
+
+    Returns
+    -------
+    str
+        Its name.
+    """
     if isinstance(robot, str):
         return robot
     if isinstance(robot, RobotModel | RobotInfo):
@@ -394,7 +466,24 @@ def static_parts(record: Mapping[str, Any], robot: RobotInfo) -> StaticParts:
 def spectra_list(
     spectra: Iterable[ParameterSpectrum] | Mapping[str, ParameterSpectrum] | None,
 ) -> list[ParameterSpectrum]:
-    """The spectra of one session as a list; keys must match names, names be unique."""
+    """The spectra of one session as a list.
+
+    Parameters
+    ----------
+    spectra : iterable or mapping of ParameterSpectrum, or None
+        A mapping's keys must be the spectra's names.
+
+    Returns
+    -------
+    list of ParameterSpectrum
+        In the given order; empty for None.
+
+    Raises
+    ------
+    CalibInputError
+        A value that is not a ParameterSpectrum, a key that is not its name, or a
+        name given twice.
+    """
     if spectra is None:
         return []
     items: list[tuple[str | None, Any]] = (
