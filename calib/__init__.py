@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 #: public name -> module that defines it
 _EXPORTS: dict[str, str] = {
+    "BaseSelection": "calib.static.base",
     "CalibInputError": "calib.errors",
     "CalibrationResult": "calib.static.identify",
     "FRFEstimate": "calib.frf",
@@ -36,6 +37,8 @@ _EXPORTS: dict[str, str] = {
     "Status": "calib.static.marquardt",
     "THESIS_CASES": "calib.static.selection",
     "analyze": "calib.static.identifiability",
+    "select_base": "calib.static.base",
+    "site_jacobian": "calib.kinematics.jacobian",
     "chain_frames": "calib.kinematics.chain",
     "estimate_frf": "calib.frf",
     "estimate_frf_realizations": "calib.frf",
@@ -64,6 +67,7 @@ _EXPORTS: dict[str, str] = {
 
 __all__ = [
     "THESIS_CASES",
+    "BaseSelection",
     "CalibInputError",
     "CalibrationResult",
     "FRFEstimate",
@@ -97,6 +101,8 @@ __all__ = [
     "read_model",
     "read_uff58",
     "result_record",
+    "select_base",
+    "site_jacobian",
     "site_positions",
     "slot_poses",
     "thesis_case",
@@ -124,12 +130,20 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # the same names for type checkers and IDEs, never imported at run time
     from calib.errors import CalibInputError
-    from calib.frf import FRFEstimate, estimate_frf, estimate_frf_realizations, read_uff58, write_uff58
+    from calib.frf import (
+        FRFEstimate,
+        estimate_frf,
+        estimate_frf_realizations,
+        read_uff58,
+        write_uff58,
+    )
     from calib.io import read_measurements, read_model, write_json, write_measurements, write_model
     from calib.kinematics.chain import chain_frames, site_positions, slot_poses
     from calib.kinematics.inverse import inverse_kinematics
+    from calib.kinematics.jacobian import site_jacobian
     from calib.kinematics.model import Parameter, Quantity, RobotModel, Site
     from calib.modal import ModalModel, extract_modes, mac
+    from calib.static.base import BaseSelection, select_base
     from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
     from calib.static.identify import CalibrationResult, identify
     from calib.static.marquardt import IterationLog, Status, marquardt

@@ -34,7 +34,7 @@ from calib.history import (
     spectrum_threshold,
     static_threshold,
 )
-from calib.io.files import read_measurements, read_model
+from calib.io import read_measurements, read_model
 from calib.static.identify import identify
 from calib.static.results import result_record
 
@@ -426,7 +426,7 @@ def test_open_retries_the_switch_to_wal_while_another_opener_holds_the_lock(tmp_
 CRASH_SCRIPT = """
 import json, pathlib, sys, time
 from calib.history import open_store
-from calib.io.files import read_model
+from calib.io import read_model
 store = open_store(sys.argv[1])
 rec = json.loads(pathlib.Path(sys.argv[3]).read_text())
 def hold():  # inside the transaction, everything written, before COMMIT

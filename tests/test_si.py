@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from bench.cli.main import main
-from calib.io.files import read_measurements, read_model, write_measurements, write_model
+from calib.io import read_measurements, read_model, write_measurements, write_model
 from calib.kinematics.chain import site_positions
 from calib.kinematics.jacobian import site_jacobian
 from calib.static.base import BaseSelection, select_base

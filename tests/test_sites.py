@@ -9,7 +9,7 @@ import pytest
 
 from bench.robot.a4 import a4_nominal, a4_random_postures
 from bench.static.synthetic import PerturbationSizes, measure_sites, perturb, readings_for_postures
-from calib.io.files import read_model, write_model
+from calib.io import read_model, write_model
 from calib.static.identify import identify
 from calib.static.residuals import Problem
 from calib.static.results import position_errors, result_record

@@ -25,7 +25,7 @@ from bench.static.campaign import StaticCampaignConfig, make_lab, run_static_cam
 from bench.static.experiments import DEFAULT_CMA_SHIFT, DEFAULT_LOAD, collect_run, thesis_runs
 from bench.static.lab import LBF, StaticLab
 from bench.static.synthetic import perturb
-from calib.io.files import read_measurements, read_model
+from calib.io import read_measurements, read_model
 from calib.kinematics.chain import site_positions
 from calib.static.identify import identify
 from calib.static.noise import NoiseModel

@@ -18,7 +18,7 @@ def _selection(args, model):
 
 
 def _load(args):
-    from calib.io.files import read_measurements, read_model
+    from calib.io import read_measurements, read_model
 
     model = read_model(args.model)
     data = read_measurements(args.data, model)
@@ -115,7 +115,7 @@ def _noise(args, model):
 
 
 def cmd_calibrate(args) -> int:
-    from calib.io.files import read_measurements, read_model, write_json, write_model
+    from calib.io import read_measurements, read_model, write_json, write_model
     from calib.static.base import select_base
     from calib.static.identify import identify
     from calib.static.report import convergence_table, estimates_table, statistics_text, xtx_table

@@ -198,6 +198,7 @@ def read_uff58_records(path: PathLike) -> tuple[UFF58Record, ...]:
     Parameters
     ----------
     path : str or path-like
+        The UFF file (ASCII).
 
     Returns
     -------
@@ -238,6 +239,7 @@ def read_uff58(path: PathLike) -> UFF58FRF:
     Parameters
     ----------
     path : str or path-like
+        The UFF file (ASCII).
 
     Returns
     -------

@@ -187,7 +187,7 @@ class HistoryStore(HistoryReader):
         if code_version is None:
             code_version = str((result_record or {}).get("code_version") or "")
             if not code_version:
-                from calib.static.results import code_version as installed
+                from calib.version import code_version as installed
 
                 code_version = installed()
         with self._write() as c:

@@ -57,6 +57,7 @@ def chain_frames(model: RobotModel, readings: np.ndarray) -> ChainFrames:
     Parameters
     ----------
     model : RobotModel
+        The chain.
     readings : array, shape (N, n)
         Transducer readings per posture.
 

@@ -113,6 +113,7 @@ def point_jacobian(
     Parameters
     ----------
     model : RobotModel
+        The chain and its sites, at the values to linearize about.
     frames : ChainFrames
         Frames at the postures, ``chain_frames(model, readings)``.
     twists : (array, array)

@@ -102,6 +102,7 @@ def euler_zyx_from_matrix(R: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     R : array, shape (..., 3, 3)
+        Rotation matrices.
 
     Returns
     -------
@@ -129,6 +130,7 @@ def euler_rate_matrix(phi: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     phi : array, shape (..., 3), [rad]
+        ZYX Euler angles ``phi1 phi2 phi3`` (eq. 2.3).
 
     Returns
     -------

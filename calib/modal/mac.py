@@ -18,6 +18,7 @@ def mac(phi_a: np.ndarray, phi_b: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     phi_a : array, shape (n_dof, n_a) or (n_dof,)
+        Mode shapes as columns.
     phi_b : array, shape (n_dof, n_b) or (n_dof,)
         Mode shapes as columns, on the same DOFs.
 

@@ -223,6 +223,7 @@ def select_poles(
     Parameters
     ----------
     diagram : StabilizationDiagram
+        Poles over the model orders, from :func:`stabilization`.
     f_min, f_max : float, optional
         Band [Hz]; default the diagram's.
     zeta_max : float

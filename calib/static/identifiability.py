@@ -234,6 +234,7 @@ def analyze(
     X : array, shape (n_rows, n_params)
         Jacobian with respect to the parameters in SI (weighted rows).
     names : tuple of str, length n_params
+        Names of the columns of ``X``, in order.
     unit_factors : array, shape (n_params,), optional
         SI value per file-unit value of each parameter; identifiable
         combinations are then written in file units.

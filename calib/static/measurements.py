@@ -4,7 +4,7 @@ A calibration point (thesis glossary) is a site within a posture. Each point
 carries the transducer readings of its posture, the measured position of the
 site and/or the measured attitude of the site's link frame (ZYX Euler angles,
 eq. 2.3), and a weight. Values are SI inside; files are read and written by
-:mod:`calib.io.files`.
+:mod:`calib.io`.
 """
 
 from __future__ import annotations

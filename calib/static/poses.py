@@ -58,6 +58,7 @@ def points_to_poses(
     Parameters
     ----------
     model : RobotModel
+        The model whose sites were measured.
     data : MeasurementSet
         Position measurements of three or more sites on ``link`` per posture.
     link : int, optional

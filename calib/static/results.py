@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from calib.errors import CalibInputError
-from calib.io.files import file_value
+from calib.io import file_value
 from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 from calib.static.identify import CalibrationResult
@@ -92,7 +92,17 @@ def position_errors(model: RobotModel, data: MeasurementSet) -> np.ndarray:
 
 @dataclass(frozen=True)
 class HoldoutCheck:
-    """RMS position error [m] on held-out points before and after calibration."""
+    """RMS position error [m] on held-out points before and after calibration.
+
+    Attributes
+    ----------
+    n_points : int
+        Held-out points with a measured position.
+    rms_before, rms_after : float
+        RMS of the 3-D position error [m] with the initial and the calibrated model.
+    max_before, max_after : float
+        Largest 3-D position error [m] with the initial and the calibrated model.
+    """
 
     n_points: int
     rms_before: float

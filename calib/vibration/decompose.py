@@ -469,13 +469,14 @@ def measured_site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np
         problem = result_or_problem
         default = problem.initial()
     else:
-        problem = getattr(result_or_problem, "problem", None)
+        found = getattr(result_or_problem, "problem", None)
         model = getattr(result_or_problem, "model", None)
-        if not isinstance(problem, Problem) or model is None:
+        if not isinstance(found, Problem) or model is None:
             raise CalibInputError(
                 "measured_site_jacobian: expected a calib Problem or CalibrationResult, got "
                 f"{type(result_or_problem).__name__}"
             )
+        problem = found
         default = model.vector()[list(problem.estimate)]
     xv = default if x is None else np.asarray(x, dtype=float)
     if xv.shape != (len(problem.estimate),):
