@@ -30,7 +30,7 @@ def main() -> None:
             s = run_static_campaign(StaticCampaignConfig(scenario=args.scenario), tmp)
             wall = time.perf_counter() - t0
         if best is None or wall < best[0]:
-            best = (wall, s["timing"])
+            best = (wall, s.timing)
     wall, t = best
     other = wall - t["mujoco_s"] - t["identification_s"]
     print(f"static campaign ({args.scenario}): {wall:.2f} s wall, best of {args.repeat}")

@@ -51,7 +51,7 @@ Z_DELTA = 4.0
 def _campaign(tmp_path_factory, name: str, **changes):
     config = StaticCampaignConfig(cases=(5,), **changes)
     out = tmp_path_factory.mktemp(name)
-    summary = run_static_campaign(config, out)
+    summary = run_static_campaign(config, out).summary()
     return config, out, summary
 
 

@@ -21,7 +21,7 @@ def cmd_example(args) -> int:
 
 def cmd_static(args) -> int:
     """The virtual static campaign (bench.static.campaign) with progress on stderr."""
-    from bench.static.campaign import StaticCampaignConfig, run_static_campaign, summary_markdown
+    from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 
     try:
         cases = tuple(n for item in args.cases.split(",") if item.strip() for n in _range(item))
@@ -36,8 +36,8 @@ def cmd_static(args) -> int:
         raise CalibInputError(f"--cases/--seed: {e}") from None
     out = Path(args.out or f"reports/static-{config.seed}")
     out.mkdir(parents=True, exist_ok=True)
-    summary = run_static_campaign(config, out, progress=say(args.quiet))
-    print(summary_markdown(summary))
+    result = run_static_campaign(config, out, progress=say(args.quiet))
+    print(result.markdown())
     print(f"wrote {out}/ (run-I .. run-IV, summary.json, summary.md, figures)")
     return EXIT_OK
 
@@ -50,13 +50,13 @@ def cmd_modal(args) -> int:
         args.out, seed=DEFAULT_SEED if args.seed is None else args.seed, progress=say(args.quiet)
     )
     print("identified modes vs the model's eigenvalues (and thesis Table 3.1):")
-    for m in rec["matches"]:
+    for m in rec.matches:
         print(
-            f"  {m['identified_hz']:7.2f} Hz  model {m['truth_hz']:7.2f} Hz  "
-            f"({m['error_percent']:+.2f} %)  MAC {m['mac']:.3f}"
+            f"  {m.identified_hz:7.2f} Hz  model {m.truth_hz:7.2f} Hz  "
+            f"({m.error_percent:+.2f} %)  MAC {m.mac:.3f}"
         )
-    print("  not identified: " + ", ".join(f"{f:.2f}" for f in rec["unmatched_truth_hz"]))
-    print("  thesis: " + ", ".join(f"{f:g}" for f in rec["thesis_frequencies_hz"]))
+    print("  not identified: " + ", ".join(f"{f:.2f}" for f in rec.unmatched_truth_hz))
+    print("  thesis: " + ", ".join(f"{f:g}" for f in rec.thesis_frequencies_hz))
     print(f"wrote {args.out}")
     return EXIT_OK
 

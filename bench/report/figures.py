@@ -1,48 +1,91 @@
-"""Figures of an identification: convergence and residual histograms.
+"""Figures of an identification and of the static campaign.
 
 Residual histograms with the Gaussian of the same sigma superimposed are the
-thesis' Figures 2.10 (position) and 2.11 (attitude). Matplotlib runs with the
-Agg backend (files only, no display); every figure is written atomically.
+thesis' Figures 2.10 (position) and 2.11 (attitude); final estimates across
+runs and cases are Figures 2.8-2.9. Every figure is a
+:class:`matplotlib.figure.Figure` (the object API: no pyplot state, no
+backend switch, nothing global changed by a library call) and is written
+atomically through :func:`calib.io.atomic_output`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from calib.io.files import atomic_output
+from calib.io import atomic_output
 from calib.static.identify import CalibrationResult
 
-__all__ = ["plot_convergence", "plot_residual_histograms", "save_figure"]
+__all__ = [
+    "new_figure",
+    "plot_convergence",
+    "plot_estimates",
+    "plot_residual_histograms",
+    "plot_warmup",
+    "save_figure",
+]
+
+IN = 0.0254
 
 
-def _plt():
-    import matplotlib
+def new_figure(figsize: tuple[float, float]) -> Any:
+    """A figure of the object API, not registered with pyplot.
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    Parameters
+    ----------
+    figsize : tuple of float
+        Width and height [inch].
 
-    return plt
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize)
 
 
-def save_figure(fig, path: str | Path) -> Path:
-    """Save a figure to ``path`` through a temporary file in the same folder."""
+def save_figure(fig: Any, path: str | Path) -> Path:
+    """Save a figure to ``path`` through a temporary file in the same folder.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path
+        Target; its suffix gives the format (PNG without one).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
-    try:
-        with atomic_output(path) as tmp:
-            fig.savefig(tmp, dpi=110, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
-    finally:
-        _plt().close(fig)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
     return path
 
 
 def plot_convergence(result: CalibrationResult, path: str | Path) -> Path:
-    """SSQ and sigma per iteration (log scale), as Table 2.2 shows them."""
-    plt = _plt()
+    """SSQ and sigma per iteration (log scale), as Table 2.2 shows them.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+    path : str or Path
+        PNG file to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     it = [lg.iteration for lg in result.iterations]
     ssq = np.array([lg.ssq for lg in result.iterations])
-    fig, ax = plt.subplots(figsize=(5.5, 3.5))
+    fig = new_figure((5.5, 3.5))
+    ax = fig.subplots()
     ax.semilogy(it, ssq, "o-", label="SSQ")
     ax.semilogy(it, np.sqrt(ssq / result.statistics.n_res), "s--", label="sigma")
     ax.set_xlabel("iteration")
@@ -59,14 +102,25 @@ def plot_residual_histograms(result: CalibrationResult, path: str | Path) -> Pat
 
     Position residuals ``r1 r2 r3`` are pooled, and attitude residuals
     likewise, as in the thesis' Figures 2.10-2.11.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+    path : str or Path
+        PNG file to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
-    plt = _plt()
     Y = result.residuals
     pos = result.problem.rows.is_position
     groups = [("position", Y[pos], result.model.length_unit, result.statistics.sigma_r)]
     if (~pos).any():
         groups.append(("attitude", Y[~pos], "rad", result.statistics.sigma_phi))
-    fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 3.6), squeeze=False)
+    fig = new_figure((5.5 * len(groups), 3.6))
+    axes = fig.subplots(1, len(groups), squeeze=False)
     for ax, (label, r, unit, sigma) in zip(axes[0], groups, strict=True):
         bins = max(10, min(40, int(np.sqrt(len(r)) * 1.5)))
         ax.hist(r, bins=bins, density=True, alpha=0.6, label=f"{len(r)} residuals")
@@ -82,4 +136,82 @@ def plot_residual_histograms(result: CalibrationResult, path: str | Path) -> Pat
         ax.set_xlabel(f"residual [{unit}]")
         ax.set_ylabel("density")
         ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_estimates(
+    results: Mapping[str, Mapping[str, CalibrationResult]], name: str, path: str | Path, unit: str
+) -> Path:
+    """Final estimate of one parameter across runs and cases (thesis Figures 2.8-2.9).
+
+    Parameters
+    ----------
+    results : mapping
+        ``results[run][selection]``: the identification of each run with each
+        selection (``"auto"``, ``"case 5"``, ...), the same selections per run.
+    name : str
+        Parameter name.
+    path : str or Path
+        PNG file to write.
+    unit : str
+        Axis label of the parameter's file unit (the model's ``unit_factors``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    fig = new_figure((6.5, 3.8))
+    ax = fig.subplots()
+    runs = list(results)
+    labels = list(next(iter(results.values())))
+    width = 0.8 / max(len(labels), 1)
+    for j, sel in enumerate(labels):
+        xs, ys, es = [], [], []
+        for i, run in enumerate(runs):
+            res = results[run][sel]
+            if name in res.estimated_names:
+                col = res.estimated_names.index(name)
+                p = res.model.parameter(name)
+                f = res.model.unit_factors()[p.index]
+                xs.append(i + (j - len(labels) / 2) * width)
+                ys.append(res.model.vector()[p.index] / f)
+                std = res.std[col] / f
+                es.append(2 * std if np.isfinite(std) else 0.0)
+        if xs:
+            ax.errorbar(xs, ys, yerr=es, fmt="o", ms=4, capsize=2, label=sel)
+    ax.set_xticks(range(len(runs)), [f"run {r}" for r in runs])
+    ax.set_ylabel(f"{name} [{unit}]")
+    ax.set_title(f"Final estimates of {name} (error bars: 2 standard errors)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=3)
+    return save_figure(fig, path)
+
+
+def plot_warmup(t_s: np.ndarray, displacement: np.ndarray, time_constant_s: float, path) -> Path:
+    """Distance from the warm position over the hours after a cold start.
+
+    Parameters
+    ----------
+    t_s : array, shape (m,)
+        Time since the cold start [s].
+    displacement : array, shape (m, 3)
+        Measured position minus the warm one [m].
+    time_constant_s : float
+        Fitted first-order time constant [s].
+    path : str or Path
+        PNG file to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    fig = new_figure((5.5, 3.5))
+    ax = fig.subplots()
+    ax.plot(np.asarray(t_s) / 3600, np.linalg.norm(displacement, axis=1) / IN, "o-")
+    ax.set_xlabel("time since cold start [h]")
+    ax.set_ylabel("distance from the warm position [in]")
+    ax.set_title(f"Warm-up drift (fitted time constant {time_constant_s / 60:.0f} min)")
+    ax.grid(True, alpha=0.3)
     return save_figure(fig, path)

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.report.figures import plot_residual_histograms, save_figure
+from bench.report.figures import plot_estimates, plot_residual_histograms, plot_warmup
 from bench.robot.a4 import a4_nominal, a4_random_postures
 from bench.robot.mjcf import write_mjcf
 from bench.static.correction import correction_experiment
@@ -39,16 +39,30 @@ from bench.static.experiments import (
     warmup_drift,
 )
 from bench.static.lab import StaticLab, a4_lab
+from bench.static.records import (
+    Comparison,
+    Preliminary,
+    StaticCampaignResult,
+    StaticRun,
+    summary_markdown,
+)
 from bench.static.synthetic import PerturbationSizes, perturb
 from bench.static.validate import compare_runs, validate
-from calib.io.files import write_json, write_measurements, write_model
-from calib.static.identify import CalibrationResult, identify
+from calib.io import atomic_write_text, write_json, write_measurements, write_model
+from calib.static.identify import identify
 from calib.static.noise import NoiseModel
-from calib.static.report import convergence_table
 from calib.static.results import code_version, holdout_check, parameter_values, result_record
 from calib.static.selection import THESIS_CASES
 
-__all__ = ["StaticCampaignConfig", "run_static_campaign"]
+__all__ = [
+    "COMPARISONS",
+    "StaticCampaignConfig",
+    "StaticCampaignResult",
+    "declared_noise",
+    "make_lab",
+    "run_static_campaign",
+    "summary_markdown",
+]
 
 IN = 0.0254
 COMPARISONS = (
@@ -175,56 +189,28 @@ def _truth_record(run: CalibrationRun, lab: StaticLab, config: StaticCampaignCon
     }
 
 
-def _estimates_figure(results: dict, name: str, path: Path, unit: str) -> None:
-    """Final estimate of one parameter across runs and cases (thesis Figures 2.8-2.9)."""
-    from bench.report.figures import _plt
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    runs = list(results)
-    labels = list(next(iter(results.values())))
-    width = 0.8 / max(len(labels), 1)
-    for j, sel in enumerate(labels):
-        xs, ys, es = [], [], []
-        for i, run in enumerate(runs):
-            res = results[run][sel]
-            if name in res.estimated_names:
-                col = res.estimated_names.index(name)
-                p = res.model.parameter(name)
-                f = res.model.unit_factors()[p.index]
-                xs.append(i + (j - len(labels) / 2) * width)
-                ys.append(res.model.vector()[p.index] / f)
-                std = res.std[col] / f
-                es.append(2 * std if np.isfinite(std) else 0.0)
-        if xs:
-            ax.errorbar(xs, ys, yerr=es, fmt="o", ms=4, capsize=2, label=sel)
-    ax.set_xticks(range(len(runs)), [f"run {r}" for r in runs])
-    ax.set_ylabel(f"{name} [{unit}]")
-    ax.set_title(f"Final estimates of {name} (error bars: 2 standard errors)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, ncol=3)
-    save_figure(fig, path)
-
-
-def _warmup_figure(drift, path: Path) -> None:
-    from bench.report.figures import _plt
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    ax.plot(drift.t_s / 3600, np.linalg.norm(drift.displacement, axis=1) / IN, "o-")
-    ax.set_xlabel("time since cold start [h]")
-    ax.set_ylabel("distance from the warm position [in]")
-    ax.set_title(f"Warm-up drift (fitted time constant {drift.time_constant_s / 60:.0f} min)")
-    ax.grid(True, alpha=0.3)
-    save_figure(fig, path)
-
-
 def run_static_campaign(
     config: StaticCampaignConfig,
     out_dir: str | Path,
     progress: Callable[[str], None] | None = None,
-) -> dict:
-    """Run everything and write the folder (module docstring). Returns the summary."""
+) -> StaticCampaignResult:
+    """Run the whole campaign and write its folder (module docstring).
+
+    Parameters
+    ----------
+    config : StaticCampaignConfig
+    out_dir : str or Path
+        Folder to write (created if missing).
+    progress : callable, optional
+        Called with one line of text per stage.
+
+    Returns
+    -------
+    StaticCampaignResult
+        The lab, the preliminary runs, runs I-IV with their identifications and
+        validations, the comparisons and the correction;
+        ``result.summary()`` is the ``summary.json`` record written.
+    """
     say = progress or (lambda msg: None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -243,49 +229,21 @@ def run_static_campaign(
     rnd = robot_repeatability(lab, rng, approach="random")
     drift = warmup_drift(lab, rng) if lab.warmup is not None else None
     timing["mujoco_s"] += time.perf_counter() - t0
-    prelim = {
-        "cma": {
-            "std_per_axis_in": cma.pooled_std / L,
-            "max_deviation_in": float(cma.max_deviation.max() / L),
-        },
-        "robot_one_way": {
-            "std_per_axis_in": one.pooled_std / L,
-            "max_deviation_in": float(one.max_deviation.max() / L),
-            "iso_rp_in": float(one.iso_rp.max() / L),
-        },
-        "robot_random": {
-            "std_per_axis_in": rnd.pooled_std / L,
-            "max_deviation_in": float(rnd.max_deviation.max() / L),
-            "iso_rp_in": float(rnd.iso_rp.max() / L),
-        },
-        "warmup": None
-        if drift is None
-        else {
-            "max_error_in": drift.max_error / L,
-            "time_constant_s": drift.time_constant_s,
-            "true_time_constant_s": lab.warmup.time_constant_s,
-        },
-        "convention": "'+/-' figures are per-axis standard deviations of repeated readings "
-        "(CMA included for the robot); max_deviation is the largest distance "
-        "of a repeat from the mean; iso_rp is ISO 9283 RP",
-    }
-    write_json(prelim, out / "preliminary.json")
+    prelim = Preliminary(
+        cma, one, rnd, drift, None if lab.warmup is None else lab.warmup.time_constant_s
+    )
+    write_json(prelim.to_json(L), out / "preliminary.json")
     if drift is not None:
-        _warmup_figure(drift, out / "warmup.png")
+        plot_warmup(drift.t_s, drift.displacement, drift.time_constant_s, out / "warmup.png")
 
     plan = _plan(config, lab, rng)
     holdout_theta = a4_random_postures(rng, config.n_holdout)
-    runs: dict[str, CalibrationRun] = {}
-    main: dict[str, CalibrationResult] = {}
-    by_case: dict[str, dict[str, CalibrationResult]] = {}
-    validations = {}
-    expected_main: dict[str, CalibrationResult] = {}
+    runs: dict[str, StaticRun] = {}
     for spec in thesis_runs():
         say(f"run {spec.name}: {spec.description}")
         t0 = time.perf_counter()
         run = collect_run(lab, spec, rng, plan=plan, holdout=holdout_theta)
         timing["mujoco_s"] += time.perf_counter() - t0
-        runs[spec.name] = run
         folder = out / f"run-{spec.name}"
         folder.mkdir(exist_ok=True)
         write_model(nominal, folder / "model.toml")
@@ -299,8 +257,6 @@ def run_static_campaign(
         for c in config.cases:
             cases[f"case {c}"] = identify(nominal, run.data, params=f"case:{c}", noise=noise)
         timing["identification_s"] += time.perf_counter() - t0
-        main[spec.name], by_case[spec.name] = res, cases
-        expected_main[spec.name] = expected
         # the noise floor with the measured one-way repeatability (CMA and servo together)
         v = validate(
             res,
@@ -309,156 +265,47 @@ def run_static_campaign(
             holdout_exact=run.holdout_exact,
             declared_sigma=one.pooled_std,
         )
-        validations[spec.name] = v
         record = result_record(
             res,
             holdout=holdout_check(nominal, res.model, run.holdout),
             inputs={"model": "model.toml", "data": "data.csv", "holdout": "holdout.csv"},
         )
         write_json(record, folder / "result.json")
+        runs[spec.name] = StaticRun(run, res, expected, cases, v, record)
 
     say("comparisons, figures, correction")
     t0 = time.perf_counter()
-    thesis_case = identify(nominal, runs["I"].data, params="case:5")
+    thesis_case = identify(nominal, runs["I"].run.data, params="case:5")
     timing["identification_s"] += time.perf_counter() - t0
-    (out / "table-2.2.txt").write_text(
-        "Run I, case 5 (thesis Table 2.2 layout; SSQ in in^2)\n\n"
-        + convergence_table(thesis_case)
-        + "\n"
-    )
     plot_residual_histograms(thesis_case, out / "residuals.png")
-    _estimates_figure(by_case, "a1", out / "estimates-a1.png", "in")
-    _estimates_figure(by_case, "b2", out / "estimates-b2.png", "in")
-    changes = {}
-    for a, b, what in COMPARISONS:
-        c = compare_runs(main[a], main[b])
-        ce = compare_runs(expected_main[a], expected_main[b])
-        changes[f"{a}->{b}"] = {
-            "what": what,
-            "significant": list(c.significant),
-            "threshold_z": c.threshold,
-            "parameters": {
-                n: {
-                    "delta": float(d),
-                    "std": float(s),
-                    "z": float(z),
-                    "expected_delta": float(ed),
-                    "z_vs_expected": float((d - ed) / s),
-                }
-                for n, d, s, z, ed in zip(c.names, c.delta, c.std, c.z, ce.delta, strict=True)
-            },
-        }
+    by_case = {name: r.cases for name, r in runs.items()}
+    plot_estimates(by_case, "a1", out / "estimates-a1.png", "in")
+    plot_estimates(by_case, "b2", out / "estimates-b2.png", "in")
+    comparisons = tuple(
+        Comparison(
+            a,
+            b,
+            what,
+            compare_runs(runs[a].result, runs[b].result),
+            compare_runs(runs[a].expected, runs[b].expected),
+        )
+        for a, b, what in COMPARISONS
+    )
     t0 = time.perf_counter()
-    corr = correction_experiment(lab, main["I"].model, a4_random_postures(rng, 30), rng)
+    corr = correction_experiment(lab, runs["I"].result.model, a4_random_postures(rng, 30), rng)
     timing["mujoco_s"] += time.perf_counter() - t0
-    write_mjcf(main["I"].model, out / "calibrated-run-I.xml")
-    summary = {
-        "format": "calbench-static-summary/1",
-        "code_version": code_version(),
-        "config": asdict(config),
-        "preliminary": prelim,
-        "runs": {
-            name: {
-                "description": runs[name].spec.description,
-                "sigma_r_in": main[name].statistics.sigma_r,
-                "rank": main[name].identifiability.rank,
-                "max_abs_z_vs_expected": v.max_abs_z,
-                "holdout_rms_before_in": v.holdout_rms_before / L,
-                "holdout_rms_after_in": v.holdout_rms_after / L,
-                "noise_floor_in": v.noise_floor / L,
-                "chi2": main[name].noise_check.chi2,
-                "dof": main[name].noise_check.dof,
-                "p_value": main[name].noise_check.p_value,
-                "flagged": main[name].noise_check.p_value < 1e-3,
-                "cases": {
-                    sel: {
-                        "sigma_r_in": r.statistics.sigma_r,
-                        "rank": r.identifiability.rank,
-                        "converged": r.converged,
-                        "p_value": r.noise_check.p_value,
-                    }
-                    for sel, r in by_case[name].items()
-                },
-            }
-            for name, v in validations.items()
-        },
-        "changes": changes,
-        "correction": {
-            "rms_before_in": corr.rms_before / L,
-            "rms_after_in": corr.rms_after / L,
-            "improvement": corr.improvement,
-            "quantization_in": corr.quantization / L,
-            "cma_noise_3d_in": corr.cma_noise / L,
-            "servo_jitter": None if lab.servo is None else list(map(float, lab.servo.jitter)),
-        },
-        "timing": timing | {"total_s": time.perf_counter() - t_start},
-    }
-    write_json(summary, out / "summary.json")
-    (out / "summary.md").write_text(summary_markdown(summary))
-    return summary
-
-
-def summary_markdown(s: dict) -> str:
-    """The summary as a Markdown report."""
-    c = s["config"]
-    lines = [
-        f"# Virtual static campaign (seed {c['seed']}, scenario {c['scenario']}, plan {c['plan']})",
-        "",
-        "## Preliminary runs",
-        "",
-        f"- CMA repeatability: {s['preliminary']['cma']['std_per_axis_in']:.4f} in per axis "
-        "(thesis +/- 0.001 in)",
-        f"- robot repeatability, one-way approach: "
-        f"{s['preliminary']['robot_one_way']['std_per_axis_in']:.4f} in (thesis +/- 0.002 in)",
-        f"- robot repeatability, random approach: "
-        f"{s['preliminary']['robot_random']['std_per_axis_in']:.4f} in (thesis +/- 0.008 in)",
-    ]
-    w = s["preliminary"]["warmup"]
-    if w:
-        lines.append(
-            f"- warm-up: {w['max_error_in']:.4f} in from cold to warm (thesis +/- 0.010 "
-            f"in), time constant {w['time_constant_s'] / 60:.0f} min fitted "
-            f"({w['true_time_constant_s'] / 60:.0f} min true)"
-        )
-    lines += [
-        "",
-        "## Runs (automatic base set, declared noise)",
-        "",
-        "| run | sigma_r [in] | max abs z vs expected | held-out RMS before -> after [in] "
-        "| noise floor [in] | chi2 / dof | p | flagged |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for name, r in s["runs"].items():
-        lines.append(
-            f"| {name} | {r['sigma_r_in']:.5f} | {r['max_abs_z_vs_expected']:.2f} | "
-            f"{r['holdout_rms_before_in']:.4f} -> {r['holdout_rms_after_in']:.5f} | "
-            f"{r['noise_floor_in']:.5f} | {r['chi2']:.1f} / {r['dof']} | {r['p_value']:.3g} | "
-            f"{'yes' if r['flagged'] else 'no'} |"
-        )
-    lines += ["", "## Changes between runs", ""]
-    for key, ch in s["changes"].items():
-        sig = ch["significant"]
-        detail = ", ".join(
-            f"{n} {ch['parameters'][n]['delta']:+.4g} (z {ch['parameters'][n]['z']:.1f}, "
-            f"expected {ch['parameters'][n]['expected_delta']:+.4g})"
-            for n in sig
-        )
-        lines.append(f"- {key} ({ch['what']}): {detail or 'no significant change'}")
-    cr = s["correction"]
-    lines += [
-        "",
-        "## Correction (calibrated inverse kinematics, run I model)",
-        "",
-        f"- RMS error on 30 requested targets: {cr['rms_before_in']:.4f} in with the "
-        f"nominal controller, {cr['rms_after_in']:.5f} in calibrated "
-        f"({cr['improvement']:.0f}x better)",
-        f"- what remains: encoder quantization {cr['quantization_in']:.5f} in RMS, CMA "
-        f"noise {cr['cma_noise_3d_in']:.5f} in RMS (3-D)"
-        + ("" if cr["servo_jitter"] is None else ", servo holding jitter, backlash and compliance"),
-        "",
-        f"Timing: {s['timing']['total_s']:.1f} s total, MuJoCo and instruments "
-        f"{s['timing']['mujoco_s']:.1f} s, identification "
-        f"{s['timing']['identification_s']:.1f} s.",
-        "",
-    ]
-    return "\n".join(lines)
+    write_mjcf(runs["I"].result.model, out / "calibrated-run-I.xml")
+    result = StaticCampaignResult(
+        config,
+        lab,
+        noise,
+        prelim,
+        runs,
+        thesis_case,
+        comparisons,
+        corr,
+        timing | {"total_s": time.perf_counter() - t_start},
+    )
+    atomic_write_text(out / "table-2.2.txt", result.table_2_2())
+    result.write_summary(out)
+    return result

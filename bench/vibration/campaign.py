@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.dynamics.model import TABLE_3_1_HZ
-from bench.report.figures import _plt, save_figure
+from bench.report.figures import new_figure, save_figure
 from bench.robot.a4 import a4_nominal
 from bench.static.synthetic import perturb
 from bench.vibration.experiments import (
     COLLECTION_POSTURES,
+    ModalRecord,
     collection_run,
     modal_test,
     preliminary_tests,
@@ -43,7 +43,23 @@ _DIRS = {"x": 1, "y": 2, "z": 3}
 
 
 def save_frf(test: TestData, path: str | Path, *, seed: int, series: bool = True) -> Path:
-    """Write a test's FRFs (and time series) as ``.npz`` plus a UFF 58 twin, atomically."""
+    """Write a test's FRFs (and time series) as ``.npz`` plus a UFF 58 twin, atomically.
+
+    Parameters
+    ----------
+    test : TestData
+    path : str or Path
+        The ``.npz`` file (module docstring); the twin is ``path`` with ``.uff``.
+    seed : int
+        Recorded in the file.
+    series : bool
+        Include the time series ``force`` and ``accel``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     fields = dict(
         freq_hz=test.frf.freq_hz,
@@ -87,11 +103,26 @@ def save_frf(test: TestData, path: str | Path, *, seed: int, series: bool = True
 def plot_frfs(
     tests: list[TestData], labels: list[str], row: int, path: str | Path, title: str
 ) -> Path:
-    """Magnitude [dB re 1 m/s^2/N], phase and coherence of one output across tests."""
-    plt = _plt()
-    fig, axes = plt.subplots(
-        3, 1, figsize=(7, 7.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2]}
-    )
+    """Magnitude [dB re 1 m/s^2/N], phase and coherence of one output across tests.
+
+    Parameters
+    ----------
+    tests : list of TestData
+    labels : list of str
+        One legend entry per test.
+    row : int
+        Output row plotted.
+    path : str or Path
+        PNG file to write.
+    title : str
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    fig = new_figure((7, 7.5))
+    axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2]})
     for t, lab in zip(tests, labels, strict=True):
         f = t.frf.freq_hz[t.lines]
         H = t.frf.H[row, t.lines]
@@ -125,40 +156,32 @@ def run_modal(
     seed: int = DEFAULT_SEED,
     exc: Excitation | None = None,
     progress: Callable[[str], None] | None = None,
-) -> dict:
-    """The modal test; writes ``modal.json`` at ``out`` (a file path) and returns it."""
+) -> ModalRecord:
+    """The modal test (``calbench modal``).
+
+    Parameters
+    ----------
+    out : str or Path
+        ``modal.json`` to write (:meth:`ModalRecord.to_json`); its FRFs go
+        beside it as ``<stem>-frf.npz`` (and ``.uff``), without time series.
+    seed : int
+        Seed of the true robot and of the test's noise.
+    exc : Excitation, optional
+    progress : callable, optional
+
+    Returns
+    -------
+    ModalRecord
+        What was written.
+    """
     out = Path(out)
     truth, rng = _truth(seed)
+    exc = exc or Excitation()
     if progress:
         progress("modal test: 20 triaxial accelerometers, posture of Figure 3.6")
     mt = modal_test(truth, rng, exc=exc)
-    matched = {int(i): int(j) for i, j in mt.pairs}
-    record = {
-        "format": "calbench-modal/1",
-        "code_version": code_version(),
-        "seed": seed,
-        "frequencies_hz": mt.frequencies_hz.tolist(),
-        "damping_ratio": mt.damping_ratio.tolist(),
-        "truth_frequencies_hz": mt.model_frequencies_hz.tolist(),
-        "truth_damping_ratio": mt.model_damping_ratio.tolist(),
-        "thesis_frequencies_hz": list(TABLE_3_1_HZ),
-        "matches": [
-            {
-                "identified_hz": float(mt.frequencies_hz[i]),
-                "truth_hz": float(mt.model_frequencies_hz[j]),
-                "error_percent": float(
-                    100 * (mt.frequencies_hz[i] / mt.model_frequencies_hz[j] - 1)
-                ),
-                "mac": float(m),
-            }
-            for (i, j), m in zip(mt.pairs, mt.mac_diagonal, strict=True)
-        ],
-        "unmatched_truth_hz": [
-            float(f) for j, f in enumerate(mt.model_frequencies_hz) if j not in matched.values()
-        ],
-        "excitation": asdict(exc or Excitation()),
-    }
-    write_json(record, out)
+    record = ModalRecord.from_test(mt, seed=seed, excitation=exc)
+    record.write(out)
     save_frf(mt.test, out.with_name(out.stem + "-frf.npz"), seed=seed, series=False)
     return record
 
@@ -171,7 +194,27 @@ def run_vibration(
     preliminary: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
-    """Preliminary tests and the 12-posture data collection run, into folder ``out``."""
+    """Preliminary tests and the 12-posture data collection run (``calbench vibration``).
+
+    Parameters
+    ----------
+    out : str or Path
+        Folder: ``truth.json``, ``preliminary-<group>.png``, ``posture-<k>.npz``
+        (and ``.uff``), ``posture-05-x.png``, ``summary.json``.
+    seed : int
+    exc : Excitation, optional
+    preliminary : bool
+        Run the preliminary tests (servos, power, orientation) first.
+    progress : callable, optional
+
+    Returns
+    -------
+    dict
+        The ``calbench-vibration/1`` summary written: per preliminary group the
+        separations, per posture :meth:`bench.vibration.session.PostureRecord.to_json`.
+    """
+    from bench.vibration.session import PostureRecord
+
     say = progress or (lambda m: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -224,14 +267,7 @@ def run_vibration(
     tests = collection_run(truth, rng, exc=exc, progress=say)
     for k, t in tests.items():
         save_frf(t, out / f"posture-{k:02d}.npz", seed=seed)
-        ok = t.frf.coherence[:, t.lines] > 0.9
-        rel = np.abs(np.abs(t.frf.H[:, t.lines]) - np.abs(t.exact)) / np.abs(t.exact)
-        re = t.frf.random_error()[:, t.lines]
-        summary["postures"][str(k)] = {
-            "coherence_above_0.9": float(ok.mean()),
-            "magnitude_error_over_bound_rms": float(np.sqrt(np.mean((rel[ok] / re[ok]) ** 2))),
-            "skip_periods": t.skip_periods,
-        }
+        summary["postures"][str(k)] = PostureRecord.from_test(k, t).to_json()
     first = tests[COLLECTION_POSTURES[0]]
     plot_frfs(
         [first],

@@ -21,12 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from bench.dynamics.model import A4_VIBRATION_COMPLIANCE
-from bench.robot.a4 import a4_nominal, a4_posture_plan
-from bench.vibration.calibration import posture_jacobian, world_receptance
-from bench.vibration.rig import EE_ACCELEROMETER, build_rig
-from bench.vibration.shaker_test import Excitation, run_test
-from calib.history.store import ParameterSpectrum, open_store
-from calib.vibration.decompose import decompose, stack_postures
+from bench.robot.a4 import a4_nominal
+from bench.vibration.session import decompose_session, parameter_spectra, vibration_session
+from bench.vibration.shaker_test import Excitation
+from calib.history.store import open_store
 
 __all__ = ["WearScenario", "run_wear_scenario"]
 
@@ -80,49 +78,47 @@ def run_wear_scenario(
     sc: WearScenario | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
-    """Simulate the monthly sessions into a history store and test it for changes."""
+    """Simulate the monthly sessions into a history store and test it for changes.
+
+    Parameters
+    ----------
+    store_path : str or Path
+        History store (SQLite) to record into; created if missing.
+    seed : int
+    sc : WearScenario, optional
+        Default :class:`WearScenario`.
+    progress : callable, optional
+        Called with ``"month <m>"`` before each month.
+
+    Returns
+    -------
+    dict
+        ``flags``: ``(taken_at, parameter, freq_hz, z)`` per spectrum flag of
+        :meth:`calib.history.store.HistoryStore.flag_changes` with the healthy
+        months before ``onset`` as the baseline (they are not tested);
+        ``onset``; ``sessions``.
+    """
     sc = sc or WearScenario()
     rng = np.random.default_rng(seed)
     model = a4_nominal()
-    plan = a4_posture_plan()
     store = open_store(store_path)
     for month in range(sc.months):
         if progress:
             progress(f"month {month + 1}")
-        comp = _compliance(month, sc)
-        Js, Ys, Ws, freq = [], [], [], None
-        for k in sc.postures:
-            rig = build_rig(model, plan[k - 1], accelerometers=EE_ACCELEROMETER, compliance=comp)
-            t = run_test(rig, sc.excitation, rng)
-            freq = t.frf.freq_hz[t.lines]
-            Ys.append(world_receptance(t.frf.H[:, t.lines], t.accel_names, freq, rig))
-            Ws.append(
-                np.clip(
-                    t.frf.coherence[:, t.lines][[t.accel_names.index(f"ee.{c}") for c in "xyz"]],
-                    0,
-                    1,
-                )
-            )
-            Js.append(posture_jacobian(model, plan[k - 1], NAMES))
-        X, Y, W = stack_postures(Js, Ys, Ws)
-        dec = decompose(X, Y, weights=W, names=NAMES)
-        spectra = []
-        for n in NAMES:
-            sd = dec.std[dec.index(n)]
-            big = 1e3 * float(np.nanmax(np.abs(dec.spectrum(n))))
-            spectra.append(
-                ParameterSpectrum(
-                    n,
-                    freq,
-                    np.nan_to_num(dec.spectrum(n)),
-                    np.where(np.isfinite(sd) & (sd > 0), sd, big),
-                    "m/N",
-                )
-            )
+        records = vibration_session(
+            model,
+            model,
+            sc.postures,
+            sc.excitation,
+            rng,
+            names=NAMES,
+            compliance=_compliance(month, sc),
+        )
+        session = decompose_session(records, NAMES)
         store.record_session(
             model,
             taken_at=datetime(2027, 1 + month, 1, tzinfo=UTC),
-            spectra=spectra,
+            spectra=parameter_spectra(session, model),
             settings={"month": month, "seed": seed},
             label=f"month {month + 1}",
         )

@@ -1,0 +1,460 @@
+"""One vibrational calibration session: shaker tests at postures, decomposition, spectra.
+
+The loop of thesis section 3.3.4: at each vibration posture the rig is built
+on the robot, the shaker test is run (or its saved FRF file read back), the
+end-effector accelerometer's inertance FRFs, measured in the site's frame,
+are turned into receptances in the **world** frame (the frame of the static
+Jacobian), and the postures are stacked and decomposed into the spectra of
+the selected parameters (:func:`calib.vibration.decompose.decompose`, eqs.
+3.2-3.3). ``calbench run`` (:mod:`bench.pipeline`) and the wear scenario
+(:mod:`bench.vibration.wear`) both run it through :func:`vibration_session`.
+
+Units come from the model: the spectrum of a parameter of quantity
+:class:`calib.kinematics.model.Quantity` ``LENGTH`` is in m/N, ``ANGLE`` in
+rad/N, slopes per reading unit per N. Lines where a spectrum has no finite
+standard error (a parameter not identifiable there, no degrees of freedom)
+are left out of what is recorded, never given a made-up one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.robot.a4 import a4_posture_plan
+from bench.vibration.calibration import parameter_truth, posture_jacobian, world_receptance
+from bench.vibration.campaign import save_frf
+from bench.vibration.rig import EE_ACCELEROMETER, build_rig
+from bench.vibration.shaker_test import Excitation, TestData, linear_model, run_test
+from calib.history.store import ParameterSpectrum
+from calib.kinematics.model import Quantity, RobotModel
+from calib.vibration.decompose import (
+    Decomposition,
+    WeightedTruth,
+    decompose,
+    matrix_weighted_truth,
+    stack_postures,
+)
+
+__all__ = [
+    "PostureRecord",
+    "SessionDecomposition",
+    "agreement",
+    "decompose_session",
+    "measure_posture",
+    "parameter_spectra",
+    "spectrum_unit",
+    "vibration_session",
+]
+
+#: SI unit of a parameter vibration per newton, by the parameter's quantity
+_SI_PER_N = {
+    Quantity.LENGTH: "m/N",
+    Quantity.ANGLE: "rad/N",
+    Quantity.SLOPE_LENGTH: "m/reading/N",
+    Quantity.SLOPE_ANGLE: "rad/reading/N",
+}
+
+
+def spectrum_unit(model: RobotModel, name: str) -> str:
+    """SI unit of the vibration spectrum of parameter ``name`` per newton.
+
+    Parameters
+    ----------
+    model : RobotModel
+    name : str
+        Parameter name.
+
+    Returns
+    -------
+    str
+        ``"m/N"``, ``"rad/N"``, ``"m/reading/N"`` or ``"rad/reading/N"``, from
+        ``model.parameter(name).quantity``.
+    """
+    return _SI_PER_N[model.parameter(name).quantity]
+
+
+@dataclass(frozen=True, eq=False)
+class PostureRecord:
+    """The shaker test at one vibration posture, as the decomposition uses it.
+
+    Attributes
+    ----------
+    posture : int
+        Static plan posture number (1-based).
+    freq_hz : array, shape (n_lines,)
+        Excited lines [Hz].
+    outputs : tuple of str
+        ``"<site>.<x|y|z>"`` per row, axes of the site's frame.
+    inertance : complex array, shape (n_outputs, n_lines)
+        Measured inertance [(m/s^2)/N] in the site's frame.
+    coherence : array, shape (n_outputs, n_lines)
+    exact : complex array, shape (n_outputs, n_lines)
+        Exact inertance of the linearized model [(m/s^2)/N], site frame.
+    n_averages : int
+        Averages behind the FRF estimate.
+    skip_periods : int
+        Transient periods skipped.
+    receptance : complex array, shape (3, n_lines) or None
+        End-effector receptance in the world frame [m/N]: the decomposition's input.
+    jacobian : array, shape (3, len(names)) or None
+        Static Jacobian of the end-effector position at the posture [m per SI unit].
+    truth : complex array, shape (len(names), n_lines) or None
+        True parameter vibrations per newton [SI unit / N].
+    names : tuple of str
+        Parameter columns of ``jacobian`` and rows of ``truth``.
+    """
+
+    posture: int
+    freq_hz: np.ndarray
+    outputs: tuple[str, ...]
+    inertance: np.ndarray
+    coherence: np.ndarray
+    exact: np.ndarray
+    n_averages: int
+    skip_periods: int
+    receptance: np.ndarray | None = None
+    jacobian: np.ndarray | None = None
+    truth: np.ndarray | None = None
+    names: tuple[str, ...] = ()
+
+    @classmethod
+    def from_test(cls, posture: int, test: TestData) -> PostureRecord:
+        """The site-frame part of a record from a test (no world data, Jacobian or truth)."""
+        lines = test.lines
+        return cls(
+            int(posture),
+            test.frf.freq_hz[lines],
+            tuple(test.accel_names),
+            test.frf.H[:, lines],
+            test.frf.coherence[:, lines],
+            test.exact,
+            int(test.frf.n_averages),
+            int(test.skip_periods),
+        )
+
+    @classmethod
+    def from_file(cls, posture: int, path: str | Path) -> PostureRecord:
+        """The site-frame part of a record from a saved FRF file (:func:`save_frf`)."""
+        z = np.load(path)
+        lines = z["lines"]
+        return cls(
+            int(posture),
+            z["freq_hz"][lines],
+            tuple(str(s) for s in z["outputs"]),
+            z["H"][:, lines],
+            z["coherence"][:, lines],
+            z["exact"],
+            int(z["n_averages"]),
+            int(z["skip_periods"]),
+        )
+
+    def rows(self, site: str = "ee") -> list[int]:
+        """Rows of the ``x, y, z`` outputs of accelerometer ``site``."""
+        return [self.outputs.index(f"{site}.{c}") for c in "xyz"]
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Decomposition weights of the world receptance rows: ee coherence in [0, 1], (3, n_lines).
+
+        Each world row mixes the three site-frame rows; the weight of row ``i``
+        is the coherence of site row ``i`` (the thesis weights by coherence).
+        """
+        return np.clip(self.coherence[self.rows()], 0, 1)
+
+    def random_error(self) -> np.ndarray:
+        """Bendat-Piersol normalized random error of ``|H|``, shape (n_outputs, n_lines).
+
+        ``sqrt((1 - gamma^2) / (2 gamma^2 n_averages))`` as
+        :meth:`calib.frf.estimate.FRFEstimate.random_error`.
+        """
+        g2 = np.clip(self.coherence, 0.0, 1.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = (1.0 - g2) / (2.0 * g2 * self.n_averages)
+        ratio[(g2 == 0) & np.isfinite(self.coherence)] = np.inf
+        return np.sqrt(ratio)
+
+    def to_json(self) -> dict[str, Any]:
+        """The posture's entry of the vibration summary.
+
+        Returns
+        -------
+        dict
+            ``coherence_above_0.9`` (share of output lines), the rms of the
+            magnitude error against the exact FRF over its random-error bound on
+            those lines, ``skip_periods``.
+        """
+        ok = self.coherence > 0.9
+        rel = np.abs(np.abs(self.inertance) - np.abs(self.exact)) / np.abs(self.exact)
+        re = self.random_error()
+        return {
+            "coherence_above_0.9": float(ok.mean()),
+            "magnitude_error_over_bound_rms": float(np.sqrt(np.mean((rel[ok] / re[ok]) ** 2))),
+            "skip_periods": self.skip_periods,
+        }
+
+
+def measure_posture(
+    robot: RobotModel,
+    static_model: RobotModel,
+    posture: int,
+    exc: Excitation,
+    rng: np.random.Generator,
+    *,
+    names: tuple[str, ...],
+    compliance: tuple | None = None,
+    servo=None,
+    path: str | Path | None = None,
+    resume: bool = False,
+    seed: int = 0,
+    with_truth: bool = False,
+    noise: bool = True,
+) -> PostureRecord:
+    """Shaker test at one posture and everything the decomposition needs of it.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The robot the rig is built on (its true geometry).
+    static_model : RobotModel
+        The static identification whose Jacobian the decomposition uses.
+    posture : int
+        Static plan posture number (1-based).
+    exc : Excitation
+    rng : numpy.random.Generator
+        Drawn from only when the test is run.
+    names : tuple of str
+        Parameters of the Jacobian columns (and of the truth).
+    compliance : tuple of CompliantJoint, optional
+        Compliant joints of the dynamic model (default: the rig's).
+    servo : ServoSettings, optional
+    path : str or Path, optional
+        FRF file of the test: written after a run, read instead of running
+        when ``resume`` and it exists.
+    resume : bool
+    seed : int
+        Recorded in the FRF file.
+    with_truth : bool
+        Also compute the true parameter vibrations (the linearized model).
+    noise : bool
+        Instrument noise in the test (off: the exact FRF up to nonlinearity).
+
+    Returns
+    -------
+    PostureRecord
+    """
+    theta = a4_posture_plan()[posture - 1]
+    kw = {} if compliance is None else {"compliance": compliance}
+    rig = build_rig(robot, theta, accelerometers=EE_ACCELEROMETER, servo=servo, **kw)
+    lin = linear_model(rig)
+    path = None if path is None else Path(path)
+    if resume and path is not None and path.exists():
+        rec = PostureRecord.from_file(posture, path)
+    else:
+        test = run_test(rig, exc, rng, lin=lin, noise=noise)
+        if path is not None:
+            save_frf(test, path, seed=seed)
+        rec = PostureRecord.from_test(posture, test)
+    f = rec.freq_hz
+    return PostureRecord(
+        rec.posture,
+        f,
+        rec.outputs,
+        rec.inertance,
+        rec.coherence,
+        rec.exact,
+        rec.n_averages,
+        rec.skip_periods,
+        receptance=world_receptance(rec.inertance, rec.outputs, f, rig),
+        jacobian=posture_jacobian(static_model, theta, names),
+        truth=parameter_truth(rig, lin, f, names) if with_truth else None,
+        names=tuple(names),
+    )
+
+
+def vibration_session(
+    robot: RobotModel,
+    static_model: RobotModel,
+    postures: Sequence[int],
+    exc: Excitation,
+    rng: np.random.Generator,
+    *,
+    names: tuple[str, ...],
+    compliance: tuple | None = None,
+    servo=None,
+    folder: str | Path | None = None,
+    tag: str = "posture",
+    resume: bool = False,
+    seed: int = 0,
+    with_truth: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> list[PostureRecord]:
+    """The shaker tests of one session, posture by posture (:func:`measure_posture`).
+
+    Parameters
+    ----------
+    robot, static_model, exc, rng, names, compliance, servo, resume, seed, with_truth
+        As in :func:`measure_posture`.
+    postures : sequence of int
+        Static plan posture numbers, tested in this order.
+    folder : str or Path, optional
+        Where the FRF files ``<tag>-<posture:02d>.npz`` go (none written without it).
+    tag : str
+    progress : callable, optional
+        Called with ``"<tag> <k>"`` before each posture.
+
+    Returns
+    -------
+    list of PostureRecord
+        One per posture, in order.
+    """
+    out = []
+    for k in postures:
+        if progress:
+            progress(f"{tag} {k}")
+        path = None if folder is None else Path(folder) / f"{tag}-{k:02d}.npz"
+        out.append(
+            measure_posture(
+                robot,
+                static_model,
+                k,
+                exc,
+                rng,
+                names=names,
+                compliance=compliance,
+                servo=servo,
+                path=path,
+                resume=resume,
+                seed=seed,
+                with_truth=with_truth,
+            )
+        )
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class SessionDecomposition:
+    """The stacked decomposition of one session.
+
+    Attributes
+    ----------
+    freq_hz : array, shape (n_lines,)
+    decomposition : Decomposition
+        Parameter spectra [SI unit / N] with standard errors.
+    truth : WeightedTruth or None
+        The matrix-weighted true spectra (when the records carry the truth).
+    coherence : array, shape (n_lines,)
+        Median coherence over the stacked rows at each line.
+    """
+
+    freq_hz: np.ndarray
+    decomposition: Decomposition
+    truth: WeightedTruth | None
+    coherence: np.ndarray
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The decomposed parameters."""
+        return self.decomposition.names
+
+
+def decompose_session(
+    records: Sequence[PostureRecord], names: tuple[str, ...]
+) -> SessionDecomposition:
+    """Stack the postures' world receptances and decompose them into ``names``.
+
+    Parameters
+    ----------
+    records : sequence of PostureRecord
+        From :func:`vibration_session`, on a common frequency grid, each with
+        ``receptance`` and ``jacobian`` (and ``truth`` for the weighted truth).
+    names : tuple of str
+        A subset of the records' ``names``.
+
+    Returns
+    -------
+    SessionDecomposition
+    """
+    cols = [records[0].names.index(n) for n in names]
+    Js = [r.jacobian[:, cols] for r in records]
+    Ws = [r.weights for r in records]
+    X, Y, W = stack_postures(Js, [r.receptance for r in records], Ws)
+    dec = decompose(X, Y, weights=W, names=names)
+    truth = None
+    if all(r.truth is not None for r in records):
+        truth = matrix_weighted_truth(Js, [r.truth[cols] for r in records], Ws)
+    coh = np.median(np.concatenate([r.coherence for r in records]), axis=0)
+    return SessionDecomposition(records[0].freq_hz, dec, truth, coh)
+
+
+def parameter_spectra(session: SessionDecomposition, model: RobotModel) -> list[ParameterSpectrum]:
+    """The session's spectra as history-store records, on the lines that have a std.
+
+    Parameters
+    ----------
+    session : SessionDecomposition
+    model : RobotModel
+        Gives each parameter's quantity, hence its unit (:func:`spectrum_unit`).
+
+    Returns
+    -------
+    list of ParameterSpectrum
+        One per parameter with at least one testable line: the lines where
+        the estimate and its standard error are finite and the std > 0 (a
+        line without a standard error cannot be tested, so it is not recorded).
+    """
+    dec, out = session.decomposition, []
+    for n in dec.names:
+        v, sd = dec.spectrum(n), dec.std[dec.index(n)]
+        ok = np.isfinite(v) & np.isfinite(sd) & (sd > 0)
+        if ok.any():
+            out.append(
+                ParameterSpectrum(n, session.freq_hz[ok], v[ok], sd[ok], spectrum_unit(model, n))
+            )
+    return out
+
+
+def agreement(session: SessionDecomposition, names: Sequence[str]) -> dict[str, dict]:
+    """Error of each spectrum against its truth on the coherent, well-determined lines.
+
+    Lines: median coherence over the stacked rows above 0.9 and the truth above
+    three standard errors (elsewhere an estimate is noise around a tiny truth and
+    its dB error says nothing). ``z_rms`` (the rms of ``|estimate - truth| /
+    std`` over all coherent lines, ~1 for a correct estimator) and ``z_lines``
+    (how many lines it is over).
+
+    Parameters
+    ----------
+    session : SessionDecomposition
+        With a truth.
+    names : sequence of str
+
+    Returns
+    -------
+    dict
+        Per parameter: ``median_abs_db``, ``p95_abs_db``, ``median_abs_phase_deg``
+        (None without lines), ``lines``, ``z_rms``, ``z_lines``.
+    """
+    dec, truth = session.decomposition, session.truth
+    out = {}
+    ok = session.coherence > 0.9
+    for n in names:
+        i = dec.index(n)
+        est, tru, std = dec.spectra[i], truth.spectra[i], dec.std[i]
+        sig = ok & (np.abs(tru) > 3 * std)
+        db = 20 * np.log10(np.abs(est[sig]) / np.abs(tru[sig]))
+        ph = np.degrees(np.angle(est[sig] / tru[sig]))
+        z = np.abs((est[ok] - tru[ok]) / std[ok])
+        out[n] = {
+            "median_abs_db": float(np.median(np.abs(db))) if db.size else None,
+            "p95_abs_db": float(np.percentile(np.abs(db), 95)) if db.size else None,
+            "median_abs_phase_deg": float(np.median(np.abs(ph))) if ph.size else None,
+            "lines": int(sig.sum()),
+            "z_rms": float(np.sqrt(np.mean(z**2))) if z.size else None,
+            "z_lines": int(z.size),
+        }
+    return out
