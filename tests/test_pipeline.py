@@ -2,17 +2,25 @@
 
 from __future__ import annotations
 
+import functools
 import json
+import re
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
+from scipy import stats
 
+import bench.pipeline
+from bench.cli.main import main
 from bench.pipeline import run_all
+from bench.vibration.experiments import MODAL_FORMAT
 from bench.vibration.shaker_test import Excitation
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 QUICK = Excitation(period_s=2.0, n_periods=2, n_realizations=2)
+FLOAT = r"[-+]?\d+(?:\.\d+)?"
 
 
 @pytest.fixture(scope="module")
@@ -76,15 +84,38 @@ def test_report_opens_in_headless_chromium_without_broken_images_or_errors(quick
     assert console == []
 
 
-@pytest.mark.slow
-def test_wear_scenario_flags_the_radial_parameters_early_and_nothing_else(tmp_path):
+def _wear_flags(tmp_path, sc):
     from bench.vibration.wear import run_wear_scenario
 
-    r = run_wear_scenario(tmp_path / "wear.sqlite", seed=7)
-    assert r["sessions"] == 8
-    flagged = {(t.month, name) for t, name, _, _ in r["flags"]}
-    onset_month = r["onset"] + 1  # 1-based calendar month of the first degraded session
-    assert all(m >= onset_month for m, _ in flagged)  # no false alarm in healthy months
+    r = run_wear_scenario(tmp_path / "wear.sqlite", seed=7, sc=sc)
+    assert r["sessions"] == sc.months and r["baseline"] == sc.baseline_months
+    return {(t.month, name) for t, name, _, _ in r["flags"]}
+
+
+def test_wear_healthy_month_outside_the_baseline_raises_no_flag_and_wear_does(tmp_path):
+    # months 1-2 (calendar, 1-based) are the baseline and are not tested; month 3 is healthy
+    # and tested; month 4 is the first degraded one (onset 3, 0-based)
+    from bench.vibration.wear import WearScenario
+
+    sc = WearScenario(months=4, onset=3, baseline=2)
+    flagged = _wear_flags(tmp_path, sc)
+    assert not {m for m, _ in flagged} & {3}  # the healthy tested month: no false alarm
+    assert ("a2", 4) in {(n, m) for m, n in flagged}  # the degradation, at once
+    assert {name for _, name in flagged} <= {"a2", "b2"}
+
+
+@pytest.mark.slow
+def test_wear_scenario_flags_the_radial_parameters_early_and_nothing_else(tmp_path):
+    # the default scenario (8 months, wear from month 5) with a baseline of months 1-2:
+    # months 3 and 4 are healthy and tested, months 5-8 degraded
+    from bench.vibration.wear import WearScenario
+
+    sc = WearScenario(baseline=2)
+    flagged = _wear_flags(tmp_path, sc)
+    onset_month = sc.onset + 1  # 1-based calendar month of the first degraded session
+    tested_healthy = set(range(sc.baseline_months + 1, onset_month))
+    assert tested_healthy == {3, 4}
+    assert not {m for m, _ in flagged} & tested_healthy  # no false alarm in healthy months
     assert {name for _, name in flagged} <= {"a2", "b2"}  # never the thrust direction c2
     assert any(name == "a2" and m <= onset_month + 1 for m, name in flagged)  # early
 
@@ -102,13 +133,78 @@ def test_decomposition_against_the_true_parameter_vibrations(quick_run):
     assert d["redundant_case"]["rank"] in (3, 4) and d["redundant_case"]["condition_number"] > 1
 
 
+def _z_rms_upper(n_lines: int, n_rows: int, n_params: int, alpha: float = 1e-3) -> float:
+    """One-sided ``1 - alpha`` upper bound of the rms of ``|z|`` over ``n_lines`` lines.
+
+    Per line ``|z|^2 = |e|^2 / std^2`` with circular complex normal errors and the
+    std from the line's residual scale with ``dof = n_rows - n_params``: ``|z|^2``
+    is F(2, 2 dof) (mean ``d / (d - 2)``, ``d = 2 dof``); the mean over ``n_lines``
+    independent lines is normal to a good approximation for 50 lines or more.
+    """
+    d1, d2 = 2, 2 * (n_rows - n_params)
+    mean = d2 / (d2 - 2)
+    var = 2 * d2**2 * (d1 + d2 - 2) / (d1 * (d2 - 2) ** 2 * (d2 - 4))
+    return float(np.sqrt(mean + stats.norm.ppf(1 - alpha) * np.sqrt(var / n_lines)))
+
+
 @pytest.mark.slow
 def test_with_compliance_only_in_the_selection_the_recovery_is_exact_up_to_noise(tmp_path):
-    s = run_all(tmp_path / "run", seed=11)
+    from bench.cli.main import main
+
+    assert main(["run", "--out", str(tmp_path / "run"), "--seed", "11", "--quiet"]) == 0
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
     d = s["decomposition"]
     exact = d["selected_only"]["agreement_where_coherence_above_0.9"]
-    # 12 postures, 33 degrees of freedom per line: |z| rms of a correct estimator ~ 1
+    # 12 postures x 3 rows, 3 parameters: 33 degrees of freedom per line. The errors
+    # must not exceed their standard errors: |z| rms below the bound of an honest
+    # estimator (1.14 for ~180 lines). Not ~1 from below: a third of the end
+    # effector's vibration is outside a2 b2 c2 even here (explained ~68 %: the brakes
+    # and the links give too), which enlarges the residual scale and so the standard
+    # errors (seed 11: z rms 0.14, 0.29, 0.14), so only the upper bound is a claim
     for name in ("a2", "b2", "c2"):
-        assert exact[name]["z_rms"] < 1.5, name
+        n = exact[name]["z_lines"]
+        assert n >= 50, name
+        assert exact[name]["z_rms"] < _z_rms_upper(n, 36, 3), (name, exact[name]["z_rms"])
     biased = d["bias_where_compliance_is_elsewhere_too"]
     assert max(v["z_rms"] for v in biased.values()) > 2.0
+
+
+def test_run_command_resumed_prints_the_readme_lines(quick_run, capsys, monkeypatch):
+    # last in this file: it records a second session and rewrites the quick run's summary
+    out, _ = quick_run
+    history = out.parent / "history.sqlite"
+    monkeypatch.setattr(
+        bench.pipeline,
+        "run_all",
+        functools.partial(bench.pipeline.run_all, exc=QUICK, postures=(5, 17, 29)),
+    )
+    argv = [
+        "run",
+        "--out",
+        str(out),
+        "--seed",
+        "3",
+        "--resume",
+        "--history",
+        str(history),
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    s = json.loads((out / "summary.json").read_text())
+    assert re.fullmatch(
+        rf"static: held-out RMS {FLOAT} -> {FLOAT} in \(run I\); changes: I->II .*", lines[0]
+    )
+    assert "I->II a1, b1, c1" in lines[0]
+    assert lines[1].startswith("modes identified: ") and "(thesis: 9, 12, 15," in lines[1]
+    assert lines[1].count(",") >= len(s["modal"]["matches"]) - 1
+    assert re.fullmatch(
+        r"decomposition a2 b2 c2: explains \d+ % of the end effector's vibration "
+        r"\(compliance everywhere\), \d+ % when the compliance is exactly there",
+        lines[2],
+    )
+    # the session of the fixture and this one: two in the store
+    assert lines[3].startswith(f"history: session 2 of 2 in {history}; flags: ")
+    assert re.fullmatch(rf"wrote {out}/report.html and summary.json \(\d+ s\)", lines[4])
+    assert s["modal"]["format"] == MODAL_FORMAT and "error_percent" in s["modal"]["matches"][0]
+    assert json.loads((out / "modal.json").read_text()) == s["modal"]

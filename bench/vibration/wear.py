@@ -45,6 +45,10 @@ class WearScenario:
     postures : tuple of int
         Static-plan postures of the monthly vibration tests.
     excitation : Excitation
+    baseline : int or None
+        Leading months that form the change detection's baseline (they are
+        not tested); None: all healthy months (``onset``). A baseline shorter
+        than ``onset`` leaves healthy months to test for false alarms.
     """
 
     months: int = 8
@@ -55,6 +59,17 @@ class WearScenario:
     excitation: Excitation = field(
         default_factory=lambda: Excitation(period_s=2.0, n_periods=2, n_realizations=3)
     )
+    baseline: int | None = None
+
+    def __post_init__(self) -> None:
+        k = self.onset if self.baseline is None else self.baseline
+        if not 1 <= k <= self.onset:
+            raise ValueError(f"baseline: 1 to onset ({self.onset}) months, got {k}")
+
+    @property
+    def baseline_months(self) -> int:
+        """Leading months of the baseline (``baseline``, or ``onset`` when None)."""
+        return self.onset if self.baseline is None else self.baseline
 
 
 def _compliance(month: int, sc: WearScenario):
@@ -94,9 +109,9 @@ def run_wear_scenario(
     -------
     dict
         ``flags``: ``(taken_at, parameter, freq_hz, z)`` per spectrum flag of
-        :meth:`calib.history.store.HistoryStore.flag_changes` with the healthy
-        months before ``onset`` as the baseline (they are not tested);
-        ``onset``; ``sessions``.
+        :meth:`calib.history.store.HistoryStore.flag_changes` with the first
+        ``baseline`` months as the baseline (they are not tested); ``onset``
+        (months ``0 .. onset - 1`` are healthy, 0-based); ``baseline``; ``sessions``.
     """
     sc = sc or WearScenario()
     rng = np.random.default_rng(seed)
@@ -122,9 +137,10 @@ def run_wear_scenario(
             settings={"month": month, "seed": seed},
             label=f"month {month + 1}",
         )
-    flags = store.flag_changes(model, baseline=sc.onset)
+    flags = store.flag_changes(model, baseline=sc.baseline_months)
     return {
         "flags": [(f.taken_at, f.parameter, f.freq_hz, f.z) for f in flags],
         "onset": sc.onset,
+        "baseline": sc.baseline_months,
         "sessions": len(store.sessions(model)),
     }
