@@ -8,8 +8,8 @@
 2. the vibration data collection at the 12 vibration postures and the modal
    test, on the same robot (its true geometry with the compliant dynamic
    model), into ``out/vibration`` (FRF files) and ``out/modal.json``
-   (:class:`bench.vibration.experiments.ModalRecord`), the true robot in
-   ``out/vibration/truth.json``;
+   (:class:`bench.vibration.experiments.ModalRecord`), the true robot and
+   run I's model in ``out/vibration/models.json`` (SI, exact);
 3. the vibrational decomposition (:mod:`bench.vibration.session`) of the stacked
    end-effector receptances into the spectra of ``a2 b2 c2`` (thesis Figure
    3.11) and with ``theta01`` added (Figure 3.13), with the Jacobian of the
@@ -51,7 +51,7 @@ from bench.vibration.session import (
 from bench.vibration.shaker_test import Excitation
 from calib.io import write_json
 from calib.kinematics.model import RobotModel
-from calib.static.results import code_version, parameter_values
+from calib.static.results import code_version
 
 __all__ = ["REDUNDANT", "SELECTION", "run_all"]
 
@@ -91,31 +91,34 @@ def _selected_only_compliance() -> tuple:
 _BRAKES = ServoSettings(mode="brakes", brake_hz=600.0, brake_damping_ratio=0.2)
 
 
-def _static_stage(out: Path, seed: int, resume: bool, say) -> StaticCampaign:
-    """The static campaign, run or (``resume``) read back with the exact truth.
+def _si(model: RobotModel) -> dict[str, float]:
+    return {p.name: float(x) for p, x in zip(model.parameters, model.vector(), strict=True)}
 
-    The vibration tests are simulated on the true robot; ``vibration/truth.json``
-    keeps its parameters in SI exactly (JSON floats round-trip), so that a
-    resumed run rebuilds the very rigs (and site attitudes) of the first.
+
+def _static_stage(out: Path, seed: int, resume: bool, say) -> StaticCampaign:
+    """The static campaign, run or (``resume``) read back with the exact models.
+
+    ``vibration/models.json`` keeps the true robot and run I's identified model
+    in SI exactly (JSON floats round-trip), so that a resumed run rebuilds the
+    very rigs (site attitudes) and Jacobians of the first; the campaign's own
+    files hold them in file units.
     """
-    path = out / "vibration" / "truth.json"
+    path = out / "vibration" / "models.json"
     if resume and path.exists():
-        saved = load_static_campaign(out / "static", json.loads(path.read_text())["si"])
+        si = json.loads(path.read_text())
+        saved = load_static_campaign(out / "static", truth_si=si["truth"], final_si=si["run_I"])
         if saved is not None:
             return saved
     static = run_static_campaign(StaticCampaignConfig(seed=seed, cases=(5,)), out / "static", say)
-    t = static.truth
-    write_json(
-        {
-            "format": "calbench-truth/1",
-            "code_version": code_version(),
-            "seed": seed,
-            "units": {"length": t.length_unit, "angle": t.angle_unit},
-            "parameters": parameter_values(t),
-            "si": {p.name: float(x) for p, x in zip(t.parameters, t.vector(), strict=True)},
-        },
-        path,
-    )
+    record = {
+        "format": "calbench-run-models/1",
+        "code_version": code_version(),
+        "seed": seed,
+        "note": "parameters in SI (m, rad, per reading), by name",
+        "truth": _si(static.truth),
+        "run_I": _si(static.final_model),
+    }
+    write_json(record, path)
     return static
 
 

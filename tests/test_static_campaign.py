@@ -380,3 +380,42 @@ def test_geometry_noise_check_and_covariance_are_honest_over_labs(n_labs):
     p_chi2, p_est = _geometry_calibration_p_values(n_labs, 2000)
     assert stats.kstest(p_chi2, "uniform").pvalue > 1e-3
     assert stats.kstest(p_est, "uniform").pvalue > 1e-3
+
+
+# -- the typed result and the folder it writes --------------------------------------------------
+
+
+def test_typed_result_is_what_the_folder_records_and_reads_back_exactly(tmp_path):
+    from bench.static.records import load_static_campaign
+
+    config = StaticCampaignConfig(scenario="geometry", cases=())
+    res = run_static_campaign(config, tmp_path)
+    assert json.loads(json.dumps(res.summary())) == _json(tmp_path / "summary.json")
+    assert res.markdown() == (tmp_path / "summary.md").read_text()
+    assert res.table_2_2() == (tmp_path / "table-2.2.txt").read_text()
+    assert list(res.runs) == list(RUNS) and res.final is res.runs["I"].result
+    for name, run in res.runs.items():
+        saved = _json(tmp_path / f"run-{name}" / "result.json")
+        assert json.loads(json.dumps(run.record)) == saved, name
+        assert set(run.cases) == {"auto"} and run.cases["auto"] is run.result
+    assert [c.key for c in res.comparisons] == ["I->II", "II->III", "II->IV", "III->IV"]
+    assert res.changes["I->II"].change.significant == tuple(
+        res.summary()["changes"]["I->II"]["significant"]
+    )
+    # read back without identifying again: run I's model from result.json's estimates,
+    # to one unit in the last place (exactly where a number in file units maps back)
+    saved = load_static_campaign(tmp_path)
+    assert np.allclose(saved.final_model.vector(), res.final.model.vector(), rtol=3e-16, atol=0)
+    assert saved.summary() == _json(tmp_path / "summary.json")
+    assert saved.final_record == _json(tmp_path / "run-I" / "result.json")
+    assert saved.markdown() == res.markdown() and saved.table_2_2() == res.table_2_2()
+    # the truth from truth.json's file units: to a few units in the last place
+    assert np.allclose(saved.truth.vector(), res.truth.vector(), rtol=1e-14, atol=1e-300)
+
+    def si(m):
+        return {p.name: float(x) for p, x in zip(m.parameters, m.vector(), strict=True)}
+
+    exact = load_static_campaign(tmp_path, truth_si=si(res.truth), final_si=si(res.final.model))
+    assert np.array_equal(exact.truth.vector(), res.truth.vector())
+    assert np.array_equal(exact.final_model.vector(), res.final.model.vector())
+    assert load_static_campaign(tmp_path / "nothing") is None

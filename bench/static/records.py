@@ -368,8 +368,8 @@ class SavedStaticCampaign:
     """A static campaign read back from its folder (``calbench run --resume``).
 
     Nothing is identified again: run I's model is its ``result.json``
-    estimates, which the writer chose to map back to the identified values
-    exactly.
+    estimates (or the exact values a later job saved, see
+    :func:`load_static_campaign`).
 
     Attributes
     ----------
@@ -412,7 +412,10 @@ def _with_values(nominal: RobotModel, values: Mapping[str, float], factor: bool)
 
 
 def load_static_campaign(
-    folder: str | Path, truth_si: Mapping[str, float] | None = None
+    folder: str | Path,
+    *,
+    truth_si: Mapping[str, float] | None = None,
+    final_si: Mapping[str, float] | None = None,
 ) -> SavedStaticCampaign | None:
     """Read a campaign folder back; None when it holds no complete campaign.
 
@@ -424,6 +427,10 @@ def load_static_campaign(
         The true parameters in SI by name, when a later job saved them
         exactly; otherwise the truth is ``truth.json``'s ``cold_parameters``
         (file units, so to about one unit in the last place).
+    final_si : dict of str to float, optional
+        Run I's identified parameters in SI by name, likewise; otherwise its
+        ``result.json`` estimates (which map back exactly where a number in
+        file units can, else to one unit in the last place).
 
     Returns
     -------
@@ -436,7 +443,11 @@ def load_static_campaign(
         return None
     nominal = read_model(run / "model.toml")
     result = json.loads((run / "result.json").read_text())
-    final = _with_values(nominal, {p["name"]: p["estimate"] for p in result["parameters"]}, True)
+    if final_si is None:
+        est = {p["name"]: p["estimate"] for p in result["parameters"]}
+        final = _with_values(nominal, est, True)
+    else:
+        final = _with_values(nominal, final_si, False)
     if truth_si is None:
         cold = json.loads((run / "truth.json").read_text())["cold_parameters"]
         truth = _with_values(nominal, cold, True)
