@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -42,6 +42,7 @@ from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 from bench.static.records import StaticCampaign, load_static_campaign
 from bench.vibration.experiments import COLLECTION_POSTURES, ModalRecord, modal_test
 from bench.vibration.session import (
+    PostureRecord,
     SessionDecomposition,
     agreement,
     decompose_session,
@@ -53,7 +54,7 @@ from calib.io import write_json
 from calib.kinematics.model import RobotModel
 from calib.static.results import code_version
 
-__all__ = ["REDUNDANT", "SELECTION", "run_all"]
+__all__ = ["REDUNDANT", "SELECTION", "HistoryEntry", "RunResult", "run_all"]
 
 SELECTION = ("a2", "b2", "c2")
 K_SOFT = 7.0e4  # N/m
@@ -66,6 +67,87 @@ _STATIC_KEYS = (
     "p_value",
     "flagged",
 )
+
+
+@dataclass(frozen=True)
+class HistoryEntry:
+    """Where the session went in the history store.
+
+    Attributes
+    ----------
+    store : str
+        Path of the store.
+    session_id : int
+    sessions : int
+        Sessions of the robot in the store, this one included.
+    flags : tuple of str
+        :meth:`calib.history.store.ChangeFlag.describe` of every change flagged
+        against the first session (none with a single session).
+    """
+
+    store: str
+    session_id: int
+    sessions: int
+    flags: tuple[str, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``history`` entry of ``summary.json``."""
+        return {
+            "store": self.store,
+            "session_id": self.session_id,
+            "sessions": self.sessions,
+            "flags": list(self.flags),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """What ``calbench run`` produced.
+
+    Attributes
+    ----------
+    seed : int
+    static : StaticCampaign
+        The static campaign (fresh, or read back on resume).
+    postures : tuple of PostureRecord
+        The vibration tests with compliance everywhere.
+    selected_only_postures : tuple of PostureRecord
+        The tests with compliance only in :data:`SELECTION`.
+    decomposition, redundant, selected_only : SessionDecomposition
+        ``SELECTION`` and ``REDUNDANT`` from ``postures``, ``SELECTION`` from
+        ``selected_only_postures``.
+    modal : ModalRecord
+    history : HistoryEntry or None
+    wall_time_s : float
+    record : dict
+        The ``calbench-run/1`` record written to ``summary.json``.
+    """
+
+    seed: int
+    static: StaticCampaign
+    postures: tuple[PostureRecord, ...]
+    selected_only_postures: tuple[PostureRecord, ...]
+    decomposition: SessionDecomposition
+    redundant: SessionDecomposition
+    selected_only: SessionDecomposition
+    modal: ModalRecord
+    history: HistoryEntry | None
+    wall_time_s: float
+    record: Mapping[str, Any] = field(repr=False, default_factory=dict)
+
+    @property
+    def explained_median(self) -> float:
+        """Median share of the end effector's vibration ``SELECTION`` explains."""
+        return float(np.nanmedian(self.decomposition.decomposition.explained))
+
+    @property
+    def selected_only_explained_median(self) -> float:
+        """The same with compliance only in ``SELECTION``."""
+        return float(np.nanmedian(self.selected_only.decomposition.explained))
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``calbench-run/1`` record (``summary.json``)."""
+        return dict(self.record)
 
 
 def _selected_only_compliance() -> tuple:
@@ -131,7 +213,7 @@ def run_all(
     exc: Excitation | None = None,
     postures: tuple[int, ...] = COLLECTION_POSTURES,
     progress: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
+) -> RunResult:
     """The main job (module docstring).
 
     Parameters
@@ -156,11 +238,12 @@ def run_all(
 
     Returns
     -------
-    dict
-        The ``calbench-run/1`` summary written to ``summary.json``: ``static``
-        (per run: held-out RMS before/after [in], noise floor [in], chi-square
-        p, flagged), ``static_changes``, ``decomposition``, ``modal``
-        (:meth:`ModalRecord.to_json`), ``history`` (with a store), ``wall_time_s``.
+    RunResult
+        ``to_json()`` is the ``calbench-run/1`` record written to
+        ``summary.json``: ``static`` (per run: held-out RMS before/after [in],
+        noise floor [in], chi-square p, flagged), ``static_changes``,
+        ``decomposition``, ``modal`` (:meth:`ModalRecord.to_json`), ``history``
+        (with a store), ``wall_time_s``.
     """
     say = progress or (lambda m: None)
     out = Path(out_dir)
@@ -227,6 +310,10 @@ def run_all(
     }
     say("modal test")
     modal = _modal_stage(out / "modal.json", truth, seed, exc, resume)
+    entry = None
+    if history is not None:
+        entry = _record_history(history, final, static.final_record, sel, seed)
+    write_tables(out, final, static.final_record, sel)
     summary = {
         "format": "calbench-run/1",
         "code_version": code_version(),
@@ -236,12 +323,23 @@ def run_all(
         "modal": modal.to_json(),
         "wall_time_s": time.perf_counter() - t0,
     }
-    if history is not None:
-        summary["history"] = _record_history(history, final, static.final_record, sel, seed)
-    write_tables(out, final, static.final_record, sel)
+    if entry is not None:
+        summary["history"] = entry.to_json()
     write_json(summary, out / "summary.json")
     write_report(out, summary, static, figures, data[0], SELECTION)
-    return summary
+    return RunResult(
+        seed,
+        static,
+        tuple(data),
+        tuple(exact_data),
+        sel,
+        red,
+        only,
+        modal,
+        entry,
+        summary["wall_time_s"],
+        summary,
+    )
 
 
 def _modal_stage(path: Path, truth, seed: int, exc: Excitation, resume: bool) -> ModalRecord:
@@ -291,7 +389,7 @@ def _record_history(
     record: Mapping[str, Any],
     session: SessionDecomposition,
     seed: int,
-) -> dict[str, Any]:
+) -> HistoryEntry:
     """Record this session (static estimates with covariance, parameter spectra)."""
     from calib.history.store import open_store
 
@@ -307,5 +405,5 @@ def _record_history(
             code_version=code_version(),
         )
         n = len(store.sessions(model))
-        flags = [f.describe() for f in store.flag_changes(model)] if n > 1 else []
-    return {"store": str(path), "session_id": sid, "sessions": n, "flags": flags}
+        flags = tuple(f.describe() for f in store.flag_changes(model)) if n > 1 else ()
+    return HistoryEntry(str(path), int(sid), n, flags)

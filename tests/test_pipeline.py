@@ -28,7 +28,7 @@ def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     s = run_all(
         out / "run", seed=3, exc=QUICK, postures=(5, 17, 29), history=out / "history.sqlite"
-    )
+    ).to_json()
     return out / "run", s
 
 
@@ -49,7 +49,7 @@ def test_run_writes_report_summary_tables_and_history(quick_run):
 
 def test_run_resumes_from_saved_data(quick_run, tmp_path):
     out, s = quick_run
-    again = run_all(out, seed=3, exc=QUICK, postures=(5, 17, 29), resume=True)
+    again = run_all(out, seed=3, exc=QUICK, postures=(5, 17, 29), resume=True).to_json()
     assert again["decomposition"]["explained_median"] == s["decomposition"]["explained_median"]
     assert again["wall_time_s"] < s["wall_time_s"]
 
@@ -88,8 +88,8 @@ def _wear_flags(tmp_path, sc):
     from bench.vibration.wear import run_wear_scenario
 
     r = run_wear_scenario(tmp_path / "wear.sqlite", seed=7, sc=sc)
-    assert r["sessions"] == sc.months and r["baseline"] == sc.baseline_months
-    return {(t.month, name) for t, name, _, _ in r["flags"]}
+    assert r.sessions == sc.months and r.baseline == sc.baseline_months
+    return {(f.taken_at.month, f.parameter) for f in r.flags}
 
 
 def test_wear_healthy_month_outside_the_baseline_raises_no_flag_and_wear_does(tmp_path):

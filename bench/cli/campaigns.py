@@ -11,6 +11,18 @@ __all__ = ["cmd_example", "cmd_modal", "cmd_run", "cmd_static", "cmd_vibration",
 
 
 def cmd_example(args) -> int:
+    """``calbench example``: the seeded A4 example data set (bench.examples).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The sub-command's options (:func:`bench.cli.main._build_parser`).
+
+    Returns
+    -------
+    int
+        Exit status (0).
+    """
     from bench.examples import DEFAULT_SEED, make_a4_example
 
     seed = DEFAULT_SEED if args.seed is None else args.seed
@@ -20,7 +32,20 @@ def cmd_example(args) -> int:
 
 
 def cmd_static(args) -> int:
-    """The virtual static campaign (bench.static.campaign) with progress on stderr."""
+    """``calbench static``: the virtual static campaign (bench.static.campaign).
+
+    Prints the campaign's ``summary.md``; progress on stderr.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The sub-command's options (:func:`bench.cli.main._build_parser`).
+
+    Returns
+    -------
+    int
+        Exit status (0).
+    """
     from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 
     try:
@@ -43,6 +68,18 @@ def cmd_static(args) -> int:
 
 
 def cmd_modal(args) -> int:
+    """``calbench modal``: the modal test; prints the matches of its ``ModalRecord``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The sub-command's options (:func:`bench.cli.main._build_parser`).
+
+    Returns
+    -------
+    int
+        Exit status (0).
+    """
     from bench.vibration.campaign import DEFAULT_SEED, run_modal
 
     check_writable(args.out)
@@ -62,28 +99,52 @@ def cmd_modal(args) -> int:
 
 
 def cmd_vibration(args) -> int:
+    """``calbench vibration``: preliminary tests and the 12 postures (run_vibration).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The sub-command's options (:func:`bench.cli.main._build_parser`).
+
+    Returns
+    -------
+    int
+        Exit status (0).
+    """
     from bench.vibration.campaign import DEFAULT_SEED, run_vibration
 
     seed = DEFAULT_SEED if args.seed is None else args.seed
     out = Path(args.out or f"reports/vibration-{seed}")
     out.mkdir(parents=True, exist_ok=True)
-    s = run_vibration(out, seed=seed, preliminary=not args.no_preliminary, progress=say(args.quiet))
-    for name, p in s["preliminary"].items():
+    v = run_vibration(out, seed=seed, preliminary=not args.no_preliminary, progress=say(args.quiet))
+    for name, g in v.preliminary.items():
+        sep = g.separation
         print(
-            f"{name:12s} max {p['max_db']:5.1f} dB at {p['where_hz']:.1f} Hz, typical "
-            f"{p['typical_db']:.2f} dB (thesis: {p['thesis']})"
+            f"{name:12s} max {sep.max_db:5.1f} dB at {sep.where_hz:.1f} Hz, typical "
+            f"{sep.typical_db:.2f} dB (thesis: {g.thesis})"
         )
-    for k, p in s["postures"].items():
+    for k, p in v.postures.items():
         print(
-            f"posture {k:>2}: coherence > 0.9 on {100 * p['coherence_above_0.9']:.0f} % of "
-            f"lines, |H| error / Bendat-Piersol bound rms {p['magnitude_error_over_bound_rms']:.2f}"
+            f"posture {k:>2}: coherence > 0.9 on {100 * p.coherence_share:.0f} % of "
+            f"lines, |H| error / Bendat-Piersol bound rms {p.magnitude_error_over_bound_rms:.2f}"
         )
-    print(f"wrote {out}/ ({s['wall_time_s']:.0f} s)")
+    print(f"wrote {out}/ ({v.wall_time_s:.0f} s)")
     return EXIT_OK
 
 
 def cmd_run(args) -> int:
-    """The end-to-end main job (bench.pipeline.run_all)."""
+    """``calbench run``: the end-to-end main job (bench.pipeline.run_all).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The sub-command's options (:func:`bench.cli.main._build_parser`).
+
+    Returns
+    -------
+    int
+        Exit status (0).
+    """
     from bench.pipeline import run_all
 
     seed = 20261212 if args.seed is None else args.seed
@@ -91,49 +152,59 @@ def cmd_run(args) -> int:
     history = Path(args.history or (out.parent / "history.sqlite"))
     out.mkdir(parents=True, exist_ok=True)
     check_writable(history)
-    s = run_all(out, seed=seed, resume=args.resume, history=history, progress=say(args.quiet))
+    r = run_all(out, seed=seed, resume=args.resume, history=history, progress=say(args.quiet))
+    run_i = r.static.run_figures()["I"]
     print(
-        f"static: held-out RMS {s['static']['I']['holdout_rms_before_in']:.4f} -> "
-        f"{s['static']['I']['holdout_rms_after_in']:.5f} in (run I); changes: "
-        + "; ".join(f"{k} {', '.join(v) or 'none'}" for k, v in s["static_changes"].items())
+        f"static: held-out RMS {run_i.holdout_rms_before_in:.4f} -> "
+        f"{run_i.holdout_rms_after_in:.5f} in (run I); changes: "
+        + "; ".join(
+            f"{k} {', '.join(v) or 'none'}" for k, v in r.static.significant_changes().items()
+        )
     )
-    m = s["modal"]
     print(
         "modes identified: "
-        + ", ".join(f"{x['identified_hz']:.1f}" for x in m["matches"])
+        + ", ".join(f"{m.identified_hz:.1f}" for m in r.modal.matches)
         + " Hz (thesis: "
-        + ", ".join(f"{f:g}" for f in m["thesis_frequencies_hz"])
+        + ", ".join(f"{f:g}" for f in r.modal.thesis_frequencies_hz)
         + ")"
     )
-    d = s["decomposition"]
     print(
-        f"decomposition a2 b2 c2: explains {100 * d['explained_median']:.0f} % of the "
+        f"decomposition a2 b2 c2: explains {100 * r.explained_median:.0f} % of the "
         f"end effector's vibration (compliance everywhere), "
-        f"{100 * d['selected_only']['explained_median']:.0f} % when the compliance is "
+        f"{100 * r.selected_only_explained_median:.0f} % when the compliance is "
         "exactly there"
     )
-    h = s.get("history")
+    h = r.history
     if h:
         print(
-            f"history: session {h['session_id']} of {h['sessions']} in {h['store']}; "
-            f"flags: {'; '.join(h['flags']) or 'none'}"
+            f"history: session {h.session_id} of {h.sessions} in {h.store}; "
+            f"flags: {'; '.join(h.flags) or 'none'}"
         )
-    print(f"wrote {out}/report.html and summary.json ({s['wall_time_s']:.0f} s)")
+    print(f"wrote {out}/report.html and summary.json ({r.wall_time_s:.0f} s)")
     return EXIT_OK
 
 
 def cmd_wear(args) -> int:
+    """``calbench wear``: the predictive-maintenance scenario into a history store.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The sub-command's options (:func:`bench.cli.main._build_parser`).
+
+    Returns
+    -------
+    int
+        Exit status (0).
+    """
     from bench.vibration.wear import run_wear_scenario
 
     check_writable(args.out)
     r = run_wear_scenario(args.out, seed=args.seed, progress=say(args.quiet))
-    print(
-        f"{r['sessions']} monthly sessions; the radial bearing degrades from month "
-        f"{r['onset'] + 1} on"
-    )
-    for taken, name, f, z in r["flags"]:
-        print(f"  flagged {taken:%Y-%m}: {name} at {f:.2f} Hz (z = {z:.1f})")
-    if not r["flags"]:
+    print(f"{r.sessions} monthly sessions; the radial bearing degrades from month {r.onset + 1} on")
+    for f in r.flags:
+        print(f"  flagged {f.taken_at:%Y-%m}: {f.parameter} at {f.freq_hz:.2f} Hz (z = {f.z:.1f})")
+    if not r.flags:
         print("  no change flagged")
     return EXIT_OK
 

@@ -43,21 +43,43 @@ _CHECK = (
 
 @dataclass
 class Section:
-    """One report section: HTML fragments appended in order."""
+    """One report section: HTML fragments appended in order.
+
+    Attributes
+    ----------
+    title : str
+    parts : list of str
+        HTML fragments.
+    """
 
     title: str
     parts: list[str] = field(default_factory=list)
 
     def text(self, s: str) -> Section:
+        """Append a paragraph of (escaped) text; return the section."""
         self.parts.append(f"<p>{html.escape(s)}</p>")
         return self
 
     def pre(self, s: str) -> Section:
+        """Append preformatted (escaped) text; return the section."""
         self.parts.append(f"<pre>{html.escape(s)}</pre>")
         return self
 
     def table(self, header: list[str], rows: list[list], *, left: int = 1) -> Section:
-        """A table; the first ``left`` columns are left-aligned."""
+        """Append a table; return the section.
+
+        Parameters
+        ----------
+        header : list of str
+        rows : list of list
+            Cells; floats shown with 6 significant digits.
+        left : int
+            The first ``left`` columns are left-aligned.
+
+        Returns
+        -------
+        Section
+        """
 
         def cell(tag, v, k):
             cls = ' class="l"' if k < left else ""
@@ -72,6 +94,7 @@ class Section:
         return self
 
     def figure(self, png: str | Path, caption: str) -> Section:
+        """Append a PNG file embedded as a data URI, with its caption; return the section."""
         data = base64.b64encode(Path(png).read_bytes()).decode("ascii")
         self.parts.append(
             f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
@@ -82,18 +105,27 @@ class Section:
 
 @dataclass
 class Report:
-    """The whole report."""
+    """The whole report.
+
+    Attributes
+    ----------
+    title : str
+    intro : str
+    sections : list of Section
+    """
 
     title: str
     intro: str = ""
     sections: list[Section] = field(default_factory=list)
 
     def section(self, title: str) -> Section:
+        """A new section appended to the report."""
         s = Section(title)
         self.sections.append(s)
         return s
 
     def html(self) -> str:
+        """The page: title, introduction, table of contents, sections, the image check."""
         toc = "".join(
             f'<li><a href="#s{k}">{html.escape(s.title)}</a></li>'
             for k, s in enumerate(self.sections)
@@ -110,5 +142,6 @@ class Report:
         )
 
     def write(self, path: str | Path) -> Path:
+        """Write :meth:`html` to ``path`` atomically; return ``path``."""
         atomic_write_text(path, self.html())
         return Path(path)

@@ -1,6 +1,7 @@
 """The whole virtual static campaign: preliminary runs, runs I-IV, cases, validation, correction.
 
-``run_static_campaign(config, out_dir)`` writes, under ``out_dir``:
+``run_static_campaign(config, out_dir)`` returns a
+:class:`bench.static.records.StaticCampaignResult` and writes, under ``out_dir``:
 
 - ``run-I`` .. ``run-IV``: ``model.toml`` (the nominal model), ``data.csv`` and
   ``holdout.csv`` (calib formats), ``truth.json`` (every true parameter by
@@ -44,8 +45,8 @@ from bench.static.records import (
     Preliminary,
     StaticCampaignResult,
     StaticRun,
-    summary_markdown,
 )
+from bench.static.summary import summary_markdown
 from bench.static.synthetic import PerturbationSizes, perturb
 from bench.static.validate import compare_runs, validate
 from calib.io import atomic_write_text, write_json, write_measurements, write_model
@@ -112,7 +113,20 @@ class StaticCampaignConfig:
 
 
 def make_lab(config: StaticCampaignConfig, rng: np.random.Generator) -> StaticLab:
-    """The truth (every parameter perturbed) and the lab of the scenario."""
+    """The truth (every parameter perturbed) and the lab of the scenario.
+
+    Parameters
+    ----------
+    config : StaticCampaignConfig
+    rng : numpy.random.Generator
+        Draws the truth's perturbations (the campaign's first draws).
+
+    Returns
+    -------
+    StaticLab
+        ``truth`` the perturbed A4, ``controller`` the nominal one; CMA noise of
+        ``config``; no servo, warm-up, compliance or gravity in the geometry scenario.
+    """
     nominal = a4_nominal()
     truth = perturb(nominal, rng, PerturbationSizes())
     lab = a4_lab(truth, nominal)
@@ -123,7 +137,18 @@ def make_lab(config: StaticCampaignConfig, rng: np.random.Generator) -> StaticLa
 
 
 def declared_noise(lab: StaticLab) -> NoiseModel:
-    """What the instrument settings declare: CMA repeatability and servo holding."""
+    """What the instrument settings declare: CMA repeatability and servo holding.
+
+    Parameters
+    ----------
+    lab : StaticLab
+
+    Returns
+    -------
+    NoiseModel
+        ``position`` the CMA noise per axis [m], ``joints`` the servo holding
+        jitter per joint [rad or m] (None without servos).
+    """
     return NoiseModel(
         position=lab.cma.noise, joints=None if lab.servo is None else lab.servo.jitter
     )

@@ -36,6 +36,8 @@ from calib.static.noise import NoiseModel
 from calib.static.report import convergence_table
 from calib.static.results import code_version
 
+from .summary import RunFigures, run_figures, significant_changes, summary_markdown
+
 __all__ = [
     "Comparison",
     "Preliminary",
@@ -44,7 +46,6 @@ __all__ = [
     "StaticCampaignResult",
     "StaticRun",
     "load_static_campaign",
-    "summary_markdown",
 ]
 
 SUMMARY_FORMAT = "calbench-static-summary/1"
@@ -216,6 +217,14 @@ class StaticCampaign(Protocol):
         """The ``table-2.2.txt`` text."""
         ...
 
+    def run_figures(self) -> dict[str, RunFigures]:
+        """Per run, the figures of ``summary.json``."""
+        ...
+
+    def significant_changes(self) -> dict[str, tuple[str, ...]]:
+        """Per comparison, the significant parameters."""
+        ...
+
     @property
     def truth(self) -> RobotModel:
         """The true robot (cold)."""
@@ -328,6 +337,14 @@ class StaticCampaignResult:
             + "\n"
         )
 
+    def run_figures(self) -> dict[str, RunFigures]:
+        """Per run, the figures of :meth:`summary` (:func:`run_figures`)."""
+        return run_figures(self.summary())
+
+    def significant_changes(self) -> dict[str, tuple[str, ...]]:
+        """Per comparison, the significant parameters (:func:`significant_changes`)."""
+        return significant_changes(self.summary())
+
     def write_summary(self, out_dir: str | Path) -> dict[str, Any]:
         """Write ``summary.json`` and ``summary.md`` into ``out_dir``; return the record."""
         out = Path(out_dir)
@@ -402,6 +419,14 @@ class SavedStaticCampaign:
         """``table-2.2.txt`` as written."""
         return (self.folder / "table-2.2.txt").read_text()
 
+    def run_figures(self) -> dict[str, RunFigures]:
+        """Per run, the figures of :meth:`summary` (:func:`run_figures`)."""
+        return run_figures(self.summary())
+
+    def significant_changes(self) -> dict[str, tuple[str, ...]]:
+        """Per comparison, the significant parameters (:func:`significant_changes`)."""
+        return significant_changes(self.summary())
+
 
 def _with_values(nominal: RobotModel, values: Mapping[str, float], factor: bool) -> RobotModel:
     f = nominal.unit_factors() if factor else np.ones(len(nominal.parameters))
@@ -456,79 +481,3 @@ def load_static_campaign(
     return SavedStaticCampaign(
         folder, json.loads((folder / "summary.json").read_text()), result, final, truth
     )
-
-
-def summary_markdown(s: Mapping[str, Any]) -> str:
-    """The summary record as a Markdown report (``summary.md``, what ``calbench static`` prints).
-
-    Parameters
-    ----------
-    s : dict
-        A ``calbench-static-summary/1`` record (:meth:`StaticCampaignResult.summary`).
-
-    Returns
-    -------
-    str
-    """
-    c = s["config"]
-    lines = [
-        f"# Virtual static campaign (seed {c['seed']}, scenario {c['scenario']}, plan {c['plan']})",
-        "",
-        "## Preliminary runs",
-        "",
-        f"- CMA repeatability: {s['preliminary']['cma']['std_per_axis_in']:.4f} in per axis "
-        "(thesis +/- 0.001 in)",
-        f"- robot repeatability, one-way approach: "
-        f"{s['preliminary']['robot_one_way']['std_per_axis_in']:.4f} in (thesis +/- 0.002 in)",
-        f"- robot repeatability, random approach: "
-        f"{s['preliminary']['robot_random']['std_per_axis_in']:.4f} in (thesis +/- 0.008 in)",
-    ]
-    w = s["preliminary"]["warmup"]
-    if w:
-        lines.append(
-            f"- warm-up: {w['max_error_in']:.4f} in from cold to warm (thesis +/- 0.010 "
-            f"in), time constant {w['time_constant_s'] / 60:.0f} min fitted "
-            f"({w['true_time_constant_s'] / 60:.0f} min true)"
-        )
-    lines += [
-        "",
-        "## Runs (automatic base set, declared noise)",
-        "",
-        "| run | sigma_r [in] | max abs z vs expected | held-out RMS before -> after [in] "
-        "| noise floor [in] | chi2 / dof | p | flagged |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for name, r in s["runs"].items():
-        lines.append(
-            f"| {name} | {r['sigma_r_in']:.5f} | {r['max_abs_z_vs_expected']:.2f} | "
-            f"{r['holdout_rms_before_in']:.4f} -> {r['holdout_rms_after_in']:.5f} | "
-            f"{r['noise_floor_in']:.5f} | {r['chi2']:.1f} / {r['dof']} | {r['p_value']:.3g} | "
-            f"{'yes' if r['flagged'] else 'no'} |"
-        )
-    lines += ["", "## Changes between runs", ""]
-    for key, ch in s["changes"].items():
-        sig = ch["significant"]
-        detail = ", ".join(
-            f"{n} {ch['parameters'][n]['delta']:+.4g} (z {ch['parameters'][n]['z']:.1f}, "
-            f"expected {ch['parameters'][n]['expected_delta']:+.4g})"
-            for n in sig
-        )
-        lines.append(f"- {key} ({ch['what']}): {detail or 'no significant change'}")
-    cr = s["correction"]
-    lines += [
-        "",
-        "## Correction (calibrated inverse kinematics, run I model)",
-        "",
-        f"- RMS error on 30 requested targets: {cr['rms_before_in']:.4f} in with the "
-        f"nominal controller, {cr['rms_after_in']:.5f} in calibrated "
-        f"({cr['improvement']:.0f}x better)",
-        f"- what remains: encoder quantization {cr['quantization_in']:.5f} in RMS, CMA "
-        f"noise {cr['cma_noise_3d_in']:.5f} in RMS (3-D)"
-        + ("" if cr["servo_jitter"] is None else ", servo holding jitter, backlash and compliance"),
-        "",
-        f"Timing: {s['timing']['total_s']:.1f} s total, MuJoCo and instruments "
-        f"{s['timing']['mujoco_s']:.1f} s, identification "
-        f"{s['timing']['identification_s']:.1f} s.",
-        "",
-    ]
-    return "\n".join(lines)

@@ -35,11 +35,25 @@ __all__ = ["parameter_truth", "posture_jacobian", "world_receptance"]
 def parameter_truth(
     rig: Rig, lin: LinearModel, freq_hz: np.ndarray, names: tuple[str, ...]
 ) -> np.ndarray:
-    """True parameter FRFs per unit load-cell force, shape (len(names), n_freq) [SI/N].
+    """True parameter FRFs per unit load-cell force.
 
     Compliant joints are named ``c<slot>_<kind>_<axis>`` and change the
     parameter of :attr:`bench.robot.compliance.CompliantJoint.parameter`; a
     parameter no compliant joint changes has a true vibration of zero.
+
+    Parameters
+    ----------
+    rig : Rig
+    lin : LinearModel
+        The rig linearized at its equilibrium.
+    freq_hz : array, shape (n_freq,)
+    names : tuple of str
+        Parameter names.
+
+    Returns
+    -------
+    complex array, shape (len(names), n_freq)
+        [SI unit of the parameter / N].
     """
     m = rig.model
     n = lin.A.shape[0]
@@ -71,6 +85,13 @@ def world_receptance(
     freq_hz : array, shape (n_freq,)
     rig : Rig
         Gives the site's attitude at the test's equilibrium.
+    site : str
+        Accelerometer site name.
+
+    Returns
+    -------
+    complex array, shape (3, n_freq)
+        ``R @ H_site / (-w^2)`` with ``R`` the site-to-world rotation [m/N].
     """
     rows = [outputs.index(f"{site}.{c}") for c in "xyz"]
     rec = inertance_to_receptance(H[rows], freq_hz)
@@ -82,10 +103,22 @@ def world_receptance(
 
 
 def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
-    """Jacobian of the end-effector origin's world position w.r.t. named parameters [m/SI], (3, m).
+    """Jacobian of the end-effector origin's world position w.r.t. named parameters.
 
     The Jacobian of the static model (the thesis uses the final static
     iteration's) at the posture ``theta``.
+
+    Parameters
+    ----------
+    model : RobotModel
+    theta : array, shape (n_joints,)
+        Joint positions [rad or m].
+    names : tuple of str
+
+    Returns
+    -------
+    array, shape (3, len(names))
+        [m per SI unit of each parameter].
     """
     m = replace(model, sites=(*model.sites, Site("vib_ee", model.n_joints + 1, np.zeros(3))))
     V = m.readings_for(np.atleast_2d(theta))

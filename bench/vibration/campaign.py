@@ -15,9 +15,10 @@ file has a UFF dataset 58 twin (``*.uff``) for modal-analysis tools.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import asdict
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from bench.static.synthetic import perturb
 from bench.vibration.experiments import (
     COLLECTION_POSTURES,
     ModalRecord,
+    Separation,
     collection_run,
     modal_test,
     preliminary_tests,
@@ -36,7 +38,17 @@ from calib.frf.uff58 import write_uff58
 from calib.io.files import atomic_output, write_json
 from calib.static.results import code_version, parameter_values
 
-__all__ = ["plot_frfs", "run_modal", "run_vibration", "save_frf"]
+if TYPE_CHECKING:
+    from bench.vibration.session import PostureRecord
+
+__all__ = [
+    "PreliminaryGroup",
+    "VibrationCampaign",
+    "plot_frfs",
+    "run_modal",
+    "run_vibration",
+    "save_frf",
+]
 
 DEFAULT_SEED = 20261213
 _DIRS = {"x": 1, "y": 2, "z": 3}
@@ -186,6 +198,77 @@ def run_modal(
     return record
 
 
+@dataclass(frozen=True, eq=False)
+class PreliminaryGroup:
+    """One group of preliminary tests (thesis Figures 3.7-3.9).
+
+    Attributes
+    ----------
+    labels : tuple of str
+        One per test.
+    separation : Separation
+        Of their local-y response at location 16.
+    thesis : str
+        What the thesis saw.
+    """
+
+    labels: tuple[str, ...]
+    separation: Separation
+    thesis: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The group's entry of the vibration summary."""
+        sep = self.separation
+        return {
+            "labels": list(self.labels),
+            "max_db": sep.max_db,
+            "typical_db": sep.typical_db,
+            "where_hz": sep.where_hz,
+            "thesis": self.thesis,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class VibrationCampaign:
+    """What ``calbench vibration`` produced.
+
+    Attributes
+    ----------
+    seed : int
+    excitation : Excitation
+    preliminary : dict of str to PreliminaryGroup
+        ``servos``, ``power``, ``orientation`` (empty without the preliminary tests).
+    postures : dict of int to PostureRecord
+        By static plan posture number.
+    wall_time_s : float
+    """
+
+    seed: int
+    excitation: Excitation
+    preliminary: Mapping[str, PreliminaryGroup]
+    postures: Mapping[int, PostureRecord]
+    wall_time_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``calbench-vibration/1`` record (``summary.json``)."""
+        return {
+            "format": "calbench-vibration/1",
+            "code_version": code_version(),
+            "seed": self.seed,
+            "excitation": asdict(self.excitation),
+            "preliminary": {k: g.to_json() for k, g in self.preliminary.items()},
+            "postures": {str(k): r.to_json() for k, r in self.postures.items()},
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+_THESIS = {
+    "servos": "max about 4 dB (12-13 Hz), typical < 2 dB",
+    "power": "max about 5 dB (15-22 Hz), typical < 3 dB",
+    "orientation": "10 to 40 dB",
+}
+
+
 def run_vibration(
     out: str | Path,
     *,
@@ -193,7 +276,7 @@ def run_vibration(
     exc: Excitation | None = None,
     preliminary: bool = True,
     progress: Callable[[str], None] | None = None,
-) -> dict:
+) -> VibrationCampaign:
     """Preliminary tests and the 12-posture data collection run (``calbench vibration``).
 
     Parameters
@@ -209,9 +292,8 @@ def run_vibration(
 
     Returns
     -------
-    dict
-        The ``calbench-vibration/1`` summary written: per preliminary group the
-        separations, per posture :meth:`bench.vibration.session.PostureRecord.to_json`.
+    VibrationCampaign
+        ``to_json()`` is the ``calbench-vibration/1`` summary written.
     """
     from bench.vibration.session import PostureRecord
 
@@ -221,14 +303,6 @@ def run_vibration(
     t0 = time.perf_counter()
     truth, rng = _truth(seed)
     exc = exc or Excitation()
-    summary: dict = {
-        "format": "calbench-vibration/1",
-        "code_version": code_version(),
-        "seed": seed,
-        "excitation": asdict(exc),
-        "preliminary": {},
-        "postures": {},
-    }
     write_json(
         {
             "format": "calbench-truth/1",
@@ -239,15 +313,9 @@ def run_vibration(
         },
         out / "truth.json",
     )
+    groups = {}
     if preliminary:
-        pre = preliminary_tests(truth, rng, exc=exc, progress=say)
-        thesis = {
-            "servos": "max about 4 dB (12-13 Hz), typical < 2 dB",
-            "power": "max about 5 dB (15-22 Hz), typical < 3 dB",
-            "orientation": "10 to 40 dB",
-        }
-        for name, group in pre.items():
-            sep = group["separation"]
+        for name, group in preliminary_tests(truth, rng, exc=exc, progress=say).items():
             row = group["tests"][0].accel_names.index("loc16.y")
             plot_frfs(
                 group["tests"],
@@ -256,18 +324,15 @@ def run_vibration(
                 out / f"preliminary-{name}.png",
                 f"Preliminary test: {name} (location 16, local y)",
             )
-            summary["preliminary"][name] = {
-                "labels": group["labels"],
-                "max_db": sep.max_db,
-                "typical_db": sep.typical_db,
-                "where_hz": sep.where_hz,
-                "thesis": thesis[name],
-            }
+            groups[name] = PreliminaryGroup(
+                tuple(group["labels"]), group["separation"], _THESIS[name]
+            )
     say("data collection: 12 postures")
     tests = collection_run(truth, rng, exc=exc, progress=say)
+    records = {}
     for k, t in tests.items():
         save_frf(t, out / f"posture-{k:02d}.npz", seed=seed)
-        summary["postures"][str(k)] = PostureRecord.from_test(k, t).to_json()
+        records[k] = PostureRecord.from_test(k, t)
     first = tests[COLLECTION_POSTURES[0]]
     plot_frfs(
         [first],
@@ -276,6 +341,6 @@ def run_vibration(
         out / "posture-05-x.png",
         "End-effector inertance, x (simulated test vs exact)",
     )
-    summary["wall_time_s"] = time.perf_counter() - t0
-    write_json(summary, out / "summary.json")
-    return summary
+    result = VibrationCampaign(seed, exc, groups, records, time.perf_counter() - t0)
+    write_json(result.to_json(), out / "summary.json")
+    return result

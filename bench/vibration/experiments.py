@@ -75,7 +75,23 @@ class Separation:
 def separation_db(
     tests: list[TestData], row: int, *, f_min: float = 3.0, coherence: float = 0.9
 ) -> Separation:
-    """Separation between the FRFs of several tests at one output row (all pairs)."""
+    """Separation between the FRFs of several tests at one output row (all pairs).
+
+    Parameters
+    ----------
+    tests : list of TestData
+        On the same lines.
+    row : int
+        Output row compared.
+    f_min : float
+        Lowest frequency used [Hz].
+    coherence : float
+        Lines where both curves have at least this coherence.
+
+    Returns
+    -------
+    Separation
+    """
     lines = tests[0].lines
     f = tests[0].frf.freq_hz[lines]
     seps, freqs = [], []
@@ -109,8 +125,22 @@ def preliminary_tests(
 ) -> dict:
     """Servos on/off, three power levels, six orientations (thesis Figures 3.7-3.9).
 
-    Returns a dict with, per group, the tests (``TestData``) and the
-    :class:`Separation` of their local-y response at location 16.
+    Parameters
+    ----------
+    model : RobotModel
+        The robot (true geometry).
+    rng : numpy.random.Generator
+    exc : Excitation, optional
+    theta : array, optional
+        Posture (default that of Figure 3.6).
+    progress : callable, optional
+
+    Returns
+    -------
+    dict
+        Per group (``servos``, ``power``, ``orientation``): ``labels``,
+        ``tests`` (``TestData``) and the :class:`Separation` of their local-y
+        response at location 16.
     """
     say = progress or (lambda m: None)
     exc = exc or Excitation()
@@ -364,7 +394,25 @@ def modal_test(
     f_min: float = 5.0,
     f_max: float = 100.0,
 ) -> ModalTest:
-    """The modal test at the posture of Figure 3.6 with 20 triaxial accelerometers."""
+    """The modal test at the posture of Figure 3.6 with 20 triaxial accelerometers.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The robot (true geometry).
+    rng : numpy.random.Generator
+    exc : Excitation, optional
+    orientation : str
+        Shaker orientation (thesis A-F).
+    f_min, f_max : float
+        Band of the mode extraction [Hz].
+
+    Returns
+    -------
+    ModalTest
+        Identified modes against the model's, matched by frequency and MAC;
+        :meth:`ModalRecord.from_test` makes its ``modal.json`` record.
+    """
     exc = exc or Excitation()
     rig = build_rig(model, modal_posture(), orientation=orientation, accelerometers=MODAL_LOCATIONS)
     lin = linear_model(rig)
@@ -414,7 +462,21 @@ def collection_run(
     orientation: str = "A",
     progress: Callable[[str], None] | None = None,
 ) -> dict[int, TestData]:
-    """End-effector triaxial inertance FRFs at the 12 vibration postures."""
+    """End-effector triaxial inertance FRFs at the 12 vibration postures.
+
+    Parameters
+    ----------
+    model : RobotModel
+    rng : numpy.random.Generator
+    exc : Excitation, optional
+    orientation : str
+    progress : callable, optional
+
+    Returns
+    -------
+    dict of int to TestData
+        By static plan posture number (:data:`COLLECTION_POSTURES`).
+    """
     exc = exc or Excitation()
     plan = a4_posture_plan()
     out = {}

@@ -178,22 +178,34 @@ class PostureRecord:
         ratio[(g2 == 0) & np.isfinite(self.coherence)] = np.inf
         return np.sqrt(ratio)
 
+    @property
+    def coherence_share(self) -> float:
+        """Share of the output lines with coherence above 0.9."""
+        return float((self.coherence > 0.9).mean())
+
+    @property
+    def magnitude_error_over_bound_rms(self) -> float:
+        """RMS over the coherent lines of ``| |H| - |H_exact| | / |H_exact|`` over its bound.
+
+        The bound is :meth:`random_error`, one standard deviation of the
+        relative magnitude error: ~1 for an honest FRF estimate.
+        """
+        ok = self.coherence > 0.9
+        rel = np.abs(np.abs(self.inertance) - np.abs(self.exact)) / np.abs(self.exact)
+        return float(np.sqrt(np.mean((rel[ok] / self.random_error()[ok]) ** 2)))
+
     def to_json(self) -> dict[str, Any]:
         """The posture's entry of the vibration summary.
 
         Returns
         -------
         dict
-            ``coherence_above_0.9`` (share of output lines), the rms of the
-            magnitude error against the exact FRF over its random-error bound on
-            those lines, ``skip_periods``.
+            ``coherence_above_0.9`` (:attr:`coherence_share`),
+            ``magnitude_error_over_bound_rms``, ``skip_periods``.
         """
-        ok = self.coherence > 0.9
-        rel = np.abs(np.abs(self.inertance) - np.abs(self.exact)) / np.abs(self.exact)
-        re = self.random_error()
         return {
-            "coherence_above_0.9": float(ok.mean()),
-            "magnitude_error_over_bound_rms": float(np.sqrt(np.mean((rel[ok] / re[ok]) ** 2))),
+            "coherence_above_0.9": self.coherence_share,
+            "magnitude_error_over_bound_rms": self.magnitude_error_over_bound_rms,
             "skip_periods": self.skip_periods,
         }
 

@@ -24,9 +24,9 @@ from bench.dynamics.model import A4_VIBRATION_COMPLIANCE
 from bench.robot.a4 import a4_nominal
 from bench.vibration.session import decompose_session, parameter_spectra, vibration_session
 from bench.vibration.shaker_test import Excitation
-from calib.history.store import open_store
+from calib.history.store import ChangeFlag, open_store
 
-__all__ = ["WearScenario", "run_wear_scenario"]
+__all__ = ["WearResult", "WearScenario", "run_wear_scenario"]
 
 NAMES = ("a2", "b2", "c2")
 
@@ -38,8 +38,9 @@ class WearScenario:
     Attributes
     ----------
     months : int
+        Monthly sessions (months ``0 .. months - 1``, 0-based).
     onset : int
-        First degraded month (months before it are healthy).
+        First degraded month, 0-based (months before it are healthy).
     stiffness_loss, damping_loss : float
         Relative loss per degraded month of the radial bearing stiffness and damping.
     postures : tuple of int
@@ -72,6 +73,29 @@ class WearScenario:
         return self.onset if self.baseline is None else self.baseline
 
 
+@dataclass(frozen=True)
+class WearResult:
+    """What the wear scenario found.
+
+    Attributes
+    ----------
+    flags : tuple of ChangeFlag
+        :meth:`calib.history.store.HistoryStore.flag_changes` against the first
+        ``baseline`` months (which are not tested), in time order.
+    onset : int
+        First degraded month, 0-based.
+    baseline : int
+        Months in the baseline.
+    sessions : int
+        Sessions recorded.
+    """
+
+    flags: tuple[ChangeFlag, ...]
+    onset: int
+    baseline: int
+    sessions: int
+
+
 def _compliance(month: int, sc: WearScenario):
     worn = max(0, month - sc.onset + 1)
     out = []
@@ -92,7 +116,7 @@ def run_wear_scenario(
     seed: int = 7,
     sc: WearScenario | None = None,
     progress: Callable[[str], None] | None = None,
-) -> dict:
+) -> WearResult:
     """Simulate the monthly sessions into a history store and test it for changes.
 
     Parameters
@@ -107,11 +131,7 @@ def run_wear_scenario(
 
     Returns
     -------
-    dict
-        ``flags``: ``(taken_at, parameter, freq_hz, z)`` per spectrum flag of
-        :meth:`calib.history.store.HistoryStore.flag_changes` with the first
-        ``baseline`` months as the baseline (they are not tested); ``onset``
-        (months ``0 .. onset - 1`` are healthy, 0-based); ``baseline``; ``sessions``.
+    WearResult
     """
     sc = sc or WearScenario()
     rng = np.random.default_rng(seed)
@@ -138,9 +158,4 @@ def run_wear_scenario(
             label=f"month {month + 1}",
         )
     flags = store.flag_changes(model, baseline=sc.baseline_months)
-    return {
-        "flags": [(f.taken_at, f.parameter, f.freq_hz, f.z) for f in flags],
-        "onset": sc.onset,
-        "baseline": sc.baseline_months,
-        "sessions": len(store.sessions(model)),
-    }
+    return WearResult(tuple(flags), sc.onset, sc.baseline_months, len(store.sessions(model)))

@@ -1,0 +1,137 @@
+"""The static campaign's summary record read as figures and as Markdown.
+
+``summary.json`` (``calbench-static-summary/1``, lengths in inches) is what
+:meth:`bench.static.records.StaticCampaignResult.summary` returns and what a
+resumed job reads back; :func:`summary_markdown` renders it (``summary.md``,
+what ``calbench static`` prints), :func:`run_figures` and
+:func:`significant_changes` read it into typed figures.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["RunFigures", "run_figures", "significant_changes", "summary_markdown"]
+
+
+@dataclass(frozen=True)
+class RunFigures:
+    """The figures of one run that ``summary.json`` records (file length unit: in).
+
+    Attributes
+    ----------
+    description : str
+    sigma_r_in : float
+        Position residual sigma [in].
+    holdout_rms_before_in, holdout_rms_after_in : float
+        Held-out RMS error with the nominal and the identified model [in].
+    noise_floor_in : float
+        Expected held-out RMS of a complete model [in].
+    chi2, dof, p_value : float, int, float
+        Noise check against the declared noise.
+    flagged : bool
+        ``p_value < 1e-3``.
+    """
+
+    description: str
+    sigma_r_in: float
+    holdout_rms_before_in: float
+    holdout_rms_after_in: float
+    noise_floor_in: float
+    chi2: float
+    dof: int
+    p_value: float
+    flagged: bool
+
+    @classmethod
+    def from_json(cls, r: Mapping[str, Any]) -> RunFigures:
+        """From a run entry of ``summary.json["runs"]``."""
+        return cls(**{k: r[k] for k in cls.__dataclass_fields__})
+
+
+def run_figures(summary: Mapping[str, Any]) -> dict[str, RunFigures]:
+    """The :class:`RunFigures` of every run of a ``summary.json`` record, by run name."""
+    return {name: RunFigures.from_json(r) for name, r in summary["runs"].items()}
+
+
+def significant_changes(summary: Mapping[str, Any]) -> dict[str, tuple[str, ...]]:
+    """The significant parameters of every comparison (``"I->II"``, ...) of a summary record."""
+    return {k: tuple(v["significant"]) for k, v in summary["changes"].items()}
+
+
+def summary_markdown(s: Mapping[str, Any]) -> str:
+    """The summary record as a Markdown report (``summary.md``, what ``calbench static`` prints).
+
+    Parameters
+    ----------
+    s : dict
+        A ``calbench-static-summary/1`` record (:meth:`StaticCampaignResult.summary`).
+
+    Returns
+    -------
+    str
+    """
+    c = s["config"]
+    lines = [
+        f"# Virtual static campaign (seed {c['seed']}, scenario {c['scenario']}, plan {c['plan']})",
+        "",
+        "## Preliminary runs",
+        "",
+        f"- CMA repeatability: {s['preliminary']['cma']['std_per_axis_in']:.4f} in per axis "
+        "(thesis +/- 0.001 in)",
+        f"- robot repeatability, one-way approach: "
+        f"{s['preliminary']['robot_one_way']['std_per_axis_in']:.4f} in (thesis +/- 0.002 in)",
+        f"- robot repeatability, random approach: "
+        f"{s['preliminary']['robot_random']['std_per_axis_in']:.4f} in (thesis +/- 0.008 in)",
+    ]
+    w = s["preliminary"]["warmup"]
+    if w:
+        lines.append(
+            f"- warm-up: {w['max_error_in']:.4f} in from cold to warm (thesis +/- 0.010 "
+            f"in), time constant {w['time_constant_s'] / 60:.0f} min fitted "
+            f"({w['true_time_constant_s'] / 60:.0f} min true)"
+        )
+    lines += [
+        "",
+        "## Runs (automatic base set, declared noise)",
+        "",
+        "| run | sigma_r [in] | max abs z vs expected | held-out RMS before -> after [in] "
+        "| noise floor [in] | chi2 / dof | p | flagged |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, r in s["runs"].items():
+        lines.append(
+            f"| {name} | {r['sigma_r_in']:.5f} | {r['max_abs_z_vs_expected']:.2f} | "
+            f"{r['holdout_rms_before_in']:.4f} -> {r['holdout_rms_after_in']:.5f} | "
+            f"{r['noise_floor_in']:.5f} | {r['chi2']:.1f} / {r['dof']} | {r['p_value']:.3g} | "
+            f"{'yes' if r['flagged'] else 'no'} |"
+        )
+    lines += ["", "## Changes between runs", ""]
+    for key, ch in s["changes"].items():
+        sig = ch["significant"]
+        detail = ", ".join(
+            f"{n} {ch['parameters'][n]['delta']:+.4g} (z {ch['parameters'][n]['z']:.1f}, "
+            f"expected {ch['parameters'][n]['expected_delta']:+.4g})"
+            for n in sig
+        )
+        lines.append(f"- {key} ({ch['what']}): {detail or 'no significant change'}")
+    cr = s["correction"]
+    lines += [
+        "",
+        "## Correction (calibrated inverse kinematics, run I model)",
+        "",
+        f"- RMS error on 30 requested targets: {cr['rms_before_in']:.4f} in with the "
+        f"nominal controller, {cr['rms_after_in']:.5f} in calibrated "
+        f"({cr['improvement']:.0f}x better)",
+        f"- what remains: encoder quantization {cr['quantization_in']:.5f} in RMS, CMA "
+        f"noise {cr['cma_noise_3d_in']:.5f} in RMS (3-D)"
+        + ("" if cr["servo_jitter"] is None else ", servo holding jitter, backlash and compliance"),
+        "",
+        f"Timing: {s['timing']['total_s']:.1f} s total, MuJoCo and instruments "
+        f"{s['timing']['mujoco_s']:.1f} s, identification "
+        f"{s['timing']['identification_s']:.1f} s.",
+        "",
+    ]
+    return "\n".join(lines)
