@@ -16,7 +16,6 @@ import json
 import re
 import sqlite3
 
-import numpy as np
 import pytest
 
 import bench.vibration.campaign
@@ -139,6 +138,7 @@ def test_wear_command_with_its_defaults(tmp_path, capsys):
     assert main(["wear", "--out", str(tmp_path / "w.sqlite"), "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "8 monthly sessions; the radial bearing degrades from month 5 on"
-    flagged = [ln for ln in lines[1:] if ln.startswith("  flagged")]
-    assert flagged and all(" a2 " in ln or " b2 " in ln for ln in flagged)
-    assert np.all([int(ln[14:16]) >= 5 for ln in flagged])
+    flagged = [re.fullmatch(r"  flagged 2027-(\d\d): (\w+) at .*", ln) for ln in lines[1:]]
+    assert flagged and all(flagged)
+    assert {m.group(2) for m in flagged} <= {"a2", "b2"}
+    assert min(int(m.group(1)) for m in flagged) >= 5  # the months of the baseline: 1-4
