@@ -15,35 +15,64 @@ file has a UFF dataset 58 twin (``*.uff``) for modal-analysis tools.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import asdict
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from bench.dynamics import TABLE_3_1_HZ
-from bench.report.figures import _plt, save_figure
+from bench.report.figures import new_figure, save_figure
 from bench.robot.a4 import a4_nominal
 from bench.static.synthetic import perturb
 from bench.vibration.experiments import (
     COLLECTION_POSTURES,
+    ModalRecord,
+    Separation,
     collection_run,
     modal_test,
     preliminary_tests,
 )
 from bench.vibration.shaker_test import Excitation, ShakerRecording
 from calib.frf.uff58 import write_uff58
-from calib.io.files import atomic_output, write_json
-from calib.static.results import code_version, parameter_values
+from calib.io import atomic_output, write_json
+from calib.static.results import parameter_values
+from calib.version import code_version
 
-__all__ = ["plot_frfs", "run_modal", "run_vibration", "save_frf"]
+if TYPE_CHECKING:
+    from bench.vibration.session import PostureRecord
+
+__all__ = [
+    "PreliminaryGroup",
+    "VibrationCampaign",
+    "plot_frfs",
+    "run_modal",
+    "run_vibration",
+    "save_frf",
+]
 
 DEFAULT_SEED = 20261213
 _DIRS = {"x": 1, "y": 2, "z": 3}
 
 
 def save_frf(test: ShakerRecording, path: str | Path, *, seed: int, series: bool = True) -> Path:
-    """Write a test's FRFs (and time series) as ``.npz`` plus a UFF 58 twin, atomically."""
+    """Write a test's FRFs (and time series) as ``.npz`` plus a UFF 58 twin, atomically.
+
+    Parameters
+    ----------
+    test : ShakerRecording
+    path : str or Path
+        The ``.npz`` file (module docstring); the twin is ``path`` with ``.uff``.
+    seed : int
+        Recorded in the file.
+    series : bool
+        Include the time series ``force`` and ``accel``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     fields = dict(
         freq_hz=test.frf.freq_hz,
@@ -87,11 +116,26 @@ def save_frf(test: ShakerRecording, path: str | Path, *, seed: int, series: bool
 def plot_frfs(
     tests: list[ShakerRecording], labels: list[str], row: int, path: str | Path, title: str
 ) -> Path:
-    """Magnitude [dB re 1 m/s^2/N], phase and coherence of one output across tests."""
-    plt = _plt()
-    fig, axes = plt.subplots(
-        3, 1, figsize=(7, 7.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2]}
-    )
+    """Magnitude [dB re 1 m/s^2/N], phase and coherence of one output across tests.
+
+    Parameters
+    ----------
+    tests : list of ShakerRecording
+    labels : list of str
+        One legend entry per test.
+    row : int
+        Output row plotted.
+    path : str or Path
+        PNG file to write.
+    title : str
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    fig = new_figure((7, 7.5))
+    axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2]})
     for t, lab in zip(tests, labels, strict=True):
         f = t.frf.freq_hz[t.lines]
         H = t.frf.H[row, t.lines]
@@ -125,42 +169,105 @@ def run_modal(
     seed: int = DEFAULT_SEED,
     exc: Excitation | None = None,
     progress: Callable[[str], None] | None = None,
-) -> dict:
-    """The modal test; writes ``modal.json`` at ``out`` (a file path) and returns it."""
+) -> ModalRecord:
+    """The modal test (``calbench modal``).
+
+    Parameters
+    ----------
+    out : str or Path
+        ``modal.json`` to write (:meth:`ModalRecord.to_json`); its FRFs go
+        beside it as ``<stem>-frf.npz`` (and ``.uff``), without time series.
+    seed : int
+        Seed of the true robot and of the test's noise.
+    exc : Excitation, optional
+    progress : callable, optional
+
+    Returns
+    -------
+    ModalRecord
+        What was written.
+    """
     out = Path(out)
     truth, rng = _truth(seed)
+    exc = exc or Excitation()
     if progress:
         progress("modal test: 20 triaxial accelerometers, posture of Figure 3.6")
     mt = modal_test(truth, rng, exc=exc)
-    matched = {int(i): int(j) for i, j in mt.pairs}
-    record = {
-        "format": "calbench-modal/1",
-        "code_version": code_version(),
-        "seed": seed,
-        "frequencies_hz": mt.frequencies_hz.tolist(),
-        "damping_ratio": mt.damping_ratio.tolist(),
-        "truth_frequencies_hz": mt.model_frequencies_hz.tolist(),
-        "truth_damping_ratio": mt.model_damping_ratio.tolist(),
-        "thesis_frequencies_hz": list(TABLE_3_1_HZ),
-        "matches": [
-            {
-                "identified_hz": float(mt.frequencies_hz[i]),
-                "truth_hz": float(mt.model_frequencies_hz[j]),
-                "error_percent": float(
-                    100 * (mt.frequencies_hz[i] / mt.model_frequencies_hz[j] - 1)
-                ),
-                "mac": float(m),
-            }
-            for (i, j), m in zip(mt.pairs, mt.mac_diagonal, strict=True)
-        ],
-        "unmatched_truth_hz": [
-            float(f) for j, f in enumerate(mt.model_frequencies_hz) if j not in matched.values()
-        ],
-        "excitation": asdict(exc or Excitation()),
-    }
-    write_json(record, out)
+    record = ModalRecord.from_test(mt, seed=seed, excitation=exc)
+    record.write(out)
     save_frf(mt.test, out.with_name(out.stem + "-frf.npz"), seed=seed, series=False)
     return record
+
+
+@dataclass(frozen=True, eq=False)
+class PreliminaryGroup:
+    """One group of preliminary tests (thesis Figures 3.7-3.9).
+
+    Attributes
+    ----------
+    labels : tuple of str
+        One per test.
+    separation : Separation
+        Of their local-y response at location 16.
+    thesis : str
+        What the thesis saw.
+    """
+
+    labels: tuple[str, ...]
+    separation: Separation
+    thesis: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The group's entry of the vibration summary."""
+        sep = self.separation
+        return {
+            "labels": list(self.labels),
+            "max_db": sep.max_db,
+            "typical_db": sep.typical_db,
+            "where_hz": sep.where_hz,
+            "thesis": self.thesis,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class VibrationCampaign:
+    """What ``calbench vibration`` produced.
+
+    Attributes
+    ----------
+    seed : int
+    excitation : Excitation
+    preliminary : dict of str to PreliminaryGroup
+        ``servos``, ``power``, ``orientation`` (empty without the preliminary tests).
+    postures : dict of int to PostureRecord
+        By static plan posture number.
+    wall_time_s : float
+    """
+
+    seed: int
+    excitation: Excitation
+    preliminary: Mapping[str, PreliminaryGroup]
+    postures: Mapping[int, PostureRecord]
+    wall_time_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``calbench-vibration/1`` record (``summary.json``)."""
+        return {
+            "format": "calbench-vibration/1",
+            "code_version": code_version(),
+            "seed": self.seed,
+            "excitation": asdict(self.excitation),
+            "preliminary": {k: g.to_json() for k, g in self.preliminary.items()},
+            "postures": {str(k): r.to_json() for k, r in self.postures.items()},
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+_THESIS = {
+    "servos": "max about 4 dB (12-13 Hz), typical < 2 dB",
+    "power": "max about 5 dB (15-22 Hz), typical < 3 dB",
+    "orientation": "10 to 40 dB",
+}
 
 
 def run_vibration(
@@ -170,22 +277,33 @@ def run_vibration(
     exc: Excitation | None = None,
     preliminary: bool = True,
     progress: Callable[[str], None] | None = None,
-) -> dict:
-    """Preliminary tests and the 12-posture data collection run, into folder ``out``."""
+) -> VibrationCampaign:
+    """Preliminary tests and the 12-posture data collection run (``calbench vibration``).
+
+    Parameters
+    ----------
+    out : str or Path
+        Folder: ``truth.json``, ``preliminary-<group>.png``, ``posture-<k>.npz``
+        (and ``.uff``), ``posture-05-x.png``, ``summary.json``.
+    seed : int
+    exc : Excitation, optional
+    preliminary : bool
+        Run the preliminary tests (servos, power, orientation) first.
+    progress : callable, optional
+
+    Returns
+    -------
+    VibrationCampaign
+        ``to_json()`` is the ``calbench-vibration/1`` summary written.
+    """
+    from bench.vibration.session import PostureRecord
+
     say = progress or (lambda m: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     truth, rng = _truth(seed)
     exc = exc or Excitation()
-    summary: dict = {
-        "format": "calbench-vibration/1",
-        "code_version": code_version(),
-        "seed": seed,
-        "excitation": asdict(exc),
-        "preliminary": {},
-        "postures": {},
-    }
     write_json(
         {
             "format": "calbench-truth/1",
@@ -196,15 +314,9 @@ def run_vibration(
         },
         out / "truth.json",
     )
+    groups = {}
     if preliminary:
-        pre = preliminary_tests(truth, rng, exc=exc, progress=say)
-        thesis = {
-            "servos": "max about 4 dB (12-13 Hz), typical < 2 dB",
-            "power": "max about 5 dB (15-22 Hz), typical < 3 dB",
-            "orientation": "10 to 40 dB",
-        }
-        for name, group in pre.items():
-            sep = group["separation"]
+        for name, group in preliminary_tests(truth, rng, exc=exc, progress=say).items():
             row = group["tests"][0].accel_names.index("loc16.y")
             plot_frfs(
                 group["tests"],
@@ -213,25 +325,15 @@ def run_vibration(
                 out / f"preliminary-{name}.png",
                 f"Preliminary test: {name} (location 16, local y)",
             )
-            summary["preliminary"][name] = {
-                "labels": group["labels"],
-                "max_db": sep.max_db,
-                "typical_db": sep.typical_db,
-                "where_hz": sep.where_hz,
-                "thesis": thesis[name],
-            }
+            groups[name] = PreliminaryGroup(
+                tuple(group["labels"]), group["separation"], _THESIS[name]
+            )
     say("data collection: 12 postures")
     tests = collection_run(truth, rng, exc=exc, progress=say)
+    records = {}
     for k, t in tests.items():
         save_frf(t, out / f"posture-{k:02d}.npz", seed=seed)
-        ok = t.frf.coherence[:, t.lines] > 0.9
-        rel = np.abs(np.abs(t.frf.H[:, t.lines]) - np.abs(t.exact)) / np.abs(t.exact)
-        re = t.frf.random_error()[:, t.lines]
-        summary["postures"][str(k)] = {
-            "coherence_above_0.9": float(ok.mean()),
-            "magnitude_error_over_bound_rms": float(np.sqrt(np.mean((rel[ok] / re[ok]) ** 2))),
-            "skip_periods": t.skip_periods,
-        }
+        records[k] = PostureRecord.from_test(k, t)
     first = tests[COLLECTION_POSTURES[0]]
     plot_frfs(
         [first],
@@ -240,6 +342,6 @@ def run_vibration(
         out / "posture-05-x.png",
         "End-effector inertance, x (simulated test vs exact)",
     )
-    summary["wall_time_s"] = time.perf_counter() - t0
-    write_json(summary, out / "summary.json")
-    return summary
+    result = VibrationCampaign(seed, exc, groups, records, time.perf_counter() - t0)
+    write_json(result.to_json(), out / "summary.json")
+    return result

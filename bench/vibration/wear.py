@@ -21,15 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from bench.dynamics import A4_VIBRATION_COMPLIANCE
-from bench.robot.a4 import a4_nominal, a4_posture_plan
-from bench.vibration.calibration import posture_jacobian, world_receptance
-from bench.vibration.rig import EE_ACCELEROMETER, build_rig
-from bench.vibration.shaker_test import Excitation, run_test
-from calib.history import ParameterSpectrum, open_store
-from calib.vibration.decompose import decompose
-from calib.vibration.postures import stack_postures
+from bench.robot.a4 import a4_nominal
+from bench.vibration.session import decompose_session, parameter_spectra, vibration_session
+from bench.vibration.shaker_test import Excitation
+from calib.history import ChangeFlag, open_store
 
-__all__ = ["WearScenario", "run_wear_scenario"]
+__all__ = ["WearResult", "WearScenario", "run_wear_scenario"]
 
 NAMES = ("a2", "b2", "c2")
 
@@ -41,13 +38,18 @@ class WearScenario:
     Attributes
     ----------
     months : int
+        Monthly sessions (months ``0 .. months - 1``, 0-based).
     onset : int
-        First degraded month (months before it are healthy).
+        First degraded month, 0-based (months before it are healthy).
     stiffness_loss, damping_loss : float
         Relative loss per degraded month of the radial bearing stiffness and damping.
     postures : tuple of int
         Static-plan postures of the monthly vibration tests.
     excitation : Excitation
+    baseline : int or None
+        Leading months that form the change detection's baseline (they are
+        not tested); None: all healthy months (``onset``). A baseline shorter
+        than ``onset`` leaves healthy months to test for false alarms.
     """
 
     months: int = 8
@@ -58,6 +60,40 @@ class WearScenario:
     excitation: Excitation = field(
         default_factory=lambda: Excitation(period_s=2.0, n_periods=2, n_realizations=3)
     )
+    baseline: int | None = None
+
+    def __post_init__(self) -> None:
+        k = self.onset if self.baseline is None else self.baseline
+        if not 1 <= k <= self.onset:
+            raise ValueError(f"baseline: 1 to onset ({self.onset}) months, got {k}")
+
+    @property
+    def baseline_months(self) -> int:
+        """Leading months of the baseline (``baseline``, or ``onset`` when None)."""
+        return self.onset if self.baseline is None else self.baseline
+
+
+@dataclass(frozen=True)
+class WearResult:
+    """What the wear scenario found.
+
+    Attributes
+    ----------
+    flags : tuple of ChangeFlag
+        :meth:`calib.history.HistoryStore.flag_changes` against the first
+        ``baseline`` months (which are not tested), in time order.
+    onset : int
+        First degraded month, 0-based.
+    baseline : int
+        Months in the baseline.
+    sessions : int
+        Sessions recorded.
+    """
+
+    flags: tuple[ChangeFlag, ...]
+    onset: int
+    baseline: int
+    sessions: int
 
 
 def _compliance(month: int, sc: WearScenario):
@@ -80,56 +116,46 @@ def run_wear_scenario(
     seed: int = 7,
     sc: WearScenario | None = None,
     progress: Callable[[str], None] | None = None,
-) -> dict:
-    """Simulate the monthly sessions into a history store and test it for changes."""
+) -> WearResult:
+    """Simulate the monthly sessions into a history store and test it for changes.
+
+    Parameters
+    ----------
+    store_path : str or Path
+        History store (SQLite) to record into; created if missing.
+    seed : int
+    sc : WearScenario, optional
+        Default :class:`WearScenario`.
+    progress : callable, optional
+        Called with ``"month <m>"`` before each month.
+
+    Returns
+    -------
+    WearResult
+    """
     sc = sc or WearScenario()
     rng = np.random.default_rng(seed)
     model = a4_nominal()
-    plan = a4_posture_plan()
     store = open_store(store_path)
     for month in range(sc.months):
         if progress:
             progress(f"month {month + 1}")
-        comp = _compliance(month, sc)
-        Js, Ys, Ws, freq = [], [], [], None
-        for k in sc.postures:
-            rig = build_rig(model, plan[k - 1], accelerometers=EE_ACCELEROMETER, compliance=comp)
-            t = run_test(rig, sc.excitation, rng)
-            freq = t.frf.freq_hz[t.lines]
-            Ys.append(world_receptance(t.frf.H[:, t.lines], t.accel_names, freq, rig))
-            Ws.append(
-                np.clip(
-                    t.frf.coherence[:, t.lines][[t.accel_names.index(f"ee.{c}") for c in "xyz"]],
-                    0,
-                    1,
-                )
-            )
-            Js.append(posture_jacobian(model, plan[k - 1], NAMES))
-        X, Y, W = stack_postures(Js, Ys, Ws)
-        dec = decompose(X, Y, weights=W, names=NAMES)
-        spectra = []
-        for n in NAMES:
-            sd = dec.std[dec.index(n)]
-            big = 1e3 * float(np.nanmax(np.abs(dec.spectrum(n))))
-            spectra.append(
-                ParameterSpectrum(
-                    n,
-                    freq,
-                    np.nan_to_num(dec.spectrum(n)),
-                    np.where(np.isfinite(sd) & (sd > 0), sd, big),
-                    "m/N",
-                )
-            )
+        records = vibration_session(
+            model,
+            model,
+            sc.postures,
+            sc.excitation,
+            rng,
+            names=NAMES,
+            compliance=_compliance(month, sc),
+        )
+        session = decompose_session(records, NAMES)
         store.record_session(
             model,
             taken_at=datetime(2027, 1 + month, 1, tzinfo=UTC),
-            spectra=spectra,
+            spectra=parameter_spectra(session, model),
             settings={"month": month, "seed": seed},
             label=f"month {month + 1}",
         )
-    flags = store.flag_changes(model, baseline=sc.onset)
-    return {
-        "flags": [(f.taken_at, f.parameter, f.freq_hz, f.z) for f in flags],
-        "onset": sc.onset,
-        "sessions": len(store.sessions(model)),
-    }
+    flags = store.flag_changes(model, baseline=sc.baseline_months)
+    return WearResult(tuple(flags), sc.onset, sc.baseline_months, len(store.sessions(model)))
