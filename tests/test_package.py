@@ -8,6 +8,7 @@ import importlib
 import json
 import os
 import pkgutil
+import re
 import subprocess
 import sys
 import tomllib
@@ -92,11 +93,42 @@ def test_lazy_facade_names_resolve_to_their_modules():
         calib.not_a_name  # noqa: B018
 
 
-def test_one_code_version():
-    from calib.static import results
+def _sources():
+    for pkg in ("calib", "bench"):
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            yield path, path.read_text(encoding="utf-8").splitlines()
 
-    assert results.code_version is code_version
+
+def test_one_code_version():
     assert code_version() == metadata.version("calbench")
+    others = [
+        f"{path.relative_to(ROOT)}:{i + 1}"
+        for path, lines in _sources()
+        for i, line in enumerate(lines)
+        if ("def code_version" in line or "metadata.version(" in line)
+        and path != ROOT / "calib" / "version.py"
+    ]
+    assert others == [], "code_version defined or computed outside calib/version.py"
+
+
+#: calls that write a file; each must go through calib.io.atomic
+_WRITES = re.compile(
+    r"\.write_text\(|\.write_bytes\(|open\([^)]*[\"'][wax]b?[\"']|savefig\(|np\.savez|mkstemp"
+)
+
+
+def test_every_file_is_written_through_the_atomic_writer():
+    bypass = []
+    for path, lines in _sources():
+        if path == ROOT / "calib" / "io" / "atomic.py":
+            continue
+        for i, line in enumerate(lines):
+            code = line.split("#", 1)[0]
+            if _WRITES.search(code) and not any(
+                "atomic_output" in prev for prev in lines[max(0, i - 3) : i + 1]
+            ):
+                bypass.append(f"{path.relative_to(ROOT)}:{i + 1}: {line.strip()}")
+    assert bypass == [], "\n".join(bypass)
 
 
 def test_package_data_is_inside_the_packages():

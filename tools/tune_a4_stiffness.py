@@ -13,9 +13,9 @@ Usage (from the repository root, with the project's venv)::
 
 How to update the constants: change the design table (or the targets and
 settings of ``tune_to_table_3_1``, or ``bench/robot/models/a4.xml``'s masses),
-run with ``--write``, review the diff of ``bench/dynamics/spec.py``, then run ``tests/test_tune_a4_stiffness.py``
-and ``tests/test_dynamics.py`` (the modal tests pin the resulting
-frequencies, dominances and sag). The exit status is 0 only when every target
+run with ``--write``, review the diff of ``bench/dynamics/spec.py``, then run
+``tests/test_tune_a4_stiffness.py`` and ``tests/test_dynamics.py`` (the modal tests pin
+the resulting frequencies, dominances and sag). The exit status is 0 only when every target
 is met.
 
 The method

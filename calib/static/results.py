@@ -27,11 +27,10 @@ from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 from calib.static.identify import CalibrationResult
 from calib.static.measurements import MeasurementSet
-from calib.version import code_version  # re-exported for the bench until it imports calib.version
+from calib.version import code_version
 
 __all__ = [
     "HoldoutCheck",
-    "code_version",
     "holdout_check",
     "parameter_values",
     "position_errors",
