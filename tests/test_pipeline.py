@@ -7,6 +7,7 @@ import json
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -251,3 +252,16 @@ def test_run_command_resumed_prints_the_readme_lines(quick_run, capsys, monkeypa
     assert re.fullmatch(rf"wrote {out}/report.html and summary.json \(\d+ s\)", lines[4])
     assert s["modal"]["format"] == MODAL_FORMAT and "error_percent" in s["modal"]["matches"][0]
     assert json.loads((out / "modal.json").read_text()) == s["modal"]
+
+
+@pytest.mark.slow
+def test_readme_main_job_lines_are_what_calbench_run_prints(tmp_path, capsys, monkeypatch):
+    # the README quotes what `calbench run` prints on the embedded default: the same
+    # lines, computed now (history path as the README's, relative to the working folder)
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--quiet"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = text.index("prints:\n\n```\nstatic: ") + len("prints:\n\n```\n")
+    readme = text[start : text.index("```\n", start)].splitlines()
+    assert readme == printed[: len(readme)]

@@ -419,3 +419,21 @@ def test_typed_result_is_what_the_folder_records_and_reads_back_exactly(tmp_path
     assert np.array_equal(exact.truth.vector(), res.truth.vector())
     assert np.array_equal(exact.final_model.vector(), res.final.model.vector())
     assert load_static_campaign(tmp_path / "nothing") is None
+
+
+def _readme_static_block() -> list[str]:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = text.index("What the static campaign prints:\n\n```\n") + len(
+        "What the static campaign prints:\n\n```\n"
+    )
+    return [line for line in text[start : text.index("```\n", start)].splitlines() if line]
+
+
+def test_readme_static_figures_are_the_default_campaigns_output(tmp_path):
+    # the README states what `calbench static` prints for the default seed: each of its
+    # lines must be a line of the campaign's own rendering, so the figures cannot go stale
+    printed = run_static_campaign(StaticCampaignConfig(), tmp_path).markdown().splitlines()
+    readme = _readme_static_block()
+    assert len(readme) >= 12
+    missing = [line for line in readme if line not in printed]
+    assert missing == []
