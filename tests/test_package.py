@@ -248,3 +248,29 @@ def test_a_non_editable_install_runs_from_another_folder(tmp_path):
     assert json.loads((work / "r.json").read_text(encoding="utf-8"))["converged"]
     where = cli([str(venv / "bin" / "python"), "-c", "import bench; print(bench.__file__)"])
     assert str(ROOT) not in where.stdout
+
+
+#: calib's sub-packages from the bottom layer up (docs/design.md, "Layers"): each may
+#: import only those before it (and the modules units, errors, validation, version)
+LAYERS = ("kinematics", "static", "io", "frf", "modal", "vibration", "history")
+_CALIB_IMPORT = re.compile(r"^\s*(?:from|import) calib\.([a-z_]+)", re.M)
+
+
+def test_calib_layers_import_downwards_only():
+    upward = []
+    for rank, layer in enumerate(LAYERS):
+        for path in sorted((ROOT / "calib" / layer).rglob("*.py")):
+            for target in _CALIB_IMPORT.findall(path.read_text(encoding="utf-8")):
+                if target in LAYERS and LAYERS.index(target) > rank:
+                    upward.append(f"{path.relative_to(ROOT)} imports calib.{target}")
+    assert upward == []
+
+
+def test_bench_is_never_imported_by_calib():
+    found = [
+        f"{path.relative_to(ROOT)}:{i + 1}"
+        for path in sorted((ROOT / "calib").rglob("*.py"))
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines())
+        if re.match(r"\s*(from|import) bench\b", line)
+    ]
+    assert found == []

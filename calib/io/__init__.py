@@ -5,15 +5,15 @@ returned is SI (m, rad).
 
 Modules: :mod:`~calib.io.model_toml` (``calbench-model/1``),
 :mod:`~calib.io.measurements_csv`, :mod:`~calib.io.result_json`,
-:mod:`~calib.io.atomic` (the one atomic writer), :mod:`~calib.io.values`
-(exact decimal conversion) and :mod:`~calib.io.text` (reading).
+:mod:`~calib.io.atomic` (the one atomic writer) and :mod:`~calib.io.text`
+(reading); the exact decimal conversion is in :mod:`calib.units`.
 """
 
 from calib.io.atomic import atomic_output, atomic_write_bytes, atomic_write_text
 from calib.io.measurements_csv import measurements_to_csv, read_measurements, write_measurements
 from calib.io.model_toml import MODEL_FORMAT, model_to_toml, read_model, write_model
 from calib.io.result_json import write_json
-from calib.io.values import file_value
+from calib.units import file_value
 
 __all__ = [
     "MODEL_FORMAT",

@@ -1,7 +1,7 @@
 """The measurement file: CSV of postures, sites, readings, positions and attitudes.
 
 Values are in the model file's units in the file and SI in the
-:class:`MeasurementSet`, converted exactly (:mod:`calib.io.values`). Bad input
+:class:`MeasurementSet`, converted exactly (:mod:`calib.units`). Bad input
 raises :class:`CalibInputError` with file and line. Writes are atomic
 (:mod:`calib.io.atomic`).
 """
@@ -20,10 +20,10 @@ import numpy as np
 from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel
 from calib.static.measurements import MeasurementSet
+from calib.units import format_value, to_si
 
 from .atomic import atomic_write_text
 from .text import read_text
-from .values import format_value, to_si
 
 __all__ = ["measurements_to_csv", "read_measurements", "write_measurements"]
 

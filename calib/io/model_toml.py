@@ -1,6 +1,6 @@
 """The robot model file: ``calbench-model/1`` TOML, read and written in the model's units.
 
-Numbers are converted exactly (:mod:`calib.io.values`), so ``read_model(write_model(m))``
+Numbers are converted exactly (:mod:`calib.units`), so ``read_model(write_model(m))``
 is bit-identical. Bad input raises :class:`CalibInputError` with file and line.
 Writes are atomic (:mod:`calib.io.atomic`).
 """
@@ -26,10 +26,10 @@ from calib.kinematics.model import (
     RobotModel,
     Site,
 )
+from calib.units import format_value, to_si
 
 from .atomic import atomic_write_text
 from .text import read_text
-from .values import format_value, to_si
 
 __all__ = ["MODEL_FORMAT", "model_to_toml", "read_model", "write_model"]
 

@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 
 from calib.errors import CalibInputError
-from calib.io import file_value
 from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 from calib.static.identify import CalibrationResult
 from calib.static.measurements import MeasurementSet
+from calib.units import file_value
 from calib.version import code_version
 
 __all__ = [
