@@ -176,7 +176,7 @@ def test_frf_files_round_trip(rig, lin, tmp_path):
 def test_modal_test_recovers_the_model_modes(tmp_path):
     from bench.vibration.campaign import run_modal
 
-    rec = run_modal(tmp_path / "modal.json", seed=1)
+    rec = run_modal(tmp_path / "modal.json", seed=1).to_json()
     assert {
         "frequencies_hz",
         "damping_ratio",
