@@ -64,12 +64,9 @@ def class_problems(cls) -> list[str]:
     if not (cls.__doc__ or "").strip():
         return ["GL08 no docstring"]
     doc = docscrape.ClassDoc(cls, config={"show_class_members": False})
-    documented = {
-        n.strip()
-        for section in ("Parameters", "Attributes", "Other Parameters")
-        for item in doc[section]
-        for n in item.name.split(",")
-    }
+    items = [item for s in ("Parameters", "Attributes", "Other Parameters") for item in doc[s]]
+    documented = {n.strip() for item in items for n in item.name.split(",")}
+    undescribed = [item.name for item in items if not "".join(item.desc).strip()]
     if dataclasses.is_dataclass(cls):
         wanted = [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
     else:
@@ -83,7 +80,10 @@ def class_problems(cls) -> list[str]:
         if cls.__init__ is object.__init__:
             wanted = []
     missing = [w for w in wanted if w not in documented]
-    return [f"PR01 not documented: {', '.join(missing)}"] if missing else []
+    out = [f"PR01 not documented: {', '.join(missing)}"] if missing else []
+    if undescribed:
+        out.append(f"PR07 no description: {', '.join(undescribed)}")
+    return out
 
 
 def test_every_public_function_and_class_has_a_complete_numpydoc():

@@ -308,3 +308,39 @@ def test_chain_frames_match_explicit_product(which):
             assert_allclose(frames.T_world_slot[i + 1, q], T, rtol=0, atol=1e-13)
         T = T @ shape_matrix(model.shape[-1])
         assert_allclose(frames.T_world_slot[-1, q], T, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("joints", ["RRPR", "PRRP"])
+def test_joint_jacobian_against_central_differences(joints):
+    # the IK and the posture conditioning use d(site, attitude)/d(theta): check both row
+    # blocks against central differences of the forward kinematics, R and P joints
+    from calib.kinematics.chain import chain_frames
+    from calib.kinematics.jacobian import joint_jacobian
+    from calib.kinematics.transforms import euler_rate_matrix, euler_zyx_from_matrix
+
+    rng = np.random.default_rng(4)
+    shape = rng.normal(scale=0.3, size=(5, 6))
+    model = RobotModel(
+        "j", joints, shape, np.zeros(4), np.ones(4), sites=(Site("tip", 5, [0.1, -0.2, 0.05]),)
+    )
+    theta = rng.normal(scale=0.5, size=(3, 4))
+    p, R, J = joint_jacobian(model, theta, "tip")
+    h = 1e-6
+    for j in range(4):
+        tp, tm = theta.copy(), theta.copy()
+        tp[:, j] += h
+        tm[:, j] -= h
+        pp, Rp, _ = joint_jacobian(model, tp, "tip")
+        pm, Rm, _ = joint_jacobian(model, tm, "tip")
+        np.testing.assert_allclose(J[:, :3, j], (pp - pm) / (2 * h), atol=1e-8)
+        # angular velocity from the Euler-angle rates: omega = E(phi) dphi
+        dphi = (euler_zyx_from_matrix(Rp) - euler_zyx_from_matrix(Rm)) / (2 * h)
+        omega = np.einsum("nij,nj->ni", euler_rate_matrix(euler_zyx_from_matrix(R)), dphi)
+        np.testing.assert_allclose(J[:, 3:, j], omega, atol=1e-7)
+    assert np.allclose(
+        p,
+        chain_frames(model, theta).T_world_slot[5, :, :3, 3]
+        + np.einsum(
+            "nij,j->ni", chain_frames(model, theta).T_world_slot[5, :, :3, :3], [0.1, -0.2, 0.05]
+        ),
+    )

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from calib.kinematics.chain import ChainFrames, chain_frames
+from calib.kinematics.jacobian import joint_jacobian
 from calib.kinematics.model import RobotModel, Site
 from calib.kinematics.transforms import euler_zyx_from_matrix
 from calib.static.measurements import MeasurementSet
@@ -143,15 +144,9 @@ def simulation_postures(
         raise ValueError(f"n: expected a whole number of postures >= 1, got {n!r}")
     lo, span = lim[:, 0], lim[:, 1] - lim[:, 0]
     theta = lo + span * rng.random((40 * int(n), model.n_joints))
-    fr, T = flange_frames(model, theta)
-    p = T[:, :3, 3]
-    z = fr.T_world_joint[:, :, :3, 2].transpose(1, 0, 2)  # (N, joints, 3)
-    o = fr.T_world_joint[:, :, :3, 3].transpose(1, 0, 2)
-    rev = np.array([j == "R" for j in model.joints])[None, :, None]
-    Jv = np.where(rev, np.cross(z, p[:, None] - o), z)
-    Jw = np.where(rev, z, 0.0)
-    s = np.linalg.svd(np.concatenate([Jv / _REACH, Jw], axis=2), compute_uv=False)
-    phi = euler_zyx_from_matrix(T[:, :3, :3])
+    _, R, J = joint_jacobian(model, theta, FLANGE)  # (N, 6, joints)
+    s = np.linalg.svd(np.concatenate([J[:, :3] / _REACH, J[:, 3:]], axis=1), compute_uv=False)
+    phi = euler_zyx_from_matrix(R)
     good = theta[(s[:, -1] > min_sv) & (np.abs(np.cos(phi[:, 1])) > min_cos_pitch)]
     if len(good) < n:
         raise ValueError(

@@ -32,6 +32,7 @@ class ChainFrames:
     theta : array, shape (N, n)
         Joint variables [rad] or [m].
     readings : array, shape (N, n)
+        Transducer readings ``V`` per posture.
     """
 
     T_world_slot: np.ndarray

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.kinematics.chain import chain_frames
+from calib.kinematics.jacobian import joint_jacobian
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import wrap_angle
 
@@ -33,45 +33,15 @@ class IKResult:
         Remaining position error [m] (plus attitude error [rad] when an
         attitude was requested).
     converged : array of bool, shape (N,)
+        Whether each target was reached within the tolerance.
     iterations : int
+        Newton iterations taken (the largest over the targets).
     """
 
     theta: np.ndarray
     error: np.ndarray
     converged: np.ndarray
     iterations: int
-
-
-def _site_jacobian(model: RobotModel, theta: np.ndarray, site: str):
-    """Position of a site and its Jacobian w.r.t. the joint variables."""
-    s = model.site(site)
-    n = model.n_joints
-    V = (theta - model.theta0) / model.k  # readings of a linear transducer (d theta = d theta0)
-    lin = model.with_vector(model.vector())
-    if lin.poly.size:
-        lin = RobotModel(
-            model.name,
-            model.joints,
-            model.shape,
-            model.theta0,
-            model.k,
-            sites=model.sites,
-            length_unit=model.length_unit,
-            angle_unit=model.angle_unit,
-        )
-    fr = chain_frames(lin, V)
-    T = fr.T_world_slot[s.link]
-    p = T[:, :3, :3] @ s.xyz + T[:, :3, 3]
-    J = np.zeros((len(theta), 6, n))
-    for j in range(min(n, s.link)):
-        Tj = fr.T_world_joint[j]
-        z, o = Tj[:, :3, 2], Tj[:, :3, 3]
-        if model.joints[j] == "R":
-            J[:, :3, j] = np.cross(z, p - o)
-            J[:, 3:, j] = z
-        else:
-            J[:, :3, j] = z
-    return p, T[:, :3, :3], J
 
 
 def inverse_kinematics(
@@ -123,7 +93,7 @@ def inverse_kinematics(
     N = len(theta)
     lam = 1e-6
     for it in range(1, max_iter + 1):
-        p, R, J = _site_jacobian(model, theta, site)
+        p, R, J = joint_jacobian(model, theta, site)
         err = p_target - p
         rows = [err]
         Js = [J[:, :3]]
@@ -155,7 +125,7 @@ def inverse_kinematics(
         step = np.linalg.solve(AtA + lam * scale * np.eye(A.shape[2]), Ate[..., None])[..., 0]
         big = np.max(np.abs(step), axis=1, keepdims=True)
         theta = theta + step * np.minimum(1.0, max_step / np.maximum(big, 1e-300))
-    p, R, _ = _site_jacobian(model, theta, site)
+    p, R, _ = joint_jacobian(model, theta, site)
     sq = np.sum((p_target - p) ** 2, axis=1)
     return IKResult(theta, np.sqrt(sq), sq < tol**2, max_iter)
 

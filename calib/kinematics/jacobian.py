@@ -25,7 +25,13 @@ from calib.kinematics.chain import ChainFrames, chain_frames, site_positions
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import rot_y, rot_z
 
-__all__ = ["parameter_twists", "point_jacobian", "site_jacobian", "site_positions"]
+__all__ = [
+    "joint_jacobian",
+    "parameter_twists",
+    "point_jacobian",
+    "site_jacobian",
+    "site_positions",
+]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -217,3 +223,60 @@ def site_jacobian(
     frames = chain_frames(model, V)
     _, dp = point_jacobian(model, frames, parameter_twists(model, frames), est, np.arange(N), names)
     return dp
+
+
+def joint_jacobian(
+    model: RobotModel, theta: np.ndarray, site: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position and attitude of a site and their Jacobian w.r.t. the joint variables.
+
+    A change of ``theta_j`` moves the chain as one of ``theta0_j`` does, so the
+    joint twists are the ``theta0`` columns of :func:`parameter_twists`: the
+    site moves by ``omega x p + v`` and turns by ``omega``.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The chain (a polynomial transducer model is ignored: only ``theta`` counts).
+    theta : array, shape (N, n)
+        Joint variables [rad] or [m].
+    site : str
+        The site whose motion is wanted.
+
+    Returns
+    -------
+    p : array, shape (N, 3)
+        Site positions [m].
+    R : array, shape (N, 3, 3)
+        Attitudes of the site's link frame.
+    J : array, shape (N, 6, n)
+        ``d(p, attitude) / d theta``: position rows [m/rad, m/m], then the
+        angular-velocity rows [rad/rad, 0 for prismatic joints].
+    """
+    s = model.site(site)
+    n = model.n_joints
+    V = (theta - model.theta0) / model.k  # readings of a linear transducer (d theta = d theta0)
+    lin = model
+    if model.poly.size:
+        lin = RobotModel(
+            model.name,
+            model.joints,
+            model.shape,
+            model.theta0,
+            model.k,
+            sites=model.sites,
+            length_unit=model.length_unit,
+            angle_unit=model.angle_unit,
+        )
+    fr = chain_frames(lin, V)
+    T = fr.T_world_slot[s.link]
+    p = T[:, :3, :3] @ s.xyz + T[:, :3, 3]
+    twist, first = parameter_twists(lin, fr)
+    cols = slice(6 * (n + 1), 6 * (n + 1) + n)  # theta0_1 .. theta0_n
+    moves = first[cols] <= s.link  # joints before the site's link
+    omega = twist[:3, :, cols].transpose(1, 0, 2) * moves  # (N, 3, n)
+    v = twist[3:, :, cols].transpose(1, 0, 2) * moves
+    J = np.empty((len(theta), 6, n))
+    J[:, :3] = np.cross(omega, p[:, :, None], axisa=1, axisb=1, axisc=1) + v
+    J[:, 3:] = omega
+    return p, T[:, :3, :3], J

@@ -70,6 +70,7 @@ class Parameter:
     index : int
         Position in :meth:`RobotModel.vector`.
     quantity : Quantity
+        Physical quantity, which fixes the unit.
     slot : int
         Shape slot (1-based) for shape parameters, joint (1-based) for
         transducer parameters, site link slot for site coordinates.
@@ -93,6 +94,7 @@ class Site:
     Attributes
     ----------
     name : str
+        Unique name, without commas or surrounding spaces.
     link : int
         Shape slot 1..n+1 whose frame holds the point (see the module doc).
     xyz : array, shape (3,)
@@ -134,6 +136,7 @@ class RobotModel:
     Attributes
     ----------
     name : str
+        Name of the robot.
     joints : str
         One letter per joint, ``R`` (revolute) or ``P`` (prismatic).
     shape : array, shape (n + 1, 6)
@@ -145,6 +148,7 @@ class RobotModel:
     poly : array, shape (n, d)
         Coefficients of ``V ** 2 .. V ** (d + 1)`` (eq. 2.4 extended); ``d`` may be 0.
     sites : tuple of Site
+        Measurement sites (unique names).
     length_unit, angle_unit : str
         Units of the model file; used for display and files only.
     """

@@ -123,6 +123,7 @@ class CalibrationResult:
     status : Status
         Why Marquardt stopped; ``message`` says it in words.
     message : str
+        Why Marquardt stopped, in words.
     iterations : tuple of IterationLog
         ``x`` [SI] and ``ssq`` of the fitted objective (m^2, or dimensionless
         when whitened) of each accepted iteration.
@@ -135,17 +136,26 @@ class CalibrationResult:
     identifiability : IdentifiabilityReport
         At the solution.
     combinations : tuple of Combination
+        Identifiable combinations of the redundant groups, with values and
+        standard errors [SI].
     residuals : array, shape (n_res,)
         Unweighted residuals at the solution [m, rad].
     studentized : array, shape (n_res,)
+        Internally studentized residuals (dimensionless).
     outlier_threshold : float
+        Two-sided Bonferroni bound on ``|studentized|`` (5 % family-wise).
     outliers : tuple of Outlier
+        Calibration points whose studentized residual exceeds the bound.
     jacobian_method, loss : str
+        ``exact`` or ``numeric``; ``linear``, ``huber`` or ``cauchy``.
     robust_weights : array, shape (n_res,)
+        Final IRLS weights of the robust loss (ones for ``linear``).
     base_selection : IdentifiabilityReport, optional
         The analysis that chose the base set (automatic selection only).
     selection_note : str
+        How the estimated set was chosen, in words.
     warnings, site_notes : tuple of str
+        Conditioning and convergence warnings; verdicts on estimated sites.
     noise_check : NoiseCheck, optional
         Present when a noise was declared (whitened fit).
     """

@@ -37,6 +37,7 @@ class RedundantGroup:
     Attributes
     ----------
     names : tuple of str
+        Members of the group.
     null_dimension : int
         Number of independent directions the data cannot see.
     combinations : array, shape (n_comb, len(names))
@@ -146,7 +147,9 @@ class IdentifiabilityReport:
     column_norms : array, shape (n_params,)
         ``|X_j|`` in SI (the scaling ``D``).
     identifiable : array of bool, shape (n_params,)
+        Whether each parameter is determined by the data alone.
     groups : tuple of RedundantGroup
+        Groups of parameters that are redundant with each other.
     base : tuple of int
         Column indices of the chosen base set (QR with column pivoting).
     null_space : array, shape (n_params, n_params - rank)

@@ -60,6 +60,7 @@ class IterationLog:
     Attributes
     ----------
     iteration : int
+        0 for the initial estimates, then one per accepted step.
     x : array, shape (m,)
         Parameter values after the iteration [SI].
     ssq : float

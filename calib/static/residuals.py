@@ -51,6 +51,7 @@ class RowInfo:
         ``"r1" "r2" "r3"`` for position, ``"phi1" .. "phi3"`` for Euler
         angles, ``"R11" .. "R33"`` for matrix elements.
     is_position : array of bool, shape (n_res,)
+        True for position rows [m], False for attitude rows [rad].
     """
 
     point: np.ndarray

@@ -114,6 +114,7 @@ class Decomposition:
     Attributes
     ----------
     names : tuple of str, length n_params
+        The decomposed parameters, in column order.
     spectra : complex array, shape (n_params, n_freq)
         Parameter spectra [SI unit of the parameter per N: m/N, rad/N]. For
         redundant parameters the minimum-norm solution in column-scaled
