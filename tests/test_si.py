@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from bench.cli.main import main
+from calib.errors import CalibInputError
 from calib.io import read_measurements, read_model, write_measurements, write_model
 from calib.kinematics.chain import site_positions
 from calib.kinematics.jacobian import site_jacobian
@@ -37,6 +38,7 @@ from tests.models import rprprr_random
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "bench" / "examples" / "a4"
 MODEL, DATA = EXAMPLE / "model.toml", EXAMPLE / "data.csv"
+HOLDOUT = EXAMPLE / "holdout.csv"
 
 
 # -- site_jacobian against central differences ------------------------------------------
@@ -209,6 +211,22 @@ def test_identify_accepts_a_base_selection(tmp_path):
     assert res.estimated == auto.estimated == sel.indices
     np.testing.assert_array_equal(res.model.vector(), auto.model.vector())
     assert res.selection_note == auto.selection_note == sel.note
+
+
+def test_identify_refuses_a_base_selection_made_with_other_options():
+    model = read_model(MODEL)
+    data = read_measurements(DATA, model)
+    noise = NoiseModel(0.001 * INCH, 0.0, np.array([0.5 * DEG, 0.5 * DEG, 0.002 * INCH, 0.5 * DEG]))
+    sel = select_base(model, data, noise=noise)
+    assert identify(model, data, params=sel, noise=noise).estimated == sel.indices
+    with pytest.raises(CalibInputError, match="noise declaration"):
+        identify(model, data, params=sel)
+    plain = select_base(model, data)
+    with pytest.raises(CalibInputError, match="weights"):
+        identify(model, data, params=plain, site_weights={"ball1": 4.0})
+    other = read_measurements(HOLDOUT, model)
+    with pytest.raises(CalibInputError, match="calibration points"):
+        identify(model, other, params=plain)
 
 
 # -- unit invariance -----------------------------------------------------------------------

@@ -60,6 +60,35 @@ def _robust_weights(r: np.ndarray, loss: str) -> np.ndarray:
     return 1.0 / (1.0 + u**2)
 
 
+def _check_selection(selection: BaseSelection, probe: Problem, whitened: bool) -> None:
+    """Refuse a base set chosen on other data or with other fit options.
+
+    ``select_base`` and ``identify`` must see the same weighted problem, or the
+    chosen set may not be a base set of the fit (``calbench identifiability``
+    and ``calbench calibrate`` rely on this).
+    """
+    chosen = selection.problem
+    differences = []
+    if chosen.model.parameter_names != probe.model.parameter_names:
+        differences.append("model parameters")
+    if chosen.n_residuals != probe.n_residuals or not np.array_equal(
+        chosen.rows.point, probe.rows.point
+    ):
+        differences.append("calibration points or measured quantities")
+    elif not np.array_equal(chosen.row_weights, probe.row_weights):
+        differences.append("weights")
+    if chosen.attitude_form != probe.attitude_form:
+        differences.append("attitude form")
+    if selection.whitened != whitened:
+        differences.append("noise declaration")
+    if differences:
+        raise CalibInputError(
+            "params: the BaseSelection was chosen with other "
+            + ", ".join(differences)
+            + "; call select_base with the same data and options as identify"
+        )
+
+
 def identify(
     model: RobotModel,
     data: MeasurementSet,
@@ -156,6 +185,7 @@ def identify(
     if params is None:
         params = select_from_problem(probe, plain, jacobian, rank_rtol)
     if isinstance(params, BaseSelection):
+        _check_selection(params, probe, noise is not None)
         estimated = params.indices
         base_report, note = params.report, params.note
     elif isinstance(params, str):
