@@ -281,7 +281,8 @@ def test_csv_round_trip_of_arbitrary_floats(tmp_path, length_unit, angle_unit):
     units = {"length_unit": length_unit, "angle_unit": angle_unit}
     model = RobotModel("u", "RRPR", A4.shape, A4.theta0, A4.k, sites=A4.sites, **units)
     cio.write_measurements(data, model, tmp_path / "big.csv")
-    back = cio.read_measurements(tmp_path / "big.csv", model)
+    # arbitrary floats (up to 1e12 m): beyond the plausibility bounds on purpose
+    back = cio.read_measurements(tmp_path / "big.csv", model, check_plausible=False)
     for name in ("readings", "position", "attitude", "weight"):
         assert np.array_equal(getattr(back, name), getattr(data, name)), name
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from bench.cli.common import EXIT_NOT_CONVERGED, EXIT_OK, check_writable, progress
+from bench.cli.common import EXIT_NOT_CONVERGED, EXIT_OK, progress
+from bench.cli.outputs import Staged, check_outputs
 from calib.errors import CalibInputError
 
 __all__ = ["cmd_calibrate", "cmd_identifiability"]
@@ -14,7 +15,30 @@ __all__ = ["cmd_calibrate", "cmd_identifiability"]
 def _selection(args, model):
     if args.case is not None:
         return f"case:{args.case}"
-    return args.params
+    return _clip_ranges(args.params, model) if args.params is not None else None
+
+
+def _clip_ranges(spec: str, model) -> str:
+    """``spec`` with every range ending at the model's largest parameter number.
+
+    The same selection, answered at once: ``1-1000000000000`` is ``1-<last>``.
+    A range that starts beyond the last number names no parameter (an error).
+    """
+    import re
+
+    last = max(p.number for p in model.parameters)
+    items = []
+    for item in spec.split(","):
+        m = re.fullmatch(r"\s*(\d+)\s*-\s*(\d+)\s*", item)
+        if m and int(m.group(2)) > last:
+            if int(m.group(1)) > last:
+                raise CalibInputError(
+                    f"--params: range {item.strip()!r} names no parameter of this model "
+                    f"(the last number is {last})"
+                )
+            item = f"{m.group(1)}-{last}"
+        items.append(item)
+    return ",".join(items)
 
 
 def _load(args):
@@ -36,17 +60,9 @@ def _as_pose(model, data):
         raise CalibInputError(str(e)) from None
 
 
-def _weights(items: list[str], option: str) -> dict[str, float]:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        try:
-            out[key.strip()] = float(value)
-        except ValueError:
-            sep = ""
-        if not sep or not key.strip():
-            raise CalibInputError(f"{option} {item!r}: expected NAME=WEIGHT")
-    return out
+def _weights(items: list[tuple[str, float]], option: str) -> dict[str, float]:
+    """``NAME=W`` items (parsed and bounded by :func:`bench.cli.options.weight_item`)."""
+    return dict(items)
 
 
 def _fit_kwargs(args, model) -> dict:
@@ -87,17 +103,12 @@ def _noise(args, model):
     from calib.static.noise import NoiseModel
 
     if args.sigma_position is None:
-        if args.sigma_joints or args.sigma_attitude:
+        if args.sigma_joints is not None or args.sigma_attitude is not None:
             raise CalibInputError("--sigma-joints/--sigma-attitude need --sigma-position")
         return None
     joints = None
-    if args.sigma_joints:
-        try:
-            vals = [float(v) for v in args.sigma_joints.split(",")]
-        except ValueError:
-            raise CalibInputError(
-                f"--sigma-joints {args.sigma_joints!r}: expected numbers separated by commas"
-            ) from None
+    if args.sigma_joints is not None:
+        vals = args.sigma_joints  # finite, each 0 or >= 1e-9 (bench.cli.options.sigma_list)
         if len(vals) != model.n_joints:
             raise CalibInputError(
                 f"--sigma-joints: {model.n_joints} values expected (one per joint), got {len(vals)}"
@@ -107,7 +118,7 @@ def _noise(args, model):
     try:
         return NoiseModel(
             position=args.sigma_position * model.length_factor,
-            attitude=args.sigma_attitude * model.angle_factor,
+            attitude=(args.sigma_attitude or 0.0) * model.angle_factor,
             joints=joints,
         )
     except ValueError as e:
@@ -115,13 +126,14 @@ def _noise(args, model):
 
 
 def cmd_calibrate(args) -> int:
-    from calib.io import read_measurements, read_model, write_json, write_model
+    from calib.io import model_to_toml, read_measurements, read_model
+    from calib.io.result_json import json_text
     from calib.static.base import select_base
     from calib.static.identify import identify
     from calib.static.report import convergence_table, estimates_table, statistics_text, xtx_table
     from calib.static.results import holdout_check, result_record
 
-    check_writable(args.out, args.write_model)
+    _check_paths(args)
     model, data = _load(args)
     holdout = read_measurements(args.holdout, model) if args.holdout else None
     if holdout is not None and args.as_pose:
@@ -178,17 +190,41 @@ def cmd_calibrate(args) -> int:
             **({"holdout": str(args.holdout)} if args.holdout else {}),
         },
     )
-    if args.plots:
-        from bench.report.figures import plot_convergence, plot_residual_histograms
-
-        Path(args.plots).mkdir(parents=True, exist_ok=True)
-        plot_convergence(result, Path(args.plots) / "convergence.png")
-        plot_residual_histograms(result, Path(args.plots) / "residuals.png")
+    # every output is made in memory first and written last, together: a failure leaves none
+    staged = Staged()
+    staged.add(args.out, json_text(record))
     if args.write_model:
-        write_model(result.model, args.write_model)
-    write_json(record, args.out)
+        staged.add(args.write_model, model_to_toml(result.model))
+    if args.plots:
+        _stage_plots(result, Path(args.plots), staged)
+    staged.commit()
     print(f"\nwrote {args.out}")
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+
+
+PLOT_FILES = ("convergence.png", "residuals.png")
+
+
+def _check_paths(args) -> None:
+    """Output locations usable, and no output the same file as an input or another output."""
+    check_outputs(
+        {"MODEL": args.model, "DATA": args.data, "--holdout": args.holdout},
+        {"--out": args.out, "--write-model": args.write_model},
+        {"--plots": (args.plots, PLOT_FILES)},
+    )
+
+
+def _stage_plots(result, folder: Path, staged: Staged) -> None:
+    """Render the figures in a private temporary folder and keep their bytes for ``folder``."""
+    import tempfile
+
+    from bench.report.figures import plot_convergence, plot_residual_histograms
+
+    with tempfile.TemporaryDirectory(prefix="calbench-plots-") as tmp:
+        plot_convergence(result, Path(tmp) / PLOT_FILES[0])
+        plot_residual_histograms(result, Path(tmp) / PLOT_FILES[1])
+        for name in PLOT_FILES:
+            staged.add_file(folder / name, Path(tmp) / name)
 
 
 def cmd_identifiability(args) -> int:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.cli.common import EXIT_OK, check_writable, say
-from calib.errors import CalibInputError
+from bench.cli.common import EXIT_OK, say
+from bench.cli.outputs import check_folder, check_outputs, created_folder
 
 __all__ = ["cmd_example", "cmd_modal", "cmd_run", "cmd_static", "cmd_vibration", "cmd_wear"]
 
@@ -26,7 +26,9 @@ def cmd_example(args) -> int:
     from bench.examples import DEFAULT_SEED, make_a4_example
 
     seed = DEFAULT_SEED if args.seed is None else args.seed
-    make_a4_example(args.out, seed)
+    check_folder("--out", args.out)
+    with created_folder(args.out) as out:  # no empty folder left if it fails
+        make_a4_example(out, seed)
     print(f"wrote the A4 example (seed {seed}) into {args.out}")
     return EXIT_OK
 
@@ -49,20 +51,18 @@ def cmd_static(args) -> int:
     from bench.static.campaign import StaticCampaignConfig, run_static_campaign
     from calib.units import INCH
 
-    try:
-        cases = tuple(n for item in args.cases.split(",") if item.strip() for n in _range(item))
-        config = StaticCampaignConfig(
-            **({} if args.seed is None else {"seed": args.seed}),
-            scenario=args.scenario,
-            plan=args.plan,
-            cases=cases,
-            cma_noise=args.cma_noise_in * INCH,
-        )
-    except ValueError as e:
-        raise CalibInputError(f"--cases/--seed: {e}") from None
+    # --seed, --cases and --cma-noise-in are validated by the parser (bench.cli.options)
+    config = StaticCampaignConfig(
+        **({} if args.seed is None else {"seed": args.seed}),
+        scenario=args.scenario,
+        plan=args.plan,
+        cases=args.cases,
+        cma_noise=args.cma_noise_in * INCH,
+    )
     out = Path(args.out or f"reports/static-{config.seed}")
-    out.mkdir(parents=True, exist_ok=True)
-    result = run_static_campaign(config, out, progress=say(args.quiet))
+    check_folder("--out", out)
+    with created_folder(out):
+        result = run_static_campaign(config, out, progress=say(args.quiet))
     print(result.markdown())
     print(f"wrote {out}/ (run-I .. run-IV, summary.json, summary.md, figures)")
     return EXIT_OK
@@ -83,7 +83,7 @@ def cmd_modal(args) -> int:
     """
     from bench.vibration.campaign import DEFAULT_SEED, run_modal
 
-    check_writable(args.out)
+    check_outputs({}, {"--out": args.out})
     rec = run_modal(
         args.out, seed=DEFAULT_SEED if args.seed is None else args.seed, progress=say(args.quiet)
     )
@@ -116,8 +116,11 @@ def cmd_vibration(args) -> int:
 
     seed = DEFAULT_SEED if args.seed is None else args.seed
     out = Path(args.out or f"reports/vibration-{seed}")
-    out.mkdir(parents=True, exist_ok=True)
-    v = run_vibration(out, seed=seed, preliminary=not args.no_preliminary, progress=say(args.quiet))
+    check_folder("--out", out)
+    with created_folder(out):
+        v = run_vibration(
+            out, seed=seed, preliminary=not args.no_preliminary, progress=say(args.quiet)
+        )
     for name, g in v.preliminary.items():
         sep = g.separation
         print(
@@ -151,9 +154,11 @@ def cmd_run(args) -> int:
     seed = 20261212 if args.seed is None else args.seed
     out = Path(args.out or f"reports/run-{seed}")
     history = Path(args.history or (out.parent / "history.sqlite"))
-    out.mkdir(parents=True, exist_ok=True)
-    check_writable(history)
-    r = run_all(out, seed=seed, resume=args.resume, history=history, progress=say(args.quiet))
+    check_folder("--out", out)
+    if args.history is not None:
+        check_outputs({}, {"--history": history})
+    with created_folder(out):
+        r = run_all(out, seed=seed, resume=args.resume, history=history, progress=say(args.quiet))
     run_i = r.static.run_figures()["I"]
     print(
         f"static: held-out RMS {run_i.holdout_rms_before_in:.4f} -> "
@@ -200,7 +205,7 @@ def cmd_wear(args) -> int:
     """
     from bench.vibration.wear import run_wear_scenario
 
-    check_writable(args.out)
+    check_outputs({}, {"--out": args.out})
     r = run_wear_scenario(args.out, seed=args.seed, progress=say(args.quiet))
     print(f"{r.sessions} monthly sessions; the radial bearing degrades from month {r.onset + 1} on")
     for f in r.flags:
@@ -208,8 +213,3 @@ def cmd_wear(args) -> int:
     if not r.flags:
         print("  no change flagged")
     return EXIT_OK
-
-
-def _range(item: str) -> range:
-    a, _, b = item.strip().partition("-")
-    return range(int(a), int(b or a) + 1)

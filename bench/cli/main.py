@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from bench.cli import options as opt
 from bench.cli.calibrate import cmd_calibrate, cmd_identifiability
 from bench.cli.campaigns import (
     cmd_example,
@@ -31,6 +32,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     sel = p.add_mutually_exclusive_group()
     sel.add_argument(
         "--params",
+        type=opt.params_spec,
         metavar="SPEC",
         help="parameters to estimate: numbers, ranges and names, e.g. "
         "'1-3,7-9,43-46' or 'a1,b1,theta01' (default: an automatic base set)",
@@ -56,7 +58,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--attitude-weight",
-        type=float,
+        type=opt.attitude_weight,
         default=1.0,
         metavar="W",
         help="weight of attitude rows [rad^-2] relative to position rows "
@@ -70,6 +72,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--site-weight",
+        type=opt.weight_item,
         action="append",
         default=[],
         metavar="SITE=W",
@@ -77,6 +80,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--posture-weight",
+        type=opt.weight_item,
         action="append",
         default=[],
         metavar="POSTURE=W",
@@ -84,27 +88,27 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--rank-rtol",
-        type=float,
+        type=opt.rank_rtol,
         default=1e-8,
         metavar="R",
         help="relative singular-value threshold for rank and redundancy",
     )
     p.add_argument(
         "--sigma-position",
-        type=float,
+        type=opt.sigma,
         metavar="S",
         help="declared measurement noise per coordinate [length unit]: residuals are "
         "whitened and the result gets a chi-square check against it",
     )
     p.add_argument(
         "--sigma-attitude",
-        type=float,
-        default=0.0,
+        type=opt.sigma,
         metavar="S",
         help="declared noise of a measured Euler angle [angle unit] (with --sigma-position)",
     )
     p.add_argument(
         "--sigma-joints",
+        type=opt.sigma_list,
         metavar="S1,S2,...",
         help="declared servo holding noise per joint [angle or length unit] (with "
         "--sigma-position): it moves all sites of a posture together",
@@ -112,7 +116,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = opt.OneLineParser(
         prog="calbench",
         description="Static kinematic calibration of robot manipulators (Bosnik's method) "
         "with a virtual test bench.",
@@ -122,10 +126,17 @@ def _build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("calibrate", help="identify parameters from measured postures")
     c.add_argument("model", help="robot model file (TOML, calbench-model/1)")
     c.add_argument("data", help="measurements (CSV: posture,site,V1..Vn,x,y,z[,phi1..3][,weight])")
-    c.add_argument("--out", required=True, metavar="RESULT.json", help="result file to write")
+    c.add_argument(
+        "--out",
+        required=True,
+        type=opt.file_name,
+        metavar="RESULT.json",
+        help="result file to write",
+    )
     _add_fit_options(c)
     c.add_argument(
         "--holdout",
+        type=opt.file_name,
         metavar="HOLDOUT.csv",
         help="held-out measurements: RMS position error before and after",
     )
@@ -135,14 +146,16 @@ def _build_parser() -> argparse.ArgumentParser:
         default="linear",
         help="robust loss against gross measurement errors (default linear)",
     )
-    c.add_argument("--max-iter", type=int, default=20, metavar="N", help="iteration cap")
+    c.add_argument("--max-iter", type=opt.max_iter, default=20, metavar="N", help="iteration cap")
     c.add_argument(
         "--write-model",
+        type=opt.file_name,
         metavar="MODEL.toml",
         help="also write the calibrated model in the model format",
     )
     c.add_argument(
         "--plots",
+        type=opt.file_name,
         metavar="DIR",
         help="write convergence and residual-histogram figures (PNG) into DIR",
     )
@@ -162,8 +175,13 @@ def _build_parser() -> argparse.ArgumentParser:
         ),
     ):
         r = sub.add_parser(name, help=helptext)
-        r.add_argument("--out", metavar="DIR", help="output folder (default reports/static-SEED)")
-        r.add_argument("--seed", type=int, default=None, help="seed of the virtual lab")
+        r.add_argument(
+            "--out",
+            type=opt.file_name,
+            metavar="DIR",
+            help="output folder (default reports/static-SEED)",
+        )
+        r.add_argument("--seed", type=opt.seed, default=None, help="seed of the virtual lab")
         r.add_argument(
             "--scenario",
             choices=("full", "geometry"),
@@ -179,13 +197,14 @@ def _build_parser() -> argparse.ArgumentParser:
         )
         r.add_argument(
             "--cases",
+            type=opt.cases,
             default="1-9",
             metavar="LIST",
             help="Table 2.1 cases to identify besides the automatic base set",
         )
         r.add_argument(
             "--cma-noise-in",
-            type=float,
+            type=opt.cma_noise_in,
             default=0.001,
             metavar="IN",
             help="CMA repeatability per axis [in] (default 0.001)",
@@ -196,8 +215,10 @@ def _build_parser() -> argparse.ArgumentParser:
         "run",
         help="the main job: static and vibration campaigns, decomposition, history, HTML report",
     )
-    rr.add_argument("--out", metavar="DIR", help="output folder (default reports/run-SEED)")
-    rr.add_argument("--seed", type=int, default=None)
+    rr.add_argument(
+        "--out", type=opt.file_name, metavar="DIR", help="output folder (default reports/run-SEED)"
+    )
+    rr.add_argument("--seed", type=opt.seed, default=None)
     rr.add_argument(
         "--resume",
         action="store_true",
@@ -205,17 +226,23 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     rr.add_argument(
         "--history",
+        type=opt.file_name,
         metavar="STORE.sqlite",
         help="history store to record the session in (default reports/history.sqlite)",
     )
     rr.add_argument("--quiet", action="store_true")
     mo = sub.add_parser("modal", help="the modal test at the posture of thesis Figure 3.6")
-    mo.add_argument("--out", required=True, metavar="modal.json")
-    mo.add_argument("--seed", type=int, default=None)
+    mo.add_argument("--out", required=True, type=opt.file_name, metavar="modal.json")
+    mo.add_argument("--seed", type=opt.seed, default=None)
     mo.add_argument("--quiet", action="store_true")
     vb = sub.add_parser("vibration", help="preliminary vibration tests and the 12-posture run")
-    vb.add_argument("--out", metavar="DIR", help="output folder (default reports/vibration-SEED)")
-    vb.add_argument("--seed", type=int, default=None)
+    vb.add_argument(
+        "--out",
+        type=opt.file_name,
+        metavar="DIR",
+        help="output folder (default reports/vibration-SEED)",
+    )
+    vb.add_argument("--seed", type=opt.seed, default=None)
     vb.add_argument(
         "--no-preliminary",
         action="store_true",
@@ -224,13 +251,19 @@ def _build_parser() -> argparse.ArgumentParser:
     vb.add_argument("--quiet", action="store_true")
 
     w = sub.add_parser("wear", help="the predictive-maintenance wear scenario (monthly sessions)")
-    w.add_argument("--out", required=True, metavar="STORE.sqlite", help="history store to fill")
-    w.add_argument("--seed", type=int, default=7)
+    w.add_argument(
+        "--out",
+        required=True,
+        type=opt.file_name,
+        metavar="STORE.sqlite",
+        help="history store to fill",
+    )
+    w.add_argument("--seed", type=opt.seed, default=7)
     w.add_argument("--quiet", action="store_true")
 
     e = sub.add_parser("example", help="write the seeded A4 example data set")
-    e.add_argument("--out", required=True, metavar="DIR")
-    e.add_argument("--seed", type=int, default=None)
+    e.add_argument("--out", required=True, type=opt.file_name, metavar="DIR")
+    e.add_argument("--seed", type=opt.seed, default=None)
     add_history_parser(sub)
     return parser
 
@@ -250,7 +283,10 @@ COMMANDS = {
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``calbench`` console script."""
-    args = _build_parser().parse_args(argv)
+    try:
+        args = _build_parser().parse_args(argv)
+    except SystemExit as e:  # --help (0) or a bad option (2, one line already printed)
+        return e.code if isinstance(e.code, int) else EXIT_INPUT
     try:
         return COMMANDS[args.command](args)
     except CalibInputError as e:

@@ -15,6 +15,8 @@
   cases with two-standard-error bars (Figures 2.8-2.9);
 - ``summary.json`` and ``summary.md``: validation against truth per run,
   changes between runs, the correction experiment;
+- ``timing.json``: the run's timings (the one file that differs between two
+  runs with the same seed; every other file is byte-identical);
 - ``calibrated-run-I.xml``: the calibrated robot as MJCF.
 """
 
@@ -334,4 +336,11 @@ def run_static_campaign(
     )
     atomic_write_text(out / "table-2.2.txt", result.table_2_2())
     result.write_summary(out)
+    # run metadata in a file of its own, so that the others depend on the seed and inputs only
+    write_json({"format": "calbench-timing/1", **result.timing}, out / "timing.json")
+    t = result.timing
+    say(
+        f"timing: {t['total_s']:.1f} s total, MuJoCo and instruments {t['mujoco_s']:.1f} s, "
+        f"identification {t['identification_s']:.1f} s"
+    )
     return result

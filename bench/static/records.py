@@ -303,7 +303,8 @@ class StaticCampaignResult:
         dict
             ``config``, ``preliminary``, ``runs`` (per run: sigma_r [in], rank,
             validation figures [in], chi-square check, per-case figures),
-            ``changes``, ``correction`` [in], ``timing`` [s].
+            ``changes``, ``correction`` [in]. The timings are not in it (they
+            differ from run to run): the campaign writes them to ``timing.json``.
         """
         L = self.nominal.length_factor
         corr, lab = self.correction, self.lab
@@ -322,7 +323,6 @@ class StaticCampaignResult:
                 "cma_noise_3d_in": corr.cma_noise / L,
                 "servo_jitter": None if lab.servo is None else list(map(float, lab.servo.jitter)),
             },
-            "timing": dict(self.timing),
         }
 
     def markdown(self) -> str:
@@ -367,7 +367,9 @@ def _run_json(r: StaticRun, L: float) -> dict[str, Any]:
         "chi2": res.noise_check.chi2,
         "dof": res.noise_check.dof,
         "p_value": res.noise_check.p_value,
-        "flagged": res.noise_check.p_value < 1e-3,
+        "converged": res.converged,
+        # a run that did not converge is flagged whatever its chi-square says
+        "flagged": bool(res.noise_check.p_value < 1e-3 or not res.converged),
         "cases": {
             sel: {
                 "sigma_r_in": c.statistics.sigma_r / L,

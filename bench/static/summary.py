@@ -32,7 +32,9 @@ class RunFigures:
     chi2, dof, p_value : float, int, float
         Noise check against the declared noise.
     flagged : bool
-        ``p_value < 1e-3``.
+        ``p_value < 1e-3`` or the identification did not converge.
+    converged : bool
+        The identification converged (True in summaries written before it was recorded).
     """
 
     description: str
@@ -44,11 +46,12 @@ class RunFigures:
     dof: int
     p_value: float
     flagged: bool
+    converged: bool = True
 
     @classmethod
     def from_json(cls, r: Mapping[str, Any]) -> RunFigures:
         """From a run entry of ``summary.json["runs"]``."""
-        return cls(**{k: r[k] for k in cls.__dataclass_fields__})
+        return cls(**{k: r[k] for k in cls.__dataclass_fields__ if k in r})
 
 
 def run_figures(summary: Mapping[str, Any]) -> dict[str, RunFigures]:
@@ -101,12 +104,19 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         "| noise floor [in] | chi2 / dof | p | flagged |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    unconverged = [name for name, r in s["runs"].items() if not r.get("converged", True)]
+    if unconverged:
+        lines[-2:-2] = [
+            f"**Runs {', '.join(unconverged)} did not converge: their figures and the changes "
+            "and correction that use them are not results.**",
+            "",
+        ]
     for name, r in s["runs"].items():
         lines.append(
             f"| {name} | {r['sigma_r_in']:.5f} | {r['max_abs_z_vs_expected']:.2f} | "
             f"{r['holdout_rms_before_in']:.4f} -> {r['holdout_rms_after_in']:.5f} | "
             f"{r['noise_floor_in']:.5f} | {r['chi2']:.1f} / {r['dof']} | {r['p_value']:.3g} | "
-            f"{'yes' if r['flagged'] else 'no'} |"
+            f"{_flag(r)} |"
         )
     lines += ["", "## Changes between runs", ""]
     for key, ch in s["changes"].items():
@@ -117,6 +127,9 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
             for n in sig
         )
         lines.append(f"- {key} ({ch['what']}): {detail or 'no significant change'}")
+        bad = [n for n in key.split("->") if n in unconverged]
+        if bad:
+            lines[-1] += f" (run {', '.join(bad)} did not converge)"
     cr = s["correction"]
     lines += [
         "",
@@ -124,14 +137,31 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         "",
         f"- RMS error on 30 requested targets: {cr['rms_before_in']:.4f} in with the "
         f"nominal controller, {cr['rms_after_in']:.5f} in calibrated "
-        f"({cr['improvement']:.0f}x better)",
+        f"({_improvement(cr['improvement'])})",
         f"- what remains: encoder quantization {cr['quantization_in']:.5f} in RMS, CMA "
         f"noise {cr['cma_noise_3d_in']:.5f} in RMS (3-D)"
         + ("" if cr["servo_jitter"] is None else ", servo holding jitter, backlash and compliance"),
         "",
-        f"Timing: {s['timing']['total_s']:.1f} s total, MuJoCo and instruments "
-        f"{s['timing']['mujoco_s']:.1f} s, identification "
-        f"{s['timing']['identification_s']:.1f} s.",
-        "",
     ]
     return "\n".join(lines)
+
+
+def _flag(r: Mapping[str, Any]) -> str:
+    """The table's ``flagged`` cell: a run that did not converge is never "no"."""
+    if not r.get("converged", True):
+        return "yes (not converged)"
+    return "yes" if r["flagged"] else "no"
+
+
+def _improvement(ratio: float) -> str:
+    """``66x better``, ``1.3x better``, ``no better`` or ``2.1x worse`` (RMS before / after).
+
+    A correction that did not reduce the error is never called better.
+    """
+    if ratio >= 10:
+        return f"{ratio:.0f}x better"
+    if ratio >= 1.05:
+        return f"{ratio:.1f}x better"
+    if ratio > 1 / 1.05:
+        return "no better"
+    return f"{1 / ratio:.1f}x worse"

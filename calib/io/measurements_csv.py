@@ -23,6 +23,7 @@ from calib.static.measurements import MeasurementSet
 from calib.units import format_value, to_si
 
 from .atomic import atomic_write_text
+from .plausibility import measurement_problem
 from .text import read_text
 
 __all__ = ["measurements_to_csv", "read_measurements", "write_measurements"]
@@ -66,6 +67,9 @@ def _columns(header: list[str], n: int, err: Callable) -> dict[str, int]:
         want = ", ".join(_v_names(n))
         found_s = ", ".join(found) or "none"
         raise err(f"the model has {n} joints, so columns {want} are expected; found {found_s}")
+    if found != _v_names(n):  # a swapped header over unswapped cells would pass unnoticed
+        want, found_s = ", ".join(_v_names(n)), ", ".join(found)
+        raise err(f"reading columns must appear in joint order {want}; found {found_s}")
     unknown = [c for c in header if c not in {"posture", "site", *found, *_POS, *_ATT, "weight"}]
     missing = [c for c in ("posture", "site", *_POS) if c not in cols]
     for what, names in (("unknown", unknown), ("missing", missing)):
@@ -120,7 +124,9 @@ def _point(cells: list[str], cols: dict, model: RobotModel, err: Callable) -> tu
     return posture, site, V, pos, att, w
 
 
-def read_measurements(path: _Path, model: RobotModel) -> MeasurementSet:
+def read_measurements(
+    path: _Path, model: RobotModel, *, check_plausible: bool = True
+) -> MeasurementSet:
     """Read a measurement CSV file for ``model``.
 
     Parameters
@@ -131,6 +137,10 @@ def read_measurements(path: _Path, model: RobotModel) -> MeasurementSet:
         phi in ``model.angle_unit``, V in reading units.
     model : RobotModel
         Gives the joint count, the units and the valid site names.
+    check_plausible : bool, optional
+        Refuse finite but absurd values (:mod:`calib.io.plausibility`: lengths
+        beyond 100 m, joint values beyond 100 turns, weights beyond 1e6 ...);
+        default True. False only for synthetic round trips of arbitrary floats.
 
     Returns
     -------
@@ -177,9 +187,13 @@ def read_measurements(path: _Path, model: RobotModel) -> MeasurementSet:
         points.append(p)
         lines.append(no)
     posture, site, V, pos, att, w = zip(*points, strict=True)
-    return MeasurementSet(
-        posture, site, np.array(V), np.array(pos), np.array(att), np.array(w), src, np.array(lines)
-    )
+    V, pos, att, w = np.array(V), np.array(pos), np.array(att), np.array(w)
+    # finite but absurd values (x = 1e300, a weight of 1e300): refused here, with the line
+    if check_plausible and (bad := measurement_problem(V, pos, att, w, model)):
+        raise CalibInputError(
+            f"column {bad.key!r}: {bad.message}", path=src, line=lines[bad.where[0]]
+        )
+    return MeasurementSet(posture, site, V, pos, att, w, src, np.array(lines))
 
 
 def _csv_cell(s: str) -> str:

@@ -29,6 +29,7 @@ from calib.kinematics.model import (
 from calib.units import format_value, to_si
 
 from .atomic import atomic_write_text
+from .plausibility import model_problem
 from .text import read_text
 
 __all__ = ["MODEL_FORMAT", "model_to_toml", "read_model", "write_model"]
@@ -192,9 +193,12 @@ class _ModelReader:
         theta0, k, poly = self.transducers(doc, joints, lf, af)
         sites = self.sites(doc.get("sites", {}), len(joints), lf)
         try:
-            return RobotModel(name, joints, shape, theta0, k, poly, sites, lu, au)
+            model = RobotModel(name, joints, shape, theta0, k, poly, sites, lu, au)
         except ValueError as exc:
             raise CalibInputError(str(exc), path=self.path) from exc
+        if bad := model_problem(model):  # finite but absurd: refused here, not deep in a solve
+            raise self.fail(bad.message, bad.where, bad.key)
+        return model
 
     def transducers(self, doc: dict, joints: str, lf: float, af: float) -> tuple:
         """theta0 (n,), k (n,) and poly (n, d), SI."""

@@ -11,7 +11,7 @@ import numpy as np
 
 from .atomic import atomic_write_text
 
-__all__ = ["write_json"]
+__all__ = ["json_text", "write_json"]
 
 _Path = str | os.PathLike
 
@@ -47,5 +47,24 @@ def write_json(obj: Any, path: _Path) -> None:
     ValueError
         On NaN or inf, naming the place (e.g. ``$['rms'][2]``).
     """
-    text = json.dumps(_plain(obj, "$"), indent=2, allow_nan=False)
-    atomic_write_text(path, text + "\n")
+    atomic_write_text(path, json_text(obj))
+
+
+def json_text(obj: Any) -> str:
+    """The text :func:`write_json` writes: JSON with indent 2 and a final newline.
+
+    Parameters
+    ----------
+    obj : dict, list or scalar
+        JSON-able data; numpy values allowed.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        On NaN or inf, naming the place.
+    """
+    return json.dumps(_plain(obj, "$"), indent=2, allow_nan=False) + "\n"
