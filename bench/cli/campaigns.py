@@ -48,6 +48,7 @@ def cmd_static(args) -> int:
     int
         Exit status (0).
     """
+    check_folder("--out", args.out or "reports")  # before the heavy imports
     from bench.static.campaign import StaticCampaignConfig, run_static_campaign
     from calib.units import INCH
 

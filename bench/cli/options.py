@@ -136,7 +136,8 @@ def sigma_list(text: str) -> list[float]:
             ) from None
         if not (math.isfinite(v) and (v == 0.0 or v >= MIN_SIGMA)):
             raise argparse.ArgumentTypeError(
-                f"expected each value 0 or >= {MIN_SIGMA:g} and finite, got {item.strip()!r}"
+                f"expected each value 0 or >= {MIN_SIGMA:g} and finite, got {item.strip()!r} "
+                f"in {text!r}"
             )
         out.append(v)
     return out

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import shutil
 import stat
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 from calib.errors import CalibInputError
-from calib.io.atomic import atomic_write_bytes
 
 __all__ = ["Staged", "check_folder", "check_outputs", "created_folder"]
 
@@ -209,12 +209,21 @@ class Staged:
         self.add(path, Path(source).read_bytes())
 
     def commit(self) -> None:
-        """Write every file atomically, creating missing folders.
+        """Write every file: all to temporary files first, then each renamed over its target.
 
-        A folder created here is removed again (with what was written into
-        it) if a later write fails; a file already replaced stays replaced.
+        Missing folders are created. If writing any temporary file fails
+        (disk full, permissions), the temporary files and the folders
+        created here are removed and no target has been touched; only the
+        final renames (one :func:`os.replace` each) can no longer fail for
+        lack of space.
+
+        Raises
+        ------
+        CalibInputError
+            Naming the target that could not be written (not its temporary file).
         """
         created: list[Path] = []
+        temps: list[tuple[Path, Path]] = []
         try:
             for path, data in self._files:
                 p = Path(os.path.abspath(path)).parent
@@ -222,13 +231,36 @@ class Staged:
                 while not p.exists():
                     new.append(p)
                     p = p.parent
-                path.parent.mkdir(parents=True, exist_ok=True)
                 created.extend(reversed(new))
                 try:
-                    atomic_write_bytes(path, data)
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    temps.append((_write_temporary(path, data), path))
                 except OSError as e:  # name the target, not the temporary file
                     raise CalibInputError(f"cannot write {path}: {e.strerror or e}") from None
+            for tmp, path in temps:
+                with contextlib.suppress(OSError):
+                    os.chmod(tmp, path.stat().st_mode & 0o7777)  # an existing target keeps its mode
+                os.replace(tmp, path)
         except BaseException:
+            for tmp, _ in temps:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
             for d in created:
                 shutil.rmtree(d, ignore_errors=True)
             raise
+
+
+def _write_temporary(path: Path, data: bytes) -> Path:
+    """``data`` in a new temporary file beside ``path``, flushed to disk."""
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return tmp

@@ -1,0 +1,204 @@
+"""Reproducible files: the same seed and inputs give the same bytes, whatever PYTHONHASHSEED.
+
+Run metadata (timings) lives in ``timing.json`` alone; every other file a command
+writes is compared byte for byte between two processes started with different
+hash seeds. The shipped example is what ``make_data.py`` writes, every file
+(``truth.json`` included: it records the release version, not a commit).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench.examples import A4_EXAMPLE_DIR, DEFAULT_SEED
+from bench.static.summary import summary_markdown
+from calib.version import code_version
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = A4_EXAMPLE_DIR
+METADATA = {"timing.json"}
+
+
+def run_cli(argv: list[str], cwd: Path, hashseed: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONHASHSEED": hashseed, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "bench", *argv],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def tree(folder: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
+
+
+def assert_same_tree(a: Path, b: Path) -> None:
+    ta, tb = tree(a), tree(b)
+    assert sorted(ta) == sorted(tb)
+    differ = [name for name in ta if ta[name] != tb[name] and name not in METADATA]
+    assert differ == [], differ
+
+
+def test_make_data_regenerates_the_shipped_example_byte_for_byte(tmp_path):
+    """``make_data.py``, run as the README says, rewrites the folder with the same bytes."""
+    folder = tmp_path / "a4"
+    folder.mkdir()
+    for p in EXAMPLE.iterdir():
+        if p.is_file():
+            (folder / p.name).write_bytes(p.read_bytes())
+    before = tree(folder)
+    env = {**os.environ, "PYTHONHASHSEED": "123", "PYTHONPATH": str(ROOT)}
+    subprocess.run([sys.executable, str(folder / "make_data.py")], check=True, env=env, timeout=300)
+    after = tree(folder)
+    assert sorted(after) == sorted(before)
+    assert [n for n in before if before[n] != after[n]] == []
+    truth = json.loads(after["truth.json"])
+    assert truth["code_version"] == code_version() != "unknown"
+    assert truth["seed"] == DEFAULT_SEED
+
+
+def test_code_version_is_the_release_of_pyproject():
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert code_version() == project["version"]
+
+
+def test_calibrate_and_example_byte_identical_across_hash_seeds(tmp_path):
+    outs = []
+    for hashseed in ("1", "4242"):
+        work = tmp_path / f"h{hashseed}"
+        work.mkdir()
+        run_cli(["example", "--out", "ex", "--seed", "5"], work, hashseed)
+        run_cli(
+            [
+                "calibrate",
+                "ex/model.toml",
+                "ex/data.csv",
+                "--out",
+                "result.json",
+                "--holdout",
+                "ex/holdout.csv",
+                "--write-model",
+                "cal.toml",
+                "--plots",
+                "figs",
+                "--quiet",
+            ],
+            work,
+            hashseed,
+        )
+        outs.append(work)
+    assert_same_tree(*outs)
+    assert (outs[0] / "figs" / "residuals.png").exists()
+
+
+@pytest.mark.slow
+def test_static_campaign_byte_identical_across_hash_seeds(tmp_path):
+    """All files of ``calbench static`` but timing.json are the same bytes (issue 15 item 6)."""
+    outs = []
+    for hashseed in ("0", "987654"):
+        out = tmp_path / f"static-{hashseed}"
+        run_cli(["static", "--out", str(out), "--quiet"], tmp_path, hashseed)
+        outs.append(out)
+    assert_same_tree(*outs)
+    timing = json.loads((outs[0] / "timing.json").read_text())
+    assert timing["format"] == "calbench-timing/1" and timing["total_s"] > 0
+
+
+def test_static_campaign_small_byte_identical_across_hash_seeds(tmp_path):
+    """The fast version: geometry scenario, one case; timing.json the only difference."""
+    outs = []
+    for hashseed in ("0", "31337"):
+        out = tmp_path / f"static-{hashseed}"
+        argv = ["static", "--out", str(out), "--scenario", "geometry", "--cases", "5", "--quiet"]
+        run_cli(argv, tmp_path, hashseed)
+        outs.append(out)
+    assert_same_tree(*outs)
+    files = tree(outs[0])
+    assert "timing.json" in files and "summary.json" in files
+    summary = json.loads(files["summary.json"])
+    assert "timing" not in summary
+    assert (
+        "Timing" not in files["summary.md"].decode()
+        and "total_s" not in files["summary.md"].decode()
+    )
+
+
+# -- summaries never call a failure a success --------------------------------------------
+
+
+def _summary(converged: tuple[bool, ...], improvement: float) -> dict:
+    run = {
+        "description": "d",
+        "sigma_r_in": 0.002,
+        "rank": 30,
+        "max_abs_z_vs_expected": 1.0,
+        "holdout_rms_before_in": 0.3,
+        "holdout_rms_after_in": 0.001,
+        "noise_floor_in": 0.001,
+        "chi2": 300.0,
+        "dof": 300,
+        "p_value": 0.5,
+        "cases": {},
+    }
+    names = ("I", "II", "III", "IV")
+    return {
+        "config": {"seed": 1, "scenario": "full", "plan": "thesis"},
+        "preliminary": {
+            "cma": {"std_per_axis_in": 0.001},
+            "robot_one_way": {"std_per_axis_in": 0.002},
+            "robot_random": {"std_per_axis_in": 0.009},
+            "warmup": None,
+        },
+        "runs": {
+            n: run | {"converged": c, "flagged": not c}
+            for n, c in zip(names, converged, strict=True)
+        },
+        "changes": {
+            "I->II": {"what": "CMA zero shift", "significant": [], "parameters": {}},
+        },
+        "correction": {
+            "rms_before_in": 0.27,
+            "rms_after_in": 0.27 / improvement,
+            "improvement": improvement,
+            "quantization_in": 0.0008,
+            "cma_noise_3d_in": 0.0017,
+            "servo_jitter": None,
+        },
+    }
+
+
+def test_summary_of_unconverged_runs_and_a_worse_correction_says_so():
+    md = summary_markdown(_summary((False, True, False, False), 0.8))
+    assert "| I |" in md and "yes (not converged) |" in md
+    rows = [s for s in md.splitlines() if s.startswith("| I") or s.startswith("| II")]
+    assert rows[0].endswith("| yes (not converged) |")
+    assert rows[1].endswith("| no |")
+    assert "Runs I, III, IV did not converge" in md
+    assert "(run I did not converge)" in md  # the I->II change
+    assert "x better" not in md
+    assert "(1.2x worse)" in md
+
+
+@pytest.mark.parametrize(
+    ("ratio", "text"),
+    [(66.4, "66x better"), (1.3, "1.3x better"), (1.0, "no better"), (0.5, "2.0x worse")],
+)
+def test_correction_wording(ratio, text):
+    md = summary_markdown(_summary((True,) * 4, ratio))
+    assert f"({text})" in md
+    assert "did not converge" not in md and "not converged" not in md
