@@ -417,16 +417,18 @@ def test_bad_input_in_a_subprocess(setup, case):
 
 def test_a_failing_write_leaves_no_output_at_all(setup, monkeypatch):
     """The last file fails to write: result, model and figures are all absent after it."""
-    import bench.cli.outputs as outputs
+    import calib.io.atomic as atomic
 
-    real = outputs._write_temporary
+    real = os.fdopen
 
-    def fail_on_png(path, data):
-        if path.name == "residuals.png":
+    def fail_on_png(fd, *args, **kw):
+        fh = real(fd, *args, **kw)
+        if any(p.name.startswith(".residuals.png.") for p in (setup.work / "figs").iterdir()):
+            fh.close()
             raise OSError(28, "No space left on device")
-        return real(path, data)
+        return fh
 
-    monkeypatch.setattr(outputs, "_write_temporary", fail_on_png)
+    monkeypatch.setattr(atomic.os, "fdopen", fail_on_png)
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         rc = main(full_outputs(setup))

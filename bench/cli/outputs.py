@@ -8,23 +8,22 @@ Two rules of the command line (README "Command line"):
   links), before any work is done.
 - **On a failure no output is left.** Output locations are checked before
   any work (the option is named, not a temporary file); the files are
-  computed in memory (figures in a private temporary folder) and staged
-  beside their targets only at the end; they replace the targets one
-  :func:`os.replace` each, and a folder the command created is removed again
-  if anything fails before that.
+  computed in memory (figures in a private temporary folder) and written
+  only at the end, together (:func:`calib.io.atomic.atomic_write_group`);
+  a folder the command created is removed again if anything fails.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import secrets
 import shutil
 import stat
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 from calib.errors import CalibInputError
+from calib.io.atomic import atomic_write_group
 
 __all__ = ["Staged", "check_folder", "check_outputs", "created_folder"]
 
@@ -209,13 +208,10 @@ class Staged:
         self.add(path, Path(source).read_bytes())
 
     def commit(self) -> None:
-        """Write every file: all to temporary files first, then each renamed over its target.
+        """Write every file (:func:`calib.io.atomic.atomic_write_group`), creating folders.
 
-        Missing folders are created. If writing any temporary file fails
-        (disk full, permissions), the temporary files and the folders
-        created here are removed and no target has been touched; only the
-        final renames (one :func:`os.replace` each) can no longer fail for
-        lack of space.
+        If writing fails, no target has been touched and the folders created
+        here are removed again.
 
         Raises
         ------
@@ -223,44 +219,21 @@ class Staged:
             Naming the target that could not be written (not its temporary file).
         """
         created: list[Path] = []
-        temps: list[tuple[Path, Path]] = []
         try:
-            for path, data in self._files:
+            for path, _ in self._files:
                 p = Path(os.path.abspath(path)).parent
                 new = []
                 while not p.exists():
                     new.append(p)
                     p = p.parent
                 created.extend(reversed(new))
-                try:
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    temps.append((_write_temporary(path, data), path))
-                except OSError as e:  # name the target, not the temporary file
-                    raise CalibInputError(f"cannot write {path}: {e.strerror or e}") from None
-            for tmp, path in temps:
-                with contextlib.suppress(OSError):
-                    os.chmod(tmp, path.stat().st_mode & 0o7777)  # an existing target keeps its mode
-                os.replace(tmp, path)
+                path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_group(self._files)
+        except OSError as e:
+            for d in created:
+                shutil.rmtree(d, ignore_errors=True)
+            raise CalibInputError(f"cannot write {e.filename}: {e.strerror or e}") from None
         except BaseException:
-            for tmp, _ in temps:
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
             for d in created:
                 shutil.rmtree(d, ignore_errors=True)
             raise
-
-
-def _write_temporary(path: Path, data: bytes) -> Path:
-    """``data`` in a new temporary file beside ``path``, flushed to disk."""
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return tmp

@@ -12,10 +12,10 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-__all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_group", "atomic_write_text"]
 
 _Path = str | os.PathLike
 
@@ -104,3 +104,50 @@ def atomic_write_text(
     if newline not in ("", "\n"):
         text = text.replace("\n", os.linesep if newline is None else newline)
     atomic_write_bytes(path, text.encode(encoding))
+
+
+def atomic_write_group(files: Sequence[tuple[_Path, bytes]]) -> None:
+    """Write several files together: every temporary file first, then the renames.
+
+    If any temporary file cannot be written (disk full, permissions), the
+    temporary files already written are removed and no target has been
+    touched. Only then is each renamed over its target (one
+    :func:`os.replace` each), so a command's outputs appear together or not
+    at all, unless the process is killed between two renames.
+
+    Parameters
+    ----------
+    files : sequence of (path, bytes)
+        Target and whole content of each file; the folders must exist. New
+        files get mode ``0o666`` minus the umask, existing ones keep theirs.
+
+    Raises
+    ------
+    OSError
+        With ``filename`` the target (not the temporary file) that failed.
+    """
+    temps: list[tuple[Path, Path]] = []
+    try:
+        for target, data in files:
+            path = Path(target)
+            tmp = _temporary(path)
+            try:
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            except OSError as e:
+                raise OSError(e.errno, e.strerror, str(path)) from None
+            temps.append((tmp, path))
+            try:
+                with contextlib.suppress(OSError):
+                    os.chmod(tmp, path.stat().st_mode & 0o7777)
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(data)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            except OSError as e:
+                raise OSError(e.errno, e.strerror, str(path)) from None
+        for tmp, path in temps:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in temps:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
