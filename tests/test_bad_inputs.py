@@ -242,6 +242,7 @@ def _static(*extra: str, what: list[str]):
 def _lab(command: str, *extra: str, what: list[str]):
     def build(s: Setup):
         out = {"example": "ex", "modal": "modal.json", "wear": "wear.sqlite", "run": "run"}
+        out["vibration"] = "vib"
         return [command, "--out", s.out(out[command]), *extra], what
 
     return build
@@ -290,6 +291,13 @@ CASES: dict[str, Callable[[Setup], tuple[list[str], list[str]]]] = {
     "modal --seed -1": _lab("modal", "--seed", "-1", what=SEED),
     "wear --seed -1": _lab("wear", "--seed", "-1", what=SEED),
     "run --seed -1": _lab("run", "--seed", "-1", what=SEED),
+    "vibration --seed -1": _lab("vibration", "--seed", "-1", what=SEED),
+    "vibration --out a file": _folder_is_file("vibration"),
+    "run --out a file": _folder_is_file("run"),
+    "modal --out a folder": lambda s: (
+        ["modal", "--out", str(s.inp)],
+        ["--out", "is a folder; expected a file name"],
+    ),
     **{
         f"static --cma-noise-in {v}": _static(
             "--cma-noise-in", v, what=["argument --cma-noise-in", "1e-06 .. 1 in", repr(v)]
@@ -475,3 +483,43 @@ def test_params_range_beyond_the_last_number_is_clipped(setup):
             main([*argv, "--params", spec, "--max-iter", "2"])
         outs.append(out.read_text().replace(spec, ""))
     assert outs[0] == outs[1]
+
+
+# -- the README states the bounds the code applies ----------------------------------------
+
+
+def _readme_section(title: str) -> str:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = text.index(title)
+    return text[start : text.index("\n## ", start)]
+
+
+def test_readme_bounds_are_the_codes():
+    import math
+
+    from bench.cli import options as opt
+    from calib.io import plausibility as pl
+
+    text = " ".join(_readme_section("## Command line").split())
+
+    def g(x: float) -> str:  # 1e12, 1e-6 as the README writes them
+        m, _, e = f"{x:g}".partition("e")
+        return f"{m}e{int(e)}" if e else m
+
+    rows = {
+        "lengths": f"at most {pl.MAX_LENGTH:g} m in magnitude",
+        "angles": f"at most {math.degrees(pl.MAX_ANGLE):g} deg (4 pi rad)",
+        "transducer slope": f"{g(pl.SLOPE_RANGE[0])} to {g(pl.SLOPE_RANGE[1])} rad (or m)",
+        "readings": f"at most 2^{round(math.log2(pl.MAX_READING))}",
+        "joint value": f"at most {pl.MAX_JOINT_TURNS:g} turns (R) or {pl.MAX_LENGTH:g} m (P)",
+        "point weight": f"0 or {g(pl.WEIGHT_RANGE[0])} to {g(pl.WEIGHT_RANGE[1])}",
+        "`--attitude-weight`": f"0 or {g(opt.ATTITUDE_WEIGHT_RANGE[0])} to "
+        f"{g(opt.ATTITUDE_WEIGHT_RANGE[1])}",
+    }
+    for row, bound in rows.items():
+        line = next(s for s in text.split("| ") if s.startswith(row))
+        assert bound in text.split(line, 1)[1].split("|")[1], (row, bound)
+    assert f">= {g(opt.MIN_SIGMA)} (file units" in text
+    assert f"below {opt.MAX_PARAMETER_NUMBER}" in text
+    lo, hi = opt.CMA_NOISE_RANGE_IN
+    assert f"`static --cma-noise-in` {g(lo)} to {g(hi)} in" in text
