@@ -186,8 +186,8 @@ def read_measurements(
             raise err(msg)
         points.append(p)
         lines.append(no)
-    posture, site, V, pos, att, w = zip(*points, strict=True)
-    V, pos, att, w = np.array(V), np.array(pos), np.array(att), np.array(w)
+    posture, site, V_, pos_, att_, w_ = zip(*points, strict=True)
+    V, pos, att, w = np.array(V_), np.array(pos_), np.array(att_), np.array(w_)
     # finite but absurd values (x = 1e300, a weight of 1e300): refused here, with the line
     if check_plausible and (bad := measurement_problem(V, pos, att, w, model)):
         raise CalibInputError(

@@ -214,11 +214,11 @@ def measurement_problem(
                 )
                 return Implausible((i,), f"V{j + 1}", msg)
         for c, name in enumerate(("x", "y", "z")):
-            if np.isfinite(position[i, c]) and (msg := _length(position[i, c], lf, lu)):
-                return Implausible((i,), name, msg)
+            if np.isfinite(position[i, c]) and (why := _length(position[i, c], lf, lu)):
+                return Implausible((i,), name, why)
         for c, name in enumerate(("phi1", "phi2", "phi3")):
-            if np.isfinite(attitude[i, c]) and (msg := _angle(attitude[i, c], af, au)):
-                return Implausible((i,), name, msg)
-        if msg := check_weight(float(weight[i])):
-            return Implausible((i,), "weight", msg)
+            if np.isfinite(attitude[i, c]) and (why := _angle(attitude[i, c], af, au)):
+                return Implausible((i,), name, why)
+        if why := check_weight(float(weight[i])):
+            return Implausible((i,), "weight", why)
     return None
