@@ -202,3 +202,27 @@ def test_correction_wording(ratio, text):
     md = summary_markdown(_summary((True,) * 4, ratio))
     assert f"({text})" in md
     assert "did not converge" not in md and "not converged" not in md
+
+
+def test_static_exits_1_when_a_run_did_not_converge(tmp_path, monkeypatch, capsys):
+    """A campaign whose identifications failed is no success: exit 1 and a line on stderr."""
+    import bench.static.campaign as campaign
+    from bench.cli.main import main
+
+    record = _summary((True, False, True, False), 0.8)
+
+    class Fake:
+        def summary(self):
+            return record
+
+        def markdown(self):
+            return summary_markdown(record)
+
+    monkeypatch.setattr(campaign, "run_static_campaign", lambda config, out, progress: Fake())
+    rc = main(["static", "--out", str(tmp_path / "st"), "--quiet"])
+    captured = capsys.readouterr()
+    assert rc == 1
+    assert captured.err.strip() == "calbench: runs II, IV did not converge"
+    assert "| II |" in captured.out and "yes (not converged)" in captured.out
+    record["runs"]["II"]["converged"] = record["runs"]["IV"]["converged"] = True
+    assert main(["static", "--out", str(tmp_path / "st"), "--quiet"]) == 0

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-from bench.cli.common import EXIT_OK, say
+from bench.cli.common import EXIT_NOT_CONVERGED, EXIT_OK, say
 from bench.cli.outputs import check_folder, check_outputs, created_folder
 
 __all__ = ["cmd_example", "cmd_modal", "cmd_run", "cmd_static", "cmd_vibration", "cmd_wear"]
@@ -46,7 +47,7 @@ def cmd_static(args) -> int:
     Returns
     -------
     int
-        Exit status (0).
+        Exit status: 0, or 1 when a run's identification did not converge.
     """
     check_folder("--out", args.out or "reports")  # before the heavy imports
     from bench.static.campaign import StaticCampaignConfig, run_static_campaign
@@ -66,6 +67,10 @@ def cmd_static(args) -> int:
         result = run_static_campaign(config, out, progress=say(args.quiet))
     print(result.markdown())
     print(f"wrote {out}/ (run-I .. run-IV, summary.json, summary.md, figures)")
+    failed = [name for name, r in result.summary()["runs"].items() if not r["converged"]]
+    if failed:  # exit 1 as for calibrate: the files are written, but they are no result
+        print(f"calbench: runs {', '.join(failed)} did not converge", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
     return EXIT_OK
 
 

@@ -5,8 +5,9 @@ returned is SI (m, rad).
 
 Modules: :mod:`~calib.io.model_toml` (``calbench-model/1``),
 :mod:`~calib.io.measurements_csv`, :mod:`~calib.io.result_json`,
-:mod:`~calib.io.atomic` (the one atomic writer) and :mod:`~calib.io.text`
-(reading); the exact decimal conversion is in :mod:`calib.units`.
+:mod:`~calib.io.atomic` (the one atomic writer), :mod:`~calib.io.text`
+(reading) and :mod:`~calib.io.plausibility` (the bounds every reader checks
+values against); the exact decimal conversion is in :mod:`calib.units`.
 """
 
 from calib.io.atomic import atomic_output, atomic_write_bytes, atomic_write_text
