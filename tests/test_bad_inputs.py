@@ -327,6 +327,18 @@ CASES: dict[str, Callable[[Setup], tuple[list[str], list[str]]]] = {
     "--sigma-position -1": _option("--sigma-position", "-1", ">= 1e-12"),
     "--sigma-position 1e-300": _option("--sigma-position", "1e-300", ">= 1e-12"),
     "--sigma-attitude 0": _option("--sigma-attitude", "0", ">= 1e-12"),
+    "--sigma-position 1e300": lambda s: (
+        full_outputs(s, "--sigma-position", "1e300"),
+        ["--sigma-position", "implausible noise 1e+300 in", "at most 3937.01 in"],
+    ),
+    "--sigma-attitude 1e300": lambda s: (
+        full_outputs(s, "--sigma-position", "0.001", "--sigma-attitude", "1e300"),
+        ["--sigma-attitude", "implausible noise", "at most 720 deg"],
+    ),
+    "--sigma-joints 1e300": lambda s: (
+        full_outputs(s, "--sigma-position", "0.001", "--sigma-joints", "0,1e300,0,0"),
+        ["--sigma-joints", "(joint 2)", "at most 720 deg"],
+    ),
     "--sigma-joints inf": _option("--sigma-joints", "1e-4,inf,0,0", "finite"),
     "--sigma-joints text": _option("--sigma-joints", "a,b", "numbers separated by commas"),
     "--params ''": _option("--params", "", "expected parameter numbers"),

@@ -108,13 +108,18 @@ def _noise(args, model):
         return None
     joints = None
     if args.sigma_joints is not None:
-        vals = args.sigma_joints  # finite, each 0 or >= 1e-9 (bench.cli.options.sigma_list)
+        vals = args.sigma_joints  # finite, each 0 or >= 1e-12 (bench.cli.options.sigma_list)
         if len(vals) != model.n_joints:
             raise CalibInputError(
                 f"--sigma-joints: {model.n_joints} values expected (one per joint), got {len(vals)}"
             )
         f = [model.angle_factor if j == "R" else model.length_factor for j in model.joints]
         joints = [v * fj for v, fj in zip(vals, f, strict=True)]
+        for j, (kind, v) in enumerate(zip(model.joints, joints, strict=True)):
+            _noise_bound("--sigma-joints", v, kind == "R", model, f" (joint {j + 1})")
+    _noise_bound("--sigma-position", args.sigma_position * model.length_factor, False, model)
+    if args.sigma_attitude is not None:
+        _noise_bound("--sigma-attitude", args.sigma_attitude * model.angle_factor, True, model)
     try:
         return NoiseModel(
             position=args.sigma_position * model.length_factor,
@@ -123,6 +128,23 @@ def _noise(args, model):
         )
     except ValueError as e:
         raise CalibInputError(f"--sigma-*: {e}") from None
+
+
+def _noise_bound(option: str, value: float, angle: bool, model, what: str = "") -> None:
+    """A declared noise beyond the plausibility bound of a length or angle is refused.
+
+    A noise of 100 m or two turns is no instrument; near 1e300 the whitened
+    covariance overflows (calib.io.plausibility bounds, in the model's units).
+    """
+    from calib.io.plausibility import MAX_ANGLE, MAX_LENGTH
+
+    bound, factor = (MAX_ANGLE, model.angle_factor) if angle else (MAX_LENGTH, model.length_factor)
+    if value > bound:
+        unit = model.angle_unit if angle else model.length_unit
+        raise CalibInputError(
+            f"{option}: implausible noise {value / factor:.6g} {unit}{what}; expected at most "
+            f"{bound / factor:.6g} {unit}"
+        )
 
 
 def cmd_calibrate(args) -> int:
