@@ -199,6 +199,7 @@ def measurement_problem(
         theta = model.joint_values(np.where(bad_v, 0.0, readings))
     turn = np.array([2 * math.pi if j == "R" else 1.0 for j in model.joints])
     bad_q = ~(np.abs(theta) <= MAX_JOINT_TURNS * turn)
+    law = "k V + theta0" + (" + poly terms" if model.poly.shape[1] else "")
     for i in range(len(readings)):
         for j in range(readings.shape[1]):
             if bad_v[i, j]:
@@ -210,7 +211,7 @@ def measurement_problem(
                 f = af if model.joints[j] == "R" else lf
                 msg = (
                     f"reading {readings[i, j]:g} gives joint {j + 1} the value "
-                    f"{_fmt(theta[i, j] / f)} {unit} (k V + theta0); expected at most {what}"
+                    f"{_fmt(theta[i, j] / f)} {unit} ({law}); expected at most {what}"
                 )
                 return Implausible((i,), f"V{j + 1}", msg)
         for c, name in enumerate(("x", "y", "z")):
