@@ -535,3 +535,49 @@ def test_readme_bounds_are_the_codes():
     assert f"below {opt.MAX_PARAMETER_NUMBER}" in text
     lo, hi = opt.CMA_NOISE_RANGE_IN
     assert f"`static --cma-noise-in` {g(lo)} to {g(hi)} in" in text
+
+
+# -- the bounds themselves, at their edges -------------------------------------------------
+
+
+def test_plausibility_bounds_at_their_edges():
+    import math
+
+    import numpy as np
+
+    from calib.io import plausibility as pl
+    from calib.io import read_model
+
+    model = read_model(EXAMPLE / "model.toml")
+    assert pl.model_problem(model) is None
+    shape = model.shape.copy()
+    for value, bad in ((100.0, False), (-100.0, False), (100.001, True)):
+        shape[1, 2] = value
+        m = type(model)(
+            model.name, model.joints, shape, model.theta0, model.k, model.poly, model.sites,
+            model.length_unit, model.angle_unit,
+        )  # fmt: skip
+        p = pl.model_problem(m)
+        assert (p is not None) == bad, value
+        if bad:
+            assert (p.where, p.key) == (("shape", 2), "c")
+    shape = model.shape.copy()
+    shape[0, 4] = 4 * math.pi + 1e-9
+    m = type(model)(
+        model.name, model.joints, shape, model.theta0, model.k, model.poly, model.sites,
+        model.length_unit, model.angle_unit,
+    )  # fmt: skip
+    assert pl.model_problem(m).key == "beta"
+    for w, ok in ((0.0, True), (1e-6, True), (1e6, True), (1e-7, False), (2e6, False)):
+        assert (pl.check_weight(w) is None) == ok, w
+    N = 2
+    V = np.zeros((N, 4))
+    pos, att, wt = np.zeros((N, 3)), np.full((N, 3), np.nan), np.ones(N)
+    assert pl.measurement_problem(V, pos, att, wt, model) is None
+    V[1, 0] = 2.0**53 + 2
+    p = pl.measurement_problem(V, pos, att, wt, model)
+    assert (p.where, p.key) == ((1,), "V1")
+    V[1, 0] = 0
+    pos[0, 1] = 100.5
+    p = pl.measurement_problem(V, pos, att, wt, model)
+    assert (p.where, p.key) == ((0,), "y")
