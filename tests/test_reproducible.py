@@ -48,7 +48,7 @@ def tree(folder: Path) -> dict[str, bytes]:
 def assert_same_tree(a: Path, b: Path) -> None:
     ta, tb = tree(a), tree(b)
     assert sorted(ta) == sorted(tb)
-    differ = [name for name in ta if ta[name] != tb[name] and name not in METADATA]
+    differ = [n for n in ta if ta[n] != tb[n] and Path(n).name not in METADATA]
     assert differ == [], differ
 
 
@@ -77,38 +77,60 @@ def test_code_version_is_the_release_of_pyproject():
     assert code_version() == project["version"]
 
 
-def test_calibrate_and_example_byte_identical_across_hash_seeds(tmp_path):
+#: One process per hash seed runs all three commands (the imports dominate a process).
+COMMANDS = [
+    ["example", "--out", "ex", "--seed", "5"],
+    [
+        "calibrate",
+        "ex/model.toml",
+        "ex/data.csv",
+        "--out",
+        "result.json",
+        "--holdout",
+        "ex/holdout.csv",
+        "--write-model",
+        "cal.toml",
+        "--plots",
+        "figs",
+        "--quiet",
+    ],
+    ["static", "--out", "st", "--scenario", "geometry", "--cases", "5", "--quiet"],
+]
+
+
+def run_commands(work: Path, hashseed: str, commands: list[list[str]]) -> None:
+    code = (
+        "import sys; from bench.cli.main import main; "
+        f"sys.exit(max(main(argv) for argv in {commands!r}))"
+    )
+    env = {**os.environ, "PYTHONHASHSEED": hashseed, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=work, env=env, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_example_calibrate_static_byte_identical_across_hash_seeds(tmp_path):
+    """Two processes, hash seeds 0 and 31337: every file the same but timing.json."""
     outs = []
-    for hashseed in ("1", "4242"):
+    for hashseed in ("0", "31337"):
         work = tmp_path / f"h{hashseed}"
         work.mkdir()
-        run_cli(["example", "--out", "ex", "--seed", "5"], work, hashseed)
-        run_cli(
-            [
-                "calibrate",
-                "ex/model.toml",
-                "ex/data.csv",
-                "--out",
-                "result.json",
-                "--holdout",
-                "ex/holdout.csv",
-                "--write-model",
-                "cal.toml",
-                "--plots",
-                "figs",
-                "--quiet",
-            ],
-            work,
-            hashseed,
-        )
+        run_commands(work, hashseed, COMMANDS)
         outs.append(work)
     assert_same_tree(*outs)
-    assert (outs[0] / "figs" / "residuals.png").exists()
+    files = tree(outs[0])
+    assert {"figs/residuals.png", "cal.toml", "result.json", "st/timing.json"} <= set(files)
+    assert files["st/timing.json"] != tree(outs[1])["st/timing.json"]  # it does vary
+    summary = json.loads(files["st/summary.json"])
+    assert "timing" not in summary
+    md = files["st/summary.md"].decode()
+    assert "Timing" not in md and " s total" not in md
 
 
 @pytest.mark.slow
 def test_static_campaign_byte_identical_across_hash_seeds(tmp_path):
-    """All files of ``calbench static`` but timing.json are the same bytes (issue 15 item 6)."""
+    """All files of the default ``calbench static`` but timing.json are the same bytes."""
     outs = []
     for hashseed in ("0", "987654"):
         out = tmp_path / f"static-{hashseed}"
@@ -117,25 +139,6 @@ def test_static_campaign_byte_identical_across_hash_seeds(tmp_path):
     assert_same_tree(*outs)
     timing = json.loads((outs[0] / "timing.json").read_text())
     assert timing["format"] == "calbench-timing/1" and timing["total_s"] > 0
-
-
-def test_static_campaign_small_byte_identical_across_hash_seeds(tmp_path):
-    """The fast version: geometry scenario, one case; timing.json the only difference."""
-    outs = []
-    for hashseed in ("0", "31337"):
-        out = tmp_path / f"static-{hashseed}"
-        argv = ["static", "--out", str(out), "--scenario", "geometry", "--cases", "5", "--quiet"]
-        run_cli(argv, tmp_path, hashseed)
-        outs.append(out)
-    assert_same_tree(*outs)
-    files = tree(outs[0])
-    assert "timing.json" in files and "summary.json" in files
-    summary = json.loads(files["summary.json"])
-    assert "timing" not in summary
-    assert (
-        "Timing" not in files["summary.md"].decode()
-        and "total_s" not in files["summary.md"].decode()
-    )
 
 
 # -- summaries never call a failure a success --------------------------------------------

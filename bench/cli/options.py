@@ -19,8 +19,10 @@ from calib.io.plausibility import WEIGHT_RANGE
 
 __all__ = [
     "ATTITUDE_WEIGHT_RANGE",
+    "CMA_NOISE_RANGE_IN",
     "MAX_PARAMETER_NUMBER",
     "MAX_SEED",
+    "MIN_SIGMA",
     "OneLineParser",
     "attitude_weight",
     "cases",
@@ -32,6 +34,7 @@ __all__ = [
     "seed",
     "sigma",
     "sigma_list",
+    "weight_item",
 ]
 
 #: Largest seed: numpy's generators take any integer >= 0; the history store keeps 64-bit ones.
