@@ -581,3 +581,19 @@ def test_plausibility_bounds_at_their_edges():
     pos[0, 1] = 100.5
     p = pl.measurement_problem(V, pos, att, wt, model)
     assert (p.where, p.key) == ((0,), "y")
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes anywhere")
+def test_read_only_out_folder_is_named_before_any_work(setup):
+    folder = setup.work / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        argv = ["calibrate", setup.model, setup.data, "--out", str(folder / "R.json")]
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(argv)
+        assert_one_line_error(rc, err.getvalue(), ["--out", "is not writable"])
+        assert list(folder.iterdir()) == []
+    finally:
+        folder.chmod(0o700)
