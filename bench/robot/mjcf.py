@@ -458,6 +458,13 @@ def _restore_precision(xml: str, mj_model: mujoco.MjModel, model: RobotModel) ->
         if name in sites:
             sid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, name)
             el.set("pos", _full_precision(mj_model.site_pos[sid]))
+    for el in root.iter("light"):
+        # MuJoCo >= 3.3.3 writes type="directional"; 3.3.0-3.3.2 know only directional="true"
+        kind = el.attrib.pop("type", None)
+        if kind == "directional":
+            el.set("directional", "true")
+        elif kind not in (None, "spot"):
+            raise ValueError(f"light {el.get('name')!r}: type {kind!r} has no MuJoCo 3.3.0 form")
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
 
@@ -470,7 +477,8 @@ def write_mjcf(
     The file is the spec of :func:`build_spec` (``spec`` defaults as there)
     saved by ``MjSpec.to_xml``, with the chain's body frames, joint ranges and
     site positions in full precision, so that loading it reproduces the
-    model's kinematics to rounding. Written with :func:`calib.io.atomic_write_text`
+    model's kinematics to rounding, and lights in the form MuJoCo 3.3.0 reads
+    (``directional="true"``, not ``type``). Written with :func:`calib.io.atomic_write_text`
     (temporary file in the same folder, then renamed over ``path``; a new
     file gets the permissions of a normal file, ``0o666`` minus the umask).
 

@@ -23,6 +23,7 @@ from calib.kinematics.model import (
     LENGTH_UNITS,
     MAX_JOINTS,
     SHAPE_NAMES,
+    ChainNames,
     RobotModel,
     Site,
 )
@@ -35,7 +36,8 @@ __all__ = ["MODEL_FORMAT", "model_to_toml", "read_model", "write_model"]
 
 MODEL_FORMAT = "calbench-model/1"
 _TOP_REQUIRED = ("joints", "length_unit", "angle_unit", "shape", "transducer")
-_TOP_KEYS = ("format", "name", *_TOP_REQUIRED, "sites")
+_TOP_KEYS = ("format", "name", *_TOP_REQUIRED, "sites", "chain")
+_CHAIN_KEYS = ("base", "tip", "joints", "links", "axes", "lower", "upper")
 _TRANSDUCER_KEYS = ("theta0", "k", "poly")
 _SITE_KEYS = ("link", "xyz", "estimate")
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
@@ -114,6 +116,8 @@ def _label(section: tuple) -> str:
         return ""
     if section[0] == "sites":
         return f"[sites.{_toml_key(section[1])}]"
+    if section == ("chain",):
+        return "[chain]"
     return f"[[{section[0]}]] table {section[1]}"
 
 
@@ -191,8 +195,9 @@ class _ModelReader:
                 shape[i, c] = self.number(t[key], lf if c < 3 else af, ("shape", i + 1), key)
         theta0, k, poly = self.transducers(doc, joints, lf, af)
         sites = self.sites(doc.get("sites", {}), len(joints), lf)
+        chain = self.chain(doc["chain"], joints, lf, af) if "chain" in doc else None
         try:
-            return RobotModel(name, joints, shape, theta0, k, poly, sites, lu, au)
+            return RobotModel(name, joints, shape, theta0, k, poly, sites, lu, au, chain)
         except ValueError as exc:
             raise CalibInputError(str(exc), path=self.path) from exc
 
@@ -222,6 +227,55 @@ class _ModelReader:
                 raise self.fail(msg, sec, "poly" if p is not None else None, prefix=False)
             poly.append([self.number(v, f, sec, f"poly[{i}]") for i, v in enumerate(p or [])])
         return np.array(theta0), np.array(k), np.array(poly, dtype=float)
+
+    def chain(self, t: Any, joints: str, lf: float, af: float) -> ChainNames:
+        """The optional ``[chain]`` table: names, axes and limits of an imported robot."""
+        sec, n = ("chain",), len(joints)
+        if not isinstance(t, dict):
+            raise self.fail(f"expected a [chain] table, got {_describe(t)}", (), "chain")
+        self.keys(t, sec, _CHAIN_KEYS, _CHAIN_KEYS)
+        for key in ("base", "tip"):
+            if not isinstance(t[key], str):
+                raise self.fail(f"expected a string, got {_describe(t[key])}", sec, key)
+
+        def array(key: str, kind: str) -> list:
+            v = t[key]
+            if not isinstance(v, list) or len(v) != n:
+                msg = f"expected {n} {kind} (one per joint), got {_describe(v)}"
+                raise self.fail(msg, sec, key)
+            return v
+
+        names = {key: array(key, "strings") for key in ("joints", "links")}
+        for key, values in names.items():
+            if not all(isinstance(v, str) for v in values):
+                raise self.fail("expected an array of strings", sec, key)
+        axes = []
+        for i, a in enumerate(array("axes", "[x, y, z] unit vectors")):
+            if not isinstance(a, list) or len(a) != 3:
+                raise self.fail(f"expected [x, y, z], got {_describe(a)}", sec, f"axes[{i}]")
+            axes.append([self.number(v, 1.0, sec, f"axes[{i}]") for v in a])
+        limits = {}
+        for key in ("lower", "upper"):
+            vals = []
+            for j, v in enumerate(array(key, "numbers")):
+                f = af if joints[j] == "R" else lf
+                if isinstance(v, Decimal) and v.is_infinite():
+                    vals.append(float(v))
+                else:
+                    vals.append(self.number(v, f, sec, f"{key}[{j}]"))
+            limits[key] = vals
+        try:
+            return ChainNames(
+                t["base"],
+                t["tip"],
+                tuple(names["joints"]),
+                tuple(names["links"]),
+                np.array(axes),
+                np.array(limits["lower"]),
+                np.array(limits["upper"]),
+            )
+        except ValueError as exc:
+            raise self.fail(str(exc), sec) from exc
 
     def sites(self, doc: Any, n: int, lf: float) -> tuple[Site, ...]:
         if not isinstance(doc, dict) or not all(isinstance(t, dict) for t in doc.values()):
@@ -325,7 +379,35 @@ def model_to_toml(model: RobotModel) -> str:
         out += ["", f"[sites.{_toml_key(s.name)}]", f"link = {s.link}"]
         out.append(f"xyz = [{', '.join(format_value(v, lf) for v in s.xyz)}]")
         out.append(f"estimate = {'true' if s.estimate else 'false'}")
+    if model.chain is not None:
+        out += ["", *_chain_lines(model)]
     return "\n".join(out) + "\n"
+
+
+def _chain_lines(model: RobotModel) -> list[str]:
+    c = model.chain
+    assert c is not None
+    lf, af = model.length_factor, model.angle_factor
+
+    def strings(values) -> str:
+        return "[" + ", ".join(_toml_string(v) for v in values) + "]"
+
+    def limit(x: float, joint: str) -> str:
+        if np.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return format_value(x, af if joint == "R" else lf)
+
+    axes = ", ".join("[" + ", ".join(format_value(v) for v in a) + "]" for a in c.axes)
+    return [
+        "[chain]                  # names, axes and limits of the imported robot file",
+        f"base = {_toml_string(c.base)}",
+        f"tip = {_toml_string(c.tip)}",
+        f"joints = {strings(c.joints)}",
+        f"links = {strings(c.links)}",
+        f"axes = [{axes}]",
+        f"lower = [{', '.join(limit(x, j) for x, j in zip(c.lower, model.joints, strict=True))}]",
+        f"upper = [{', '.join(limit(x, j) for x, j in zip(c.upper, model.joints, strict=True))}]",
+    ]
 
 
 def write_model(model: RobotModel, path: _Path) -> None:

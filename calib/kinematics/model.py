@@ -17,6 +17,13 @@ for slot ``i`` (1..42 for up to seven slots), ``theta0_j`` ``42 + j``
 (``<site>.x``, ``<site>.y``, ``<site>.z``). Polynomial transducer terms
 ``k<j>_<p>`` (coefficient of ``V_j ** p``, ``p >= 2``) are numbered
 ``100 + 6 (p - 2) + j``. All values are SI inside (m, rad).
+
+Chains of 7 to 12 joints (docs/design.md, "Parameter numbering") keep every
+number above for slots 1..7 and joints 1..6 and number the rest from 1000:
+shape of slot ``i >= 8`` ``1000 + 6 (i - 8) + 1 ..`` (1001..1036), ``theta0_j``
+``1100 + j`` and ``k_j`` ``1200 + j`` for ``j >= 7``, ``k<j>_<p>``
+``1300 + 12 (p - 2) + j``. A parameter's number depends on its name only, never
+on ``n``; names are the primary key.
 """
 
 from __future__ import annotations
@@ -33,13 +40,15 @@ __all__ = [
     "LENGTH_UNITS",
     "MAX_JOINTS",
     "SHAPE_NAMES",
+    "ChainNames",
     "Parameter",
     "Quantity",
     "RobotModel",
     "Site",
+    "parameter_number",
 ]
 
-MAX_JOINTS = 6
+MAX_JOINTS = 12
 SHAPE_NAMES = ("a", "b", "c", "alpha", "beta", "gamma")
 
 MAX_SITE_PARAMETERS = 45  # numbers 55..99, before the polynomial terms at 101
@@ -120,6 +129,106 @@ class Site:
         object.__setattr__(self, "xyz", xyz)
 
 
+def parameter_number(kind: str, index: int, power: int = 0) -> int:
+    """Number of a shape, ``theta0``, ``k`` or polynomial parameter (module doc).
+
+    Table 2.1 numbers for slots 1..7 and joints 1..6; the documented extension
+    from 1000 on for slots 8..13 and joints 7..12.
+
+    Parameters
+    ----------
+    kind : str
+        ``"shape"`` (``index = 6 (slot - 1) + component``, 0-based), ``"theta0"``,
+        ``"k"`` or ``"poly"`` (``index`` the 1-based joint).
+    index : int
+        As described for ``kind``.
+    power : int, optional
+        Power of ``V`` of a polynomial term (2, 3, ...).
+
+    Returns
+    -------
+    int
+    """
+    if kind == "shape":
+        return index + 1 if index < 42 else 1000 + index - 42 + 1
+    small = index <= 6
+    if kind == "theta0":
+        return 42 + index if small else 1100 + index
+    if kind == "k":
+        return 48 + index if small else 1200 + index
+    if kind == "poly":
+        return 100 + 6 * (power - 2) + index if small else 1300 + 12 * (power - 2) + index
+    raise ValueError(f"kind: expected shape, theta0, k or poly, got {kind!r}")
+
+
+def _check_name(name: str, what: str) -> None:
+    if not isinstance(name, str) or not name or name != name.strip() or "," in name:
+        raise ValueError(f"{what} {name!r}: expected a non-empty name without commas or spaces")
+
+
+@dataclass(frozen=True, eq=False)
+class ChainNames:
+    """Names, joint axes and limits of the robot file a model was imported from.
+
+    The frame of slot ``i`` (1..n) is the frame of link ``links[i - 1]``
+    turned by the fixed rotation ``A_i`` that takes ``z`` to ``axes[i - 1]``
+    (:func:`calib.kinematics.transforms.rotation_z_to`): ``T_world_slot(i) =
+    T_world_link(i) A_i``. Slot ``n + 1`` is the frame of link ``tip`` and the
+    world frame is the frame of link ``base``. Exporters write these names back.
+
+    Attributes
+    ----------
+    base : str
+        Link whose frame is the world frame (slot 0).
+    tip : str
+        Link whose frame is slot ``n + 1`` (may be ``links[-1]``).
+    joints : tuple of str
+        The ``n`` joint names, unique.
+    links : tuple of str
+        The ``n`` child links of the joints, unique, none equal to ``base``.
+    axes : array, shape (n, 3)
+        Unit joint axes in the link frames.
+    lower, upper : array, shape (n,)
+        Joint limits [rad] or [m] of the joint variable (``-inf``/``inf``: none).
+    """
+
+    base: str
+    tip: str
+    joints: tuple[str, ...]
+    links: tuple[str, ...]
+    axes: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.joints)
+        object.__setattr__(self, "joints", tuple(self.joints))
+        object.__setattr__(self, "links", tuple(self.links))
+        for name in (self.base, self.tip, *self.links):
+            _check_name(name, "link")
+        for name in self.joints:
+            _check_name(name, "joint")
+        if len(set(self.joints)) != n:
+            raise ValueError("chain joints: names must be unique")
+        if len(self.links) != n or len({self.base, *self.links}) != n + 1:
+            raise ValueError(f"chain links: expected {n} unique names other than the base")
+        if self.tip == self.base or (self.tip in self.links and self.tip != self.links[-1]):
+            raise ValueError(f"chain tip {self.tip!r}: expected the last link or a new one")
+        axes = np.array(self.axes, dtype=float)
+        if axes.shape != (n, 3) or not np.all(np.isfinite(axes)):
+            raise ValueError(f"chain axes: expected {n} finite 3-vectors")
+        if np.any(np.abs(np.linalg.norm(axes, axis=1) - 1.0) > 1e-12):
+            raise ValueError("chain axes: expected unit vectors")
+        object.__setattr__(self, "axes", axes)
+        for what in ("lower", "upper"):
+            lim = np.array(getattr(self, what), dtype=float)
+            if lim.shape != (n,) or np.any(np.isnan(lim)):
+                raise ValueError(f"chain {what}: expected {n} numbers")
+            object.__setattr__(self, what, lim)
+        if np.any(self.lower > self.upper):
+            raise ValueError("chain limits: expected lower <= upper")
+
+
 def _as_array(value, shape: tuple[int, ...], what: str) -> np.ndarray:
     arr = np.array(value, dtype=float)
     if arr.shape != shape:
@@ -151,6 +260,8 @@ class RobotModel:
         Measurement sites (unique names).
     length_unit, angle_unit : str
         Units of the model file; used for display and files only.
+    chain : ChainNames or None
+        Link and joint names of the robot file the model came from, if any.
     """
 
     name: str
@@ -162,6 +273,7 @@ class RobotModel:
     sites: tuple[Site, ...] = ()
     length_unit: str = "m"
     angle_unit: str = "rad"
+    chain: ChainNames | None = None
 
     def __post_init__(self) -> None:
         n = len(self.joints)
@@ -189,6 +301,8 @@ class RobotModel:
         if 3 * sum(s.estimate for s in self.sites) > MAX_SITE_PARAMETERS:
             raise ValueError(f"sites: at most {MAX_SITE_PARAMETERS // 3} sites can be estimated")
         object.__setattr__(self, "sites", tuple(self.sites))
+        if self.chain is not None and len(self.chain.joints) != n:
+            raise ValueError(f"chain: names {len(self.chain.joints)} joints, the model has {n}")
         object.__setattr__(self, "_parameters", _build_parameters(self))
 
     # -- structure ---------------------------------------------------------
@@ -398,13 +512,14 @@ def _build_parameters(model: RobotModel) -> tuple[Parameter, ...]:
     for slot in range(1, n + 2):
         for c, base in enumerate(SHAPE_NAMES):
             q = Quantity.LENGTH if c < 3 else Quantity.ANGLE
-            add(f"{base}{slot}", 6 * (slot - 1) + c + 1, "shape", q, slot, c)
+            number = parameter_number("shape", 6 * (slot - 1) + c)
+            add(f"{base}{slot}", number, "shape", q, slot, c)
     for j in range(1, n + 1):
         q = Quantity.ANGLE if model.joints[j - 1] == "R" else Quantity.LENGTH
-        add(f"theta0{j}", 42 + j, "theta0", q, j, 0)
+        add(f"theta0{j}", parameter_number("theta0", j), "theta0", q, j, 0)
     for j in range(1, n + 1):
         q = Quantity.SLOPE_ANGLE if model.joints[j - 1] == "R" else Quantity.SLOPE_LENGTH
-        add(f"k{j}", 48 + j, "k", q, j, 1)
+        add(f"k{j}", parameter_number("k", j), "k", q, j, 1)
     number = 55
     for s in model.sites:
         if s.estimate:
@@ -415,5 +530,5 @@ def _build_parameters(model: RobotModel) -> tuple[Parameter, ...]:
         power = d + 2
         for j in range(1, n + 1):
             q = Quantity.SLOPE_ANGLE if model.joints[j - 1] == "R" else Quantity.SLOPE_LENGTH
-            add(f"k{j}_{power}", 100 + 6 * (power - 2) + j, "poly", q, j, power)
+            add(f"k{j}_{power}", parameter_number("poly", j, power), "poly", q, j, power)
     return tuple(out)

@@ -14,11 +14,13 @@ import numpy as np
 
 __all__ = [
     "euler_rate_matrix",
+    "euler_zyx_faithful",
     "euler_zyx_from_matrix",
     "matrix_from_euler_zyx",
     "rot_x",
     "rot_y",
     "rot_z",
+    "rotation_z_to",
     "shape_transform",
     "transform",
     "wrap_angle",
@@ -120,6 +122,39 @@ def euler_zyx_from_matrix(R: np.ndarray) -> np.ndarray:
     return np.stack([phi1, phi2, phi3], axis=-1)
 
 
+def euler_zyx_faithful(R: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles that rebuild ``R`` to rounding, also next to ``|phi2| = pi/2``.
+
+    :func:`euler_zyx_from_matrix` treats ``cos(phi2) < 1e-8`` as the
+    singularity, which moves a frame by up to ``1e-8`` rad; and the
+    textbook ``phi3 = atan2(R21, R22)`` has errors ``eps / cos(phi2)`` that do
+    not cancel against those of ``phi1``. Here ``phi1`` and ``phi2`` come
+    from the first column and ``phi3`` from ``Ry(phi2)^T Rz(phi1)^T R``, a
+    rotation about x up to rounding, so ``matrix_from_euler_zyx`` of the
+    result differs from ``R`` by a few ``eps`` (robot files such as URDF hold
+    pitches of ``1.57079632679``, 3.4e-12 rad from the singularity).
+
+    Parameters
+    ----------
+    R : array, shape (..., 3, 3)
+        Rotation matrices.
+
+    Returns
+    -------
+    array, shape (..., 3), [rad]
+        ``(phi1, phi2, phi3)`` with ``R = Rz(phi1) Ry(phi2) Rx(phi3)``.
+    """
+    R = np.asarray(R, dtype=float)
+    c2 = np.hypot(R[..., 0, 0], R[..., 1, 0])
+    phi2 = np.arctan2(-R[..., 2, 0], c2)
+    phi1 = np.where(
+        c2 > 0.0, np.arctan2(R[..., 1, 0], R[..., 0, 0]), np.arctan2(-R[..., 0, 1], R[..., 1, 1])
+    )
+    M = np.swapaxes(rot_z(phi1) @ rot_y(phi2), -1, -2) @ R
+    phi3 = np.arctan2(M[..., 2, 1] - M[..., 1, 2], M[..., 1, 1] + M[..., 2, 2])
+    return np.stack([phi1, phi2, phi3], axis=-1)
+
+
 def euler_rate_matrix(phi: np.ndarray) -> np.ndarray:
     """Matrix ``E`` with ``omega = E(phi) dphi`` for ZYX Euler angles.
 
@@ -203,3 +238,30 @@ def shape_transform(shape: np.ndarray) -> np.ndarray:
     """
     shape = np.asarray(shape, dtype=float)
     return transform(matrix_from_euler_zyx(shape[..., 3:6]), shape[..., 0:3])
+
+
+def rotation_z_to(axis: np.ndarray) -> np.ndarray:
+    """The fixed rotation ``A`` that takes ``z`` to a joint axis: ``A @ [0, 0, 1] = axis``.
+
+    ``A = I + [v]x + [v]x^2 / (1 + a_z)`` with ``v = z x axis`` (the shortest
+    turn), for ``a_z >= 0``; for ``a_z < 0`` it is ``Rx(pi)`` times the turn of
+    ``Rx(pi)^T axis``, so ``z -> z`` gives ``I`` and ``z -> -z`` gives
+    ``Rx(pi)`` exactly. Importers absorb ``A`` into the shape transforms around
+    a joint so that the joint turns (or slides) about z (thesis section 2.2).
+
+    Parameters
+    ----------
+    axis : array, shape (3,)
+        Unit vector.
+
+    Returns
+    -------
+    array, shape (3, 3)
+    """
+    x, y, z = (float(v) for v in np.asarray(axis, dtype=float))
+    flip = z < 0.0
+    if flip:
+        y, z = -y, -z
+    K = np.array([[0.0, 0.0, x], [0.0, 0.0, y], [-x, -y, 0.0]])
+    A = np.eye(3) + K + (K @ K) / (1.0 + z)
+    return np.diag([1.0, -1.0, -1.0]) @ A if flip else A

@@ -129,14 +129,21 @@ def parse_selection(model: RobotModel, spec: str) -> tuple[int, ...]:
 
 
 def _number_ranges(model: RobotModel) -> str:
-    n = model.n_joints
-    parts = [f"shape 1-{6 * (n + 1)}", f"theta0 43-{42 + n}", f"k 49-{48 + n}"]
-    sites = [p.number for p in model.parameters if p.kind == "site"]
-    if sites:
-        parts.append(f"sites {sites[0]}-{sites[-1]}")
-    poly = [p.number for p in model.parameters if p.kind == "poly"]
-    if poly:
-        parts.append(f"polynomial terms {poly[0]}-{poly[-1]}")
+    parts = []
+    label = {"shape": "shape", "theta0": "theta0", "k": "k", "site": "sites"}
+    for kind in ("shape", "theta0", "k", "site", "poly"):
+        nums = sorted(p.number for p in model.parameters if p.kind == kind)
+        runs: list[list[int]] = []
+        for x in nums:  # contiguous runs (n > 6 continues from 1000 on)
+            if runs and x == runs[-1][1] + 1:
+                runs[-1][1] = x
+            else:
+                runs.append([x, x])
+        if kind == "poly" and nums:
+            runs = [[nums[0], nums[-1]]]
+        if runs:
+            text = ", ".join(f"{a}-{b}" if b > a else str(a) for a, b in runs)
+            parts.append(f"{label.get(kind, 'polynomial terms')} {text}")
     return ", ".join(parts)
 
 

@@ -1,0 +1,186 @@
+"""Robot files out: URDF and MJCF of any RobotModel, checked with MuJoCo's own compilers.
+
+Round trip: import -> export without calibration reproduces the original
+file's forward kinematics (MuJoCo's URDF compiler on both files) to 1e-12 m at
+random joint positions; a calibrated model (every shape parameter and zero
+offset changed) exports to files whose kinematics are calib's at ``q = k V``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+from robot_files import FIXTURES, mujoco_from_urdf, mujoco_points, random_joint_positions
+
+from bench.robot.a4 import a4_nominal, a4_random_postures
+from bench.robot.export import mjcf_text, quat_from_matrix, write_robot_mjcf
+from bench.robot.mjcf import write_mjcf
+from calib.io.robot_tree import SiteRequest
+from calib.io.urdf import read_urdf, urdf_text, write_urdf
+from calib.kinematics.chain import site_positions
+from calib.kinematics.joint_chain import chain_names, unwritable_terms
+from calib.kinematics.model import RobotModel
+from calib.kinematics.transforms import matrix_from_euler_zyx
+
+TOL = 1e-12  # m
+N_Q = 25
+CASES = [
+    ("arm5.urdf", None, None),
+    ("ur5_robot.urdf", None, "tool0"),
+    ("panda.urdf", None, "panda_hand_tcp"),
+    ("panda.urdf", None, "panda_link7"),  # tip = the last joint's own link
+]
+
+
+def _import(file: str, base, tip) -> RobotModel:
+    sites = [SiteRequest("mk1", (0.03, -0.02, 0.05)), SiteRequest("mk2", (-0.04, 0.01, 0.02))]
+    return read_urdf(FIXTURES / file, base=base, tip=tip, sites=sites)
+
+
+def _perturbed(model: RobotModel, seed: int) -> RobotModel:
+    """Every shape parameter (1 mm, 0.01 rad) and zero offset (0.01 rad or m) moved."""
+    rng = np.random.default_rng(seed)
+    shape = model.shape.copy()
+    shape[:, :3] += rng.normal(0.0, 1e-3, shape[:, :3].shape)
+    shape[:, 3:] += rng.normal(0.0, 1e-2, shape[:, 3:].shape)
+    return replace(model, shape=shape, theta0=rng.normal(0.0, 1e-2, model.n_joints))
+
+
+@pytest.mark.parametrize("file, base, tip", CASES, ids=[f"{c[0]}:{c[2]}" for c in CASES])
+def test_round_trip_reproduces_the_original_urdf_kinematics(file, base, tip):
+    model = _import(file, base, tip)
+    q = random_joint_positions(model, np.random.default_rng(7), N_Q)
+    original = mujoco_from_urdf((FIXTURES / file).read_text())
+    tip_link = model.chain.tip
+    ref = mujoco_points(
+        original, model.chain.joints, q, [(tip_link, np.array(s.xyz)) for s in _sites()]
+    )
+    exported = mujoco_from_urdf(urdf_text(model))
+    got = mujoco_points(
+        exported, model.chain.joints, q, [(s.name, np.zeros(3)) for s in model.sites]
+    )
+    assert np.abs(got - ref).max() < TOL
+    # the tip link's own frame, too (attitude as well as position)
+    axes = [(tip_link, np.eye(3)[i] * 0.1) for i in range(3)]
+    assert (
+        np.abs(
+            mujoco_points(exported, model.chain.joints, q, axes)
+            - mujoco_points(original, model.chain.joints, q, axes)
+        ).max()
+        < TOL
+    )
+    # and the exported MJCF
+    mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
+    got = mujoco_points(
+        mj, model.chain.joints, q, [(s.name, np.zeros(3)) for s in model.sites], kind="site"
+    )
+    assert np.abs(got - ref).max() < TOL
+
+
+def _sites():
+    return [SiteRequest("mk1", (0.03, -0.02, 0.05)), SiteRequest("mk2", (-0.04, 0.01, 0.02))]
+
+
+@pytest.mark.parametrize("file, base, tip", CASES, ids=[f"{c[0]}:{c[2]}" for c in CASES])
+def test_calibrated_model_exports_with_zero_offsets_in_the_origins(tmp_path, file, base, tip):
+    model = _perturbed(_import(file, base, tip), seed=11)
+    q = random_joint_positions(model, np.random.default_rng(8), N_Q)
+    calib_xyz = np.stack([site_positions(model, q, s.name) for s in model.sites], axis=1)
+    write_urdf(model, tmp_path / "cal.urdf")
+    mj = mujoco_from_urdf((tmp_path / "cal.urdf").read_text())
+    got = mujoco_points(mj, model.chain.joints, q, [(s.name, np.zeros(3)) for s in model.sites])
+    assert np.abs(got - calib_xyz).max() < TOL
+    write_robot_mjcf(model, tmp_path / "cal.xml")
+    mj = mujoco.MjModel.from_xml_path(str(tmp_path / "cal.xml"))
+    got = mujoco_points(
+        mj, model.chain.joints, q, [(s.name, np.zeros(3)) for s in model.sites], kind="site"
+    )
+    assert np.abs(got - calib_xyz).max() < TOL
+    # calbench's own reader of the exported URDF: the same chain again, names kept
+    back = read_urdf(
+        tmp_path / "cal.urdf",
+        tip=model.chain.tip,
+        sites=[SiteRequest(f"{s.name}_again", (0.0, 0.0, 0.0), s.name) for s in model.sites],
+    )
+    assert back.chain.joints == model.chain.joints
+    assert back.chain.links == model.chain.links
+    again = np.stack([site_positions(back, q, s.name) for s in back.sites], axis=1)
+    assert np.abs(again - calib_xyz).max() < TOL
+    assert unwritable_terms(model) == []
+
+
+def test_model_without_names_exports_default_names_at_q_equal_k_v(tmp_path):
+    model = a4_nominal()  # RRPR, k != 1 (counts), theta0 != 0
+    names = chain_names(model)
+    assert names.joints == ("joint1", "joint2", "joint3", "joint4") and names.tip == "ee"
+    terms = unwritable_terms(model)
+    assert len(terms) == 4 and terms[0].startswith("k1 = ") and "'joint1'" in terms[0]
+    V = model.readings_for(a4_random_postures(np.random.default_rng(3), N_Q))
+    q = V * model.k  # what a file joint holds: theta - theta0
+    ref = np.stack([site_positions(model, V, s.name) for s in model.sites], axis=1)
+    mj = mujoco_from_urdf(urdf_text(model))
+    got = mujoco_points(mj, names.joints, q, [(s.name, np.zeros(3)) for s in model.sites])
+    assert np.abs(got - ref).max() < TOL
+    mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
+    got = mujoco_points(
+        mj, names.joints, q, [(s.name, np.zeros(3)) for s in model.sites], kind="site"
+    )
+    assert np.abs(got - ref).max() < TOL
+
+
+def test_quaternion_from_matrix_matches_mujoco():
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        phi = rng.uniform(-np.pi, np.pi, 3)
+        phi[1] = rng.choice([phi[1] / 2, np.pi / 2 - 1e-12, -np.pi / 2])
+        R = matrix_from_euler_zyx(phi)
+        quat = quat_from_matrix(R)
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, quat)
+        assert np.abs(mat.reshape(3, 3) - R).max() < 1e-15
+        assert quat[0] >= 0.0
+
+
+def test_site_names_must_not_collide_with_links(tmp_path):
+    model = _import("arm5.urdf", None, None)
+    bad = replace(model, sites=(replace(model.sites[0], name="l3"),))
+    with pytest.raises(ValueError, match="'l3' is already used"):
+        urdf_text(bad)
+    with pytest.raises(ValueError, match="'l3': the name is already a body"):
+        mjcf_text(bad)
+    assert not list(tmp_path.iterdir())
+
+
+def test_written_mjcf_has_no_attribute_older_mujoco_rejects(tmp_path):
+    """mujoco 3.3.0-3.3.2 reject ``<light type=...>`` (``MjSpec.to_xml`` of >= 3.3.3 writes it)."""
+    write_mjcf(a4_nominal(), tmp_path / "a4.xml")
+    write_robot_mjcf(_import("panda.urdf", None, "panda_hand_tcp"), tmp_path / "panda.xml")
+    for name in ("a4.xml", "panda.xml"):
+        text = (tmp_path / name).read_text()
+        assert "<light" in text and " type=" not in text.split("<light", 1)[1].split(">", 1)[0]
+        mujoco.MjModel.from_xml_path(str(tmp_path / name))
+
+
+OLD_MUJOCO = os.environ.get("CALBENCH_OLD_MUJOCO_PYTHON")
+
+
+@pytest.mark.skipif(
+    not OLD_MUJOCO, reason="set CALBENCH_OLD_MUJOCO_PYTHON to a python with mujoco==3.3.0"
+)
+def test_written_mjcf_loads_in_the_oldest_mujoco_pyproject_allows(tmp_path):
+    write_mjcf(a4_nominal(), tmp_path / "a4.xml")
+    write_robot_mjcf(_import("panda.urdf", None, "panda_hand_tcp"), tmp_path / "panda.xml")
+    code = (
+        "import sys, mujoco; assert mujoco.__version__ == '3.3.0', mujoco.__version__\n"
+        "for f in sys.argv[1:]: mujoco.MjModel.from_xml_path(f)\n"
+    )
+    files = [str(tmp_path / "a4.xml"), str(tmp_path / "panda.xml")]
+    out = subprocess.run([OLD_MUJOCO, "-c", code, *files], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert sys.executable != OLD_MUJOCO
