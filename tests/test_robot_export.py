@@ -8,6 +8,7 @@ offset changed) exports to files whose kinematics are calib's at ``q = k V``.
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -184,3 +185,142 @@ def test_written_mjcf_loads_in_the_oldest_mujoco_pyproject_allows(tmp_path):
     out = subprocess.run([OLD_MUJOCO, "-c", code, *files], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert sys.executable != OLD_MUJOCO
+
+
+# -- calbench calibrate --write-urdf / --write-mjcf -----------------------------------------
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bench", *args], capture_output=True, text=True)
+
+
+def _write_data(path, model: RobotModel, V: np.ndarray) -> None:
+    lines = ["posture,site," + ",".join(f"V{j + 1}" for j in range(model.n_joints)) + ",x,y,z"]
+    for i, row in enumerate(V):
+        for s in model.sites:
+            p = site_positions(model, row[None], s.name)[0]
+            lines.append(f"P{i},{s.name}," + ",".join(repr(float(v)) for v in [*row, *p]))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _calibration_case(tmp_path, with_gain: bool):
+    sites = [
+        SiteRequest("mk1", (0.05, 0.0, 0.02)),
+        SiteRequest("mk2", (0.0, 0.06, 0.01)),
+        SiteRequest("mk3", (-0.03, -0.02, 0.08)),
+    ]
+    nominal = read_urdf(FIXTURES / "arm5.urdf", sites=sites)
+    truth = _perturbed(nominal, seed=21)
+    if with_gain:
+        truth = replace(truth, k=np.array([1.0, 1.0, 1.0, 1.002, 1.0]))
+    rng = np.random.default_rng(22)
+    V = random_joint_positions(nominal, rng, 30)
+    from calib.io.model_toml import write_model
+
+    write_model(nominal, tmp_path / "model.toml")
+    _write_data(tmp_path / "data.csv", truth, V)
+    return nominal, truth
+
+
+def test_calibrate_writes_urdf_and_mjcf_that_give_the_calibrated_pose(tmp_path):
+    nominal, truth = _calibration_case(tmp_path, with_gain=False)
+    out = {k: tmp_path / f"cal.{k}" for k in ("json", "urdf", "xml", "toml")}
+    r = _cli(
+        "calibrate",
+        str(tmp_path / "model.toml"),
+        str(tmp_path / "data.csv"),
+        "--quiet",
+        "--out",
+        str(out["json"]),
+        "--write-urdf",
+        str(out["urdf"]),
+        "--write-mjcf",
+        str(out["xml"]),
+        "--write-model",
+        str(out["toml"]),
+        "--params",
+        "1-36,43-47",  # geometry and zero offsets, gains stay 1: the files can be exact
+    )
+    assert r.returncode == 0, r.stderr
+    record = json.loads(out["json"].read_text())
+    assert record["export"] == {
+        "urdf": str(out["urdf"]),
+        "mjcf": str(out["xml"]),
+        "exact": True,
+        "not_representable": [],
+    }
+    assert "warning" not in r.stderr
+    from calib.io.model_toml import read_model
+
+    calibrated = read_model(out["toml"])
+    V = random_joint_positions(nominal, np.random.default_rng(23), N_Q)  # held-out postures
+    want = np.stack([site_positions(calibrated, V, s.name) for s in nominal.sites], axis=1)
+    mj = mujoco_from_urdf(out["urdf"].read_text())
+    got = mujoco_points(mj, nominal.chain.joints, V, [(s.name, np.zeros(3)) for s in nominal.sites])
+    assert np.abs(got - want).max() < TOL
+    mj = mujoco.MjModel.from_xml_path(str(out["xml"]))
+    got = mujoco_points(
+        mj, nominal.chain.joints, V, [(s.name, np.zeros(3)) for s in nominal.sites], kind="site"
+    )
+    assert np.abs(got - want).max() < TOL
+    # noise-free data: the exported robot is the truth at postures it was not calibrated on
+    true = np.stack([site_positions(truth, V, s.name) for s in nominal.sites], axis=1)
+    assert np.abs(got - true).max() < 1e-9
+    nominal_err = np.abs(
+        np.stack([site_positions(nominal, V, s.name) for s in nominal.sites], 1) - true
+    ).max()
+    assert nominal_err > 1e-3
+
+
+def test_calibrate_with_a_gain_writes_the_nearest_urdf_and_says_so(tmp_path):
+    _calibration_case(tmp_path, with_gain=True)
+    out = tmp_path / "r.json"
+    urdf = tmp_path / "cal.urdf"
+    r = _cli(
+        "calibrate",
+        str(tmp_path / "model.toml"),
+        str(tmp_path / "data.csv"),
+        "--quiet",
+        "--out",
+        str(out),
+        "--write-urdf",
+        str(urdf),
+        "--params",
+        ",".join(
+            [f"{p}{i}" for i in range(1, 7) for p in ("a", "b", "c", "alpha", "beta", "gamma")]
+            + ["theta02", "theta03", "theta05", "k4"]
+        ),
+    )
+    assert r.returncode in (0, 1), r.stderr
+    record = json.loads(out.read_text())
+    assert record["export"]["exact"] is False
+    (note,) = record["export"]["not_representable"]
+    assert note.startswith("joint 'j4': k4 = ") and "no limits" in note
+    assert "warning: URDF and MJCF have no transducer gain" in r.stderr and "'j4'" in r.stderr
+    assert "NOT EXACT" in urdf.read_text()
+    k4 = next(p for p in record["parameters"] if p["name"] == "k4")["estimate"]
+    assert abs(k4 - 1.002) < 1e-6
+
+
+def test_calibrate_export_name_clash_writes_nothing(tmp_path):
+    _calibration_case(tmp_path, with_gain=False)
+    text = (tmp_path / "model.toml").read_text().replace("[sites.mk1]", "[sites.l2]")
+    (tmp_path / "model.toml").write_text(text)
+    text = (tmp_path / "data.csv").read_text().replace(",mk1,", ",l2,")
+    (tmp_path / "data.csv").write_text(text)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    r = _cli(
+        "calibrate",
+        str(tmp_path / "model.toml"),
+        str(tmp_path / "data.csv"),
+        "--quiet",
+        "--out",
+        str(tmp_path / "r.json"),
+        "--write-urdf",
+        str(tmp_path / "c.urdf"),
+        "--write-model",
+        str(tmp_path / "c.toml"),
+    )
+    assert r.returncode == 2 and "'l2' is already used" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

@@ -6,12 +6,17 @@ forward kinematics, and the thesis' Table 2.1 numbering for n <= 6.
 
 from __future__ import annotations
 
+import re
+import subprocess
+import sys
+
 import mujoco
 import numpy as np
 import pytest
 from robot_files import FIXTURES, mujoco_from_urdf, mujoco_points, random_joint_positions
 
 from calib.errors import CalibInputError
+from calib.io.dh import read_dh
 from calib.io.model_toml import model_to_toml, read_model, write_model
 from calib.io.robot_tree import SiteRequest
 from calib.io.urdf import read_urdf
@@ -323,3 +328,266 @@ def test_site_on_base_and_duplicate_sites_refused():
         read_urdf(path, sites=[SiteRequest("s", (0, 0, 0)), SiteRequest("s", (1, 0, 0))])
     with pytest.raises(CalibInputError, match="--site l2: the name is already a link"):
         read_urdf(path, sites=[SiteRequest("l2", (0, 0, 0))])
+
+
+# -- DH tables --------------------------------------------------------------------------
+
+
+def _dh_matrix(convention: str, a, alpha, d, theta) -> np.ndarray:
+    """One DH link transform written out element by element (textbook forms)."""
+    ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
+    if convention == "dh":  # Rz(theta) Tz(d) Tx(a) Rx(alpha)
+        return np.array(
+            [
+                [ct, -st * ca, st * sa, a * ct],
+                [st, ct * ca, -ct * sa, a * st],
+                [0, sa, ca, d],
+                [0, 0, 0, 1],
+            ]
+        )
+    # Craig: Rx(alpha) Tx(a) Rz(theta) Tz(d)
+    return np.array(
+        [
+            [ct, -st, 0, a],
+            [st * ca, ct * ca, -sa, -sa * d],
+            [st * sa, ct * sa, ca, ca * d],
+            [0, 0, 0, 1],
+        ]
+    )
+
+
+def _dh_fk(convention, table, q, point) -> np.ndarray:
+    """Position of ``point`` in the last DH frame, table rows (type, a, alpha, d, theta) SI."""
+    out = []
+    for row in q:
+        T = np.eye(4)
+        for (kind, a, alpha, d, theta), qi in zip(table, row, strict=True):
+            T = T @ _dh_matrix(
+                convention, a, alpha, d + qi * (kind == "P"), theta + qi * (kind == "R")
+            )
+        out.append(T[:3, :3] @ point + T[:3, 3])
+    return np.array(out)
+
+
+MM, DEG = 1e-3, np.pi / 180
+
+
+def test_standard_dh_table_matches_the_textbook_product():
+    model = read_dh(FIXTURES / "dh_stanford.toml", sites=[SiteRequest("p", (0.01, 0.02, 0.03))])
+    assert model.joints == "RRPRRR" and model.chain.tip == "flange"
+    assert model.chain.lower[2] == 300 * MM and model.chain.upper[0] == 170 * DEG
+    table = [
+        ("R", 0, -90 * DEG, 412 * MM, 0),
+        ("R", 0, 90 * DEG, 154 * MM, 0),
+        ("P", 20.3 * MM, 0, 0, -90 * DEG),
+        ("R", 0, -90 * DEG, 0, 0),
+        ("R", 0, 90 * DEG, 0, 0),
+        ("R", 0, 0, 263 * MM, 0),
+    ]
+    q = random_joint_positions(model, np.random.default_rng(4), N_Q)
+    ref = _dh_fk("dh", table, q, np.array([0.01, 0.02, 0.03]))
+    assert np.abs(site_positions(model, q, "p") - ref).max() < TOL
+
+
+def test_modified_dh_csv_matches_the_textbook_product_and_sites_on_frames():
+    sites = [SiteRequest("p", (0.01, 0.02, 0.03)), SiteRequest("f3", (0.1, 0.0, 0.02), "link3")]
+    model = read_dh(FIXTURES / "dh_puma560_modified.csv", sites=sites)
+    assert model.name == "PUMA 560" and model.length_unit == "mm" and model.angle_unit == "deg"
+    table = [
+        ("R", 0, 0, 0, 0),
+        ("R", 0, -90 * DEG, 0, 0),
+        ("R", 431.8 * MM, 0, 149.09 * MM, 0),
+        ("R", 20.32 * MM, -90 * DEG, 433.07 * MM, 0),
+        ("R", 0, 90 * DEG, 0, 0),
+        ("R", 0, -90 * DEG, 0, 0),
+    ]
+    q = random_joint_positions(model, np.random.default_rng(5), N_Q)
+    assert (
+        np.abs(
+            site_positions(model, q, "p")
+            - _dh_fk("modified", table, q, np.array([0.01, 0.02, 0.03]))
+        ).max()
+        < TOL
+    )
+    ref3 = _dh_fk("modified", table[:3], q[:, :3], np.array([0.1, 0.0, 0.02]))
+    assert np.abs(site_positions(model, q, "f3") - ref3).max() < TOL
+
+
+def test_standard_dh_site_on_an_intermediate_frame():
+    sites = [SiteRequest("f2", (0.05, -0.02, 0.01), "link2")]
+    model = read_dh(FIXTURES / "dh_stanford.toml", sites=sites)
+    table = [("R", 0, -90 * DEG, 412 * MM, 0), ("R", 0, 90 * DEG, 154 * MM, 0)]
+    q = random_joint_positions(model, np.random.default_rng(6), N_Q)
+    ref = _dh_fk("dh", table, q[:, :2], np.array([0.05, -0.02, 0.01]))
+    assert np.abs(site_positions(model, q, "f2") - ref).max() < TOL
+
+
+HEAD = 'format = "calbench-dh/1"\nconvention = "dh"\nlength_unit = "m"\nangle_unit = "rad"\n'
+ROW = '[[joint]]\ntype="R"\na=0\nalpha=0\nd=0\ntheta=0\n'
+CSV = "# convention = dh\n# length_unit = m\n# angle_unit = rad\n"
+DH_BAD = [
+    ("toml", HEAD, r"dh\.toml: expected \[\[joint\]\] tables"),
+    ("toml", HEAD.replace('"dh"', '"denavit"') + ROW, r"dh\.toml:2: convention: expected 'dh'"),
+    (
+        "toml",
+        HEAD + ROW + "\n" + ROW.replace("alpha=0\n", ""),
+        r"dh\.toml:12: \[\[joint\]\] table 2: missing 'alpha'",
+    ),
+    ("toml", HEAD.replace('"m"', '"ft"') + ROW, r"dh\.toml:3: length_unit: expected one of"),
+    ("toml", 'format = "calbench-dh/2"\n', r"dh\.toml:1: expected format = 'calbench-dh/1'"),
+    (
+        "csv",
+        CSV + "type,a,alpha,d,theta\nR,0,0,0,0\nX,0,0,0,0\n",
+        r"dh\.csv:6: row 2, type: expected 'R'",
+    ),
+    (
+        "csv",
+        CSV + "type,a,alpha,d,theta\nR,0,zero,0,0\n",
+        r"dh\.csv:5: row 1, alpha: expected a finite",
+    ),
+    ("csv", CSV + "type,a,alpha,d,theta,twist\n", r"dh\.csv:4: header: unknown column 'twist'"),
+    ("csv", CSV + "type,a,alpha,d,theta\nR,0,0,0\n", r"dh\.csv:5: expected 5 cells, got 4"),
+]
+
+
+@pytest.mark.parametrize("suffix, text, pattern", DH_BAD)
+def test_malformed_dh_table_one_line_error(tmp_path, suffix, text, pattern):
+    path = tmp_path / f"dh.{suffix}"
+    path.write_text(text)
+    with pytest.raises(CalibInputError, match=pattern) as info:
+        read_dh(path)
+    assert "\n" not in str(info.value)
+
+
+# -- MJCF (MuJoCo's compiler) --------------------------------------------------------------
+
+
+def _mjcf_error(model: RobotModel, path, frames, seed: int) -> float:
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    q = random_joint_positions(model, np.random.default_rng(seed), N_Q)
+    ref = mujoco_points(mj, model.chain.joints, q, frames)
+    ours = np.stack([site_positions(model, q, s.name) for s in model.sites], axis=1)
+    return float(np.abs(ours - ref).max())
+
+
+def test_mjcf_frames_anchors_refs_two_joints_per_body_match_mujoco():
+    from bench.robot.mjcf_import import read_mjcf
+
+    path = FIXTURES / "arm6.xml"
+    sites = [
+        SiteRequest("s1", (0.0, 0.0, 0.1)),
+        SiteRequest("s2", (0.01, 0.02, 0.03), "fore"),
+        SiteRequest("s3", (0.01, 0.02, 0.03), "upper"),
+        SiteRequest("s4", (0.0, 0.01, 0.0), "pedestal"),
+    ]
+    with pytest.raises(CalibInputError, match="fixed to the base 'world'"):
+        read_mjcf(path, tip="hand", sites=sites)
+    model = read_mjcf(path, tip="hand", sites=sites[:3])
+    assert model.joints == "RRPRRR"
+    assert model.chain.links == ("turret", "upper", "fore__j3", "fore", "wrist", "hand")
+    assert model.chain.lower[4] == pytest.approx(-np.pi / 2)  # class "wrist", degrees
+    frames = [
+        ("hand", np.array([0.0, 0, 0.1])),
+        ("fore", np.array([0.01, 0.02, 0.03])),
+        ("upper", np.array([0.01, 0.02, 0.03])),
+    ]
+    assert _mjcf_error(model, path, frames, seed=8) < TOL
+    with pytest.raises(CalibInputError, match=r"arm6\.xml: <joint name='fb'>: mimic"):
+        read_mjcf(path, tip="finger_b")
+    with pytest.raises(
+        CalibInputError, match=r"<joint name='cam_ball'>: ball joints are not supported"
+    ):
+        read_mjcf(path, tip="camera_mount")
+
+
+def test_published_mjcf_panda_without_its_mesh_files():
+    from bench.robot.mjcf_import import read_mjcf
+
+    path = FIXTURES / "menagerie_panda_nohand.xml"
+    model = read_mjcf(path, sites=[SiteRequest("tcp", (0.0, 0.0, 0.107))])
+    assert model.joints == "R" * 7 and model.chain.tip == "link7"
+    assert model.chain.lower[3] == -3.0718 and model.chain.upper[5] == 3.7525
+    # the reference: the same file with the mesh geoms removed by hand, compiled by MuJoCo
+    text = path.read_text()
+    text = re.sub(r'<geom mesh="[^"]*" class="collision"/>', "", text)
+    text = re.sub(r"<asset>.*?</asset>", "", text, flags=re.S)
+    text = text.replace("<compiler ", '<compiler boundmass="0.001" boundinertia="1e-6" ')
+    mj = mujoco.MjModel.from_xml_string(text)
+    q = random_joint_positions(model, np.random.default_rng(9), N_Q)
+    ref = mujoco_points(mj, model.chain.joints, q, [("link7", np.array([0.0, 0.0, 0.107]))])
+    assert np.abs(site_positions(model, q, "tcp")[:, None] - ref).max() < TOL
+
+
+def test_mjcf_import_errors_name_the_file(tmp_path):
+    from bench.robot.mjcf_import import read_mjcf
+
+    bad = tmp_path / "bad.xml"
+    bad.write_text(
+        "<mujoco><worldbody><body name='a'><joint type='hinge' axis='0 0 q'/></body>"
+        "</worldbody></mujoco>"
+    )
+    with pytest.raises(CalibInputError, match=r"bad\.xml: MuJoCo cannot read the MJCF") as info:
+        read_mjcf(bad)
+    assert "\n" not in str(info.value)
+    with pytest.raises(CalibInputError, match=r"missing\.xml: cannot read the file"):
+        read_mjcf(tmp_path / "missing.xml")
+
+
+# -- the command ---------------------------------------------------------------------------
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bench", *args], capture_output=True, text=True)
+
+
+def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_path):
+    out = tmp_path / "panda.toml"
+    r = _cli(
+        "import",
+        str(FIXTURES / "panda.urdf"),
+        "--out",
+        str(out),
+        "--tip",
+        "panda_hand_tcp",
+        "--site",
+        "m1=10,0,0",
+        "--site",
+        "m2=0,10,0@panda_link7",
+        "--length-unit",
+        "mm",
+        "--angle-unit",
+        "deg",
+    )
+    assert r.returncode == 0, r.stderr
+    model = read_model(out)
+    assert model.n_joints == 7 and model.length_unit == "mm" and model.angle_unit == "deg"
+    assert model.site("m1").xyz[0] == pytest.approx(0.01) and model.site("m2").link == 7
+    direct = read_urdf(
+        FIXTURES / "panda.urdf",
+        tip="panda_hand_tcp",
+        sites=[
+            SiteRequest("m1", (0.01, 0.0, 0.0)),
+            SiteRequest("m2", (0.0, 0.01, 0.0), "panda_link7"),
+        ],
+    )
+    q = random_joint_positions(model, np.random.default_rng(1), 5)
+    assert np.abs(site_positions(model, q, "m2") - site_positions(direct, q, "m2")).max() < 1e-15
+    for args, pattern in [
+        ((str(FIXTURES / "README.md"),), "neither URDF"),
+        ((str(FIXTURES / "panda.urdf"),), "several chains"),
+        ((str(FIXTURES / "panda.urdf"), "--tip", "nowhere"), "--tip 'nowhere': no such link"),
+        ((str(FIXTURES / "arm5.urdf"), "--site", "a=1,2"), r"--site 'a=1,2': expected NAME=x,y,z"),
+        ((str(FIXTURES / "arm5.urdf"), "--site", "a=1,2,3@ghost"), "--site a@ghost: no such link"),
+        (
+            (str(FIXTURES / "mobile_two_arms.urdf"), "--tip", "l_tool"),
+            "planar joints are not supported",
+        ),
+        ((str(FIXTURES / "dh_stanford.toml"), "--tip", "flange"), "a DH table names its frames"),
+        ((str(tmp_path / "none.urdf"),), "cannot read the file"),
+    ]:
+        dest = tmp_path / "x.toml"
+        r = _cli("import", *args, "--out", str(dest))
+        assert r.returncode == 2, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+        assert re.search(pattern, r.stderr), (pattern, r.stderr)
+        assert not dest.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

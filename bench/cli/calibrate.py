@@ -115,14 +115,16 @@ def _noise(args, model):
 
 
 def cmd_calibrate(args) -> int:
+    from bench.cli.export_robot import check_exports, prepare_exports
     from calib.io import read_measurements, read_model, write_json, write_model
     from calib.static.base import select_base
     from calib.static.identify import identify
     from calib.static.report import convergence_table, estimates_table, statistics_text, xtx_table
     from calib.static.results import holdout_check, result_record
 
-    check_writable(args.out, args.write_model)
+    check_writable(args.out, args.write_model, args.write_urdf, args.write_mjcf)
     model, data = _load(args)
+    check_exports(model, args)
     holdout = read_measurements(args.holdout, model) if args.holdout else None
     if holdout is not None and args.as_pose:
         holdout = _as_pose(read_model(args.model), holdout)[1]
@@ -184,8 +186,13 @@ def cmd_calibrate(args) -> int:
         Path(args.plots).mkdir(parents=True, exist_ok=True)
         plot_convergence(result, Path(args.plots) / "convergence.png")
         plot_residual_histograms(result, Path(args.plots) / "residuals.png")
+    exports = prepare_exports(result.model, args)  # checked before anything is written
+    if exports is not None:
+        record["export"] = exports.record()
     if args.write_model:
         write_model(result.model, args.write_model)
+    if exports is not None:
+        exports.write()
     write_json(record, args.out)
     print(f"\nwrote {args.out}")
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED

@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from bench.cli import import_robot
 from bench.cli.calibrate import cmd_calibrate, cmd_identifiability
 from bench.cli.campaigns import (
     cmd_example,
@@ -21,6 +22,7 @@ from bench.cli.campaigns import (
     cmd_wear,
 )
 from bench.cli.common import EXIT_INPUT
+from bench.cli.export_robot import add_export_options
 from bench.cli.history import add_history_parser, cmd_history
 from calib.errors import CalibInputError
 
@@ -146,6 +148,7 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="write convergence and residual-histogram figures (PNG) into DIR",
     )
+    add_export_options(c)
     c.add_argument("--xtx", action="store_true", help="print X^T X at the solution (Appendix C)")
     c.add_argument("--quiet", action="store_true", help="no per-iteration progress on stderr")
 
@@ -232,6 +235,7 @@ def _build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, metavar="DIR")
     e.add_argument("--seed", type=int, default=None)
     add_history_parser(sub)
+    import_robot.add_parser(sub)
     return parser
 
 
@@ -245,6 +249,7 @@ COMMANDS = {
     "wear": cmd_wear,
     "example": cmd_example,
     "history": cmd_history,
+    "import": import_robot.run,
 }
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -39,6 +39,7 @@ __all__ = [
     "chain_names",
     "file_joints",
     "model_from_file_joints",
+    "nearest_unit_gain",
     "site_frames",
     "unwritable_terms",
 ]
@@ -301,8 +302,68 @@ def unwritable_terms(model: RobotModel) -> list[str]:
     out = []
     for j in range(model.n_joints):
         if model.k[j] != 1.0:
-            out.append(f"k{j + 1} = {model.k[j]!r} (joint {names.joints[j]!r})")
+            out.append(f"k{j + 1} = {float(model.k[j])!r} (joint {names.joints[j]!r})")
         for d in range(model.poly.shape[1]):
             if model.poly[j, d] != 0.0:
-                out.append(f"k{j + 1}_{d + 2} = {model.poly[j, d]!r} (joint {names.joints[j]!r})")
+                value = float(model.poly[j, d])
+                out.append(f"k{j + 1}_{d + 2} = {value!r} (joint {names.joints[j]!r})")
     return out
+
+
+def nearest_unit_gain(model: RobotModel) -> tuple[RobotModel, list[str]]:
+    """The model a robot file can hold (``k = 1``, no polynomial terms), and what changed.
+
+    URDF and MJCF joints have no transducer gain. For an imported model
+    (``model.chain`` set) the readings are the file's joint positions, so the
+    file should give the pose at ``theta = k V + theta0`` when fed ``q = V``;
+    with ``k = 1`` the zero offset is moved by ``(k - 1) V_mid`` (``V_mid`` the
+    middle of the joint's range, 0 without limits), which minimizes the
+    largest error ``|k - 1| (upper - lower) / 2`` over the range. A model
+    without ``chain`` (readings in transducer units) keeps ``theta0``: its
+    file holds ``q = theta - theta0``.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The calibrated robot [SI].
+
+    Returns
+    -------
+    model : RobotModel
+        With ``k = 1``, no polynomial terms, adjusted ``theta0`` (imported models).
+    notes : list of str
+        One sentence per joint that could not be written exactly; empty if exact.
+    """
+    terms = unwritable_terms(model)
+    if not terms:
+        return model, []
+    n = model.n_joints
+    if model.chain is None:
+        note = (
+            "the file's joint positions are q = theta - theta0 = k V"
+            + (" + poly terms" if np.any(model.poly) else "")
+            + f" (joint units), not the readings V: {'; '.join(terms)}"
+        )
+        return replace(model, k=np.ones(n), poly=np.zeros((n, 0))), [note]
+    lo, hi = model.chain.lower, model.chain.upper
+    bounded = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.zeros(n)
+    mid[bounded] = (lo[bounded] + hi[bounded]) / 2
+    theta0 = model.theta0 + (model.k - 1.0) * mid
+    notes = []
+    for j in range(n):
+        if model.k[j] == 1.0 and not np.any(model.poly[j]):
+            continue
+        unit = "rad" if model.joints[j] == "R" else "m"
+        worst = (
+            f"{abs(model.k[j] - 1.0) * (hi[j] - lo[j]) / 2:.3g} {unit} at the range ends"
+            if bounded[j]
+            else f"{abs(model.k[j] - 1.0):.3g} {unit} per {unit} of joint motion (no limits)"
+        )
+        extra = " (polynomial terms dropped)" if np.any(model.poly[j]) else ""
+        notes.append(
+            f"joint {model.chain.joints[j]!r}: k{j + 1} = {float(model.k[j])!r} written as 1 "
+            f"with the zero offset moved by {(model.k[j] - 1.0) * mid[j]:.6g} {unit}; error up to "
+            f"{worst}{extra}"
+        )
+    return replace(model, k=np.ones(n), poly=np.zeros((n, 0)), theta0=theta0), notes
