@@ -25,7 +25,7 @@ from bench.robot.mjcf import write_mjcf
 from calib.io.robot_tree import SiteRequest
 from calib.io.urdf import read_urdf, urdf_text, write_urdf
 from calib.kinematics.chain import site_positions
-from calib.kinematics.joint_chain import chain_names, unwritable_terms
+from calib.kinematics.joint_chain import chain_names, nearest_unit_gain, unwritable_terms
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import matrix_from_euler_zyx
 
@@ -324,3 +324,34 @@ def test_calibrate_export_name_clash_writes_nothing(tmp_path):
     assert r.returncode == 2 and "'l2' is already used" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_nearest_unit_gain_minimizes_the_largest_error_over_the_range():
+    model = _import("arm5.urdf", None, None)  # j1 limited to +/-3 rad, j4 continuous
+    k = np.array([1.001, 1.0, 0.998, 1.003, 1.0])
+    lo, hi = model.chain.lower, model.chain.upper
+    calibrated = replace(model, k=k, theta0=np.array([0.01, -0.02, 0.003, 0.04, 0.0]))
+    nearest, notes = nearest_unit_gain(calibrated)
+    assert np.all(nearest.k == 1.0) and len(notes) == 3
+    for j in (0, 2):  # limited joints: offset moved to the middle, error bounded
+        V = np.zeros((201, 5))
+        V[:, j] = np.linspace(lo[j], hi[j], 201)
+        err = np.abs(nearest.joint_values(V)[:, j] - calibrated.joint_values(V)[:, j])
+        bound = abs(k[j] - 1) * (hi[j] - lo[j]) / 2
+        assert err.max() == pytest.approx(bound, rel=1e-9)
+        assert err[100] < 1e-15  # exact at mid-range
+        assert f"{bound:.3g}" in notes[[0, 1][j // 2]]
+    assert "no limits" in notes[2] and nearest.theta0[3] == calibrated.theta0[3]
+    assert nearest_unit_gain(model) == (model, [])
+
+
+def test_readme_shows_the_real_mimic_message():
+    from pathlib import Path
+
+    from calib.errors import CalibInputError
+
+    with pytest.raises(CalibInputError) as info:
+        read_urdf(FIXTURES / "panda.urdf", tip="panda_rightfinger")
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    message = str(info.value).replace(str(FIXTURES) + "/", "")
+    assert f"`calbench: error: {message}`" in readme
