@@ -22,6 +22,7 @@ _EXPORTS: dict[str, str] = {
     "BaseSelection": "calib.static.base",
     "CalibInputError": "calib.errors",
     "CalibrationResult": "calib.static.identify",
+    "ChainNames": "calib.kinematics.model",
     "FRFEstimate": "calib.frf",
     "IdentifiabilityReport": "calib.static.identifiability",
     "IterationLog": "calib.static.marquardt",
@@ -55,6 +56,8 @@ _EXPORTS: dict[str, str] = {
     "read_measurements": "calib.io",
     "read_model": "calib.io",
     "read_uff58": "calib.frf",
+    "read_dh": "calib.io.dh",
+    "read_urdf": "calib.io.urdf",
     "result_record": "calib.static.results",
     "site_positions": "calib.kinematics.chain",
     "slot_poses": "calib.kinematics.chain",
@@ -63,6 +66,7 @@ _EXPORTS: dict[str, str] = {
     "write_measurements": "calib.io",
     "write_model": "calib.io",
     "write_uff58": "calib.frf",
+    "write_urdf": "calib.io.urdf",
 }
 
 __all__ = [
@@ -70,6 +74,7 @@ __all__ = [
     "BaseSelection",
     "CalibInputError",
     "CalibrationResult",
+    "ChainNames",
     "FRFEstimate",
     "IdentifiabilityReport",
     "IterationLog",
@@ -97,9 +102,11 @@ __all__ = [
     "parse_selection",
     "points_to_poses",
     "position_errors",
+    "read_dh",
     "read_measurements",
     "read_model",
     "read_uff58",
+    "read_urdf",
     "result_record",
     "select_base",
     "site_jacobian",
@@ -110,6 +117,7 @@ __all__ = [
     "write_measurements",
     "write_model",
     "write_uff58",
+    "write_urdf",
 ]
 
 
@@ -138,10 +146,12 @@ if TYPE_CHECKING:  # the same names for type checkers and IDEs, never imported a
         write_uff58,
     )
     from calib.io import read_measurements, read_model, write_json, write_measurements, write_model
+    from calib.io.dh import read_dh
+    from calib.io.urdf import read_urdf, write_urdf
     from calib.kinematics.chain import chain_frames, site_positions, slot_poses
     from calib.kinematics.inverse import inverse_kinematics
     from calib.kinematics.jacobian import site_jacobian
-    from calib.kinematics.model import Parameter, Quantity, RobotModel, Site
+    from calib.kinematics.model import ChainNames, Parameter, Quantity, RobotModel, Site
     from calib.modal import ModalModel, extract_modes, mac
     from calib.static.base import BaseSelection, select_base
     from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze

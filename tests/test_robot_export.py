@@ -355,3 +355,22 @@ def test_readme_shows_the_real_mimic_message():
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     message = str(info.value).replace(str(FIXTURES) + "/", "")
     assert f"`calbench: error: {message}`" in readme
+
+
+def test_sites_on_intermediate_links_export_to_the_same_points():
+    """Sites on links whose joint axes are y, x, -z and oblique (slot frames turned by A_i)."""
+    sites = [
+        SiteRequest("on_l2", (0.1, -0.2, 0.05), "l2"),
+        SiteRequest("on_l3", (0.02, 0.03, -0.04), "l3"),
+        SiteRequest("on_l4", (-0.05, 0.01, 0.02), "l4"),
+        SiteRequest("on_l5", (0.03, 0.02, 0.01), "l5"),
+    ]
+    model = _perturbed(read_urdf(FIXTURES / "arm5.urdf", sites=sites), seed=31)
+    q = random_joint_positions(model, np.random.default_rng(32), N_Q)
+    want = np.stack([site_positions(model, q, s.name) for s in model.sites], axis=1)
+    frames = [(s.name, np.zeros(3)) for s in model.sites]
+    mj = mujoco_from_urdf(urdf_text(model))
+    assert np.abs(mujoco_points(mj, model.chain.joints, q, frames) - want).max() < TOL
+    mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
+    got = mujoco_points(mj, model.chain.joints, q, frames, kind="site")
+    assert np.abs(got - want).max() < TOL

@@ -591,3 +591,39 @@ def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
         assert re.search(pattern, r.stderr), (pattern, r.stderr)
         assert not dest.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+CHAIN_BAD = [
+    ("axes = [[0.0, 0.0, 1.0]]", r"\[chain\], axes: expected 2 \[x, y, z\] unit vectors"),
+    ("axes = [[0.0, 0.0, 2.0], [0.0, 1.0, 0.0]]", r"\[chain\]: chain axes: expected unit vectors"),
+    ('joints = ["j1", 3]', r"\[chain\], joints: expected an array of strings"),
+    ('joints = ["j1", "j1"]', r"\[chain\]: chain joints: names must be unique"),
+    ('lower = [0.0, "x"]', r"\[chain\], lower\[1\]: expected a finite number"),
+    ('colour = "red"', r"unknown key 'colour'; expected keys: base, tip"),
+]
+
+
+@pytest.mark.parametrize("line, pattern", CHAIN_BAD)
+def test_malformed_chain_table_one_line_error_with_line(tmp_path, line, pattern):
+    model = read_urdf(
+        FIXTURES / "mobile_two_arms.urdf",
+        base="l_upper",
+        tip="l_wrist",
+        sites=[SiteRequest("s", (0, 0, 0))],
+    )
+    lines = model_to_toml(model).splitlines()
+    key = line.split("=")[0].strip()
+    head = lines.index(next(x for x in lines if x.startswith("[chain]")))
+    at = next((i for i, x in enumerate(lines) if i > head and x.startswith(key + " =")), None)
+    if at is None:  # a new key: after the table header
+        at = head + 1
+        lines.insert(at, line)
+    else:
+        lines[at] = line
+    path = tmp_path / "model.toml"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(CalibInputError, match=pattern) as info:
+        read_model(path)
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
+    if "chain axes" not in pattern and "must be unique" not in pattern:
+        assert info.value.line == at + 1
