@@ -540,7 +540,9 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "bench", *args], capture_output=True, text=True)
 
 
-def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_path):
+def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_path, capsys):
+    from bench.cli.main import main
+
     out = tmp_path / "panda.toml"
     r = _cli(
         "import",
@@ -586,10 +588,11 @@ def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_
         ((str(tmp_path / "none.urdf"),), "cannot read the file"),
     ]:
         dest = tmp_path / "x.toml"
-        r = _cli("import", *args, "--out", str(dest))
-        assert r.returncode == 2, (args, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
-        assert re.search(pattern, r.stderr), (pattern, r.stderr)
+        capsys.readouterr()
+        assert main(["import", *args, "--out", str(dest)]) == 2, args
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and err.startswith("calbench: error: ")
+        assert re.search(pattern, err), (pattern, err)
         assert not dest.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 

@@ -363,7 +363,7 @@ def nearest_unit_gain(model: RobotModel) -> tuple[RobotModel, list[str]]:
         extra = " (polynomial terms dropped)" if np.any(model.poly[j]) else ""
         notes.append(
             f"joint {model.chain.joints[j]!r}: k{j + 1} = {float(model.k[j])!r} written as 1 "
-            f"with the zero offset moved by {(model.k[j] - 1.0) * mid[j]:.6g} {unit}; error up to "
-            f"{worst}{extra}"
+            f"with the zero offset moved by {(model.k[j] - 1.0) * mid[j] + 0.0:.6g} {unit}; "
+            f"error up to {worst}{extra}"
         )
     return replace(model, k=np.ones(n), poly=np.zeros((n, 0)), theta0=theta0), notes
