@@ -374,3 +374,15 @@ def test_sites_on_intermediate_links_export_to_the_same_points():
     mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
     got = mujoco_points(mj, model.chain.joints, q, frames, kind="site")
     assert np.abs(got - want).max() < TOL
+
+
+def test_exported_limits_are_the_readings_limits(tmp_path):
+    """Calibration moves the zero, not the controller's limits on the readings."""
+    model = _perturbed(_import("ur5_robot.urdf", None, "tool0"), seed=41)
+    write_urdf(model, tmp_path / "c.urdf")
+    back = read_urdf(tmp_path / "c.urdf", tip="tool0")
+    assert np.array_equal(back.chain.lower, model.chain.lower)
+    assert np.array_equal(back.chain.upper, model.chain.upper)
+    mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
+    for j, name in enumerate(model.chain.joints):
+        assert tuple(mj.joint(name).range) == (model.chain.lower[j], model.chain.upper[j])

@@ -210,8 +210,9 @@ def file_joints(model: RobotModel) -> tuple[list[FileJoint], np.ndarray]:
 
     ``O_i = A_(i-1) S_i J_i(theta0_i) A_i^T`` and ``T_tip = A_n S_(n+1)`` (module
     doc): a file joint position ``q_i`` places the links as the model does at
-    ``theta_i = q_i + theta0_i``. Limits are those of ``model.chain``, shifted to
-    ``q = theta - theta0``.
+    ``theta_i = q_i + theta0_i``. Limits are those of ``model.chain`` unchanged:
+    they bound the file's joint position, which is the reading (a controller's
+    limits do not move when the robot is calibrated).
 
     Parameters
     ----------
@@ -237,7 +238,6 @@ def file_joints(model: RobotModel) -> tuple[list[FileJoint], np.ndarray]:
         else:
             J[2, 3] = model.theta0[i]
         origin = _rot4(A[i]) @ S[i] @ J @ _rot4(A[i + 1].T)
-        t0 = model.theta0[i]
         out.append(
             FileJoint(
                 names.joints[i],
@@ -245,8 +245,8 @@ def file_joints(model: RobotModel) -> tuple[list[FileJoint], np.ndarray]:
                 names.links[i],
                 origin,
                 names.axes[i],
-                names.lower[i] - t0,
-                names.upper[i] - t0,
+                names.lower[i],
+                names.upper[i],
             )
         )
     return out, _rot4(A[n]) @ S[n]
