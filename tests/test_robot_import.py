@@ -165,7 +165,18 @@ def test_numbering_is_stable_and_unique_up_to_twelve_joints():
 
 def test_imported_model_toml_round_trip_is_bit_identical(tmp_path):
     sites = [SiteRequest("mk", (0.01, 0.02, 0.03))]
-    for path, tip in [(FIXTURES / "panda.urdf", "panda_hand_tcp"), (FIXTURES / "arm5.urdf", None)]:
+    skew = tmp_path / "skew.urdf"  # an axis with no short decimal form: (1, 2, 3) / sqrt(14)
+    skew.write_text(
+        "<robot name='s'><link name='a'/><link name='b'/><joint name='j' type='revolute'>"
+        "<parent link='a'/><child link='b'/><axis xyz='1 2 3'/>"
+        "<limit lower='-1.1' upper='2.3'/></joint></robot>"
+    )
+    cases = [
+        (FIXTURES / "panda.urdf", "panda_hand_tcp"),
+        (FIXTURES / "arm5.urdf", None),
+        (skew, None),
+    ]
+    for path, tip in cases:
         for lu, au in (("m", "rad"), ("mm", "deg"), ("in", "deg")):
             model = read_urdf(path, tip=tip, sites=sites, length_unit=lu, angle_unit=au)
             out = tmp_path / "model.toml"
