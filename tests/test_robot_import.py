@@ -641,3 +641,22 @@ def test_malformed_chain_table_one_line_error_with_line(tmp_path, line, pattern)
     assert "\n" not in str(info.value) and str(path) in str(info.value)
     if "chain axes" not in pattern and "must be unique" not in pattern:
         assert info.value.line == at + 1
+
+
+def test_the_readme_import_example_runs_on_the_ur5(tmp_path, capsys, monkeypatch):
+    from pathlib import Path
+
+    from bench.cli.main import main
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    block = readme.split("## Your own robot", 1)[1].split("```", 2)[1]
+    command = block.split("calbench calibrate")[0].replace("\\\n", " ").split()
+    assert command[:2] == ["calbench", "import"] and command[2] == "ur5.urdf"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ur5.urdf").write_text((FIXTURES / "ur5_robot.urdf").read_text())
+    assert main(command[1:]) == 0
+    model = read_model(tmp_path / "ur5.toml")
+    assert model.joints == "RRRRRR" and model.length_unit == "mm"
+    assert [s.name for s in model.sites] == ["ball1", "ball2", "cam"]
+    assert model.site("cam").link == 5  # wrist_2_link: the fifth joint's link
+    capsys.readouterr()
