@@ -13,7 +13,7 @@ import numpy as np
 from calib.kinematics.model import RobotModel
 
 FIXTURES = Path(__file__).parent / "fixtures" / "robots"
-_DROP = ("visual", "collision", "gazebo", "transmission")
+_DROP = ("visual", "collision", "gazebo", "transmission", "inertial")
 _COMPILER = (
     '<mujoco><compiler fusestatic="false" discardvisual="true" boundmass="0.001" '
     'boundinertia="1e-6" angle="radian"/></mujoco>'
