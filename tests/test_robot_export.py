@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -386,3 +387,40 @@ def test_exported_limits_are_the_readings_limits(tmp_path):
     mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
     for j, name in enumerate(model.chain.joints):
         assert tuple(mj.joint(name).range) == (model.chain.lower[j], model.chain.upper[j])
+
+
+@pytest.mark.parametrize("file, tip", [("arm6.xml", "hand"), ("menagerie_panda_nohand.xml", None)])
+def test_mjcf_round_trip_reproduces_mujocos_own_kinematics(file, tip):
+    """MJCF in (anchors, refs, two joints on a body, degrees) -> URDF and MJCF out."""
+    from bench.robot.mjcf_import import read_mjcf
+
+    sites = [SiteRequest("mk1", (0.03, -0.02, 0.05)), SiteRequest("mk2", (-0.04, 0.01, 0.02))]
+    model = read_mjcf(FIXTURES / file, tip=tip, sites=sites)
+    text = (FIXTURES / file).read_text()
+    text = re.sub(r"<geom mesh=[^>]*/>", "", text)  # the reference without its absent meshes
+    text = re.sub(r"<asset>.*?</asset>", "", text, flags=re.S)
+    text = text.replace("<compiler ", '<compiler boundmass="0.001" boundinertia="1e-6" ')
+    original = mujoco.MjModel.from_xml_string(text)
+    q = random_joint_positions(model, np.random.default_rng(12), N_Q)
+    ref = mujoco_points(
+        original, model.chain.joints, q, [(model.chain.tip, np.array(s.xyz)) for s in sites]
+    )
+    frames = [(s.name, np.zeros(3)) for s in model.sites]
+    got = mujoco_points(mujoco_from_urdf(urdf_text(model)), model.chain.joints, q, frames)
+    assert np.abs(got - ref).max() < TOL
+    got = mujoco_points(
+        mujoco.MjModel.from_xml_string(mjcf_text(model)), model.chain.joints, q, frames, kind="site"
+    )
+    assert np.abs(got - ref).max() < TOL
+
+
+def test_dh_table_exports_to_the_textbook_kinematics():
+    from calib.io.dh import read_dh
+
+    model = read_dh(FIXTURES / "dh_stanford.toml", sites=[SiteRequest("p", (0.01, 0.02, 0.03))])
+    q = random_joint_positions(model, np.random.default_rng(13), N_Q)
+    want = site_positions(model, q, "p")  # equal to the textbook product (test_robot_import)
+    got = mujoco_points(
+        mujoco_from_urdf(urdf_text(model)), model.chain.joints, q, [("p", np.zeros(3))]
+    )
+    assert np.abs(got[:, 0] - want).max() < TOL
