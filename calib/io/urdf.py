@@ -347,6 +347,9 @@ def write_urdf(model: RobotModel, path: _Path, *, comment: str = "") -> Path:
     :func:`calib.kinematics.joint_chain.unwritable_terms`). The tip, when
     it is not the last joint's link, is a fixed child; each site a fixed child
     link named after it (joint ``<site>_joint``). Numbers in full precision.
+    The file is kinematic only: links carry no inertia or geometry, limits
+    carry ``effort="0" velocity="0"`` (calbench does not know them), a joint
+    without limits is ``continuous`` (R) or a ``prismatic`` without ``<limit>``.
 
     Parameters
     ----------
