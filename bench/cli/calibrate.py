@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -148,6 +149,7 @@ def _noise_bound(option: str, value: float, angle: bool, model, what: str = "") 
 
 
 def cmd_calibrate(args) -> int:
+    from bench.cli.export_robot import check_exports, prepare_exports
     from calib.io import model_to_toml, read_measurements, read_model
     from calib.io.result_json import json_text
     from calib.static.base import select_base
@@ -157,6 +159,7 @@ def cmd_calibrate(args) -> int:
 
     _check_paths(args)
     model, data = _load(args)
+    check_exports(model, args)
     holdout = read_measurements(args.holdout, model) if args.holdout else None
     if holdout is not None and args.as_pose:
         holdout = _as_pose(read_model(args.model), holdout)[1]
@@ -213,13 +216,21 @@ def cmd_calibrate(args) -> int:
         },
     )
     # every output is made in memory first and written last, together: a failure leaves none
+    exports = prepare_exports(result.model, args)  # checked before anything is written
+    if exports is not None:
+        record["export"] = exports.record()
     staged = Staged()
     staged.add(args.out, json_text(record))
     if args.write_model:
         staged.add(args.write_model, model_to_toml(result.model))
+    if exports is not None:
+        for path, text in exports.texts.items():
+            staged.add(path, text)
     if args.plots:
         _stage_plots(result, Path(args.plots), staged)
     staged.commit()
+    for path in exports.texts if exports is not None else ():
+        print(f"wrote {path}", file=sys.stderr)
     print(f"\nwrote {args.out}")
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
@@ -231,7 +242,12 @@ def _check_paths(args) -> None:
     """Output locations usable, and no output the same file as an input or another output."""
     check_outputs(
         {"MODEL": args.model, "DATA": args.data, "--holdout": args.holdout},
-        {"--out": args.out, "--write-model": args.write_model},
+        {
+            "--out": args.out,
+            "--write-model": args.write_model,
+            "--write-urdf": args.write_urdf,
+            "--write-mjcf": args.write_mjcf,
+        },
         {"--plots": (args.plots, PLOT_FILES)},
     )
 

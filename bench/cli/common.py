@@ -4,11 +4,8 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
-from calib.errors import CalibInputError
-
-__all__ = ["EXIT_INPUT", "EXIT_NOT_CONVERGED", "EXIT_OK", "check_writable", "progress", "say"]
+__all__ = ["EXIT_INPUT", "EXIT_NOT_CONVERGED", "EXIT_OK", "progress", "say"]
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INPUT = 0, 1, 2
 
@@ -34,13 +31,6 @@ def progress(quiet: bool, header: str = ""):
         )
 
     return show
-
-
-def check_writable(*paths) -> None:
-    """Refuse output paths whose folder does not exist, before any work or output."""
-    for dest in paths:
-        if dest and not Path(dest).resolve().parent.is_dir():
-            raise CalibInputError(f"cannot write {dest}: its directory does not exist")
 
 
 def say(quiet: bool):
