@@ -170,8 +170,8 @@ def _same_as_input(option: str, which: str):
         target = {"model": s.model, "data": s.data, "holdout": s.holdout}[which]
         argv = ["calibrate", s.model, s.data, "--holdout", s.holdout, "--quiet"]
         argv += ["--out", target if option == "--out" else s.out()]
-        if option == "--write-model":
-            argv += ["--write-model", target]
+        if option != "--out":
+            argv += [option, target]
         return argv, [option, "refusing to overwrite an input", Path(target).name]
 
     return build
@@ -264,6 +264,12 @@ CASES: dict[str, Callable[[Setup], tuple[list[str], list[str]]]] = {
     "--out is the holdout": _same_as_input("--out", "holdout"),
     "--write-model is the model": _same_as_input("--write-model", "model"),
     "--write-model is the data": _same_as_input("--write-model", "data"),
+    "--write-urdf is the data": _same_as_input("--write-urdf", "data"),
+    "--write-mjcf is the model": _same_as_input("--write-mjcf", "model"),
+    "import --out is the robot file": lambda s: (
+        ["import", s.model, "--out", s.model],
+        ["--out", "refusing to overwrite an input", "the input ROBOT"],
+    ),
     "--out is a hard link to the data": _hard_link,
     "--write-model is a symlink to the model": _symlink,
     "--write-model is --out": _out_is_write_model,
