@@ -7,7 +7,7 @@ import numpy as np
 from calib.errors import CalibInputError
 from calib.validation import number
 
-__all__ = ["band_mask", "frequencies", "frf_matrix", "pole_array"]
+__all__ = ["band_mask", "frequencies", "frf_matrix", "frf_tensor", "pole_array"]
 
 
 def frequencies(freq_hz: object, name: str = "freq_hz", *, positive: bool = True) -> np.ndarray:
@@ -149,3 +149,36 @@ def band_mask(f: np.ndarray, f_min: object, f_max: object) -> np.ndarray:
             f"(data cover {f[0]:g} .. {f[-1]:g} Hz)"
         )
     return keep
+
+
+def frf_tensor(H: object, n_freq: int, name: str = "H") -> np.ndarray:
+    """FRFs of one or several references to several outputs, finite, as a complex array.
+
+    Parameters
+    ----------
+    H : array_like, shape (n_outputs, n_refs, n_freq), (n_outputs, n_freq) or (n_freq,)
+        FRFs (any form and unit); the 2-D and 1-D forms are one reference.
+    n_freq : int
+        Number of frequency lines they must have.
+    name : str
+        Argument name for the error message.
+
+    Returns
+    -------
+    complex array, shape (n_outputs, n_refs, n_freq)
+
+    Raises
+    ------
+    CalibInputError
+        As :func:`frf_matrix`.
+    """
+    arr = np.asarray(H)
+    if arr.ndim != 3:
+        return frf_matrix(arr, n_freq, name)[:, None, :]
+    if arr.shape[2] != n_freq or 0 in arr.shape:
+        raise CalibInputError(
+            f"{name}: expected shape (n_outputs, n_refs, {n_freq}) to match freq_hz, "
+            f"got {arr.shape}"
+        )
+    flat = frf_matrix(arr.reshape(-1, n_freq), n_freq, name)
+    return flat.reshape(arr.shape)
