@@ -25,10 +25,10 @@ from calib.errors import CalibInputError
 from calib.frf.forms import check_form
 from calib.validation import integer, number
 
-from .inputs import band_mask, frequencies, frf_matrix
+from .inputs import band_mask, frequencies, frf_tensor
 from .lsfd import lsfd_residues
 from .model import ModalModel, modal_basis
-from .stabilization import StabilizationDiagram, select_poles, stabilization
+from .stabilization import StabilizationDiagram, cluster_poles, stabilization
 
 __all__ = ["ModalExtraction", "extract_modes"]
 
@@ -40,15 +40,28 @@ class ModalExtraction:
     Attributes
     ----------
     model : ModalModel
-        Modes kept, by frequency.
+        Modes kept, by frequency, with the residues of the first reference's
+        FRFs (the only one for 2-D input).
     diagram : StabilizationDiagram
         The stabilization diagram the poles were picked from.
     significance : array, shape (n_modes,)
-        Contribution of each kept mode (see :func:`extract_modes`).
+        Contribution of each kept mode, the largest over the references
+        (see :func:`extract_modes`).
     rejected : complex array, shape (n_rejected,)
         Selected poles [rad/s] dropped as insignificant.
     message : str
         Summary.
+    models : tuple of ModalModel
+        One per reference: the common poles with that reference's residues
+        and residuals (``models[0] is model``).
+    reference_significance : array, shape (n_refs, n_modes)
+        Contribution of each mode to each reference's FRFs.
+    mode_shapes : complex array, shape (n_outputs, n_modes)
+        Shapes combined over the references: the dominant left singular
+        vector of each mode's (n_outputs, n_refs) residue matrix times its
+        singular value (for one reference, ``model.mode_shapes``).
+    orders : tuple of int arrays
+        Per kept mode, the model orders whose poles formed its cluster.
     """
 
     model: ModalModel
@@ -56,6 +69,10 @@ class ModalExtraction:
     significance: np.ndarray
     rejected: np.ndarray
     message: str
+    models: tuple[ModalModel, ...] = ()
+    reference_significance: np.ndarray | None = None
+    mode_shapes: np.ndarray | None = None
+    orders: tuple[np.ndarray, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, ModalModel):
@@ -69,6 +86,34 @@ class ModalExtraction:
             )
         object.__setattr__(self, "significance", sig)
         object.__setattr__(self, "rejected", np.asarray(self.rejected, dtype=complex).ravel())
+        models = tuple(self.models) or (self.model,)
+        if models[0] is not self.model or any(
+            not isinstance(m, ModalModel) or m.n_modes != self.model.n_modes for m in models
+        ):
+            raise CalibInputError("models: expected ModalModels with model first, same modes")
+        object.__setattr__(self, "models", models)
+        ref = sig[None] if self.reference_significance is None else self.reference_significance
+        ref = np.asarray(ref, dtype=float)
+        if ref.shape != (len(models), sig.size):
+            raise CalibInputError(
+                f"reference_significance: expected shape ({len(models)}, {sig.size})"
+            )
+        object.__setattr__(self, "reference_significance", ref)
+        shapes = self.model.mode_shapes if self.mode_shapes is None else self.mode_shapes
+        shapes = np.asarray(shapes, dtype=complex)
+        if shapes.shape != self.model.mode_shapes.shape:
+            raise CalibInputError(
+                f"mode_shapes: expected shape {self.model.mode_shapes.shape}, got {shapes.shape}"
+            )
+        object.__setattr__(self, "mode_shapes", shapes)
+        if self.orders and len(self.orders) != sig.size:
+            raise CalibInputError(f"orders: expected {sig.size} arrays, one per mode")
+        object.__setattr__(self, "orders", tuple(np.asarray(o, dtype=int) for o in self.orders))
+
+    @property
+    def n_refs(self) -> int:
+        """Number of references."""
+        return len(self.models)
 
 
 def _significance(model: ModalModel, f: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -81,6 +126,16 @@ def _significance(model: ModalModel, f: np.ndarray, H: np.ndarray) -> np.ndarray
     return ratio.max(axis=0)
 
 
+def _combined_shapes(models: tuple[ModalModel, ...]) -> np.ndarray:
+    """Per mode, the dominant left singular vector of the residues over references, scaled."""
+    A = np.stack([m.mode_shapes for m in models], axis=1)  # (n_outputs, n_refs, n_modes)
+    out = np.zeros((A.shape[0], A.shape[2]), dtype=complex)
+    for r in range(A.shape[2]):
+        u, sv, _ = np.linalg.svd(A[:, :, r], full_matrices=False)
+        out[:, r] = u[:, 0] * sv[0]
+    return out
+
+
 def extract_modes(
     freq_hz: np.ndarray,
     H: np.ndarray,
@@ -91,21 +146,24 @@ def extract_modes(
     frf_form: str = "inertance",
     tol_f: float = 0.01,
     tol_zeta: float = 0.05,
+    tol_mac: float = 0.1,
     zeta_max: float = 0.2,
     min_stable: int = 5,
     min_significance: float = 0.01,
 ) -> ModalExtraction:
-    """Modes in a band: stabilization diagram, pole selection, LSFD residues.
+    """Modes in a band: stabilization diagram, automatic pole selection, LSFD residues.
 
     The data in ``[f_min, f_max]`` go to :func:`stabilization` with orders
-    ``2, 4, ..., max_order``; :func:`select_poles` picks the physical poles;
-    :func:`lsfd_residues` (with both residuals) fits the residues on the same
-    data. A mode whose contribution is below ``min_significance`` is then
-    dropped and the residues refitted: the significance of mode r is
-    ``max_o ||c_or|| / ||H_o||``, the norm over the band of its term
-    ``c_or(w)`` in the FRF of output o relative to that FRF. Mathematical
-    poles that happen to stabilize (typically near the band edges) fit only
-    noise and score about the noise level.
+    ``2, 4, ..., max_order`` (poly-reference LSCF for 3-D ``H``);
+    :func:`cluster_poles` picks the physical poles without prior knowledge;
+    :func:`lsfd_residues` (with both residuals) fits each reference's
+    residues on the same data with the common poles. A mode whose
+    contribution is below ``min_significance`` in every reference is then
+    dropped and the residues refitted: the significance of mode r in a
+    reference is ``max_o ||c_or|| / ||H_o||``, the norm over the band of its
+    term ``c_or(w)`` in the FRF of output o relative to that FRF.
+    Mathematical poles that happen to stabilize (typically near the band
+    edges) fit only noise and score about the noise level.
 
     Measured on the 4-DOF chain of ``tests/test_modal.py`` (modes 14, 52, 56
     and 88 Hz, 0.6-3.9 % damping, inertance on 0.125 Hz lines from 2 to
@@ -120,19 +178,21 @@ def extract_modes(
     ----------
     freq_hz : array, shape (n_freq,)
         Increasing frequencies [Hz], > 0.
-    H : complex array, shape (n_outputs, n_freq) or (n_freq,)
-        FRFs from one input; finite in the band.
+    H : complex array, shape (n_outputs, n_freq), (n_outputs, n_refs, n_freq) or (n_freq,)
+        FRFs from one input, or from ``n_refs`` inputs (references, e.g. shaker
+        orientations or locations of separate tests on the same lines);
+        finite in the band.
     f_min, f_max : float
         Band [Hz] for the fit and the modes.
     max_order : int
         Highest model order (>= 4); about 4 times the number of modes in the
-        band or more.
+        band or more (divided by ``n_refs`` with several references).
     frf_form : {"receptance", "mobility", "inertance"}
         Form of ``H`` and of the model.
-    tol_f, tol_zeta : float
+    tol_f, tol_zeta, tol_mac : float
         Stability tolerances (relative) of :func:`stabilization`.
     zeta_max, min_stable : float, int
-        Selection limits of :func:`select_poles`.
+        Selection limits of :func:`cluster_poles`.
     min_significance : float
         Smallest contribution of a kept mode (>= 0; 0 keeps all).
 
@@ -143,32 +203,54 @@ def extract_modes(
     f = frequencies(freq_hz, positive=False)  # the band (f_min > 0) leaves out a DC line
     arr = np.asarray(H)
     arr = arr[None, :] if arr.ndim == 1 else arr
-    if arr.ndim != 2 or arr.shape[1] != f.size:
+    arr = arr[:, None, :] if arr.ndim == 2 else arr
+    if arr.ndim != 3 or arr.shape[-1] != f.size:
         raise CalibInputError(
-            f"H: expected shape (n_outputs, {f.size}) to match freq_hz, got {np.shape(H)}"
+            f"H: expected shape (n_outputs, {f.size}) or (n_outputs, n_refs, {f.size}) "
+            f"to match freq_hz, got {np.shape(H)}"
         )
     keep = band_mask(f, f_min, f_max)
-    f, Hc = f[keep], frf_matrix(arr[:, keep], int(np.count_nonzero(keep)))
+    f, Hc = f[keep], frf_tensor(arr[:, :, keep], int(np.count_nonzero(keep)))
     max_order = integer(max_order, "max_order", 4)
     min_sig = number(min_significance, "min_significance", ge=0.0)
     form = check_form(frf_form)
     diagram = stabilization(
-        f, Hc, range(2, max_order + 1, 2), tol_f=tol_f, tol_zeta=tol_zeta, frf_form=form
+        f,
+        Hc,
+        range(2, max_order + 1, 2),
+        tol_f=tol_f,
+        tol_zeta=tol_zeta,
+        tol_mac=tol_mac,
+        frf_form=form,
     )
-    poles = select_poles(diagram, zeta_max=zeta_max, min_stable=min_stable)
+    picked = cluster_poles(diagram, zeta_max=zeta_max, min_stable=min_stable)
+    poles, orders = picked.poles, list(picked.orders)
     rejected = np.zeros(0, dtype=complex)
     while True:
-        model = lsfd_residues(f, Hc, poles, frf_form=form)
-        sig = _significance(model, f, Hc)
+        models = tuple(lsfd_residues(f, Hc[:, i], poles, frf_form=form) for i in range(Hc.shape[1]))
+        ref_sig = np.stack([_significance(m, f, Hc[:, i]) for i, m in enumerate(models)])
+        sig = ref_sig.max(axis=0)
         weak = sig < min_sig
         if not np.any(weak):
             break
         worst = int(np.argmin(sig))  # drop one at a time: close modes share their contribution
         rejected = np.append(rejected, poles[worst])
         poles = np.delete(poles, worst)
+        del orders[worst]
+    model = models[0]
     message = f"{model.n_modes} modes in {f[0]:g} .. {f[-1]:g} Hz, orders 2 .. {max_order}"
+    if Hc.shape[1] > 1:
+        message += f", {Hc.shape[1]} references"
     if rejected.size:
         message += f"; {rejected.size} insignificant poles dropped"
     return ModalExtraction(
-        model=model, diagram=diagram, significance=sig, rejected=rejected, message=message
+        model=model,
+        diagram=diagram,
+        significance=sig,
+        rejected=rejected,
+        message=message,
+        models=models,
+        reference_significance=ref_sig,
+        mode_shapes=_combined_shapes(models),
+        orders=tuple(orders),
     )

@@ -2,9 +2,11 @@
 
 :func:`stabilization` solves :class:`calib.modal.lscf.LSCFEstimator` for a
 range of model orders and marks each pole stable when a pole of the previous
-order has the same frequency (within ``tol_f``) and damping (within
-``tol_zeta``); :func:`select_poles` picks the poles stable over several
-orders.
+order has the same frequency (within ``tol_f``), damping (within
+``tol_zeta``) and, with several references, participation vector (MAC at
+least ``1 - tol_mac``); :func:`select_poles` clusters the poles stable over
+several orders and returns one pole per cluster, without any prior
+knowledge of the modes.
 """
 
 from __future__ import annotations
@@ -18,11 +20,17 @@ from calib.errors import CalibInputError
 from calib.frf.forms import check_form, convert_frf
 from calib.validation import integer, number
 
-from .inputs import frequencies, frf_matrix
-from .lscf import FIT_FORM, LSCFEstimator, upper_half_poles
-from .model import frequency_damping
+from .inputs import frequencies, frf_tensor
+from .lscf import FIT_FORM, LSCFEstimator, upper_half_index
+from .model import frequency_damping, poles_from
 
-__all__ = ["StabilizationDiagram", "select_poles", "stabilization"]
+__all__ = [
+    "PoleClusters",
+    "StabilizationDiagram",
+    "cluster_poles",
+    "select_poles",
+    "stabilization",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,6 +60,11 @@ class StabilizationDiagram:
         matched pole of the previous order plus 1.
     tol_f, tol_zeta : float
         Tolerances used.
+    participation : complex array, shape (n_refs, n_poles)
+        Unit-norm participation vector of each pole (ones for one reference).
+    tol_mac : float
+        Participation tolerance used (``MAC >= 1 - tol_mac``; no effect with
+        one reference).
     f_min, f_max : float
         Band of the fitted data [Hz].
     """
@@ -66,6 +79,8 @@ class StabilizationDiagram:
     tol_zeta: float
     f_min: float
     f_max: float
+    participation: np.ndarray | None = None
+    tol_mac: float = 0.1
 
     def __post_init__(self) -> None:
         orders = np.asarray(self.orders)
@@ -94,6 +109,19 @@ class StabilizationDiagram:
         object.__setattr__(self, "tol_zeta", number(self.tol_zeta, "tol_zeta", gt=0.0))
         object.__setattr__(self, "f_min", number(self.f_min, "f_min", gt=0.0))
         object.__setattr__(self, "f_max", number(self.f_max, "f_max", gt=self.f_min))
+        L = np.ones((1, poles.size), complex) if self.participation is None else self.participation
+        L = np.asarray(L, dtype=complex)
+        if L.ndim != 2 or L.shape[1] != poles.size:
+            raise CalibInputError(
+                f"participation: expected shape (n_refs, {poles.size}), got {np.shape(L)}"
+            )
+        object.__setattr__(self, "participation", L)
+        object.__setattr__(self, "tol_mac", number(self.tol_mac, "tol_mac", ge=0.0, lt=1.0))
+
+    @property
+    def n_refs(self) -> int:
+        """Number of references of the fitted FRFs."""
+        return int(self.participation.shape[0])
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -131,6 +159,7 @@ def stabilization(
     *,
     tol_f: float = 0.01,
     tol_zeta: float = 0.05,
+    tol_mac: float = 0.1,
     frf_form: str = "inertance",
 ) -> StabilizationDiagram:
     """Stabilization diagram: LSCF poles for each order and their stability.
@@ -139,14 +168,16 @@ def stabilization(
     the others. A pole of order ``orders[i]`` is compared with the pole of
     order ``orders[i - 1]`` nearest in frequency: "stable in frequency" if
     ``|f - f_prev| <= tol_f f_prev``, "stable" if also
-    ``|zeta - zeta_prev| <= tol_zeta |zeta_prev|``.
+    ``|zeta - zeta_prev| <= tol_zeta |zeta_prev|`` and, with several
+    references, the MAC of the two participation vectors is at least
+    ``1 - tol_mac``.
 
     Parameters
     ----------
     freq_hz : array, shape (n_freq,)
         Increasing frequencies [Hz], > 0: the fitted band (cut it first).
-    H : complex array, shape (n_outputs, n_freq) or (n_freq,)
-        FRFs, finite.
+    H : complex array, shape (n_outputs, n_freq), (n_outputs, n_refs, n_freq) or (n_freq,)
+        FRFs, finite; 3-D for several references (poly-reference LSCF).
     orders : sequence of int
         At least 2 increasing model orders (denominator degrees), e.g.
         ``range(2, 61, 2)``.
@@ -154,6 +185,8 @@ def stabilization(
         Relative frequency tolerance (> 0).
     tol_zeta : float
         Relative damping tolerance (> 0).
+    tol_mac : float
+        Participation tolerance, in [0, 1).
     frf_form : {"receptance", "mobility", "inertance"}
         Form of ``H``.
 
@@ -162,31 +195,37 @@ def stabilization(
     StabilizationDiagram
     """
     f = frequencies(freq_hz)
-    Hm = convert_frf(frf_matrix(H, f.size), f, from_form=check_form(frf_form), to_form=FIT_FORM)
+    Hm = convert_frf(frf_tensor(H, f.size), f, from_form=check_form(frf_form), to_form=FIT_FORM)
     order_list = _orders(orders)
     tol_f = number(tol_f, "tol_f", gt=0.0)
     tol_zeta = number(tol_zeta, "tol_zeta", gt=0.0)
+    tol_mac = number(tol_mac, "tol_mac", ge=0.0, lt=1.0)
     model = LSCFEstimator(f, Hm, int(order_list[-1]))
-    out_order, out_poles, out_sf, out_s, out_run = [], [], [], [], []
-    prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # frequency, damping, run
+    out_order, out_poles, out_sf, out_s, out_run, out_L = [], [], [], [], [], []
+    prev = None  # frequency, damping, run, participation of the previous order
     for n in order_list:
-        s = upper_half_poles(model.poles(int(n)), model.Ts)
+        p, L = model.poles_participation(int(n))
+        keep = upper_half_index(p, model.Ts)
+        s, L = p[keep], L[:, keep]
         fr, z = frequency_damping(s)
         sf = np.zeros(s.size, dtype=bool)
         st = np.zeros(s.size, dtype=bool)
         run = np.ones(s.size, dtype=int)
         if prev is not None and prev[0].size and s.size:
-            prev_f, prev_z, prev_run = prev
+            prev_f, prev_z, prev_run, prev_L = prev
             j = np.argmin(np.abs(fr[:, None] - prev_f[None, :]), axis=1)
             sf = np.abs(fr - prev_f[j]) <= tol_f * prev_f[j]
             st = sf & (np.abs(z - prev_z[j]) <= tol_zeta * np.abs(prev_z[j]))
+            if model.n_refs > 1:  # unit vectors: MAC = |l^H l_prev|^2
+                st &= np.abs(np.sum(L.conj() * prev_L[:, j], axis=0)) ** 2 >= 1.0 - tol_mac
             run = np.where(st, prev_run[j] + 1, 1)
         out_order.append(np.full(s.size, n))
         out_poles.append(s)
         out_sf.append(sf)
         out_s.append(st)
         out_run.append(run)
-        prev = (fr, z, run)
+        out_L.append(L)
+        prev = (fr, z, run, L)
     return StabilizationDiagram(
         orders=order_list,
         order=np.concatenate(out_order),
@@ -198,6 +237,123 @@ def stabilization(
         tol_zeta=tol_zeta,
         f_min=float(f[0]),
         f_max=float(f[-1]),
+        participation=np.concatenate(out_L, axis=1),
+        tol_mac=tol_mac,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class PoleClusters:
+    """Physical poles picked from a stabilization diagram, one cluster of stable poles each.
+
+    Attributes
+    ----------
+    poles : complex array, shape (n_modes,)
+        Representative pole of each cluster [rad/s] (median frequency and
+        median damping ratio of its members), sorted by frequency.
+    members : tuple of int arrays
+        Per mode, the indices into the diagram's poles of the cluster.
+    orders : tuple of int arrays
+        Per mode, the model orders of the cluster's members (increasing).
+    participation : complex array, shape (n_refs, n_modes)
+        Participation vector of the highest-order member of each cluster.
+    """
+
+    poles: np.ndarray
+    members: tuple[np.ndarray, ...]
+    orders: tuple[np.ndarray, ...]
+    participation: np.ndarray
+
+
+def cluster_poles(
+    diagram: StabilizationDiagram,
+    *,
+    f_min: float | None = None,
+    f_max: float | None = None,
+    zeta_max: float = 0.2,
+    min_stable: int = 5,
+) -> PoleClusters:
+    """Clusters of stable poles in a stabilization diagram: the automatic pole selection.
+
+    Seeds are the poles with positive damping below ``zeta_max``, a
+    frequency in ``[f_min, f_max]`` and ``run >= min_stable`` (tracked
+    stable in frequency, damping and participation over at least
+    ``min_stable`` consecutive orders), taken by decreasing run (ties: the
+    highest order). A seed's cluster is, at each order, the stable pole
+    (``stable`` flag) nearest to it within ``tol_f`` in frequency and
+    ``2 tol_zeta`` in damping ratio (the diagram's tolerances, relative);
+    the cluster stands for one mode if it has at least ``min_stable``
+    members, and its pole has the median frequency and median damping of
+    its members (the median over orders damps the order-to-order scatter of
+    noisy poles). Seeds within ``tol_f`` of a kept mode are skipped, so two
+    modes closer than ``tol_f`` count as one: lower ``tol_f`` for such
+    pairs. No prior knowledge of the modes is used.
+
+    Parameters
+    ----------
+    diagram : StabilizationDiagram
+        Poles over the model orders, from :func:`stabilization`.
+    f_min, f_max : float, optional
+        Band [Hz]; default the diagram's.
+    zeta_max : float
+        Largest accepted damping ratio, 0 < zeta_max < 1.
+    min_stable : int
+        Minimum run of stable orders of a seed and minimum cluster size (>= 1).
+
+    Returns
+    -------
+    PoleClusters
+    """
+    if not isinstance(diagram, StabilizationDiagram):
+        raise CalibInputError(
+            f"diagram: expected a StabilizationDiagram, got {type(diagram).__name__}"
+        )
+    lo = diagram.f_min if f_min is None else number(f_min, "f_min", ge=0.0)
+    hi = diagram.f_max if f_max is None else number(f_max, "f_max", gt=lo)
+    zeta_max = number(zeta_max, "zeta_max", gt=0.0, lt=1.0)
+    min_stable = integer(min_stable, "min_stable", 1)
+    fr, z = diagram.frequencies_hz, diagram.damping_ratio
+    ok = (z > 0) & (z < zeta_max) & (fr >= lo) & (fr <= hi)
+    seeds = np.flatnonzero(ok & (diagram.run >= min_stable))
+    seeds = seeds[np.lexsort((-diagram.order[seeds], -diagram.run[seeds]))]
+    pool = ok & diagram.stable
+    used = np.zeros(fr.size, dtype=bool)
+    kept_f: list[float] = []
+    clusters: list[np.ndarray] = []
+    for c in seeds:
+        if used[c] or any(abs(fr[c] - k) <= diagram.tol_f * k for k in kept_f):
+            continue
+        near = (
+            pool
+            & ~used
+            & (np.abs(fr - fr[c]) <= diagram.tol_f * fr[c])
+            & (np.abs(z - z[c]) <= 2 * diagram.tol_zeta * z[c])
+        )
+        idx = np.flatnonzero(near)
+        members = []
+        for n in np.unique(diagram.order[idx]):  # the nearest one per order
+            at = idx[diagram.order[idx] == n]
+            members.append(int(at[np.argmin(np.abs(fr[at] - fr[c]))]))
+        if len(members) < min_stable:
+            continue
+        mem = np.array(members, dtype=int)
+        used[mem] = True
+        kept_f.append(float(np.median(fr[mem])))
+        clusters.append(mem)
+    clusters.sort(key=lambda m: float(np.median(fr[m])))
+    poles = np.array(
+        [poles_from(np.median(fr[m]), np.median(z[m])) for m in clusters], dtype=complex
+    ).reshape(-1)
+    L = (
+        np.stack([diagram.participation[:, m[-1]] for m in clusters], axis=1)
+        if clusters
+        else (np.zeros((diagram.n_refs, 0), dtype=complex))
+    )
+    return PoleClusters(
+        poles=poles,
+        members=tuple(clusters),
+        orders=tuple(diagram.order[m] for m in clusters),
+        participation=L,
     )
 
 
@@ -209,16 +365,7 @@ def select_poles(
     zeta_max: float = 0.2,
     min_stable: int = 5,
 ) -> np.ndarray:
-    """Physical poles from a stabilization diagram.
-
-    Candidates are the poles with positive damping below ``zeta_max``, a
-    frequency in ``[f_min, f_max]`` and ``run >= min_stable`` (tracked
-    stable in frequency and damping over at least ``min_stable`` consecutive
-    orders). Picked greedily: the candidate with the longest run (ties: the
-    highest order), which is the last and best-converged member of its
-    track; then every candidate within ``tol_f`` (relative, the diagram's)
-    of it in frequency is discarded; repeat. Two modes closer than ``tol_f``
-    are therefore seen as one: lower ``tol_f`` for such pairs.
+    """Physical poles from a stabilization diagram (:func:`cluster_poles`).
 
     Parameters
     ----------
@@ -236,26 +383,6 @@ def select_poles(
     complex array, shape (n_modes,)
         Poles [rad/s], sorted by frequency; possibly empty.
     """
-    if not isinstance(diagram, StabilizationDiagram):
-        raise CalibInputError(
-            f"diagram: expected a StabilizationDiagram, got {type(diagram).__name__}"
-        )
-    lo = diagram.f_min if f_min is None else number(f_min, "f_min", ge=0.0)
-    hi = diagram.f_max if f_max is None else number(f_max, "f_max", gt=lo)
-    zeta_max = number(zeta_max, "zeta_max", gt=0.0, lt=1.0)
-    min_stable = integer(min_stable, "min_stable", 1)
-    fr, z = diagram.frequencies_hz, diagram.damping_ratio
-    cand = np.flatnonzero(
-        (diagram.run >= min_stable) & (z > 0) & (z < zeta_max) & (fr >= lo) & (fr <= hi)
-    )
-    # longest run first, then highest order
-    cand = cand[np.lexsort((-diagram.order[cand], -diagram.run[cand]))]
-    picked: list[int] = []
-    alive = np.ones(cand.size, dtype=bool)
-    for i, c in enumerate(cand):
-        if not alive[i]:
-            continue
-        picked.append(int(c))
-        alive &= np.abs(fr[cand] - fr[c]) > diagram.tol_f * fr[c]
-    poles = diagram.poles[picked]
-    return poles[np.argsort(np.abs(poles))]
+    return cluster_poles(
+        diagram, f_min=f_min, f_max=f_max, zeta_max=zeta_max, min_stable=min_stable
+    ).poles
