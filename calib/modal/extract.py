@@ -28,6 +28,7 @@ from calib.validation import integer, number
 from .inputs import band_mask, frequencies, frf_tensor
 from .lsfd import lsfd_residues
 from .model import ModalModel, modal_basis
+from .refine import refine_poles
 from .stabilization import StabilizationDiagram, cluster_poles, stabilization
 
 __all__ = ["ModalExtraction", "extract_modes"]
@@ -150,6 +151,7 @@ def extract_modes(
     zeta_max: float = 0.2,
     min_stable: int = 5,
     min_significance: float = 0.01,
+    refine: bool = False,
 ) -> ModalExtraction:
     """Modes in a band: stabilization diagram, automatic pole selection, LSFD residues.
 
@@ -163,7 +165,10 @@ def extract_modes(
     reference is ``max_o ||c_or|| / ||H_o||``, the norm over the band of its
     term ``c_or(w)`` in the FRF of output o relative to that FRF.
     Mathematical poles that happen to stabilize (typically near the band
-    edges) fit only noise and score about the noise level.
+    edges) fit only noise and score about the noise level. With ``refine``
+    the poles kept are then refined by :func:`calib.modal.refine.refine_poles`
+    (output-error least squares of the modal model on all FRFs) and the
+    residues refitted.
 
     Measured on the 4-DOF chain of ``tests/test_modal.py`` (modes 14, 52, 56
     and 88 Hz, 0.6-3.9 % damping, inertance on 0.125 Hz lines from 2 to
@@ -195,6 +200,14 @@ def extract_modes(
         Selection limits of :func:`cluster_poles`.
     min_significance : float
         Smallest contribution of a kept mode (>= 0; 0 keeps all).
+    refine : bool
+        Refine the kept poles by output-error least squares. It trusts the
+        modal model with its two residual terms: on noisy FRFs over a band
+        holding the modes it halved the damping errors of the modal test
+        (``bench.vibration.modal_test``), but in a narrow band next to
+        strong out-of-band modes the residual terms' model error biases it
+        (the chain's 52 and 56 Hz poles from exact FRFs on 40-70 Hz moved
+        by 6e-6, against 1e-10 without), hence off by default.
 
     Returns
     -------
@@ -237,6 +250,11 @@ def extract_modes(
         rejected = np.append(rejected, poles[worst])
         poles = np.delete(poles, worst)
         del orders[worst]
+    if refine and poles.size:
+        poles = refine_poles(f, Hc, poles, frf_form=form)
+        models = tuple(lsfd_residues(f, Hc[:, i], poles, frf_form=form) for i in range(Hc.shape[1]))
+        ref_sig = np.stack([_significance(m, f, Hc[:, i]) for i, m in enumerate(models)])
+        sig = ref_sig.max(axis=0)
     model = models[0]
     message = f"{model.n_modes} modes in {f[0]:g} .. {f[-1]:g} Hz, orders 2 .. {max_order}"
     if Hc.shape[1] > 1:
