@@ -27,12 +27,11 @@ from bench.robot.a4 import a4_nominal
 from bench.static.synthetic import perturb
 from bench.vibration.experiments import (
     COLLECTION_POSTURES,
-    ModalRecord,
     Separation,
     collection_run,
-    modal_test,
     preliminary_tests,
 )
+from bench.vibration.modal_test import ModalRecord, ModalTest, modal_test
 from bench.vibration.shaker_test import Excitation, ShakerRecording
 from calib.frf.uff58 import write_uff58
 from calib.io import atomic_output, write_json
@@ -49,6 +48,7 @@ __all__ = [
     "run_modal",
     "run_vibration",
     "save_frf",
+    "write_modal_outputs",
 ]
 
 DEFAULT_SEED = 20261213
@@ -175,8 +175,10 @@ def run_modal(
     Parameters
     ----------
     out : str or Path
-        ``modal.json`` to write (:meth:`ModalRecord.to_json`); its FRFs go
-        beside it as ``<stem>-frf.npz`` (and ``.uff``), without time series.
+        ``modal.json`` to write (:meth:`ModalRecord.to_json`); beside it the
+        FRFs of each reference as ``<stem>-frf-<orientation>.npz`` (and
+        ``.uff``), without time series, the stabilization diagram
+        ``<stem>-stabilization.png`` and the MAC matrix ``<stem>-mac.png``.
     seed : int
         Seed of the true robot and of the test's noise.
     exc : Excitation, optional
@@ -192,11 +194,53 @@ def run_modal(
     exc = exc or Excitation()
     if progress:
         progress("modal test: 20 triaxial accelerometers, posture of Figure 3.6")
-    mt = modal_test(truth, rng, exc=exc)
+    mt = modal_test(truth, rng, exc=exc, progress=progress)
     record = ModalRecord.from_test(mt, seed=seed, excitation=exc)
+    write_modal_outputs(mt, out.with_name(out.stem), seed=seed)
     record.write(out)
-    save_frf(mt.test, out.with_name(out.stem + "-frf.npz"), seed=seed, series=False)
     return record
+
+
+def write_modal_outputs(mt: ModalTest, stem: Path, *, seed: int) -> list[Path]:
+    """FRF files of each reference and the two modal figures of a modal test.
+
+    Parameters
+    ----------
+    mt : ModalTest
+    stem : Path
+        Prefix: ``<stem>-frf-<orientation>.npz`` (and ``.uff``),
+        ``<stem>-stabilization.png``, ``<stem>-mac.png``.
+    seed : int
+        Recorded in the FRF files.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from bench.report.modal_figures import plot_mac, plot_stabilization
+
+    paths = []
+    for o, t in zip(mt.orientations, mt.tests, strict=True):
+        p = Path(f"{stem}-frf-{o}.npz")
+        paths += [save_frf(t, p, seed=seed, series=False, orientation=o), p.with_suffix(".uff")]
+    lines = mt.test.lines
+    H = np.stack([t.frf.H[:, lines] for t in mt.tests], axis=1)
+    paths.append(
+        plot_stabilization(
+            mt.extraction,
+            Path(f"{stem}-stabilization.png"),
+            freq_hz=mt.test.frf.freq_hz[lines],
+            H=H,
+            title=f"Stabilization diagram, references {', '.join(mt.orientations)}",
+        )
+    )
+    paths.append(
+        plot_mac(
+            mt.mac_matrix, mt.frequencies_hz, mt.model_frequencies_hz, Path(f"{stem}-mac.png")
+        )
+    )
+    return paths
 
 
 @dataclass(frozen=True, eq=False)

@@ -44,8 +44,14 @@ the reader uses these when they round to the record-7 values. Other readers
 see a standard file. Writes are atomic (temporary file in the same
 directory, then :func:`os.replace`): a failure leaves the target as it was.
 
+Optionally written with the FRFs: the geometry (datasets 2420 and 2411,
+:mod:`calib.frf.uff_geometry`) first, coherence as datasets 58 of their own
+(function type 6) after them, and the FRF estimator in ID line 4
+(``estimator H1``).
+
 The reader takes every dataset 58 of an ASCII universal file (other
-datasets are skipped; binary 58b is refused), in any of the 8 data cases,
+datasets are skipped; binary 58b is refused with "not supported; export
+ASCII" as soon as its header is seen), in any of the 8 data cases,
 reading the fixed columns of the standard (``D`` exponents allowed) and
 falling back to blank-separated numbers.
 """
@@ -59,6 +65,7 @@ from .uff58_format import (
 )
 from .uff58_read import read_uff58, read_uff58_records
 from .uff58_write import write_uff58
+from .uff_geometry import UFFGeometry
 
 __all__ = [
     "DATA_TYPES",
@@ -66,6 +73,7 @@ __all__ = [
     "UFF58FRF",
     "UFF58Axis",
     "UFF58Record",
+    "UFFGeometry",
     "read_uff58",
     "read_uff58_records",
     "write_uff58",

@@ -249,7 +249,15 @@ class UFF58FRF:
     units : tuple of 2 str
         Units labels of the ordinate numerator and denominator.
     records : tuple of UFF58Record
-        The datasets with all their header fields.
+        The datasets with all their header fields (the FRFs; coherence
+        datasets are in ``coherence_records``).
+    coherence : array, shape (n_outputs, n_freq), optional
+        Coherence datasets (function type 6) of the same responses, in the
+        order of ``H``; None if the file has none.
+    coherence_records : tuple of UFF58Record
+        Those datasets.
+    estimator : str, optional
+        The FRF estimator named in ID line 4 (``estimator <name>``), if any.
     """
 
     freq_hz: np.ndarray
@@ -262,6 +270,9 @@ class UFF58FRF:
     ordinate: str
     units: tuple[str, str]
     records: tuple[UFF58Record, ...]
+    coherence: np.ndarray | None = None
+    coherence_records: tuple[UFF58Record, ...] = ()
+    estimator: str | None = None
 
     def __post_init__(self) -> None:
         freq = np.asarray(self.freq_hz, dtype=float)
@@ -279,6 +290,12 @@ class UFF58FRF:
         object.__setattr__(self, "freq_hz", freq)
         object.__setattr__(self, "H", H)
         object.__setattr__(self, "records", tuple(self.records))
+        if self.coherence is not None:
+            coh = np.asarray(self.coherence, dtype=float)
+            if coh.shape != H.shape:
+                raise CalibInputError(f"coherence: expected shape {H.shape} like H")
+            object.__setattr__(self, "coherence", coh)
+        object.__setattr__(self, "coherence_records", tuple(self.coherence_records))
 
 
 def check_text(text: object, name: str, width: int) -> str:

@@ -17,6 +17,7 @@ from calib.errors import CalibInputError
 
 from .uff58_format import (
     EXACT_ABSCISSA,
+    FUNCTION_TYPES,
     UFF58FRF,
     PathLike,
     UFF58Axis,
@@ -82,6 +83,10 @@ def _blocks(text: str, r: _Reader):
             raise r.fail(i + 1, f"expected the dataset delimiter '    -1', got {lines[i][:20]!r}")
         if i + 1 >= n:
             raise r.fail(i + 1, "dataset delimiter at the end of the file")
+        number = lines[i + 1][:6].strip()
+        if number.upper() == "58B" or (number == "58" and lines[i + 1][6:7] in ("b", "B")):
+            # before looking for the closing delimiter, which binary data need not contain
+            raise r.fail(i + 2, "binary dataset 58b is not supported; export ASCII")
         j = i + 2
         while j < n and lines[j].strip() != "-1":
             j += 1
@@ -251,10 +256,12 @@ def read_uff58(path: PathLike) -> UFF58FRF:
         If there is no dataset 58, the datasets do not fit together, or the
         file is malformed.
     """
-    records = read_uff58_records(path)
+    every = read_uff58_records(path)
     p = str(path)
+    coh = tuple(rec for rec in every if rec.function_type == FUNCTION_TYPES["coherence"])
+    records = tuple(rec for rec in every if rec.function_type != FUNCTION_TYPES["coherence"])
     if not records:
-        raise CalibInputError("no dataset 58 in the file", path=p)
+        raise CalibInputError("no dataset 58 of an FRF in the file", path=p)
     first = records[0]
     for k, rec in enumerate(records[1:], start=2):
         same = (
@@ -272,6 +279,21 @@ def read_uff58(path: PathLike) -> UFF58FRF:
                 "type or ordinate; read it with read_uff58_records",
                 path=p,
             )
+    coherence = None
+    if coh:
+        keys = [(rec.response_node, rec.response_direction) for rec in records]
+        by_key = {(c.response_node, c.response_direction): c for c in coh}
+        if len(coh) != len(records) or set(by_key) != set(keys):
+            raise CalibInputError(
+                "coherence datasets: expected one per FRF dataset, same nodes and directions",
+                path=p,
+            )
+        if any(not np.array_equal(c.x, first.x) for c in coh):
+            raise CalibInputError("coherence datasets: abscissa differs from the FRFs'", path=p)
+        coh = tuple(by_key[k] for k in keys)
+        coherence = np.array([np.real(c.data) for c in coh])
+    tag = first.id_lines[3].strip()
+    estimator = tag.split(None, 1)[1] if tag.startswith("estimator ") else None
     return UFF58FRF(
         freq_hz=first.x,
         H=np.array([rec.data for rec in records]),
@@ -283,4 +305,7 @@ def read_uff58(path: PathLike) -> UFF58FRF:
         ordinate=first.ordinate,
         units=(first.numerator_axis.units, first.denominator_axis.units),
         records=records,
+        coherence=coherence,
+        coherence_records=coh,
+        estimator=estimator,
     )

@@ -27,6 +27,7 @@ from .uff58_format import (
     check_text,
     e_format,
 )
+from .uff_geometry import UFFGeometry
 
 __all__ = ["write_uff58"]
 
@@ -175,6 +176,9 @@ def write_uff58(
     description: str | None = None,
     comment: str = "NONE",
     created: datetime | None = None,
+    coherence: np.ndarray | None = None,
+    geometry: UFFGeometry | None = None,
+    estimator: str | None = None,
 ) -> None:
     """Write FRFs (one reference, several responses) as ASCII UFF datasets 58.
 
@@ -222,6 +226,17 @@ def write_uff58(
         ID line 2.
     created : datetime, optional
         Time stamp of ID line 3 (``DD-MMM-YY HH:MM:SS``); default now.
+    coherence : array, shape (n_outputs, n_freq), optional
+        Ordinary coherence of each FRF, in [0, 1]: written after the FRFs as
+        datasets 58 of their own (function type 6, coherence; real double;
+        ordinate data type unknown), same nodes and reference.
+    geometry : UFFGeometry, optional
+        Nodes and displacement frames: datasets 2420 and 2411 written first
+        (every response node and the reference node must be in it), so that
+        a direction ``+X`` means the node's own x axis.
+    estimator : str, optional
+        FRF estimator (``"H1"``, ``"H2"``, ``"Hv"``, ``"robust"``, ...),
+        recorded in ID line 4 of every dataset as ``estimator <name>``.
 
     Raises
     ------
@@ -265,6 +280,24 @@ def write_uff58(
     if description is not None:
         check_text(description, "description", 80)
     check_text(comment, "comment", 80)
+    coh = None
+    if coherence is not None:
+        coh = np.asarray(coherence)
+        if np.iscomplexobj(coh) or coh.shape != values.shape:
+            raise CalibInputError(
+                f"coherence: expected real values of shape {values.shape} like H, got {coh.shape}"
+            )
+        coh = coh.astype(float)
+        if not np.all(np.isfinite(coh)) or np.any(coh < 0) or np.any(coh > 1 + 1e-12):
+            raise CalibInputError("coherence: expected finite values in [0, 1]")
+    if geometry is not None:
+        if not isinstance(geometry, UFFGeometry):
+            raise CalibInputError(f"geometry: expected a UFFGeometry, got {type(geometry)}")
+        for node in {*nodes, rnode}:
+            geometry.cs_label(node)  # raises naming the missing node
+    id4 = "NONE"
+    if estimator is not None:
+        id4 = check_text(f"estimator {estimator}", "estimator", 80)
     when = datetime.now() if created is None else created
     if not isinstance(when, datetime):
         raise CalibInputError(f"created: expected a datetime, got {type(when).__name__}")
@@ -278,18 +311,30 @@ def write_uff58(
     )
     fname = FUNCTION_NAMES.get(ftype, f"type {ftype}")
     exact = f"calbench abscissa {x0!r} {dx!r}"
-    lines: list[str] = []
+    lines: list[str] = [] if geometry is None else geometry.uff_lines()
     for i in range(n_out):
         label = (
             description or f"{fname} {nodes[i]}:{_dir_text(dir_codes[i])}/{rnode}:{_dir_text(rdir)}"
         )
-        ids = (label.strip() or "NONE", comment.strip() or "NONE", stamp, "NONE", exact)
+        ids = (label.strip() or "NONE", comment.strip() or "NONE", stamp, id4, exact)
         record6 = (
             f"{ftype:5d}{i + 1:10d}{1:5d}{0:10d}"
             f" {'NONE':<10s}{nodes[i]:10d}{dir_codes[i]:4d}"
             f" {'NONE':<10s}{rnode:10d}{rdir:4d}"
         )
         lines += _dataset(ids, record6, 6 if is_complex else 4, values[i], x0, dx, axes)
+    if coh is not None:
+        coh_axes = (axes[0], _data_axis("unknown", "NONE", "Coherence"), UFF58Axis(), UFF58Axis())
+        ctype = FUNCTION_TYPES["coherence"]
+        for i in range(n_out):
+            label = f"Coherence {nodes[i]}:{_dir_text(dir_codes[i])}/{rnode}:{_dir_text(rdir)}"
+            ids = (label, comment.strip() or "NONE", stamp, id4, exact)
+            record6 = (
+                f"{ctype:5d}{n_out + i + 1:10d}{1:5d}{0:10d}"
+                f" {'NONE':<10s}{nodes[i]:10d}{dir_codes[i]:4d}"
+                f" {'NONE':<10s}{rnode:10d}{rdir:4d}"
+            )
+            lines += _dataset(ids, record6, 4, coh[i], x0, dx, coh_axes)
     _atomic_write(path, "\n".join(lines) + "\n")
 
 
