@@ -40,6 +40,7 @@ from bench.dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings
 from bench.report.run_report import spectra_figure, write_report, write_tables
 from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 from bench.static.records import StaticCampaign, load_static_campaign
+from bench.vibration.campaign import write_modal_outputs
 from bench.vibration.experiments import COLLECTION_POSTURES, ModalRecord, modal_test
 from bench.vibration.session import (
     PostureRecord,
@@ -348,6 +349,7 @@ def _modal_stage(path: Path, truth, seed: int, exc: Excitation, resume: bool) ->
         return saved
     mt = modal_test(truth, np.random.default_rng(seed + 2), exc=exc)
     record = ModalRecord.from_test(mt, seed=seed, excitation=exc)
+    write_modal_outputs(mt, path.with_name(path.stem), seed=seed)
     record.write(path)
     return record
 

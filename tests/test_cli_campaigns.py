@@ -47,6 +47,7 @@ def _check_modal_output(out: str, path) -> None:
     for ln, m in zip(rows, rec["matches"], strict=True):
         assert f"{m['identified_hz']:7.2f} Hz  model {m['truth_hz']:7.2f} Hz" in ln
         assert f"MAC {m['mac']:.3f}" in ln
+        assert f"damping {100 * m['identified_damping']:.2f} %" in ln
     assert "  thesis: 9, 12, 15, 18, 26, 31, 37, 48, 52, 56, 71, 88" in lines
     assert lines[-1] == f"wrote {path}"
     assert ModalRecord.from_json(rec).to_json() == rec  # one schema, read back unchanged
@@ -61,7 +62,10 @@ def test_modal_command_prints_the_matches_and_writes_modal_json(tmp_path, capsys
     path = tmp_path / "modal.json"
     assert main(["modal", "--out", str(path), "--seed", "1", "--quiet"]) == 0
     _check_modal_output(capsys.readouterr().out, path)
-    assert (tmp_path / "modal-frf.npz").exists() and (tmp_path / "modal-frf.uff").exists()
+    for o in ("D", "C"):  # one test per reference (shaker orientation)
+        assert (tmp_path / f"modal-frf-{o}.npz").exists()
+        assert (tmp_path / f"modal-frf-{o}.uff").exists()
+    assert (tmp_path / "modal-stabilization.png").exists() and (tmp_path / "modal-mac.png").exists()
 
 
 def _check_vibration_output(out: str, folder, postures) -> None:

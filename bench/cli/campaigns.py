@@ -91,9 +91,12 @@ def cmd_modal(args) -> int:
     for m in rec.matches:
         print(
             f"  {m.identified_hz:7.2f} Hz  model {m.truth_hz:7.2f} Hz  "
-            f"({m.error_percent:+.2f} %)  MAC {m.mac:.3f}"
+            f"({m.error_percent:+.2f} %)  damping {100 * m.identified_damping:.2f} % "
+            f"model {100 * m.truth_damping:.2f} % ({m.damping_error_percent:+.1f} %)  "
+            f"MAC {m.mac:.3f}"
         )
-    print("  not identified: " + ", ".join(f"{f:.2f}" for f in rec.unmatched_truth_hz))
+    print("  not identified: " + (", ".join(f"{f:.2f}" for f in rec.unmatched_truth_hz) or "none"))
+    print(f"  references: shaker orientations {', '.join(rec.orientations)}")
     print("  thesis: " + ", ".join(f"{f:g}" for f in rec.thesis_frequencies_hz))
     print(f"wrote {args.out}")
     return EXIT_OK

@@ -55,7 +55,12 @@ def plot_stabilization(
     if picked:
         idx = np.concatenate(picked)
         ax.scatter(
-            fr[idx], d.order[idx], s=22, facecolors="none", edgecolors="tab:red", lw=0.9,
+            fr[idx],
+            d.order[idx],
+            s=22,
+            facecolors="none",
+            edgecolors="tab:red",
+            lw=0.9,
             label="cluster of a selected mode",
         )
     for f_r in fit.model.frequencies_hz:
@@ -117,8 +122,15 @@ def plot_mac(
     im = ax.imshow(M, vmin=0, vmax=1, cmap="viridis", origin="upper")
     for i in range(M.shape[0]):
         for j in range(M.shape[1]):
-            ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=6,
-                    color="k" if M[i, j] > 0.6 else "w")
+            ax.text(
+                j,
+                i,
+                f"{M[i, j]:.2f}",
+                ha="center",
+                va="center",
+                fontsize=6,
+                color="k" if M[i, j] > 0.6 else "w",
+            )
     ax.set_xticks(range(len(model_hz)), [f"{f:.1f}" for f in model_hz], rotation=90, fontsize=7)
     ax.set_yticks(range(len(identified_hz)), [f"{f:.1f}" for f in identified_hz], fontsize=7)
     ax.set_xlabel("model mode [Hz]")

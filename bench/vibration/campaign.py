@@ -6,10 +6,11 @@ FRF files (``*.npz``, numpy-friendly, documented in the README): ``freq_hz``
 n_lines) complex, the exact inertance of the linearized model on those lines,
 ``var_noise`` and ``var_distortion`` (n_outputs, n_freq), ``outputs`` (names
 ``<site>.<x|y|z>``, accelerometer axes in the site's frame), ``fs``,
-``period``, ``skip_periods``, ``n_averages``, ``seed``, ``code_version``; the
-time series in ``force`` (n_realizations, n_samples) [N] and ``accel``
-(n_realizations, n_outputs, n_samples) [m/s^2] unless left out. Each FRF
-file has a UFF dataset 58 twin (``*.uff``) for modal-analysis tools.
+``period``, ``skip_periods``, ``n_averages``, ``estimator`` (``H1``, ``H2``,
+``Hv`` or ``robust``), ``seed``, ``code_version``; the time series in
+``force`` (n_realizations, n_samples) [N] and ``accel`` (n_realizations,
+n_outputs, n_samples) [m/s^2] unless left out. Each FRF file has a UFF twin
+(``*.uff``) for modal-analysis tools (:func:`save_frf`).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from bench.vibration.experiments import (
 )
 from bench.vibration.modal_test import ModalRecord, ModalTest, modal_test
 from bench.vibration.shaker_test import Excitation, ShakerRecording
-from calib.frf.uff58 import write_uff58
+from calib.frf.uff58 import UFFGeometry, write_uff58
 from calib.io import atomic_output, write_json
 from calib.static.results import parameter_values
 from calib.version import code_version
@@ -55,8 +56,22 @@ DEFAULT_SEED = 20261213
 _DIRS = {"x": 1, "y": 2, "z": 3}
 
 
-def save_frf(test: ShakerRecording, path: str | Path, *, seed: int, series: bool = True) -> Path:
+def save_frf(
+    test: ShakerRecording,
+    path: str | Path,
+    *,
+    seed: int,
+    series: bool = True,
+    geometry: UFFGeometry | None = None,
+) -> Path:
     """Write a test's FRFs (and time series) as ``.npz`` plus a UFF 58 twin, atomically.
+
+    The twin holds the FRFs on the excited lines, their coherence as
+    datasets of its own, the estimator in each header and, with
+    ``geometry``, the nodes and their frames (2420, 2411) and the true
+    reference: node :data:`bench.vibration.modal_test.REFERENCE_NODE` in
+    direction +X of its frame, the shaker's push. Without it the reference
+    is written as node 1000, +Z (direction unknown).
 
     Parameters
     ----------
@@ -67,6 +82,10 @@ def save_frf(test: ShakerRecording, path: str | Path, *, seed: int, series: bool
         Recorded in the file.
     series : bool
         Include the time series ``force`` and ``accel``.
+    geometry : UFFGeometry, optional
+        Nodes 1 .. n of the accelerometer sites (in the order of the
+        outputs' sites) and the reference node
+        (:func:`bench.vibration.modal_test.rig_geometry`).
 
     Returns
     -------
@@ -87,6 +106,7 @@ def save_frf(test: ShakerRecording, path: str | Path, *, seed: int, series: bool
         period=test.period,
         skip_periods=test.skip_periods,
         n_averages=test.frf.n_averages,
+        estimator=test.frf.estimator,
         seed=seed,
         code_version=code_version(),
     )
@@ -107,8 +127,11 @@ def save_frf(test: ShakerRecording, path: str | Path, *, seed: int, series: bool
         node_ids=[a for a, _ in nodes],
         directions=[b for _, b in nodes],
         ref_node=1000,
-        ref_direction=3,
+        ref_direction=3 if geometry is None else 1,
         description=f"calbench inertance {path.stem}",
+        coherence=np.clip(test.frf.coherence[:, lines], 0.0, 1.0),
+        geometry=geometry,
+        estimator=test.frf.estimator,
     )
     return path
 
@@ -221,9 +244,9 @@ def write_modal_outputs(mt: ModalTest, stem: Path, *, seed: int) -> list[Path]:
     from bench.report.modal_figures import plot_mac, plot_stabilization
 
     paths = []
-    for o, t in zip(mt.orientations, mt.tests, strict=True):
+    for o, t, g in zip(mt.orientations, mt.tests, mt.geometries, strict=True):
         p = Path(f"{stem}-frf-{o}.npz")
-        paths += [save_frf(t, p, seed=seed, series=False, orientation=o), p.with_suffix(".uff")]
+        paths += [save_frf(t, p, seed=seed, series=False, geometry=g), p.with_suffix(".uff")]
     lines = mt.test.lines
     H = np.stack([t.frf.H[:, lines] for t in mt.tests], axis=1)
     paths.append(
@@ -236,9 +259,7 @@ def write_modal_outputs(mt: ModalTest, stem: Path, *, seed: int) -> list[Path]:
         )
     )
     paths.append(
-        plot_mac(
-            mt.mac_matrix, mt.frequencies_hz, mt.model_frequencies_hz, Path(f"{stem}-mac.png")
-        )
+        plot_mac(mt.mac_matrix, mt.frequencies_hz, mt.model_frequencies_hz, Path(f"{stem}-mac.png"))
     )
     return paths
 

@@ -107,11 +107,15 @@ class LSCFEstimator:
         # S_o[c, (d, l)] = -Re sum_k conj(Q_kc) Q_kd H_ol(k); T from the cross-products of
         # the references summed over outputs (no (n_out, n_freq, m n_ref) array is formed)
         S = np.empty((n_out, m, m, n_ref))
-        for l in range(n_ref):
-            S[..., l] = -np.real(np.einsum("kc,okd->ocd", Q.conj(), Q[None] * Hc[:, l, :, None]))
+        Qh = Q.conj().T
+        for l in range(n_ref):  # batched matrix products (BLAS), not einsum
+            S[..., l] = -np.real(Qh[None] @ (Hc[:, l, :, None] * Q[None]))
         self.S = S.reshape(n_out, m, m * n_ref)
         G = np.einsum("ojk,olk->kjl", Hc.conj(), Hc)  # (n_freq, n_ref, n_ref)
-        T = np.real(np.einsum("kc,kd,kjl->cjdl", Q.conj(), Q, G, optimize=True))
+        T = np.empty((m, n_ref, m, n_ref))
+        for j in range(n_ref):
+            for l in range(n_ref):
+                T[:, j, :, l] = np.real(Qh @ (G[:, j, l, None] * Q))
         self.T = T.reshape(m * n_ref, m * n_ref)
 
     def _coefficients(self, n: int) -> np.ndarray:
@@ -123,7 +127,8 @@ class LSCFEstimator:
         """
         m, nr = n + 1, self.n_refs
         S = self.S[:, :m, : m * nr]
-        M = self.T[: m * nr, : m * nr] - np.einsum("ocd,oce->de", S, S)
+        Sf = S.reshape(-1, m * nr)
+        M = self.T[: m * nr, : m * nr] - Sf.T @ Sf
         C = np.kron(self.q0[:m, None], np.eye(nr))  # (m nr, nr)
         try:
             MiC = np.linalg.solve(M, C)

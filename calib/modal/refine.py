@@ -83,9 +83,8 @@ def refine_poles(
         p = poles_from(f0 * np.exp(x[:m]), np.minimum(z0 * np.exp(x[m:]), 0.99))
         G = modal_basis(f, p, FIT_FORM).T
         A = np.concatenate([G.real, G.imag])
-        A = A / np.linalg.norm(A, axis=0)
-        c = np.linalg.lstsq(A, rhs, rcond=None)[0]
-        return (rhs - A @ c).ravel()
+        Q = np.linalg.qr(A / np.linalg.norm(A, axis=0))[0]  # columns scaled: well conditioned
+        return (rhs - Q @ (Q.T @ rhs)).ravel()
 
     x0 = np.zeros(2 * m)
     sol = least_squares(
