@@ -31,6 +31,8 @@ from calib.modal import (
     stabilization,
 )
 from calib.modal.lscf import LSCFEstimator
+from calib.modal.model import poles_from
+from calib.modal.refine import refine_poles
 
 MASSES = np.array([2.0, 1.0, 1.5, 1.0])  # [kg]
 SPRINGS = np.array([2.036e5, 2.09e4, 1.534e5, 8.77e4, 9.03e3])  # [N/m]
@@ -289,3 +291,116 @@ def test_bad_inputs():
     fit = extract_modes(np.r_[0.0, FREQ], np.c_[np.full(4, np.nan), bad], f_min=40.0, f_max=70.0)
     assert fit.model.n_modes == 2
     np.testing.assert_allclose(fit.model.frequencies_hz, F_EXACT[1:3], rtol=1e-6)
+
+
+# -- poly-reference LSCF, pole refinement, conditioning -------------------------------------
+
+
+def _two_references() -> np.ndarray:
+    """Inertances (4 outputs, 2 references: forces on masses 1 and 4, n_freq), 1e-6 noise.
+
+    Exactly noise-free, an over-specified poly-reference model has no unique
+    denominator, so the participation vectors wander from order to order and
+    no pole passes the participation check; a 1e-6 noise floor defines them.
+    """
+    B2 = np.concatenate([np.zeros(4), np.diag(1.0 / MASSES)[:, 3]])[:, None]
+    return _noisy(np.stack([H_ACC, _inertance(A_SYS, B2, FREQ)], axis=1), 1e-6, seed=5)
+
+
+def test_poly_reference_modes_and_shapes():
+    H2 = _two_references()
+    fit = extract_modes(FREQ, H2, f_min=2.0, f_max=120.0)
+    assert fit.n_refs == 2 and fit.model.n_modes == 4 and len(fit.orders) == 4
+    # errors of the order of the 1e-6 noise (measured 1.3e-7 in frequency)
+    np.testing.assert_allclose(fit.model.frequencies_hz, F_EXACT, rtol=1e-6)
+    np.testing.assert_allclose(fit.model.damping_ratio, ZETA_EXACT, rtol=1e-4)
+    # each reference's residues are its own exact ones: A_or = psi_or psi_qr
+    lam, V = np.linalg.eig(A_SYS)
+    up = np.flatnonzero(lam.imag > 0)
+    up = up[np.argsort(np.abs(lam[up]))]
+    np.testing.assert_allclose(fit.models[0].mode_shapes, RESIDUES, rtol=1e-4)
+    assert np.min(np.diag(mac(fit.mode_shapes, V[:4, up]))) > 1 - 1e-8
+    # the participation vectors of the selected poles: psi at the two driving points
+    L = fit.diagram.participation
+    assert L.shape == (2, fit.diagram.poles.size)
+    np.testing.assert_allclose(np.linalg.norm(L, axis=0), 1.0, rtol=1e-12)
+
+
+def test_poly_reference_finds_a_mode_one_reference_does_not_see():
+    # the third mode, seen only through the second reference: its exact term removed from
+    # the first reference's FRFs
+    zero = np.zeros(4)
+    term = ModalModel(F_EXACT[2:3], ZETA_EXACT[2:3], RESIDUES[:, 2:3], zero, zero)
+    H1 = _noisy(H_ACC - term.synthesize(FREQ), 1e-6, seed=6)
+    both = np.stack([H1, _two_references()[:, 1]], axis=1)
+    one = extract_modes(FREQ, H1, f_min=2.0, f_max=120.0)
+    two = extract_modes(FREQ, both, f_min=2.0, f_max=120.0)
+    assert not np.any(np.abs(one.model.frequencies_hz / F_EXACT[2] - 1) < 1e-3)
+    np.testing.assert_allclose(two.model.frequencies_hz, F_EXACT, rtol=1e-6)
+    assert one.model.n_modes == 3
+    # the mode is attributed to the reference that excites it
+    k = int(np.argmin(np.abs(two.model.frequencies_hz - F_EXACT[2])))
+    assert two.reference_significance[0, k] < 1e-6 < 0.01 < two.reference_significance[1, k]
+
+
+def test_refinement_reaches_the_least_squares_poles():
+    # started 0.5 % off in frequency and 20 % in damping, on exact FRFs whose modes all lie
+    # in the band: back to the exact poles
+    f0 = F_EXACT * np.array([1.005, 0.995, 1.004, 0.996])
+    z0 = ZETA_EXACT * np.array([1.2, 0.8, 1.2, 0.8])
+    p = refine_poles(FREQ, H_ACC, poles_from(f0, z0))
+    f_r, z_r = frequency_damping(p)
+    np.testing.assert_allclose(f_r, F_EXACT, rtol=1e-7)
+    np.testing.assert_allclose(z_r, ZETA_EXACT, rtol=1e-5)
+
+
+def test_refinement_lowers_the_damping_error_under_noise():
+    errs = {False: [], True: []}
+    for seed in range(5):
+        H = _noisy(H_ACC, 0.05, seed=100 + seed)
+        for refine in (False, True):
+            fit = extract_modes(FREQ, H, f_min=2.0, f_max=120.0, refine=refine)
+            assert fit.model.n_modes == 4
+            errs[refine].append(np.abs(fit.model.damping_ratio / ZETA_EXACT - 1))
+    assert np.median(errs[True]) < 0.7 * np.median(errs[False])
+
+
+_POLES_SCRIPT = """
+import sys, numpy as np
+sys.path.insert(0, {tests!r})
+from test_modal import FREQ, H_ACC
+from calib.modal import lscf_poles
+band = (FREQ >= 40) & (FREQ <= 70)
+np.save({out!r}, lscf_poles(FREQ[band], H_ACC[:, band], order=60))
+"""
+
+
+def test_lscf_does_not_depend_on_the_blas_thread_count(tmp_path):
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    tests = str(pathlib.Path(__file__).parent)
+    out = {}
+    for n in ("1", "2"):
+        path = tmp_path / f"p{n}.npy"
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": n, "OMP_NUM_THREADS": n}
+        code = _POLES_SCRIPT.format(tests=tests, out=str(path))
+        subprocess.run([sys.executable, "-c", code], check=True, env=env)
+        out[n] = np.load(path)
+    assert out["1"].shape == out["2"].shape
+    near = [out["1"][np.argmin(np.abs(out["1"] - p))] for p in POLES[1:3]]
+    np.testing.assert_allclose(near, POLES[1:3], rtol=1e-8)  # measured 1e-10 at order 60
+    near2 = [out["2"][np.argmin(np.abs(out["2"] - p))] for p in POLES[1:3]]
+    np.testing.assert_allclose(near, near2, rtol=1e-9)
+
+
+def test_modal_figures(tmp_path):
+    from bench.report.modal_figures import plot_mac, plot_stabilization
+
+    fit = extract_modes(FREQ, _two_references(), f_min=2.0, f_max=120.0)
+    png = plot_stabilization(fit, tmp_path / "stab.png", freq_hz=FREQ, H=_two_references())
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    M = mac(fit.mode_shapes, RESIDUES)
+    assert plot_mac(M, fit.model.frequencies_hz, F_EXACT, tmp_path / "mac.png").exists()
