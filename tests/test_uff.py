@@ -181,3 +181,107 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path, frf, monkeypatch):
     monkeypatch.undo()
     _write(path, frf)
     assert read_uff58(path).H.shape == (3, FREQ.size)
+
+
+# -- geometry, coherence and estimator; binary 58b; pyuff on the npz twin ------------------
+
+
+def _geometry(nodes=(101, 7, 2024)):
+    from calib.frf.uff58 import UFFGeometry
+
+    c, s = np.cos(0.3), np.sin(0.3)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    frames = np.stack([np.linalg.matrix_power(Rz, k) for k in range(len(nodes))])
+    xyz = np.arange(3 * len(nodes), dtype=float).reshape(-1, 3) * 0.1
+    return UFFGeometry(np.array(nodes), xyz, frames, tuple(f"n{k}" for k in nodes))
+
+
+def test_geometry_coherence_and_estimator_round_trip(tmp_path, frf):
+    path = tmp_path / "full.uff"
+    coh = np.clip(np.abs(np.sin(np.outer([1.0, 2.0, 3.0], FREQ))), 0, 1)
+    _write(path, frf, coherence=coh, geometry=_geometry(), estimator="H1")
+    back = read_uff58(path)
+    np.testing.assert_allclose(back.H, frf, rtol=5e-13)
+    np.testing.assert_allclose(back.coherence, coh, rtol=5e-13, atol=1e-300)
+    assert back.estimator == "H1" and len(back.coherence_records) == 3
+    assert all(r.function_type == 6 for r in back.coherence_records)
+    text = path.read_text()
+    assert text.index("  2420") < text.index("  2411") < text.index("    58")
+    with pytest.raises(ValueError, match="node 5: not in the geometry"):
+        _write(tmp_path / "g.uff", frf, geometry=_geometry(), ref_node=5)
+    with pytest.raises(ValueError, match="coherence: expected finite values in"):
+        _write(tmp_path / "g.uff", frf, coherence=coh + 1.0)
+    assert not (tmp_path / "g.uff").exists()
+
+
+def test_binary_58b_gets_the_documented_error(tmp_path):
+    path = tmp_path / "bin.uff"
+    head = "    -1\n    58b     2         2         11         80          0          0\n"
+    path.write_bytes(head.encode() + bytes(range(256)) * 4)  # binary data, no delimiter
+    with pytest.raises(
+        ValueError,
+        match=r"bin.uff:2: binary dataset 58b is not supported; "
+        r"export ASCII",
+    ):
+        read_uff58(path)
+
+
+def _recording(n_sites: int = 3):
+    """A stand-in for a ShakerRecording with what save_frf writes."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(2420)
+    f = np.arange(0.0, 20.0, 0.25)
+    lines = np.arange(8, f.size, 2)  # excited lines
+    n = 3 * n_sites
+    H = np.full((n, f.size), np.nan + 0j)
+    H[:, lines] = rng.standard_normal((n, lines.size)) + 1j * rng.standard_normal((n, lines.size))
+    coh = np.zeros((n, f.size))
+    coh[:, lines] = rng.uniform(0.5, 1.0, (n, lines.size))
+    frf = SimpleNamespace(freq_hz=f, H=H, coherence=coh, n_averages=4, estimator="robust")
+    noise = SimpleNamespace(var_noise=np.abs(H) * 1e-4, var_distortion=np.abs(H) * 1e-5)
+    names = tuple(f"loc{k + 1}.{a}" for k in range(n_sites) for a in "xyz")
+    return SimpleNamespace(
+        frf=frf,
+        lines=lines,
+        exact=H[:, lines],
+        noise=noise,
+        accel_names=names,
+        fs=500.0,
+        period=4.0,
+        skip_periods=2,
+    )
+
+
+def test_pyuff_reads_geometry_reference_and_coherence_equal_to_the_npz_twin(tmp_path):
+    pyuff = pytest.importorskip("pyuff", reason="pyuff not installed (pip install pyuff)")
+    from bench.vibration.campaign import save_frf
+
+    rec = _recording()
+    geom = _geometry((1, 2, 3, 1000))
+    npz = save_frf(rec, tmp_path / "t.npz", seed=3, series=False, geometry=geom)
+    d = np.load(npz)
+    assert str(d["estimator"]) == "robust"
+    sets = pyuff.UFF(str(npz.with_suffix(".uff"))).read_sets()
+    by_type = {}
+    for s in sets:
+        by_type.setdefault(s["type"], []).append(s)
+    (cs,), (nodes,) = by_type[2420], by_type[2411]
+    np.testing.assert_array_equal(nodes["node_nums"], geom.node_ids)
+    xyz = np.column_stack([nodes["x"], nodes["y"], nodes["z"]])
+    np.testing.assert_allclose(xyz, geom.coordinates, rtol=1e-15)
+    # each node's displacement frame: rows 1-3 of its 2420 matrix are its axes
+    for k, label in enumerate(nodes["disp_cs"]):
+        M = cs["CS_matrices"][list(cs["CS_sys_labels"]).index(label)]
+        np.testing.assert_allclose(M[:3].T, geom.frames[k], atol=1e-15)
+    frfs = [s for s in by_type[58] if s["func_type"] == 4]
+    cohs = [s for s in by_type[58] if s["func_type"] == 6]
+    lines = d["lines"]
+    assert len(frfs) == len(cohs) == d["H"].shape[0]
+    for k, (h, c) in enumerate(zip(frfs, cohs, strict=True)):
+        assert (h["ref_node"], h["ref_dir"]) == (1000, 1)  # +X of the driving point's frame
+        assert (h["rsp_node"], h["rsp_dir"]) == (k // 3 + 1, k % 3 + 1)
+        assert "estimator robust" in h["id4"]
+        np.testing.assert_allclose(h["x"], d["freq_hz"][lines], rtol=1e-12)
+        np.testing.assert_allclose(h["data"], d["H"][k, lines], rtol=5e-13)
+        np.testing.assert_allclose(c["data"], d["coherence"][k, lines], rtol=5e-13)

@@ -12,7 +12,7 @@ knowledge of the modes.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -61,7 +61,8 @@ class StabilizationDiagram:
     tol_f, tol_zeta : float
         Tolerances used.
     participation : complex array, shape (n_refs, n_poles)
-        Unit-norm participation vector of each pole (ones for one reference).
+        Unit-norm participation vector of each pole (default: ones, one
+        reference).
     tol_mac : float
         Participation tolerance used (``MAC >= 1 - tol_mac``; no effect with
         one reference).
@@ -79,7 +80,7 @@ class StabilizationDiagram:
     tol_zeta: float
     f_min: float
     f_max: float
-    participation: np.ndarray | None = None
+    participation: np.ndarray = field(default_factory=lambda: np.zeros((1, 0), dtype=complex))
     tol_mac: float = 0.1
 
     def __post_init__(self) -> None:
@@ -109,8 +110,9 @@ class StabilizationDiagram:
         object.__setattr__(self, "tol_zeta", number(self.tol_zeta, "tol_zeta", gt=0.0))
         object.__setattr__(self, "f_min", number(self.f_min, "f_min", gt=0.0))
         object.__setattr__(self, "f_max", number(self.f_max, "f_max", gt=self.f_min))
-        L = np.ones((1, poles.size), complex) if self.participation is None else self.participation
-        L = np.asarray(L, dtype=complex)
+        L = np.asarray(self.participation, dtype=complex)
+        if L.size == 0 and poles.size:  # not given: one reference
+            L = np.ones((1, poles.size), dtype=complex)
         if L.ndim != 2 or L.shape[1] != poles.size:
             raise CalibInputError(
                 f"participation: expected shape (n_refs, {poles.size}), got {np.shape(L)}"
