@@ -14,6 +14,8 @@ the slow test runs ``calbench modal``'s own job for seeds 1-4.
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -82,11 +84,23 @@ def test_geometry_of_the_references(exact_case):
     np.testing.assert_allclose(geoms[0].coordinates[:20], geoms[1].coordinates[:20], atol=1e-3)
 
 
+SEEDS = (1, 2, 3, 4)
+
+
+@pytest.fixture(scope="module")
+def command_runs(tmp_path_factory):
+    """``calbench modal``'s job (run_modal, its defaults) for seeds 1-4."""
+    out = {}
+    for seed in SEEDS:
+        path = tmp_path_factory.mktemp(f"modal-{seed}") / "modal.json"
+        out[seed] = (path, run_modal(path, seed=seed))
+    return out
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_modal_command_job_identifies_all_twelve_modes(tmp_path, seed):
-    path = tmp_path / "modal.json"
-    rec = run_modal(path, seed=seed)
+@pytest.mark.parametrize("seed", SEEDS)
+def test_modal_command_job_identifies_all_twelve_modes(command_runs, seed):
+    path, rec = command_runs[seed]
     saved = json.loads(path.read_text())
     assert saved["format"] == MODAL_FORMAT and ModalRecord.from_json(saved) == rec
     for key in ("frequencies_hz", "damping_ratio", "truth_frequencies_hz", "truth_damping_ratio"):
@@ -100,5 +114,34 @@ def test_modal_command_job_identifies_all_twelve_modes(tmp_path, seed):
     assert min(rec.mac) > 0.8
     assert all(r for r in rec.references) and len(rec.orders) == 12
     assert {r for refs in rec.references for r in refs} == set(MODAL_ORIENTATIONS)
-    for o in MODAL_ORIENTATIONS:
-        assert (tmp_path / f"modal-frf-{o}.uff").exists()
+    for name in ("frf-D.uff", "frf-C.npz", "stabilization.png", "mac.png"):
+        assert (path.parent / f"modal-{name}").exists()
+
+
+_README = re.compile(
+    r"over seeds 1-4 all twelve modes, frequencies within (\S+) % and damping ratios within "
+    r"(\S+) % of the eigenvalues \(medians (\S+) % and (\S+) %\), MAC at least (\S+)"
+)
+
+
+@pytest.mark.slow
+def test_readme_states_the_modal_figures(command_runs):
+    text = " ".join((Path(__file__).parents[1] / "README.md").read_text().split())
+    m = _README.search(text)
+    assert m, "README: the modal-test sentence is missing"
+    ef, ez, macs = [], [], []
+    for _, rec in command_runs.values():
+        e1, e2 = _errors(
+            np.array(rec.frequencies_hz),
+            np.array(rec.damping_ratio),
+            np.array(rec.truth_frequencies_hz),
+            np.array(rec.truth_damping_ratio),
+        )
+        ef += list(np.abs(e1))
+        ez += list(np.abs(e2))
+        macs += [mm.mac for mm in rec.matches]
+    assert m.group(1) == f"{100 * max(ef):.2f}"
+    assert m.group(2) == f"{100 * max(ez):.1f}"
+    assert m.group(3) == f"{100 * np.median(ef):.3f}"
+    assert m.group(4) == f"{100 * np.median(ez):.2f}"
+    assert m.group(5) == f"{np.floor(100 * min(macs)) / 100:.2f}"

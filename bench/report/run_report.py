@@ -149,6 +149,12 @@ def _agreement_rows(agree: Mapping[str, Mapping[str, Any]]) -> list[list]:
     ]
 
 
+_MODAL_FIGURES = (
+    ("modal-stabilization.png", "Stabilization diagram of the modal test, selected poles circled"),
+    ("modal-mac.png", "MAC of the identified mode shapes against the model's"),
+)
+
+
 def write_report(
     out: str | Path,
     s: Mapping[str, Any],
@@ -216,22 +222,33 @@ def write_report(
     sec.figure(png, f"End-effector inertance FRFs and coherence, posture {first.posture}")
     sec = rep.section("Modal test against the model and Table 3.1")
     m = s["modal"]
+
+    def _match(tr: float, key: str):
+        return next((x[key] for x in m["matches"] if abs(x["truth_hz"] - tr) < 1e-9), "-")
+
     sec.table(
-        ["Table 3.1 [Hz]", "model [Hz]", "identified [Hz]", "MAC"],
+        ["Table 3.1 [Hz]", "model [Hz]", "identified [Hz]", "model damping", "identified", "MAC"],
         [
             [
                 th,
                 tr,
-                next(
-                    (x["identified_hz"] for x in m["matches"] if abs(x["truth_hz"] - tr) < 1e-9),
-                    "-",
-                ),
-                next((x["mac"] for x in m["matches"] if abs(x["truth_hz"] - tr) < 1e-9), "-"),
+                _match(tr, "identified_hz"),
+                zt,
+                _match(tr, "identified_damping"),
+                _match(tr, "mac"),
             ]
-            for th, tr in zip(m["thesis_frequencies_hz"], m["truth_frequencies_hz"], strict=False)
+            for th, tr, zt in zip(
+                m["thesis_frequencies_hz"],
+                m["truth_frequencies_hz"],
+                m["truth_damping_ratio"],
+                strict=False,
+            )
         ],
         left=0,
     )
+    for png, cap in _MODAL_FIGURES:  # written by the modal stage (write_modal_outputs)
+        if (out / png).exists():
+            sec.figure(out / png, cap)
     sec = rep.section("Vibrational calibration: parameter spectra against their truth")
     dd = s["decomposition"]
     sec.text(
