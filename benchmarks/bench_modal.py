@@ -76,7 +76,8 @@ def _score(f_id, z_id, fm, zm):
 def _sdypy(f, H, fm, max_order):
     from sdypy import EMA
 
-    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+    quiet = contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO())
+    with warnings.catch_warnings(), quiet[0], quiet[1]:
         warnings.simplefilter("ignore")
         m = EMA.Model(
             frf=H.reshape(-1, f.size),

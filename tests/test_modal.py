@@ -404,3 +404,21 @@ def test_modal_figures(tmp_path):
     assert png.read_bytes()[:4] == b"\x89PNG"
     M = mac(fit.mode_shapes, RESIDUES)
     assert plot_mac(M, fit.model.frequencies_hz, F_EXACT, tmp_path / "mac.png").exists()
+
+
+def test_stability_flags_follow_their_definition():
+    # recomputed from the poles order by order: nearest pole of the previous order within
+    # tol_f in frequency, tol_zeta in damping, and participation MAC >= 1 - tol_mac
+    d = stabilization(FREQ, _noisy(_two_references(), 0.01, seed=8), range(2, 31, 2))
+    fr, z, L = d.frequencies_hz, d.damping_ratio, d.participation
+    n_checked = 0
+    for prev, n in zip(d.orders[:-1], d.orders[1:], strict=True):
+        a, b = np.flatnonzero(d.order == prev), np.flatnonzero(d.order == n)
+        for i in b:
+            j = a[np.argmin(np.abs(fr[a] - fr[i]))]
+            sf = abs(fr[i] - fr[j]) <= d.tol_f * fr[j]
+            mac_l = abs(np.vdot(L[:, j], L[:, i])) ** 2
+            st = sf and abs(z[i] - z[j]) <= d.tol_zeta * abs(z[j]) and mac_l >= 1 - d.tol_mac
+            assert d.stable_freq[i] == sf and d.stable[i] == st
+            n_checked += int(sf) + int(sf and not st)
+    assert n_checked > 0 and np.any(d.stable_freq & ~d.stable)  # all three criteria exercised

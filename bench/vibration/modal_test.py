@@ -50,9 +50,10 @@ MODAL_FORMAT = "calbench-modal/2"
 #: shaker orientations of the modal test's references (thesis A-F): D alone misses the
 #: 11.9 and 51.7 Hz modes; D and C together excite all twelve
 MODAL_ORIENTATIONS = ("D", "C")
-#: a reference "excites" a mode when the mode's term carries at least this share of the
-#: FRF norm of some output of that reference (ModalExtraction.reference_significance)
-EXCITED_SIGNIFICANCE = 0.01
+#: a reference "excites" a mode when the mode's significance in it (the largest share of an
+#: output's FRF norm its term carries, ModalExtraction.reference_significance) is at least
+#: this fraction of its significance in the reference that shows it best
+EXCITED_SIGNIFICANCE = 0.25
 MAX_ORDER = 80
 #: UFF node of the driving point (the stinger's attachment); its x axis is the push direction
 REFERENCE_NODE = 1000
@@ -173,7 +174,11 @@ class ModalRecord:
     orders : tuple of tuple of int
         Per identified mode, the model orders whose stable poles formed it.
     references : tuple of tuple of str
-        Per identified mode, the shaker orientations that excite it.
+        Per identified mode, the shaker orientations that excite it
+        (:data:`EXCITED_SIGNIFICANCE`).
+    reference_significance : tuple of tuple of float
+        Per identified mode, its significance in each reference (in the
+        order of ``orientations``).
     orientations : tuple of str
         The references of the test (one shaker orientation per test).
     max_order : int
@@ -193,6 +198,7 @@ class ModalRecord:
     mac: tuple[float, ...] = ()
     orders: tuple[tuple[int, ...], ...] = ()
     references: tuple[tuple[str, ...], ...] = ()
+    reference_significance: tuple[tuple[float, ...], ...] = ()
     orientations: tuple[str, ...] = ()
     max_order: int = MAX_ORDER
 
@@ -240,6 +246,9 @@ class ModalRecord:
             mac=tuple(map(float, best)),
             orders=tuple(tuple(map(int, o)) for o in mt.extraction.orders),
             references=mt.references,
+            reference_significance=tuple(
+                tuple(map(float, col)) for col in mt.extraction.reference_significance.T
+            ),
             orientations=mt.orientations,
             max_order=int(mt.extraction.diagram.orders[-1]),
         )
@@ -256,6 +265,7 @@ class ModalRecord:
             ``truth_hz``, ``error_percent``, ``mac``, ``identified_damping``,
             ``truth_damping``, ``damping_error_percent``),
             ``unmatched_truth_hz``, ``mac``, ``orders``, ``references``,
+            ``reference_significance``,
             ``orientations``, ``max_order``, ``excitation``.
         """
         return {
@@ -272,6 +282,7 @@ class ModalRecord:
             "mac": list(self.mac),
             "orders": [list(o) for o in self.orders],
             "references": [list(r) for r in self.references],
+            "reference_significance": [list(r) for r in self.reference_significance],
             "orientations": list(self.orientations),
             "max_order": self.max_order,
             "excitation": dict(self.excitation),
@@ -316,6 +327,9 @@ class ModalRecord:
             mac=t("mac"),
             orders=tuple(tuple(map(int, o)) for o in record["orders"]),
             references=tuple(tuple(map(str, r)) for r in record["references"]),
+            reference_significance=tuple(
+                tuple(map(float, r)) for r in record["reference_significance"]
+            ),
             orientations=tuple(map(str, record["orientations"])),
             max_order=int(record["max_order"]),
         )
@@ -500,11 +514,12 @@ def modal_test(
         progress(f"identification: {len(tests)} references, orders 2 .. {max_order}")
     fit = identify_modes(f, H, f_min=f_min, f_max=f_max, max_order=max_order)
     fi, zi = fit.model.frequencies_hz, fit.model.damping_ratio
+    sig = fit.reference_significance
     refs = tuple(
         tuple(
             o
-            for o, s in zip(orientations, fit.reference_significance[:, r], strict=True)
-            if s >= EXCITED_SIGNIFICANCE
+            for o, s in zip(orientations, sig[:, r], strict=True)
+            if s >= EXCITED_SIGNIFICANCE * sig[:, r].max()
         )
         for r in range(fi.size)
     )
