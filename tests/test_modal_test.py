@@ -145,3 +145,46 @@ def test_readme_states_the_modal_figures(command_runs):
     assert m.group(3) == f"{100 * np.median(ef):.3f}"
     assert m.group(4) == f"{100 * np.median(ez):.2f}"
     assert m.group(5) == f"{np.floor(100 * min(macs)) / 100:.2f}"
+
+
+def _bench_module():
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "bench_modal.py"
+    spec = importlib.util.spec_from_file_location("bench_modal", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.slow
+def test_readme_benchmark_rows_against_sdypy(command_runs):
+    pytest.importorskip("sdypy.EMA", reason="sdypy-EMA not installed (pip install sdypy-EMA)")
+    bench = _bench_module()
+    rows = {"calbench": [], "sdypy-EMA": []}
+    for path, rec in command_runs.values():
+        H, f = [], None
+        for o in rec.orientations:
+            d = np.load(path.parent / f"modal-frf-{o}.npz")
+            f = d["freq_hz"][d["lines"]]
+            H.append(d["H"][:, d["lines"]])
+        fm, zm = np.array(rec.truth_frequencies_hz), np.array(rec.truth_damping_ratio)
+        rows["calbench"].append(bench._score(rec.frequencies_hz, rec.damping_ratio, fm, zm))
+        fs, zs = bench._sdypy(f, np.stack(H, axis=1), fm, rec.max_order)
+        rows["sdypy-EMA"].append(bench._score(fs, zs, fm, zm))
+    text = (Path(__file__).parents[1] / "README.md").read_text()
+    for name, got in rows.items():
+        found = sum(r[0] for r in got)
+        ef = np.concatenate([r[1] for r in got])
+        ez = np.concatenate([r[2] for r in got])
+        row = (
+            f"| {name} | {found}/48 | {100 * np.median(ef):.3f} % | "
+            f"{100 * np.median(ez):.2f} % | {100 * np.max(ez):.1f} % |"
+        )
+        assert row in text, row
+    # the done-when: at least as many modes as sdypy-EMA, lower median damping error
+    c, s = rows["calbench"], rows["sdypy-EMA"]
+    assert sum(r[0] for r in c) >= sum(r[0] for r in s)
+    assert np.median(np.concatenate([r[2] for r in c])) < np.median(
+        np.concatenate([r[2] for r in s])
+    )

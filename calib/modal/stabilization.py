@@ -217,7 +217,7 @@ def stabilization(
             prev_f, prev_z, prev_run, prev_L = prev
             j = np.argmin(np.abs(fr[:, None] - prev_f[None, :]), axis=1)
             sf = np.abs(fr - prev_f[j]) <= tol_f * prev_f[j]
-            st = sf.copy()
+            st = sf & (np.abs(z - prev_z[j]) <= tol_zeta * np.abs(prev_z[j]))
             if model.n_refs > 1:  # unit vectors: MAC = |l^H l_prev|^2
                 st &= np.abs(np.sum(L.conj() * prev_L[:, j], axis=0)) ** 2 >= 1.0 - tol_mac
             run = np.where(st, prev_run[j] + 1, 1)
