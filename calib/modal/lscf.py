@@ -36,7 +36,7 @@ from calib.validation import integer
 
 from .inputs import frequencies, frf_tensor
 
-__all__ = ["FIT_FORM", "LSCFEstimator", "lscf_poles", "upper_half_poles"]
+__all__ = ["FIT_FORM", "LSCFEstimator", "lscf_poles", "upper_half_index", "upper_half_poles"]
 
 FIT_FORM = "mobility"
 """FRF form in which LSCF fits the data (see :func:`lscf_poles`)."""
@@ -246,7 +246,20 @@ def upper_half_poles(s: np.ndarray, Ts: float) -> np.ndarray:
 
 
 def upper_half_index(s: np.ndarray, Ts: float) -> np.ndarray:
-    """Indices of :func:`upper_half_poles` into ``s`` (same order)."""
+    """Indices into ``s`` of :func:`upper_half_poles` (one per pair, by ``|s|``).
+
+    Parameters
+    ----------
+    s : complex array, shape (n,)
+        Poles [rad/s] of a z-domain model of sampling period ``Ts``.
+    Ts : float
+        Sampling period [s].
+
+    Returns
+    -------
+    array of int, shape (n_pairs,)
+        Indices of the poles with ``0 < Im(s) < pi / Ts``, sorted by ``|s|``.
+    """
     # Real z-roots map to Im(s) = 0 or pi / Ts; drop them with a relative margin.
     eps = 1e-9 * math.pi / Ts
     keep = np.flatnonzero((s.imag > eps) & (s.imag < math.pi / Ts - eps))
