@@ -74,7 +74,7 @@ def plot_stabilization(
         ax2.plot(freq_hz, 20 * np.log10(np.sum(np.abs(Hs), axis=0)), color="k", lw=0.6, alpha=0.5)
         ax2.set_ylabel("sum of |H| [dB re 1 (m/s^2)/N]")
     ax.set_title(f"{title}: {fit.model.n_modes} modes selected")
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=4)
     return save_figure(fig, path)
 
 
