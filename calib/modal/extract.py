@@ -172,8 +172,8 @@ def extract_modes(
 
     Measured on the 4-DOF chain of ``tests/test_modal.py`` (modes 14, 52, 56
     and 88 Hz, 0.6-3.9 % damping, inertance on 0.125 Hz lines from 2 to
-    120 Hz, defaults): noise-free, frequencies within 3e-8, damping within
-    2e-6 (relative), FRFs resynthesized to 4e-8; with 1 % complex noise
+    120 Hz, defaults): noise-free, frequencies within 2e-9, damping within
+    3e-7 (relative), FRFs resynthesized to 7e-9; with 1 % complex noise
     (50 seeds), frequencies within 2.2e-4, damping within 1.3 %, diagonal
     MAC above 0.9998. The LSCF equation error is biased under noise (here
     about 1e-4 in frequency for the 56 and 88 Hz modes), well below the
