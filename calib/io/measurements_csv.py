@@ -128,7 +128,9 @@ def read_measurements(path: _Path, model: RobotModel) -> MeasurementSet:
     path : str or path-like
         CSV with columns ``posture, site, V1..Vn, x, y, z`` and optionally
         ``phi1, phi2, phi3`` and ``weight``; x, y, z in ``model.length_unit``,
-        phi in ``model.angle_unit``, V in reading units.
+        phi in ``model.angle_unit``, V in reading units. A file with ``q_<joint>``
+        columns and no ``site`` column is the one-row-per-posture table of
+        :mod:`calib.io.measurements_table`.
     model : RobotModel
         Gives the joint count, the units and the valid site names.
 
@@ -149,6 +151,10 @@ def read_measurements(path: _Path, model: RobotModel) -> MeasurementSet:
     if not rows:
         raise CalibInputError(f"the file is empty; {_expected_columns(n)}", path=src)
     hline, header = rows[0]
+    if "site" not in header and any(c.startswith("q_") for c in header):
+        from .measurements_table import table_from_rows  # one row per posture
+
+        return table_from_rows(rows, model, src)
     cols = _columns(header, n, partial(CalibInputError, path=src, line=hline))
     if len(rows) == 1:
         raise CalibInputError("no data rows after the header", path=src, line=hline)
