@@ -59,7 +59,7 @@ class Instrument:
         return p + self.sigma(p)[:, None] * rng.standard_normal(p.shape)
 
     def weights(self, p: np.ndarray) -> np.ndarray:
-        """Point weights ``(sigma0 / sigma(p))^2`` for a declared noise of ``sigma0``, shape (N,)."""
+        """Point weights ``(sigma0 / sigma(p))^2`` (declared noise ``sigma0``), shape (N,)."""
         return (self.sigma0 / self.sigma(p)) ** 2
 
     def record(self) -> dict:
@@ -73,7 +73,7 @@ class Instrument:
         }
 
 
-def Tracker(head: np.ndarray | None = None) -> Instrument:  # noqa: N802 (an instrument maker)
+def Tracker(head: np.ndarray | None = None) -> Instrument:
     """A laser tracker: 0.01 mm + 5 ppm of range per axis.
 
     Parameters
@@ -90,7 +90,7 @@ def Tracker(head: np.ndarray | None = None) -> Instrument:  # noqa: N802 (an ins
     return Instrument("tracker", 1e-5, 5e-6, h)
 
 
-def Mocap() -> Instrument:  # noqa: N802
+def Mocap() -> Instrument:
     """Motion capture: 0.1 mm per axis and marker.
 
     Returns
@@ -100,7 +100,7 @@ def Mocap() -> Instrument:  # noqa: N802
     return Instrument("mocap", 1e-4)
 
 
-def CMA() -> Instrument:  # noqa: N802
+def CMA() -> Instrument:
     """The A4 lab's CMA: its repeatability (0.001 in) per axis.
 
     Returns
