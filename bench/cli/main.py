@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from bench.cli import lab as lab_cli
 from bench.cli.calibrate import cmd_calibrate, cmd_identifiability
 from bench.cli.campaigns import (
     cmd_example,
@@ -232,6 +233,7 @@ def _build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, metavar="DIR")
     e.add_argument("--seed", type=int, default=None)
     add_history_parser(sub)
+    lab_cli.add_parser(sub)
     return parser
 
 
@@ -245,6 +247,7 @@ COMMANDS = {
     "wear": cmd_wear,
     "example": cmd_example,
     "history": cmd_history,
+    "lab": lab_cli.run,
 }
 
 

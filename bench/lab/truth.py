@@ -19,7 +19,7 @@ import numpy as np
 
 from bench.lab.perturb import TrueRobot
 
-__all__ = ["Marker", "TruthSimulator", "truth_urdf"]
+__all__ = ["Marker", "TruthSimulator", "registered_urdf", "truth_urdf"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +72,50 @@ def truth_urdf(robot: TrueRobot) -> str:
     for el in root.findall("mujoco"):
         root.remove(el)
     return ET.tostring(root, encoding="unicode")
+
+
+def registered_urdf(robot: TrueRobot) -> str:
+    """:func:`truth_urdf` with the registration as two fixed joints.
+
+    A new root link ``calbench_instrument`` (the instrument's frame) holds the
+    robot's base through the fixed joint ``calbench_base_placement``, and a new
+    link ``calbench_tool`` (the marker tool) hangs from the tip through
+    ``calbench_tool_placement``. Importing the chain from ``calbench_instrument``
+    to ``calbench_tool`` gives the truth in calib's parameters.
+
+    Parameters
+    ----------
+    robot : TrueRobot
+
+    Returns
+    -------
+    str
+        URDF text.
+    """
+    root = ET.fromstring(truth_urdf(robot))
+    for name, parent, child, xyz, rpy in (
+        (
+            "calbench_base_placement",
+            "calbench_instrument",
+            robot.chain.base,
+            robot.base_xyz,
+            robot.base_rpy,
+        ),
+        (
+            "calbench_tool_placement",
+            robot.chain.tip,
+            "calbench_tool",
+            robot.tool_xyz,
+            robot.tool_rpy,
+        ),
+    ):
+        ET.SubElement(root, "link", name=parent if child == robot.chain.base else child)
+        j = ET.SubElement(root, "joint", name=name, type="fixed")
+        ET.SubElement(j, "parent", link=parent)
+        ET.SubElement(j, "child", link=child)
+        ET.SubElement(j, "origin", xyz=_fmt(xyz), rpy=_fmt(rpy))
+    ET.indent(root)
+    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def _quat(rpy: np.ndarray) -> np.ndarray:
