@@ -193,6 +193,7 @@ def cmd_calibrate(args) -> int:
 
 def cmd_identifiability(args) -> int:
     from calib.static.base import select_base
+    from calib.static.registration import registration_verdicts
     from calib.static.report import format_xtx
 
     model, data = _load(args)
@@ -204,6 +205,11 @@ def cmd_identifiability(args) -> int:
     )
     print(sel.report.text())
     print("  a base set: " + " ".join(sel.names))
+    print(
+        "\n".join(
+            ["  registration:", *(f"    {v}" for v in registration_verdicts(sel.report, model))]
+        )
+    )
     if args.xtx:
         print("\nX^T X (lengths in the model unit, angles in rad):")
         row_scale = 1.0 if sel.whitened else model.length_factor

@@ -104,7 +104,7 @@ class LabResult:
         The identification, and the same selection on exact data.
     validation : LabValidation
     timing : dict
-        Seconds spent in MuJoCo, the identification and the files.
+        Seconds spent in MuJoCo, the identification and the files (``timing.json``).
     """
 
     config: LabConfig
@@ -252,14 +252,14 @@ def run_lab(
     if cfg.gains and cfg.spreads.gain == 0:
         cfg = replace(cfg, spreads=replace(cfg.spreads, gain=1e-4))
     say = progress or (lambda msg: None)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     timing = {"mujoco_s": 0.0, "identification_s": 0.0}
     t_start = time.perf_counter()
 
     say(f"importing {robot_file} (tip {tip})")
-    nominal = import_robot(robot_file, tip, markers)
+    nominal = import_robot(robot_file, tip, markers)  # bad input fails here, before any output
     chain = read_chain(robot_file, tip, nominal.chain.base if nominal.chain else None)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     robot = perturb_robot(chain, rng, cfg.spreads)
     atomic_write_text(out / "truth.urdf", registered_urdf(robot))
@@ -330,8 +330,8 @@ def run_lab(
             "seed": cfg.seed,
             "line": result.summary_line(),
             "validation": validation.record(),
-            "timing_s": timing,
         },
         out / "summary.json",
     )
+    write_json(timing, out / "timing.json")  # apart: the other files repeat byte for byte
     return result

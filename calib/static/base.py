@@ -23,6 +23,7 @@ from calib.kinematics.model import RobotModel
 from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel, Weighting, fit_weighting
+from calib.static.registration import registration_verdicts
 from calib.static.residuals import Problem
 from calib.static.selection import parse_selection, preference_order
 from calib.static.sites import site_verdicts
@@ -259,6 +260,8 @@ def _base_note(rep: IdentifiabilityReport, model: RobotModel) -> str:
                 kept = [n for n in g.names if n not in fixed]
                 carried = f" (carried by {', '.join(kept)})" if kept else ""
                 lines.append(f"    {', '.join(dropped)}{carried}; {g.describe()}")
+    lines.append("  registration (estimated by default):")
+    lines += [f"    {v}" for v in registration_verdicts(rep, model)]
     sites = site_verdicts(rep, model)
     if sites:
         lines.append("  measurement sites with estimated coordinates:")
