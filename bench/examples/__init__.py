@@ -34,6 +34,7 @@ from calib.version import code_version
 __all__ = [
     "A4_EXAMPLE_DIR",
     "DEFAULT_SEED",
+    "ROBOTS_DIR",
     "ExampleData",
     "a4_example",
     "make_a4_example",
@@ -43,6 +44,9 @@ __all__ = [
 #: The shipped example (package data): model.toml, data.csv, holdout.csv,
 #: truth.toml, truth.json and make_data.py.
 A4_EXAMPLE_DIR = Path(str(files(__name__).joinpath("a4")))
+#: The shipped example arms (package data): ur5e.urdf (six axes) and panda.urdf
+#: (seven axes), each written from its manufacturer's published DH table.
+ROBOTS_DIR = Path(str(files(__name__).joinpath("robots")))
 DEFAULT_SEED = 20260101
 CMA_NOISE = 0.001 * INCH  # thesis 2.3.5.3: CMA repeatability +/- 0.001 in [m]
 N_HOLDOUT = 30

@@ -1,0 +1,125 @@
+"""The virtual lab for any URDF arm (bench.lab, ``calbench lab``) and the shipped example arms.
+
+Independent references: the published DH tables (for the shipped URDFs),
+MuJoCo's URDF compiler (the truth simulator) against the lab's numpy URDF
+kinematics, and an independent scipy least-squares fit of the URDF's joint
+origins and offsets (for the identification).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from bench.examples import ROBOTS_DIR
+from bench.lab.instruments import CMA, Mocap, Tracker
+from bench.lab.perturb import Spreads, TrueRobot, perturb_robot
+from bench.lab.reference import predict_markers
+from bench.lab.truth import Marker, TruthSimulator
+from bench.lab.urdf_chain import chain_fk, read_chain
+
+PI = np.pi
+MARKERS = (
+    Marker("m1", np.array([0.06, 0.0, 0.02])),
+    Marker("m2", np.array([0.0, 0.05, 0.03])),
+    Marker("m3", np.array([-0.04, -0.03, 0.07])),
+)
+
+
+def _rz(t):
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def _rx(t):
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
+
+
+def _tr(x, y, z):
+    T = np.eye(4)
+    T[:3, 3] = x, y, z
+    return T
+
+
+def ur5e_dh(q):
+    """Universal Robots' standard DH table of the UR5e: prod Rz(q) Tz(d) Tx(a) Rx(alpha)."""
+    a = [0, -0.425, -0.3922, 0, 0, 0]
+    d = [0.1625, 0, 0, 0.1333, 0.0997, 0.0996]
+    alpha = [PI / 2, 0, 0, PI / 2, -PI / 2, 0]
+    T = np.eye(4)
+    for i in range(6):
+        T = T @ _rz(q[i]) @ _tr(0, 0, d[i]) @ _tr(a[i], 0, 0) @ _rx(alpha[i])
+    return T
+
+
+def panda_dh(q):
+    """Franka's modified DH table: prod Rx(alpha_(i-1)) Tx(a_(i-1)) Rz(q_i) Tz(d_i), flange."""
+    a = [0, 0, 0, 0.0825, -0.0825, 0, 0.088]
+    d = [0.333, 0, 0.316, 0, 0.384, 0, 0]
+    alpha = [0, -PI / 2, PI / 2, PI / 2, -PI / 2, PI / 2, PI / 2]
+    T = np.eye(4)
+    for i in range(7):
+        T = T @ _rx(alpha[i]) @ _tr(a[i], 0, 0) @ _rz(q[i]) @ _tr(0, 0, d[i])
+    return T @ _tr(0, 0, 0.107)
+
+
+@pytest.mark.parametrize(
+    ("file", "tip", "dh"),
+    [("ur5e.urdf", "flange", ur5e_dh), ("panda.urdf", "panda_link8", panda_dh)],
+)
+def test_shipped_urdfs_are_the_published_dh_tables(file, tip, dh):
+    chain = read_chain(ROBOTS_DIR / file, tip)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-PI, PI, (20, len(chain.movable)))
+    T = chain_fk(chain, q)
+    for i in range(len(q)):
+        np.testing.assert_allclose(T[i], dh(q[i]), atol=1e-12)
+    # and MuJoCo's URDF compiler reads the shipped file the same way
+    sim = TruthSimulator(TrueRobot.nominal(chain), MARKERS)
+    np.testing.assert_allclose(sim.positions(q), predict_markers(sim.robot, MARKERS, q), atol=1e-12)
+
+
+def test_panda_zero_pose_is_the_documented_one():
+    # Franka documents the flange at (0.088, 0, 0.926) m, pointing down, at q = 0
+    T = chain_fk(read_chain(ROBOTS_DIR / "panda.urdf", "panda_link8"), np.zeros((1, 7)))[0]
+    np.testing.assert_allclose(T[:3, 3], [0.088, 0.0, 0.926], atol=1e-12)
+    np.testing.assert_allclose(T[:3, 2], [0.0, 0.0, -1.0], atol=1e-12)
+
+
+@pytest.mark.parametrize(("file", "tip"), [("ur5e.urdf", "flange"), ("panda.urdf", "panda_link8")])
+def test_truth_simulator_is_mujoco_and_agrees_with_numpy_urdf_kinematics(file, tip):
+    chain = read_chain(ROBOTS_DIR / file, tip)
+    rng = np.random.default_rng(1)
+    robot = perturb_robot(chain, rng, Spreads(gain=1e-4))
+    assert np.all(robot.offsets != 0) and np.all(robot.gains != 1)
+    sim = TruthSimulator(robot, MARKERS)
+    V = rng.uniform(-2, 2, (10, len(chain.movable)))
+    np.testing.assert_allclose(sim.positions(V), predict_markers(robot, MARKERS, V), atol=1e-12)
+    # the perturbation moves the markers by millimetres (base placement 2 mm, 0.2 deg)
+    moved = np.linalg.norm(
+        sim.positions(V) - predict_markers(TrueRobot.nominal(chain), MARKERS, V), axis=2
+    )
+    assert 5e-4 < np.sqrt(np.mean(moved**2)) < 3e-2
+
+
+@pytest.mark.parametrize(
+    ("instrument", "sigma_at"),
+    [
+        (Tracker(), lambda p: 1e-5 + 5e-6 * np.linalg.norm(p - [2.0, 0.0, 0.5], axis=1)),
+        (Mocap(), lambda p: np.full(len(p), 1e-4)),
+        (CMA(), lambda p: np.full(len(p), 0.001 * 0.0254)),
+    ],
+)
+def test_instrument_noise_models(instrument, sigma_at):
+    rng = np.random.default_rng(2)
+    p = rng.uniform(-1, 1, (4000, 3))
+    np.testing.assert_allclose(instrument.sigma(p), sigma_at(p), rtol=1e-12)
+    z = (instrument.read(p, rng) - p) / sigma_at(p)[:, None]
+    # unit variance per axis: chi-square bounds at a 1e-4 false-alarm rate each
+    dof = len(p)
+    for axis in range(3):
+        chi2 = float(np.sum(z[:, axis] ** 2))
+        assert stats.chi2.isf(1 - 5e-5, dof) < chi2 < stats.chi2.isf(5e-5, dof)
+    np.testing.assert_allclose(instrument.weights(p), (instrument.sigma0 / sigma_at(p)) ** 2)
