@@ -123,3 +123,93 @@ def test_instrument_noise_models(instrument, sigma_at):
         chi2 = float(np.sum(z[:, axis] ** 2))
         assert stats.chi2.isf(1 - 5e-5, dof) < chi2 < stats.chi2.isf(5e-5, dof)
     np.testing.assert_allclose(instrument.weights(p), (instrument.sigma0 / sigma_at(p)) ** 2)
+
+
+# -- done when: a seven-joint URDF that is not in the repository ---------------------------
+
+#: A seven-axis arm in the ROS style (not from a DH table): pitch joints about y and -y, a
+#: fixed mounting plate with a turn, a fixed flange and a tool link. Proportions after the
+#: KUKA LBR iiwa 14 R820 (0.36, 0.42, 0.40, 0.126 m), but parameterised differently.
+SEVEN_AXIS_URDF = """<?xml version="1.0"?>
+<robot name="seven-axis-test-arm">
+  <link name="world_plate"/>
+  <link name="base"/>
+  <link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/>
+  <link name="l5"/><link name="l6"/><link name="l7"/>
+  <link name="flange"/><link name="tool0"/>
+  <joint name="mount" type="fixed"><parent link="world_plate"/><child link="base"/>
+    <origin xyz="0.05 -0.02 0.01" rpy="0 0 0.4"/></joint>
+  <joint name="a1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1575"/><axis xyz="0 0 1"/>
+    <limit lower="-2.96" upper="2.96" effort="1" velocity="1"/></joint>
+  <joint name="a2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.2025"/><axis xyz="0 1 0"/>
+    <limit lower="-2.09" upper="2.09" effort="1" velocity="1"/></joint>
+  <joint name="a3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0 0 0.2045" rpy="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-2.96" upper="2.96" effort="1" velocity="1"/></joint>
+  <joint name="a4" type="revolute"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0.01 0 0.2155"/><axis xyz="0 -1 0"/>
+    <limit lower="-2.09" upper="2.09" effort="1" velocity="1"/></joint>
+  <joint name="a5" type="revolute"><parent link="l4"/><child link="l5"/>
+    <origin xyz="-0.01 0 0.1845"/><axis xyz="0 0 1"/>
+    <limit lower="-2.96" upper="2.96" effort="1" velocity="1"/></joint>
+  <joint name="a6" type="revolute"><parent link="l5"/><child link="l6"/>
+    <origin xyz="0 0 0.2155"/><axis xyz="0 1 0"/>
+    <limit lower="-2.09" upper="2.09" effort="1" velocity="1"/></joint>
+  <joint name="a7" type="continuous"><parent link="l6"/><child link="l7"/>
+    <origin xyz="0 0 0.081" rpy="0.02 0 0"/><axis xyz="0 0 1"/></joint>
+  <joint name="flange_fix" type="fixed"><parent link="l7"/><child link="flange"/>
+    <origin xyz="0 0 0.045"/></joint>
+  <joint name="tool_fix" type="fixed"><parent link="flange"/><child link="tool0"/>
+    <origin xyz="0 0 0.03" rpy="0 0 0.7854"/></joint>
+</robot>
+"""
+
+
+def _rms(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(e**2, axis=-1))))
+
+
+def test_seven_joint_urdf_import_calibrate_export_matches_an_independent_fit(tmp_path):
+    from bench.cli.main import main
+    from bench.lab.reference import fit_reference
+    from bench.lab.run import sample_postures
+    from bench.lab.truth import link_positions
+
+    urdf = tmp_path / "arm7.urdf"
+    urdf.write_text(SEVEN_AXIS_URDF)
+    chain = read_chain(urdf, "tool0")
+    names = tuple(j.name for j in chain.movable)
+    assert len(names) == 7
+    rng = np.random.default_rng(20261217)
+    # every joint origin and offset perturbed, base placement off by millimetres
+    robot = perturb_robot(chain, rng, Spreads())
+    assert np.linalg.norm(robot.base_xyz) > 1e-3
+    sim = TruthSimulator(robot, MARKERS)
+    V, V_h = sample_postures(chain, rng, 60), sample_postures(chain, rng, 30)
+    P, P_h = sim.positions(V), sim.positions(V_h)
+    measured = P + 1e-5 * rng.standard_normal(P.shape)  # 0.01 mm per axis
+
+    # the user's path: import, a one-row-per-posture table, calibrate, export
+    sites = [f"--site={m.name}={','.join(repr(float(x)) for x in m.xyz)}" for m in MARKERS]
+    model = tmp_path / "model.toml"
+    assert main(["import", str(urdf), "--out", str(model), "--tip", "tool0", *sites]) == 0
+    header = [f"q_{n}" for n in names] + [f"{m.name}.{c}" for m in MARKERS for c in "xyz"]
+    rows = [",".join(header)]
+    rows += [",".join(repr(float(x)) for x in [*V[i], *measured[i].ravel()]) for i in range(60)]
+    (tmp_path / "data.csv").write_text("\n".join(rows) + "\n")
+    out_urdf = tmp_path / "calibrated.urdf"
+    argv = ["calibrate", str(model), str(tmp_path / "data.csv"), "--out", str(tmp_path / "r.json")]
+    argv += ["--sigma-position", "1e-5", "--write-urdf", str(out_urdf), "--quiet"]
+    assert main(argv) == 0
+
+    # independent URDF kinematics (MuJoCo's compiler) on the exported file, held-out postures
+    got = link_positions(str(out_urdf), names, tuple(m.name for m in MARKERS), V_h)
+    err_export = _rms(got - P_h)
+    ref = fit_reference(TrueRobot.nominal(chain), MARKERS, V, measured)
+    err_ref = _rms(predict_markers(ref.robot, MARKERS, V_h) - P_h)
+    err_nominal = _rms(predict_markers(TrueRobot.nominal(chain), MARKERS, V_h) - P_h)
+    assert err_nominal > 2e-3  # several millimetres
+    assert 2e-6 < err_ref < 1e-5  # about 0.005 mm
+    assert err_export <= 1.25 * err_ref, (err_export, err_ref)

@@ -19,7 +19,14 @@ import numpy as np
 
 from bench.lab.perturb import TrueRobot
 
-__all__ = ["Marker", "TruthSimulator", "registered_urdf", "truth_urdf"]
+__all__ = [
+    "Marker",
+    "TruthSimulator",
+    "compile_urdf",
+    "link_positions",
+    "registered_urdf",
+    "truth_urdf",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +125,76 @@ def registered_urdf(robot: TrueRobot) -> str:
     return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
+def compile_urdf(text: str) -> mujoco.MjSpec:
+    """MuJoCo's spec of a URDF text, fixed-joint links kept as bodies, masses made positive.
+
+    Parameters
+    ----------
+    text : str
+        URDF; its visual and collision elements are dropped (they may name
+        mesh files and are not needed for kinematics).
+
+    Returns
+    -------
+    mujoco.MjSpec
+        Not yet compiled; every body without mass gets 1 kg (kinematics ignores
+        it, the compiler refuses massless moving bodies).
+    """
+    root = ET.fromstring(text)
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for el in link.findall(tag):
+                link.remove(el)
+    for el in root.findall("mujoco"):
+        root.remove(el)
+    block = ET.Element("mujoco")
+    ET.SubElement(block, "compiler", fusestatic="false", discardvisual="true")
+    root.insert(0, block)
+    spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
+    for body in spec.bodies[1:]:
+        if body.mass <= 0:
+            body.mass, body.inertia, body.explicitinertial = 1.0, [1e-3] * 3, True
+    return spec
+
+
+def link_positions(
+    path: str, joints: tuple[str, ...], links: tuple[str, ...], q: np.ndarray
+) -> np.ndarray:
+    """Origins of URDF links in the URDF's root frame by MuJoCo's URDF compiler.
+
+    Parameters
+    ----------
+    path : str
+        URDF file.
+    joints : tuple of str
+        Movable joints, in the order of the columns of ``q``.
+    links : tuple of str
+        Links whose frame origins are wanted (e.g. the fixed links an
+        exporter writes for sites).
+    q : array, shape (N, len(joints))
+        Joint positions [rad, m].
+
+    Returns
+    -------
+    array, shape (N, len(links), 3)
+        [m].
+    """
+    from pathlib import Path
+
+    m = compile_urdf(Path(path).read_text(encoding="utf-8")).compile()
+    d = mujoco.MjData(m)
+    adr = [m.joint(j).qposadr[0] for j in joints]
+    bid = [m.body(b).id for b in links]
+    q = np.atleast_2d(q)
+    out = np.empty((len(q), len(links), 3))
+    for i, qi in enumerate(q):
+        d.qpos[:] = m.qpos0
+        d.qpos[adr] = qi
+        mujoco.mj_kinematics(m, d)
+        out[i] = d.xpos[bid]
+    return out
+
+
 def _quat(rpy: np.ndarray) -> np.ndarray:
     from bench.lab.urdf_chain import origin_matrix
 
@@ -140,15 +217,8 @@ class TruthSimulator:
     def __init__(self, robot: TrueRobot, markers: tuple[Marker, ...]) -> None:
         self.robot = robot
         self.markers = tuple(markers)
-        text = truth_urdf(robot)
-        # keep fixed-joint links as bodies so the tip link exists whatever it is
-        text = text.replace(
-            ">", '><mujoco><compiler fusestatic="false" discardvisual="true"/></mujoco>', 1
-        )
-        spec = mujoco.MjSpec.from_string(text)
-        for body in spec.bodies[1:]:
-            if body.mass <= 0:  # MuJoCo needs mass on moving bodies; kinematics ignores it
-                body.mass, body.inertia, body.explicitinertial = 1.0, [1e-3] * 3, True
+        # fixed-joint links stay bodies, so the tip link exists whatever it is
+        spec = compile_urdf(truth_urdf(robot))
         root = spec.body(robot.chain.base)
         root.pos, root.quat = robot.base_xyz, _quat(robot.base_rpy)
         tool = spec.body(robot.chain.tip).add_body(
