@@ -213,3 +213,90 @@ def test_seven_joint_urdf_import_calibrate_export_matches_an_independent_fit(tmp
     assert err_nominal > 2e-3  # several millimetres
     assert 2e-6 < err_ref < 1e-5  # about 0.005 mm
     assert err_export <= 1.25 * err_ref, (err_export, err_ref)
+
+
+# -- calbench lab on the shipped examples ---------------------------------------------------
+
+SITES = ["--site", "m1=0.06,0,0.02", "--site", "m2=0,0.05,0.03", "--site", "m3=-0.04,-0.03,0.07"]
+EXAMPLES = [("ur5e.urdf", "flange"), ("panda.urdf", "panda_link8")]
+
+
+@pytest.mark.parametrize(("file", "tip"), EXAMPLES)
+def test_calbench_lab_on_the_shipped_examples_reaches_the_noise_floor(tmp_path, capsys, file, tip):
+    import json
+
+    from bench.cli.main import main
+    from calib.io import read_measurements, read_model
+    from calib.kinematics.chain import site_positions
+    from calib.static.identify import identify
+    from calib.static.noise import NoiseModel
+
+    out = tmp_path / "lab"
+    argv = ["lab", str(ROBOTS_DIR / file), "--tip", tip, *SITES, "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("lab: ") and line.endswith("validated")
+    for name in ("model.toml", "data.csv", "holdout.csv", "truth.json", "truth.urdf"):
+        assert (out / name).is_file()
+    assert (out / "result.json").is_file() and (out / "heldout-error.png").stat().st_size > 1000
+    summary = json.loads((out / "summary.json").read_text())["validation"]
+    truth = json.loads((out / "truth.json").read_text())
+    # the held-out error is at the noise floor the covariance predicts, and far below nominal
+    assert summary["passed"] and summary["converged"]
+    assert summary["holdout_rms_after_m"] <= summary["holdout_tolerance_m"]
+    assert summary["holdout_rms_before_m"] > 100 * summary["holdout_rms_after_m"]
+    assert 1e-6 < summary["holdout_rms_expected_m"] < 3e-5  # tracker: tens of micrometres at most
+    # the truth in calib's parameters (import of truth.urdf) predicts what MuJoCo measured
+    model = read_model(out / "model.toml")
+    true_model = model.with_vector(
+        np.array([truth["parameters"][n] for n in model.parameter_names])
+    )
+    exact = read_measurements(out / "holdout.csv", model)  # the held-out postures' readings
+    V = exact.postures()[2]
+    urdf = truth["urdf"]
+    assert set(urdf["joint_offsets"]) == set(model.chain.joints)
+    robot_chain = read_chain(out / "truth.urdf", "calbench_tool", "calbench_instrument")
+    q = V + np.array([urdf["joint_offsets"][j] for j in model.chain.joints])
+    T = chain_fk(robot_chain, q)
+    for s in model.sites:
+        np.testing.assert_allclose(
+            site_positions(true_model, V, s.name), T[:, :3, :3] @ s.xyz + T[:, :3, 3], atol=1e-12
+        )
+    # result.json is the calibrate contract: the same identification from the written files
+    data = read_measurements(out / "data.csv", model)
+    res = identify(model, data, noise=NoiseModel(position=1e-5))
+    record = json.loads((out / "result.json").read_text())
+    est = {p["name"]: p["estimate"] for p in record["parameters"]}
+    np.testing.assert_allclose(
+        [est[n] for n in model.parameter_names], res.model.vector(), atol=1e-12
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--tip", "nowhere", *SITES], "nowhere"),
+        (["--tip", "flange", "--site", "m1=0.1,0"], "--site 'm1=0.1,0': expected NAME=x,y,z"),
+        (["--tip", "flange", "--site", "m1=0,0,0@shoulder_link"], "sit on the tool"),
+        (["--tip", "flange", *SITES, "--postures", "0"], "--postures: expected at least 1"),
+    ],
+)
+def test_calbench_lab_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, args, fragment):
+    from bench.cli.main import main
+
+    out = tmp_path / "lab"
+    assert main(["lab", str(ROBOTS_DIR / "ur5e.urdf"), *args, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and "\n" not in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_calbench_lab_rejects_a_file_that_is_not_urdf(tmp_path, capsys):
+    from bench.cli.main import main
+
+    bad = tmp_path / "robot.urdf"
+    bad.write_text("<mujoco/>\n")
+    assert main(["lab", str(bad), "--tip", "x", *SITES, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(bad) in err and "\n" not in err
+    assert not (tmp_path / "o").exists()

@@ -255,8 +255,8 @@ def run_lab(
     timing = {"mujoco_s": 0.0, "identification_s": 0.0}
     t_start = time.perf_counter()
 
-    say(f"importing {robot_file} (tip {tip})")
     nominal = import_robot(robot_file, tip, markers)  # bad input fails here, before any output
+    say(f"imported {robot_file}: {nominal.n_joints} joints up to {tip}, {len(markers)} markers")
     chain = read_chain(robot_file, tip, nominal.chain.base if nominal.chain else None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -78,9 +78,8 @@ def joint_names(model: RobotModel) -> tuple[str, ...]:
         The model's joint names when it has them (an imported robot keeps its
         URDF/MJCF names), else ``joint1 .. jointn`` (the MJCF writer's names).
     """
-    names = tuple(getattr(model, "joint_names", None) or ())
-    if len(names) == model.n_joints and all(names):
-        return names
+    if model.chain is not None:
+        return model.chain.joints
     return tuple(f"joint{j}" for j in range(1, model.n_joints + 1))
 
 
