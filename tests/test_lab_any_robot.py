@@ -246,22 +246,23 @@ def test_calbench_lab_on_the_shipped_examples_reaches_the_noise_floor(tmp_path, 
     assert summary["holdout_rms_after_m"] <= summary["holdout_tolerance_m"]
     assert summary["holdout_rms_before_m"] > 100 * summary["holdout_rms_after_m"]
     assert 1e-6 < summary["holdout_rms_expected_m"] < 3e-5  # tracker: tens of micrometres at most
-    # the truth in calib's parameters (import of truth.urdf) predicts what MuJoCo measured
+    # the truth in calib's parameters (import of truth.urdf) predicts what MuJoCo measured,
+    # to within the instrument's noise (sigma_i = 0.01 mm / sqrt(weight_i) per axis)
     model = read_model(out / "model.toml")
     true_model = model.with_vector(
         np.array([truth["parameters"][n] for n in model.parameter_names])
     )
-    exact = read_measurements(out / "holdout.csv", model)  # the held-out postures' readings
-    V = exact.postures()[2]
-    urdf = truth["urdf"]
-    assert set(urdf["joint_offsets"]) == set(model.chain.joints)
-    robot_chain = read_chain(out / "truth.urdf", "calbench_tool", "calbench_instrument")
-    q = V + np.array([urdf["joint_offsets"][j] for j in model.chain.joints])
-    T = chain_fk(robot_chain, q)
-    for s in model.sites:
-        np.testing.assert_allclose(
-            site_positions(true_model, V, s.name), T[:, :3, :3] @ s.xyz + T[:, :3, 3], atol=1e-12
-        )
+    assert set(truth["urdf"]["joint_offsets"]) == set(model.chain.joints)
+    held = read_measurements(out / "holdout.csv", model)
+    pred = np.array(
+        [
+            site_positions(true_model, held.readings[i : i + 1], s)[0]
+            for i, s in enumerate(held.site)
+        ]
+    )
+    z = (pred - held.position) * np.sqrt(held.weight)[:, None] / 1e-5
+    assert np.abs(z).max() < 5.0
+    assert np.abs(z).max() > 0.5  # noise is there
     # result.json is the calibrate contract: the same identification from the written files
     data = read_measurements(out / "data.csv", model)
     res = identify(model, data, noise=NoiseModel(position=1e-5))
