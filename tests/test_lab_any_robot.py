@@ -8,6 +8,8 @@ origins and offsets (for the identification).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -217,6 +219,18 @@ def test_seven_joint_urdf_import_calibrate_export_matches_an_independent_fit(tmp
 
 # -- calbench lab on the shipped examples ---------------------------------------------------
 
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _readme_block(after: str) -> str:
+    """The first fenced block after the line containing ``after``, with a final newline."""
+    text = README.read_text()
+    rest = text[text.index(after) :]
+    start = rest.index("```")
+    start = rest.index("\n", start) + 1
+    return rest[start : rest.index("```", start)]
+
+
 SITES = ["--site", "m1=0.06,0,0.02", "--site", "m2=0,0.05,0.03", "--site", "m3=-0.04,-0.03,0.07"]
 EXAMPLES = [("ur5e.urdf", "flange"), ("panda.urdf", "panda_link8")]
 
@@ -234,8 +248,10 @@ def test_calbench_lab_on_the_shipped_examples_reaches_the_noise_floor(tmp_path, 
     out = tmp_path / "lab"
     argv = ["lab", str(ROBOTS_DIR / file), "--tip", tip, *SITES, "--out", str(out), "--quiet"]
     assert main(argv) == 0
-    line = capsys.readouterr().out.strip()
+    printed = capsys.readouterr().out
+    line = printed.splitlines()[0]
     assert line.startswith("lab: ") and line.endswith("validated")
+    assert printed in _readme_block("print (default seed;")  # the README shows this output
     for name in ("model.toml", "data.csv", "holdout.csv", "truth.json", "truth.urdf"):
         assert (out / name).is_file()
     assert (out / "result.json").is_file() and (out / "heldout-error.png").stat().st_size > 1000
@@ -301,3 +317,65 @@ def test_calbench_lab_rejects_a_file_that_is_not_urdf(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert str(bad) in err and "\n" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_measurement_table_worked_example_of_the_readme(tmp_path):
+    """data-table.csv: the README's header, and the same estimates as data.csv with mocap."""
+    from bench.lab.run import LabConfig, run_lab
+    from calib.io import read_measurements
+    from calib.static.identify import identify
+
+    markers = MARKERS
+    res = run_lab(
+        ROBOTS_DIR / "panda.urdf", "panda_link8", markers, tmp_path, LabConfig(instrument="mocap")
+    )
+    header = (tmp_path / "data-table.csv").read_text().splitlines()[0]
+    assert _readme_block("for the Panda with three markers its").strip() == header
+    table = read_measurements(tmp_path / "data-table.csv", res.nominal)
+    np.testing.assert_array_equal(table.position, res.data.position)
+    np.testing.assert_array_equal(table.readings, res.data.readings)
+    again = identify(res.nominal, table, noise=res.noise)
+    np.testing.assert_array_equal(again.model.vector(), res.result.model.vector())
+
+
+@pytest.mark.parametrize(("file", "tip"), EXAMPLES)
+def test_registration_statement_of_the_readme(file, tip):
+    """S1, S(n+1): four of six directions with three markers or one 6-D pose; one marker: one."""
+    from bench.lab.run import import_robot, sample_postures
+    from calib.kinematics.chain import site_positions, slot_poses
+    from calib.kinematics.transforms import euler_zyx_from_matrix
+    from calib.static.base import select_base
+    from calib.static.measurements import MeasurementSet
+    from calib.static.registration import registration_verdicts
+
+    V = sample_postures(read_chain(ROBOTS_DIR / file, tip), np.random.default_rng(0), 60)
+
+    def counts(markers, attitude):
+        m = import_robot(ROBOTS_DIR / file, tip, markers)
+        k = len(markers)
+        att = None
+        if attitude:
+            att = np.repeat(euler_zyx_from_matrix(slot_poses(m, V)[:, :3, :3]), k, axis=0)
+        pos = np.stack([site_positions(m, V, mk.name) for mk in markers], axis=1)
+        data = MeasurementSet(
+            tuple(str(q) for q in range(len(V)) for _ in markers),
+            tuple(mk.name for mk in markers) * len(V),
+            np.repeat(V, k, axis=0),
+            pos.reshape(-1, 3),
+            att,
+        )
+        lines = registration_verdicts(select_base(m, data).report, m)
+        return [int(line.split("): ")[1].split(" of ")[0]) for line in lines]
+
+    assert counts(MARKERS, False) == [4, 4]
+    assert counts(MARKERS[:1], False) == [4, 1]
+    assert counts(MARKERS[:1], True) == [4, 4]
+    text = " ".join(README.read_text().split())
+    for claim in (
+        "four of each transform's six directions are determined by the data alone",
+        "A single marker leaves the tool one direction of its own",
+        "a 6-D pose of that one site (attitude columns) gives back the four of three markers",
+        "`alpha1 + alpha2 + theta01`",
+        "`c1 + c2`",
+    ):
+        assert claim in text

@@ -117,6 +117,9 @@ def run(args: argparse.Namespace) -> int:
     )
     res = run_lab(args.robot, args.tip, markers, args.out, cfg, say(args.quiet))
     print(res.summary_line())
+    print(
+        "\n".join(["registration (estimated by default):", *(f"  {v}" for v in res.registration)])
+    )
     if not res.result.converged or not res.validation.passed:
         print(f"calbench lab: see {args.out}/summary.json", file=sys.stderr)
         return EXIT_NOT_CONVERGED

@@ -14,7 +14,9 @@
 3. measures the markers at ``config.postures`` postures uniform in the joint
    limits, and at ``config.holdout`` further ones, with MuJoCo's URDF compiler
    as the truth simulator and the instrument's noise model (``data.csv``,
-   ``holdout.csv``: the calib CSV with the instrument's point weights);
+   ``holdout.csv``: the calib CSV with the instrument's point weights;
+   ``data-table.csv``: the same calibration points one row per posture,
+   :mod:`calib.io.measurements_table`, without weights);
 4. identifies with the automatic base set and the declared noise
    (``result.json``, the ``calbench calibrate`` contract);
 5. validates against the truth (:class:`LabValidation`, ``summary.json``):
@@ -22,7 +24,10 @@
    the tolerance that the covariance of the estimates implies; the residual
    chi-square against the declared noise; the estimates against the same
    identification on exact data, in units of their standard errors;
-   ``heldout-error.png`` shows the held-out errors before and after.
+   ``heldout-error.png`` shows the held-out errors before and after; what the
+   data determine of the two registrations
+   (:func:`calib.static.registration.registration_verdicts`) is in
+   ``summary.json`` too.
 """
 
 from __future__ import annotations
@@ -39,12 +44,13 @@ from bench.lab.perturb import Spreads, TrueRobot, perturb_robot
 from bench.lab.truth import Marker, TruthSimulator, registered_urdf
 from bench.lab.urdf_chain import UrdfChain, read_chain
 from bench.lab.validation import LabValidation, validate_lab
-from calib.io import write_json, write_measurements, write_model
+from calib.io import write_json, write_measurement_table, write_measurements, write_model
 from calib.io.atomic import atomic_write_text
 from calib.kinematics.model import RobotModel
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel
+from calib.static.registration import registration_verdicts
 from calib.static.results import holdout_check, parameter_values, result_record
 from calib.version import code_version
 
@@ -120,6 +126,12 @@ class LabResult:
     expected: CalibrationResult
     validation: LabValidation
     timing: dict
+
+    @property
+    def registration(self) -> tuple[str, ...]:
+        """What the data determine of the instrument placement and the tool (in words)."""
+        rep = self.result.base_selection
+        return () if rep is None else registration_verdicts(rep, self.nominal)
 
     def summary_line(self) -> str:
         """One line: held-out error before and after, tolerance, chi-square, verdict."""
@@ -296,6 +308,7 @@ def run_lab(
     write_model(nominal, out / "model.toml")
     write_measurements(data, nominal, out / "data.csv")
     write_measurements(holdout, nominal, out / "holdout.csv")
+    write_measurement_table(data, nominal, out / "data-table.csv")
     record = result_record(
         res,
         holdout=holdout_check(nominal, res.model, holdout),
@@ -330,6 +343,7 @@ def run_lab(
             "seed": cfg.seed,
             "line": result.summary_line(),
             "validation": validation.record(),
+            "registration": list(result.registration),
         },
         out / "summary.json",
     )
