@@ -214,6 +214,10 @@ def test_seven_joint_urdf_import_calibrate_export_matches_an_independent_fit(tmp
     err_nominal = _rms(predict_markers(TrueRobot.nominal(chain), MARKERS, V_h) - P_h)
     assert err_nominal > 2e-3  # several millimetres
     assert 2e-6 < err_ref < 1e-5  # about 0.005 mm
+    print(
+        f"held-out RMS: nominal {err_nominal:.4g} m, reference fit {err_ref:.4g} m, "
+        f"exported URDF {err_export:.4g} m ({err_export / err_ref:.3f}x)"
+    )
     assert err_export <= 1.25 * err_ref, (err_export, err_ref)
 
 
