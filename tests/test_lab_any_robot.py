@@ -383,3 +383,48 @@ def test_registration_statement_of_the_readme(file, tip):
         "`c1 + c2`",
     ):
         assert claim in text
+
+
+SCARA_URDF = """<robot name="scara-test">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="quill"/><link name="l4"/>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.4"/><axis xyz="0 0 1"/>
+    <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.35 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
+  <joint name="j3" type="prismatic"><parent link="l2"/><child link="quill"/>
+    <origin xyz="0.3 0 0"/><axis xyz="0 0 -1"/>
+    <limit lower="0" upper="0.2" effort="1" velocity="1"/></joint>
+  <joint name="j4" type="continuous"><parent link="quill"/><child link="l4"/>
+    <origin xyz="0 0 -0.05"/><axis xyz="0 0 1"/></joint>
+  <joint name="flange" type="fixed"><parent link="l4"/><child link="tool"/>
+    <origin xyz="0 0 -0.02"/></joint>
+</robot>
+"""
+
+
+def test_lab_with_a_prismatic_joint_and_gains_is_reproducible(tmp_path):
+    from bench.lab.run import LabConfig, run_lab
+
+    urdf = tmp_path / "scara.urdf"
+    urdf.write_text(SCARA_URDF)
+    cfg = LabConfig(instrument="mocap", postures=40, holdout=20, seed=5, gains=True)
+    a = run_lab(urdf, "tool", MARKERS, tmp_path / "a", cfg)
+    run_lab(urdf, "tool", MARKERS, tmp_path / "b", cfg)
+    assert a.nominal.joints == "RRPR"
+    assert np.all(a.robot.gains != 1.0) and a.robot.offsets[2] != 0.0
+    assert a.validation.passed, a.validation.failures
+    assert a.validation.holdout_rms_before > 50 * a.validation.holdout_rms_after
+    for name in (
+        "model.toml",
+        "data.csv",
+        "holdout.csv",
+        "data-table.csv",
+        "truth.urdf",
+        "truth.json",
+        "result.json",
+        "summary.json",
+    ):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
