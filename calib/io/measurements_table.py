@@ -273,7 +273,7 @@ def table_from_rows(
         np.array(V),
         np.array(pos),
         np.array(att),
-        None,
+        np.ones(len(post)),
         src,
         np.array(lines),
     )
