@@ -428,3 +428,27 @@ def test_lab_with_a_prismatic_joint_and_gains_is_reproducible(tmp_path):
         "summary.json",
     ):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+@pytest.mark.slow
+def test_heldout_tolerance_is_calibrated_over_seeds(tmp_path):
+    """Over 20 seeds the held-out mean square error matches the covariance's prediction.
+
+    ``(rms_after / rms_expected)^2`` has mean 1 when the covariance is right; each
+    draw's relative spread is ``sqrt(2 / h)`` with ``h`` Satterthwaite's degrees of
+    freedom, so the mean of 20 is 1 within 3.5 of its standard errors.
+    """
+    from bench.lab.run import LabConfig, run_lab
+
+    ratios, passed = [], 0
+    for seed in range(1, 21):
+        r = run_lab(
+            ROBOTS_DIR / "ur5e.urdf", "flange", MARKERS, tmp_path / str(seed), LabConfig(seed=seed)
+        )
+        v = r.validation
+        ratios.append((v.holdout_rms_after / v.holdout_rms_expected) ** 2)
+        passed += v.passed
+    ratios = np.array(ratios)
+    se = ratios.std(ddof=1) / np.sqrt(len(ratios))
+    assert abs(ratios.mean() - 1.0) < 3.5 * se, (ratios.mean(), se)
+    assert passed >= 19  # four checks at 1e-3 each: a failure in 20 runs is already unlikely

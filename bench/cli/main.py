@@ -124,7 +124,11 @@ def _build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("calibrate", help="identify parameters from measured postures")
     c.add_argument("model", help="robot model file (TOML, calbench-model/1)")
-    c.add_argument("data", help="measurements (CSV: posture,site,V1..Vn,x,y,z[,phi1..3][,weight])")
+    c.add_argument(
+        "data",
+        help="measurements (CSV: posture,site,V1..Vn,x,y,z[,phi1..3][,weight], or one row "
+        "per posture: q_<joint>...,<site>.x,<site>.y,<site>.z...)",
+    )
     c.add_argument("--out", required=True, metavar="RESULT.json", help="result file to write")
     _add_fit_options(c)
     c.add_argument(
