@@ -450,5 +450,8 @@ def test_heldout_tolerance_is_calibrated_over_seeds(tmp_path):
         passed += v.passed
     ratios = np.array(ratios)
     se = ratios.std(ddof=1) / np.sqrt(len(ratios))
+    print(
+        f"mean (rms_after / rms_expected)^2 = {ratios.mean():.3f} +- {se:.3f}, passed {passed}/20"
+    )
     assert abs(ratios.mean() - 1.0) < 3.5 * se, (ratios.mean(), se)
     assert passed >= 19  # four checks at 1e-3 each: a failure in 20 runs is already unlikely
