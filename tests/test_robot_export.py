@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -25,7 +26,7 @@ from bench.robot.mjcf import write_mjcf
 from calib.io.robot_tree import SiteRequest
 from calib.io.urdf import read_urdf, urdf_text, write_urdf
 from calib.kinematics.chain import site_positions
-from calib.kinematics.joint_chain import chain_names, unwritable_terms
+from calib.kinematics.joint_chain import chain_names, nearest_unit_gain, unwritable_terms
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import matrix_from_euler_zyx
 
@@ -324,3 +325,102 @@ def test_calibrate_export_name_clash_writes_nothing(tmp_path):
     assert r.returncode == 2 and "'l2' is already used" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_nearest_unit_gain_minimizes_the_largest_error_over_the_range():
+    model = _import("arm5.urdf", None, None)  # j1 limited to +/-3 rad, j4 continuous
+    k = np.array([1.001, 1.0, 0.998, 1.003, 1.0])
+    lo, hi = model.chain.lower, model.chain.upper
+    calibrated = replace(model, k=k, theta0=np.array([0.01, -0.02, 0.003, 0.04, 0.0]))
+    nearest, notes = nearest_unit_gain(calibrated)
+    assert np.all(nearest.k == 1.0) and len(notes) == 3
+    for j in (0, 2):  # limited joints: offset moved to the middle, error bounded
+        V = np.zeros((201, 5))
+        V[:, j] = np.linspace(lo[j], hi[j], 201)
+        err = np.abs(nearest.joint_values(V)[:, j] - calibrated.joint_values(V)[:, j])
+        bound = abs(k[j] - 1) * (hi[j] - lo[j]) / 2
+        assert err.max() == pytest.approx(bound, rel=1e-9)
+        assert err[100] < 1e-15  # exact at mid-range
+        assert f"{bound:.3g}" in notes[[0, 1][j // 2]]
+    assert "no limits" in notes[2] and nearest.theta0[3] == calibrated.theta0[3]
+    assert nearest_unit_gain(model) == (model, [])
+
+
+def test_readme_shows_the_real_mimic_message():
+    from pathlib import Path
+
+    from calib.errors import CalibInputError
+
+    with pytest.raises(CalibInputError) as info:
+        read_urdf(FIXTURES / "panda.urdf", tip="panda_rightfinger")
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    message = str(info.value).replace(str(FIXTURES) + "/", "")
+    assert f"`calbench: error: {message}`" in readme
+
+
+def test_sites_on_intermediate_links_export_to_the_same_points():
+    """Sites on links whose joint axes are y, x, -z and oblique (slot frames turned by A_i)."""
+    sites = [
+        SiteRequest("on_l2", (0.1, -0.2, 0.05), "l2"),
+        SiteRequest("on_l3", (0.02, 0.03, -0.04), "l3"),
+        SiteRequest("on_l4", (-0.05, 0.01, 0.02), "l4"),
+        SiteRequest("on_l5", (0.03, 0.02, 0.01), "l5"),
+    ]
+    model = _perturbed(read_urdf(FIXTURES / "arm5.urdf", sites=sites), seed=31)
+    q = random_joint_positions(model, np.random.default_rng(32), N_Q)
+    want = np.stack([site_positions(model, q, s.name) for s in model.sites], axis=1)
+    frames = [(s.name, np.zeros(3)) for s in model.sites]
+    mj = mujoco_from_urdf(urdf_text(model))
+    assert np.abs(mujoco_points(mj, model.chain.joints, q, frames) - want).max() < TOL
+    mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
+    got = mujoco_points(mj, model.chain.joints, q, frames, kind="site")
+    assert np.abs(got - want).max() < TOL
+
+
+def test_exported_limits_are_the_readings_limits(tmp_path):
+    """Calibration moves the zero, not the controller's limits on the readings."""
+    model = _perturbed(_import("ur5_robot.urdf", None, "tool0"), seed=41)
+    write_urdf(model, tmp_path / "c.urdf")
+    back = read_urdf(tmp_path / "c.urdf", tip="tool0")
+    assert np.array_equal(back.chain.lower, model.chain.lower)
+    assert np.array_equal(back.chain.upper, model.chain.upper)
+    mj = mujoco.MjModel.from_xml_string(mjcf_text(model))
+    for j, name in enumerate(model.chain.joints):
+        assert tuple(mj.joint(name).range) == (model.chain.lower[j], model.chain.upper[j])
+
+
+@pytest.mark.parametrize("file, tip", [("arm6.xml", "hand"), ("menagerie_panda_nohand.xml", None)])
+def test_mjcf_round_trip_reproduces_mujocos_own_kinematics(file, tip):
+    """MJCF in (anchors, refs, two joints on a body, degrees) -> URDF and MJCF out."""
+    from bench.robot.mjcf_import import read_mjcf
+
+    sites = [SiteRequest("mk1", (0.03, -0.02, 0.05)), SiteRequest("mk2", (-0.04, 0.01, 0.02))]
+    model = read_mjcf(FIXTURES / file, tip=tip, sites=sites)
+    text = (FIXTURES / file).read_text()
+    text = re.sub(r"<geom mesh=[^>]*/>", "", text)  # the reference without its absent meshes
+    text = re.sub(r"<asset>.*?</asset>", "", text, flags=re.S)
+    text = text.replace("<compiler ", '<compiler boundmass="0.001" boundinertia="1e-6" ')
+    original = mujoco.MjModel.from_xml_string(text)
+    q = random_joint_positions(model, np.random.default_rng(12), N_Q)
+    ref = mujoco_points(
+        original, model.chain.joints, q, [(model.chain.tip, np.array(s.xyz)) for s in sites]
+    )
+    frames = [(s.name, np.zeros(3)) for s in model.sites]
+    got = mujoco_points(mujoco_from_urdf(urdf_text(model)), model.chain.joints, q, frames)
+    assert np.abs(got - ref).max() < TOL
+    got = mujoco_points(
+        mujoco.MjModel.from_xml_string(mjcf_text(model)), model.chain.joints, q, frames, kind="site"
+    )
+    assert np.abs(got - ref).max() < TOL
+
+
+def test_dh_table_exports_to_the_textbook_kinematics():
+    from calib.io.dh import read_dh
+
+    model = read_dh(FIXTURES / "dh_stanford.toml", sites=[SiteRequest("p", (0.01, 0.02, 0.03))])
+    q = random_joint_positions(model, np.random.default_rng(13), N_Q)
+    want = site_positions(model, q, "p")  # equal to the textbook product (test_robot_import)
+    got = mujoco_points(
+        mujoco_from_urdf(urdf_text(model)), model.chain.joints, q, [("p", np.zeros(3))]
+    )
+    assert np.abs(got[:, 0] - want).max() < TOL

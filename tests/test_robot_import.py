@@ -165,7 +165,18 @@ def test_numbering_is_stable_and_unique_up_to_twelve_joints():
 
 def test_imported_model_toml_round_trip_is_bit_identical(tmp_path):
     sites = [SiteRequest("mk", (0.01, 0.02, 0.03))]
-    for path, tip in [(FIXTURES / "panda.urdf", "panda_hand_tcp"), (FIXTURES / "arm5.urdf", None)]:
+    skew = tmp_path / "skew.urdf"  # an axis with no short decimal form: (1, 2, 3) / sqrt(14)
+    skew.write_text(
+        "<robot name='s'><link name='a'/><link name='b'/><joint name='j' type='revolute'>"
+        "<parent link='a'/><child link='b'/><axis xyz='1 2 3'/>"
+        "<limit lower='-1.1' upper='2.3'/></joint></robot>"
+    )
+    cases = [
+        (FIXTURES / "panda.urdf", "panda_hand_tcp"),
+        (FIXTURES / "arm5.urdf", None),
+        (skew, None),
+    ]
+    for path, tip in cases:
         for lu, au in (("m", "rad"), ("mm", "deg"), ("in", "deg")):
             model = read_urdf(path, tip=tip, sites=sites, length_unit=lu, angle_unit=au)
             out = tmp_path / "model.toml"
@@ -540,7 +551,9 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "bench", *args], capture_output=True, text=True)
 
 
-def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_path):
+def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_path, capsys):
+    from bench.cli.main import main
+
     out = tmp_path / "panda.toml"
     r = _cli(
         "import",
@@ -586,8 +599,64 @@ def test_calbench_import_writes_the_model_and_refuses_bad_files_with_exit_2(tmp_
         ((str(tmp_path / "none.urdf"),), "cannot read the file"),
     ]:
         dest = tmp_path / "x.toml"
-        r = _cli("import", *args, "--out", str(dest))
-        assert r.returncode == 2, (args, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
-        assert re.search(pattern, r.stderr), (pattern, r.stderr)
+        capsys.readouterr()
+        assert main(["import", *args, "--out", str(dest)]) == 2, args
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and err.startswith("calbench: error: ")
+        assert re.search(pattern, err), (pattern, err)
         assert not dest.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+CHAIN_BAD = [
+    ("axes = [[0.0, 0.0, 1.0]]", r"\[chain\], axes: expected 2 \[x, y, z\] unit vectors"),
+    ("axes = [[0.0, 0.0, 2.0], [0.0, 1.0, 0.0]]", r"\[chain\]: chain axes: expected unit vectors"),
+    ('joints = ["j1", 3]', r"\[chain\], joints: expected an array of strings"),
+    ('joints = ["j1", "j1"]', r"\[chain\]: chain joints: names must be unique"),
+    ('lower = [0.0, "x"]', r"\[chain\], lower\[1\]: expected a finite number"),
+    ('colour = "red"', r"unknown key 'colour'; expected keys: base, tip"),
+]
+
+
+@pytest.mark.parametrize("line, pattern", CHAIN_BAD)
+def test_malformed_chain_table_one_line_error_with_line(tmp_path, line, pattern):
+    model = read_urdf(
+        FIXTURES / "mobile_two_arms.urdf",
+        base="l_upper",
+        tip="l_wrist",
+        sites=[SiteRequest("s", (0, 0, 0))],
+    )
+    lines = model_to_toml(model).splitlines()
+    key = line.split("=")[0].strip()
+    head = lines.index(next(x for x in lines if x.startswith("[chain]")))
+    at = next((i for i, x in enumerate(lines) if i > head and x.startswith(key + " =")), None)
+    if at is None:  # a new key: after the table header
+        at = head + 1
+        lines.insert(at, line)
+    else:
+        lines[at] = line
+    path = tmp_path / "model.toml"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(CalibInputError, match=pattern) as info:
+        read_model(path)
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
+    if "chain axes" not in pattern and "must be unique" not in pattern:
+        assert info.value.line == at + 1
+
+
+def test_the_readme_import_example_runs_on_the_ur5(tmp_path, capsys, monkeypatch):
+    from pathlib import Path
+
+    from bench.cli.main import main
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    block = readme.split("## Your own robot", 1)[1].split("```", 2)[1]
+    command = block.split("calbench calibrate")[0].replace("\\\n", " ").split()
+    assert command[:2] == ["calbench", "import"] and command[2] == "ur5.urdf"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ur5.urdf").write_text((FIXTURES / "ur5_robot.urdf").read_text())
+    assert main(command[1:]) == 0
+    model = read_model(tmp_path / "ur5.toml")
+    assert model.joints == "RRRRRR" and model.length_unit == "mm"
+    assert [s.name for s in model.sites] == ["ball1", "ball2", "cam"]
+    assert model.site("cam").link == 5  # wrist_2_link: the fifth joint's link
+    capsys.readouterr()
