@@ -32,6 +32,7 @@
 
 from __future__ import annotations
 
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -44,6 +45,7 @@ from bench.lab.perturb import Spreads, TrueRobot, perturb_robot
 from bench.lab.truth import Marker, TruthSimulator, registered_urdf
 from bench.lab.urdf_chain import UrdfChain, read_chain
 from bench.lab.validation import LabValidation, validate_lab
+from calib.errors import CalibInputError
 from calib.io import write_json, write_measurement_table, write_measurements, write_model
 from calib.io.atomic import atomic_write_text
 from calib.kinematics.model import RobotModel
@@ -270,12 +272,14 @@ def run_lab(
     nominal = import_robot(robot_file, tip, markers)  # bad input fails here, before any output
     say(f"imported {robot_file}: {nominal.n_joints} joints up to {tip}, {len(markers)} markers")
     chain = read_chain(robot_file, tip, nominal.chain.base if nominal.chain else None)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     robot = perturb_robot(chain, rng, cfg.spreads)
-    atomic_write_text(out / "truth.urdf", registered_urdf(robot))
-    truth_model = import_robot(out / "truth.urdf", "calbench_tool", markers, "calbench_instrument")
+    truth_text = registered_urdf(robot)
+    with tempfile.TemporaryDirectory() as tmp:  # nothing in out_dir until the run succeeded
+        (Path(tmp) / "truth.urdf").write_text(truth_text, encoding="utf-8")
+        truth_model = import_robot(
+            Path(tmp) / "truth.urdf", "calbench_tool", markers, "calbench_instrument"
+        )
     truth_model = replace(
         truth_model, theta0=robot.offsets.copy(), k=robot.gains * nominal.k, name=nominal.name
     )
@@ -298,13 +302,19 @@ def run_lab(
     say("identifying (automatic base set, declared noise)")
     t0 = time.perf_counter()
     noise = NoiseModel(position=instrument.sigma0)
-    res = identify(nominal, data, noise=noise)
-    expected = identify(nominal, exact, params=res.estimated, noise=noise)
+    try:
+        res = identify(nominal, data, noise=noise)
+        expected = identify(nominal, exact, params=res.estimated, noise=noise)
+    except CalibInputError as e:  # e.g. too few postures for the parameters
+        raise CalibInputError(f"--postures {cfg.postures}: {e.message}") from None
     timing["identification_s"] += time.perf_counter() - t0
     validation = validate_lab(res, expected, nominal, holdout_exact, noise)
 
+    out = Path(out_dir)
     say(f"writing {out}")
     t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "truth.urdf", truth_text)
     write_model(nominal, out / "model.toml")
     write_measurements(data, nominal, out / "data.csv")
     write_measurements(holdout, nominal, out / "holdout.csv")
