@@ -306,7 +306,8 @@ def run_lab(
         res = identify(nominal, data, noise=noise)
         expected = identify(nominal, exact, params=res.estimated, noise=noise)
     except CalibInputError as e:  # e.g. too few postures for the parameters
-        raise CalibInputError(f"--postures {cfg.postures}: {e.message}") from None
+        msg = e.message.removeprefix(f"{data.source}: ")
+        raise CalibInputError(f"--postures {cfg.postures}: {msg}") from None
     timing["identification_s"] += time.perf_counter() - t0
     validation = validate_lab(res, expected, nominal, holdout_exact, noise)
 
