@@ -30,7 +30,7 @@ from bench.examples import ROBOTS_DIR
 from bench.lab.instruments import Tracker
 from bench.lab.perturb import Spreads, TrueRobot, perturb_robot
 from bench.lab.reference import fit_reference, predict_markers
-from bench.lab.run import _measurement_set, import_robot, sample_postures
+from bench.lab.run import import_robot, measurement_set, sample_postures
 from bench.lab.truth import Marker, TruthSimulator
 from bench.lab.urdf_chain import read_chain
 from calib.static.identify import identify
@@ -59,7 +59,7 @@ def main() -> None:
     meas = tracker.read(P.reshape(-1, 3), rng).reshape(P.shape)
     w = tracker.weights(P.reshape(-1, 3)).reshape(P.shape[:2])
     nominal = import_robot(path, tip, MARKERS)
-    data = _measurement_set(V, meas, MARKERS, w)
+    data = measurement_set(V, meas, MARKERS, w)
     noise = NoiseModel(position=tracker.sigma0)
 
     t_cal, t_ref = [], []
@@ -70,7 +70,7 @@ def main() -> None:
         t0 = time.perf_counter()
         ref = fit_reference(TrueRobot.nominal(chain), MARKERS, V, meas, w)
         t_ref.append(time.perf_counter() - t0)
-    e_cal = position_errors(res.model, _measurement_set(V_h, P_h, MARKERS, None))
+    e_cal = position_errors(res.model, measurement_set(V_h, P_h, MARKERS, None))
     e_ref = np.linalg.norm(predict_markers(ref.robot, MARKERS, V_h) - P_h, axis=2)
     a, b = min(t_cal), min(t_ref)
     print(f"calbench identify: {a:.3f} s, {len(res.estimated)} parameters (base set)")

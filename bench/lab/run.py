@@ -56,7 +56,14 @@ from calib.static.registration import registration_verdicts
 from calib.static.results import holdout_check, parameter_values, result_record
 from calib.version import code_version
 
-__all__ = ["LabConfig", "LabResult", "import_robot", "run_lab", "sample_postures"]
+__all__ = [
+    "LabConfig",
+    "LabResult",
+    "import_robot",
+    "measurement_set",
+    "run_lab",
+    "sample_postures",
+]
 
 
 @dataclass(frozen=True)
@@ -201,9 +208,26 @@ def import_robot(
     return read_urdf(path, base=base, tip=tip, sites=sites)
 
 
-def _measurement_set(
+def measurement_set(
     V: np.ndarray, P: np.ndarray, markers: tuple[Marker, ...], weights: np.ndarray | None
 ) -> MeasurementSet:
+    """Calibration points of marker positions, postures labelled ``1 .. N``.
+
+    Parameters
+    ----------
+    V : array, shape (N, n)
+        Joint readings.
+    P : array, shape (N, n_markers, 3)
+        Marker positions [m].
+    markers : tuple of Marker
+    weights : array, shape (N, n_markers) or (N * n_markers,), optional
+        Point weights.
+
+    Returns
+    -------
+    MeasurementSet
+        One point per posture and marker, posture-major.
+    """
     N, k = P.shape[:2]
     return MeasurementSet(
         tuple(str(q + 1) for q in range(N) for _ in range(k)),
@@ -293,10 +317,10 @@ def run_lab(
     P, P_h = sim.positions(V), sim.positions(V_h)
     flat, flat_h = P.reshape(-1, 3), P_h.reshape(-1, 3)
     w, w_h = instrument.weights(flat), instrument.weights(flat_h)
-    data = _measurement_set(V, instrument.read(flat, rng).reshape(P.shape), markers, w)
-    exact = _measurement_set(V, P, markers, w)
-    holdout = _measurement_set(V_h, instrument.read(flat_h, rng).reshape(P_h.shape), markers, w_h)
-    holdout_exact = _measurement_set(V_h, P_h, markers, None)
+    data = measurement_set(V, instrument.read(flat, rng).reshape(P.shape), markers, w)
+    exact = measurement_set(V, P, markers, w)
+    holdout = measurement_set(V_h, instrument.read(flat_h, rng).reshape(P_h.shape), markers, w_h)
+    holdout_exact = measurement_set(V_h, P_h, markers, None)
     timing["mujoco_s"] += time.perf_counter() - t0
 
     say("identifying (automatic base set, declared noise)")
