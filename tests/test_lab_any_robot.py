@@ -255,7 +255,7 @@ def test_calbench_lab_on_the_shipped_examples_reaches_the_noise_floor(tmp_path, 
     printed = capsys.readouterr().out
     line = printed.splitlines()[0]
     assert line.startswith("lab: ") and line.endswith("validated")
-    assert printed in _readme_block("print (default seed;")  # the README shows this output
+    assert printed in _readme_block("print (default seed 20261217;")  # the README shows this output
     for name in ("model.toml", "data.csv", "holdout.csv", "truth.json", "truth.urdf"):
         assert (out / name).is_file()
     assert (out / "result.json").is_file() and (out / "heldout-error.png").stat().st_size > 1000
