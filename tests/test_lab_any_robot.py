@@ -266,6 +266,11 @@ def test_calbench_lab_on_the_shipped_examples_reaches_the_noise_floor(tmp_path, 
     assert summary["holdout_rms_after_m"] <= summary["holdout_tolerance_m"]
     assert summary["holdout_rms_before_m"] > 100 * summary["holdout_rms_after_m"]
     assert 1e-6 < summary["holdout_rms_expected_m"] < 3e-5  # tracker: tens of micrometres at most
+    # the exported URDF, evaluated by MuJoCo's URDF compiler, predicts as well (the nearest
+    # file drops the estimated gains; the 1.25x of the fit's own held-out error)
+    export = json.loads((out / "summary.json").read_text())["export"]
+    assert (out / export["file"]).is_file()
+    assert export["holdout_rms_m"] <= 1.25 * summary["holdout_rms_after_m"]
     # the truth in calib's parameters (import of truth.urdf) predicts what MuJoCo measured,
     # to within the instrument's noise (sigma_i = 0.01 mm / sqrt(weight_i) per axis)
     model = read_model(out / "model.toml")

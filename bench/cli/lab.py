@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     )
     res = run_lab(args.robot, args.tip, markers, args.out, cfg, say(args.quiet))
     print(res.summary_line())
+    print(res.export.line())
     print(
         "\n".join(["registration (estimated by default):", *(f"  {v}" for v in res.registration)])
     )

@@ -18,7 +18,10 @@
    ``data-table.csv``: the same calibration points one row per posture,
    :mod:`calib.io.measurements_table`, without weights);
 4. identifies with the automatic base set and the declared noise
-   (``result.json``, the ``calbench calibrate`` contract);
+   (``result.json``, the ``calbench calibrate`` contract) and writes the
+   calibrated robot as URDF (``calibrated.urdf``, :func:`calib.io.urdf.write_urdf`
+   of the nearest unit-gain model), whose held-out error MuJoCo's URDF compiler
+   measures (:class:`LabExport`);
 5. validates against the truth (:class:`LabValidation`, ``summary.json``):
    held-out error against the exact marker positions, before and after, with
    the tolerance that the covariance of the estimates implies; the residual
@@ -99,6 +102,31 @@ class LabConfig:
             raise ValueError("postures and holdout: expected at least 1 each")
 
 
+@dataclass(frozen=True)
+class LabExport:
+    """The calibrated robot as a URDF (``calibrated.urdf``), evaluated by MuJoCo's compiler.
+
+    Attributes
+    ----------
+    holdout_rms : float
+        RMS 3-D marker error [m] at the held-out postures of the exported file
+        fed the readings, against the exact positions.
+    notes : tuple of str
+        What the file could not hold (gains ``k != 1``: the nearest file).
+    """
+
+    holdout_rms: float
+    notes: tuple[str, ...]
+
+    def line(self) -> str:
+        """One line for people."""
+        rms = f"{self.holdout_rms * 1e3:.3g} mm"
+        nearest = (
+            f"; nearest file, {len(self.notes)} gain(s) not representable" if self.notes else ""
+        )
+        return f"exported calibrated.urdf: held-out RMS {rms} by MuJoCo's URDF compiler{nearest}"
+
+
 @dataclass(frozen=True, eq=False)
 class LabResult:
     """Everything a lab run produced.
@@ -118,6 +146,8 @@ class LabResult:
     result, expected : CalibrationResult
         The identification, and the same selection on exact data.
     validation : LabValidation
+    export : LabExport
+        The calibrated robot written as URDF and checked by MuJoCo.
     timing : dict
         Seconds spent in MuJoCo, the identification and the files (``timing.json``).
     """
@@ -134,6 +164,7 @@ class LabResult:
     result: CalibrationResult
     expected: CalibrationResult
     validation: LabValidation
+    export: LabExport
     timing: dict
 
     @property
@@ -236,6 +267,26 @@ def measurement_set(
         P.reshape(N * k, 3),
         weight=None if weights is None else weights.reshape(N * k),
     )
+
+
+def _export(
+    model: RobotModel, path: Path, markers: tuple[Marker, ...], holdout_exact: MeasurementSet
+) -> LabExport:
+    """Write the nearest URDF of ``model`` and measure its held-out error with MuJoCo."""
+    from bench.lab.truth import link_positions
+    from calib.io.urdf import write_urdf
+    from calib.kinematics.joint_chain import nearest_unit_gain
+
+    writable, notes = nearest_unit_gain(model)
+    write_urdf(writable, path, comment="calibrated by calbench lab; " + "; ".join(notes))
+    joints = model.chain.joints if model.chain is not None else ()
+    names = tuple(m.name for m in markers)
+    _, index, V = holdout_exact.postures()
+    got = link_positions(str(path), joints, names, V)  # (Q, k, 3), sites in marker order
+    col = {n: i for i, n in enumerate(names)}
+    pred = got[index, [col[s] for s in holdout_exact.site]]
+    err = np.linalg.norm(pred - holdout_exact.position, axis=1)
+    return LabExport(float(np.sqrt(np.mean(err**2))), tuple(notes))
 
 
 def _truth_record(res: LabResult, robot_file: str) -> dict:
@@ -350,6 +401,7 @@ def run_lab(
         inputs={"model": "model.toml", "data": "data.csv", "holdout": "holdout.csv"},
     )
     write_json(record, out / "result.json")
+    export = _export(res.model, out / "calibrated.urdf", markers, holdout_exact)
     result = LabResult(
         cfg,
         nominal,
@@ -363,6 +415,7 @@ def run_lab(
         res,
         expected,
         validation,
+        export,
         timing,
     )
     write_json(_truth_record(result, Path(robot_file).name), out / "truth.json")
@@ -379,6 +432,11 @@ def run_lab(
             "line": result.summary_line(),
             "validation": validation.record(),
             "registration": list(result.registration),
+            "export": {
+                "file": "calibrated.urdf",
+                "holdout_rms_m": export.holdout_rms,
+                "notes": list(export.notes),
+            },
         },
         out / "summary.json",
     )
