@@ -351,7 +351,7 @@ def run_lab(
     robot = perturb_robot(chain, rng, cfg.spreads)
     truth_text = registered_urdf(robot)
     with tempfile.TemporaryDirectory() as tmp:  # nothing in out_dir until the run succeeded
-        (Path(tmp) / "truth.urdf").write_text(truth_text, encoding="utf-8")
+        atomic_write_text(Path(tmp) / "truth.urdf", truth_text)
         truth_model = import_robot(
             Path(tmp) / "truth.urdf", "calbench_tool", markers, "calbench_instrument"
         )
