@@ -306,6 +306,7 @@ def test_calbench_lab_on_the_shipped_examples_reaches_the_noise_floor(tmp_path, 
         (["--tip", "flange", "--site", "m1=0,0,0@shoulder_link"], "sit on the tool"),
         (["--tip", "flange", *SITES, "--postures", "0"], "--postures: expected at least 1"),
         (["--tip", "flange", *SITES[:2], "--postures", "3"], "--postures 3: too few postures"),
+        (["--tip", "flange", "--site", "flange=0,0,0.1"], "--site flange: the name is already"),
     ],
 )
 def test_calbench_lab_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, args, fragment):

@@ -269,6 +269,22 @@ def measurement_set(
     )
 
 
+def _check_marker_names(chain: UrdfChain, markers: tuple[Marker, ...]) -> None:
+    """Markers become links of the exported URDF: their names must be new ones."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(chain.text)
+    taken = {el.get("name") for el in [*root.findall("link"), *root.findall("joint")]}
+    taken |= {"calbench_instrument", "calbench_tool", "calbench_base_placement"}
+    taken.add("calbench_tool_placement")
+    for m in markers:
+        if m.name in taken or f"{m.name}_joint" in taken:
+            raise CalibInputError(
+                f"--site {m.name}: the name is already a link or joint of {chain.source}; "
+                "markers become links of the exported URDF, so choose another name"
+            )
+
+
 def _export(
     model: RobotModel, path: Path, markers: tuple[Marker, ...], holdout_exact: MeasurementSet
 ) -> LabExport:
@@ -347,6 +363,7 @@ def run_lab(
     nominal = import_robot(robot_file, tip, markers)  # bad input fails here, before any output
     say(f"imported {robot_file}: {nominal.n_joints} joints up to {tip}, {len(markers)} markers")
     chain = read_chain(robot_file, tip, nominal.chain.base if nominal.chain else None)
+    _check_marker_names(chain, markers)
     rng = np.random.default_rng(cfg.seed)
     robot = perturb_robot(chain, rng, cfg.spreads)
     truth_text = registered_urdf(robot)
