@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 
 from bench.cli.main import main
-from bench.examples import A4_EXAMPLE_DIR
+from bench.examples import A4_EXAMPLE_DIR, ROBOTS_DIR
 
 EXAMPLE = A4_EXAMPLE_DIR
 
@@ -294,6 +294,13 @@ CASES: dict[str, Callable[[Setup], tuple[list[str], list[str]]]] = {
     "--rank-rtol 0": _option("--rank-rtol", "0", "> 0 and < 1"),
     "static --seed -1": _static("--seed", "-1", what=SEED),
     "example --seed -1": _lab("example", "--seed", "-1", what=SEED),
+    "lab --seed -1": lambda s: (
+        [
+            *("lab", str(ROBOTS_DIR / "ur5e.urdf"), "--tip", "flange", "--site", "m=0,0,0.1"),
+            *("--out", s.out("lab"), "--seed", "-1"),
+        ],
+        SEED,
+    ),
     "modal --seed -1": _lab("modal", "--seed", "-1", what=SEED),
     "wear --seed -1": _lab("wear", "--seed", "-1", what=SEED),
     "run --seed -1": _lab("run", "--seed", "-1", what=SEED),

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from bench.cli import import_robot
+from bench.cli import lab as lab_cli
 from bench.cli import options as opt
 from bench.cli.calibrate import cmd_calibrate, cmd_identifiability
 from bench.cli.campaigns import (
@@ -127,7 +128,11 @@ def _build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("calibrate", help="identify parameters from measured postures")
     c.add_argument("model", help="robot model file (TOML, calbench-model/1)")
-    c.add_argument("data", help="measurements (CSV: posture,site,V1..Vn,x,y,z[,phi1..3][,weight])")
+    c.add_argument(
+        "data",
+        help="measurements (CSV: posture,site,V1..Vn,x,y,z[,phi1..3][,weight], or one row "
+        "per posture: q_<joint>...,<site>.x,<site>.y,<site>.z...)",
+    )
     c.add_argument(
         "--out",
         required=True,
@@ -268,6 +273,7 @@ def _build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, type=opt.file_name, metavar="DIR")
     e.add_argument("--seed", type=opt.seed, default=None)
     add_history_parser(sub)
+    lab_cli.add_parser(sub)
     import_robot.add_parser(sub)
     return parser
 
@@ -282,6 +288,7 @@ COMMANDS = {
     "wear": cmd_wear,
     "example": cmd_example,
     "history": cmd_history,
+    "lab": lab_cli.run,
     "import": import_robot.run,
 }
 
