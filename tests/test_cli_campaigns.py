@@ -83,6 +83,9 @@ def _check_vibration_output(out: str, folder, postures) -> None:
         assert line in out.splitlines()
         assert 0.5 < p["magnitude_error_over_bound_rms"] < 2.0
     assert re.search(rf"wrote {folder}/ \(\d+ s\)", out)
+    # run metadata apart, so that every other file repeats byte for byte for a seed
+    assert "wall_time_s" not in s
+    assert json.loads((folder / "timing.json").read_text())["total_s"] > 0
 
 
 def test_vibration_command_on_two_postures(tmp_path, capsys, monkeypatch):

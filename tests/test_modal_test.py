@@ -51,7 +51,7 @@ def exact_case():
     for o in MODAL_ORIENTATIONS:
         rig = build_rig(truth, modal_posture(), orientation=o, accelerometers=MODAL_LOCATIONS)
         H.append(exact_inertance(rig, linear_model(rig), f))
-        geoms.append(rig_geometry(truth, rig, o))
+        geoms.append(rig_geometry(rig))
     fm, zm, shapes = model_modes(truth)
     band = (fm >= 5) & (fm <= 100)
     return f, np.stack(H, axis=1), fm[band], zm[band], shapes[:, band], geoms

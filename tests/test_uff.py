@@ -250,6 +250,7 @@ def _recording(n_sites: int = 3):
         fs=500.0,
         period=4.0,
         skip_periods=2,
+        geometry=None,
     )
 
 
@@ -285,3 +286,43 @@ def test_pyuff_reads_geometry_reference_and_coherence_equal_to_the_npz_twin(tmp_
         np.testing.assert_allclose(h["x"], d["freq_hz"][lines], rtol=1e-12)
         np.testing.assert_allclose(h["data"], d["H"][k, lines], rtol=5e-13)
         np.testing.assert_allclose(c["data"], d["coherence"][k, lines], rtol=5e-13)
+
+
+def test_every_shaker_test_file_carries_its_geometry_and_true_reference(tmp_path):
+    """A 12-posture test (not only the modal test) writes its nodes and the real push.
+
+    The driving point's x axis must be the axis along which MuJoCo's shaker
+    slide moves the armature towards the robot (read from the compiled
+    model, not from the orientation formula the rig was built with).
+    """
+    import mujoco
+
+    from bench.robot.a4 import a4_nominal
+    from bench.static.plans import a4_posture_plan
+    from bench.vibration.campaign import save_frf
+    from bench.vibration.rig import EE_ACCELEROMETER, build_rig
+    from bench.vibration.shaker_test import REFERENCE_NODE, Excitation, run_test
+    from calib.frf.uff58 import read_uff58
+
+    theta = a4_posture_plan()[4]
+    rig = build_rig(a4_nominal(), theta, orientation="B", accelerometers=EE_ACCELEROMETER)
+    exc = Excitation(period_s=1.0, n_periods=2, n_realizations=2)
+    rec = run_test(rig, exc, np.random.default_rng(2))
+    g = rec.geometry
+    assert g is not None and tuple(g.node_ids) == (1, REFERENCE_NODE)
+    d = mujoco.MjData(rig.model)
+    d.qpos[:] = rig.qpos
+    mujoco.mj_kinematics(rig.model, d)
+    ee = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, "ee")
+    np.testing.assert_allclose(g.coordinates[0], d.site_xpos[ee], atol=1e-12)
+    slide = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_JOINT, "shaker_slide")
+    axis = d.xaxis[slide]
+    cos = float(g.frames[1][:, 0] @ axis)
+    assert abs(abs(cos) - 1.0) < 1e-9  # the push is along the slide
+    # the push points from the shaker to the robot: the driving point lies ahead of the armature
+    arm = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_BODY, "shaker_armature")
+    assert float((g.coordinates[1] - d.xpos[arm]) @ g.frames[1][:, 0]) > 0
+    npz = save_frf(rec, tmp_path / "posture-05.npz", seed=2, series=False)
+    uff = read_uff58(npz.with_suffix(".uff"))
+    assert (uff.ref_node, uff.ref_direction) == (REFERENCE_NODE, 1)
+    np.testing.assert_array_equal(uff.node_ids, [1, 1, 1])

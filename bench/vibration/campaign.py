@@ -69,9 +69,10 @@ def save_frf(
     The twin holds the FRFs on the excited lines, their coherence as
     datasets of its own, the estimator in each header and, with
     ``geometry``, the nodes and their frames (2420, 2411) and the true
-    reference: node :data:`bench.vibration.modal_test.REFERENCE_NODE` in
-    direction +X of its frame, the shaker's push. Without it the reference
-    is written as node 1000, +Z (direction unknown).
+    reference: node :data:`bench.vibration.shaker_test.REFERENCE_NODE` in
+    direction +X of its frame, the shaker's push. The geometry defaults to
+    the one the test recorded (``test.geometry``); without any the
+    reference is written as node 1000, +Z (direction unknown).
 
     Parameters
     ----------
@@ -85,7 +86,8 @@ def save_frf(
     geometry : UFFGeometry, optional
         Nodes 1 .. n of the accelerometer sites (in the order of the
         outputs' sites) and the reference node
-        (:func:`bench.vibration.modal_test.rig_geometry`).
+        (:func:`bench.vibration.shaker_test.rig_geometry`); default
+        ``test.geometry``.
 
     Returns
     -------
@@ -93,6 +95,7 @@ def save_frf(
         ``path``.
     """
     path = Path(path)
+    geometry = test.geometry if geometry is None else geometry
     fields = dict(
         freq_hz=test.frf.freq_hz,
         H=test.frf.H,
@@ -316,7 +319,8 @@ class VibrationCampaign:
     wall_time_s: float
 
     def to_json(self) -> dict[str, Any]:
-        """The ``calbench-vibration/1`` record (``summary.json``)."""
+        """The ``calbench-vibration/1`` record (``summary.json``; the wall time goes to
+        ``timing.json``, so that the summary repeats byte for byte)."""
         return {
             "format": "calbench-vibration/1",
             "code_version": code_version(),
@@ -324,7 +328,6 @@ class VibrationCampaign:
             "excitation": asdict(self.excitation),
             "preliminary": {k: g.to_json() for k, g in self.preliminary.items()},
             "postures": {str(k): r.to_json() for k, r in self.postures.items()},
-            "wall_time_s": self.wall_time_s,
         }
 
 
@@ -409,4 +412,5 @@ def run_vibration(
     )
     result = VibrationCampaign(seed, exc, groups, records, time.perf_counter() - t0)
     write_json(result.to_json(), out / "summary.json")
+    write_json({"format": "calbench-timing/1", "total_s": result.wall_time_s}, out / "timing.json")
     return result

@@ -23,11 +23,16 @@ import numpy as np
 
 from bench.dynamics import TABLE_3_1_HZ, linearize, modal_posture, modes
 from bench.vibration.rig import MODAL_LOCATIONS, build_rig, structure_model
-from bench.vibration.shaker import orientation_vector
-from bench.vibration.shaker_test import Excitation, Rig, ShakerRecording, linear_model, run_test
+from bench.vibration.shaker_test import (
+    REFERENCE_NODE,
+    Excitation,
+    ShakerRecording,
+    linear_model,
+    rig_geometry,
+    run_test,
+)
 from calib.frf.uff58 import UFFGeometry
 from calib.io import write_json
-from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 from calib.modal import ModalExtraction, extract_modes, mac
 from calib.version import code_version
@@ -55,8 +60,6 @@ MODAL_ORIENTATIONS = ("D", "C")
 #: this fraction of its significance in the reference that shows it best
 EXCITED_SIGNIFICANCE = 0.25
 MAX_ORDER = 80
-#: UFF node of the driving point (the stinger's attachment); its x axis is the push direction
-REFERENCE_NODE = 1000
 
 
 @dataclass(frozen=True)
@@ -377,54 +380,6 @@ def model_modes(model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return md.freq_hz, md.damping_ratio, np.concatenate(rows, axis=0)
 
 
-def rig_geometry(model: RobotModel, rig: Rig, orientation: str) -> UFFGeometry:
-    """Nodes of a modal test for the UFF files: accelerometer sites and the driving point.
-
-    Parameters
-    ----------
-    model : RobotModel
-        The robot the rig was built for.
-    rig : Rig
-        The test set-up at its equilibrium.
-    orientation : str
-        Shaker orientation (thesis A-F).
-
-    Returns
-    -------
-    UFFGeometry
-        Nodes 1 .. 20 at the :data:`MODAL_LOCATIONS` sites (frames: the
-        sites', in which the accelerometer axes x, y, z are read), then
-        :data:`REFERENCE_NODE` where the stinger meets the end effector, its
-        x axis along the push (from shaker to robot), world coordinates [m].
-    """
-    import mujoco
-
-    d = mujoco.MjData(rig.model)
-    d.qpos[:] = rig.qpos
-    mujoco.mj_kinematics(rig.model, d)
-    xyz, frames, names = [], [], []
-    for name in MODAL_LOCATIONS:
-        sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, name)
-        xyz.append(d.site_xpos[sid].copy())
-        frames.append(d.site_xmat[sid].reshape(3, 3).copy())
-        names.append(name)
-    fr = chain_frames(model, model.readings_for(modal_posture()[None]))
-    p_ee = fr.T_world_slot[model.n_joints + 1, 0][:3, 3]
-    u = orientation_vector(orientation, p_ee, fr.T_world_joint[0, 0, :3, 3])
-    # complete x = u to a right-handed frame, y horizontal where possible
-    y = np.cross([0.0, 0.0, 1.0], u)
-    y = y / np.linalg.norm(y) if np.linalg.norm(y) > 1e-9 else np.array([0.0, 1.0, 0.0])
-    xyz.append(p_ee)
-    frames.append(np.column_stack([u, y, np.cross(u, y)]))
-    names.append(f"driving point {orientation}")
-    return UFFGeometry(
-        node_ids=np.r_[np.arange(1, len(MODAL_LOCATIONS) + 1), REFERENCE_NODE],
-        coordinates=np.array(xyz),
-        frames=np.array(frames),
-        names=tuple(names),
-    )
-
-
 def identify_modes(
     freq_hz: np.ndarray,
     H: np.ndarray,
@@ -504,7 +459,7 @@ def modal_test(
             progress(f"modal test: shaker orientation {o}")
         rig = build_rig(model, modal_posture(), orientation=o, accelerometers=MODAL_LOCATIONS)
         tests.append(run_test(rig, exc, rng, lin=linear_model(rig)))
-        geometries.append(rig_geometry(model, rig, o))
+        geometries.append(rig_geometry(rig))
     lines = tests[0].lines
     if any(not np.array_equal(t.lines, lines) for t in tests):
         raise ValueError("modal test: the references' excited lines differ")

@@ -161,6 +161,9 @@ def build_rig(
         np.array(rows, dtype=int),
         sign,
         tuple(names),
+        push_point=T_ee[:3, 3].copy(),
+        push_direction=np.asarray(u, float),
+        orientation=orientation,
     )
 
 

@@ -30,14 +30,17 @@ from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
 from bench.vibration.excitation import multisine, transient_periods
 from calib.frf.estimate import FRFEstimate
 from calib.frf.robust import NoiseDistortion, estimate_frf_realizations
+from calib.frf.uff_geometry import UFFGeometry
 
 __all__ = [
+    "REFERENCE_NODE",
     "Excitation",
     "Rig",
     "ShakerRecording",
     "amplifier_response",
     "exact_inertance",
     "linear_model",
+    "rig_geometry",
     "run_test",
     "slowest_decay",
 ]
@@ -141,6 +144,12 @@ class Rig:
         along the shaker axis.
     accel_names : tuple of str
         ``"<site>.x"``, ``.y``, ``.z`` for each accelerometer row.
+    push_point : array, shape (3,), optional
+        Where the stinger meets the structure, world frame [m].
+    push_direction : array, shape (3,), optional
+        Unit vector of the shaker's push (from shaker to robot), world frame.
+    orientation : str, optional
+        Shaker orientation label (thesis A-F).
     """
 
     model: mujoco.MjModel
@@ -152,6 +161,9 @@ class Rig:
     accel_rows: np.ndarray
     force_sign: float
     accel_names: tuple[str, ...]
+    push_point: np.ndarray | None = None
+    push_direction: np.ndarray | None = None
+    orientation: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -182,6 +194,10 @@ class ShakerRecording:
         Slowest modal decay rate [1/s].
     accel_names : tuple of str
         ``"<site>.x"``, ``.y``, ``.z`` per accelerometer row.
+    geometry : UFFGeometry or None
+        Accelerometer sites and driving point of the rig
+        (:func:`bench.vibration.rig.rig_geometry`), for the UFF files; None
+        for a rig that does not record where the shaker pushes.
     """
 
     force: np.ndarray
@@ -195,6 +211,55 @@ class ShakerRecording:
     exact: np.ndarray
     sigma_min: float
     accel_names: tuple[str, ...] = field(default=())
+    geometry: UFFGeometry | None = None
+
+
+#: node of the driving point in the UFF files (the sites are nodes 1 .. n)
+REFERENCE_NODE = 1000
+
+
+def rig_geometry(rig: Rig) -> UFFGeometry:
+    """Nodes of a shaker test for the UFF files: accelerometer sites and the driving point.
+
+    Parameters
+    ----------
+    rig : Rig
+        The test set-up at its equilibrium, with ``push_point`` and
+        ``push_direction`` (:func:`bench.vibration.rig.build_rig` sets them).
+
+    Returns
+    -------
+    UFFGeometry
+        Nodes 1 .. n at the accelerometer sites in the order of
+        ``rig.accel_names`` (frames: the sites', in which the accelerometer
+        axes x, y, z are read), then :data:`REFERENCE_NODE` where the stinger
+        meets the structure, its x axis along the push (from shaker to robot),
+        world coordinates [m].
+    """
+    if rig.push_point is None or rig.push_direction is None:
+        raise ValueError("rig_geometry: the rig does not record where the shaker pushes")
+    d = mujoco.MjData(rig.model)
+    d.qpos[:] = rig.qpos
+    mujoco.mj_kinematics(rig.model, d)
+    sites = list(dict.fromkeys(n.split(".")[0] for n in rig.accel_names))
+    xyz, frames = [], []
+    for name in sites:
+        sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, name)
+        xyz.append(d.site_xpos[sid].copy())
+        frames.append(d.site_xmat[sid].reshape(3, 3).copy())
+    u = np.asarray(rig.push_direction, float)
+    # complete x = u to a right-handed frame, y horizontal where possible
+    y = np.cross([0.0, 0.0, 1.0], u)
+    y = y / np.linalg.norm(y) if np.linalg.norm(y) > 1e-9 else np.array([0.0, 1.0, 0.0])
+    xyz.append(np.asarray(rig.push_point, float))
+    frames.append(np.column_stack([u, y, np.cross(u, y)]))
+    label = f"driving point {rig.orientation}".rstrip()
+    return UFFGeometry(
+        node_ids=np.r_[np.arange(1, len(sites) + 1), REFERENCE_NODE],
+        coordinates=np.array(xyz),
+        frames=np.array(frames),
+        names=(*sites, label),
+    )
 
 
 def linear_model(rig: Rig, eps: float = 1e-6) -> LinearModel:
@@ -343,6 +408,18 @@ def run_test(
         f_meas, a_meas, exc.fs, period=exc.period, skip_periods=skip, lines=lines
     )
     exact = exact_inertance(rig, lin, frf.freq_hz[lines])
+    geometry = rig_geometry(rig) if rig.push_point is not None else None
     return ShakerRecording(
-        f_meas, a_meas, exc.fs, exc.period, skip, lines, frf, nd, exact, sigma, rig.accel_names
+        f_meas,
+        a_meas,
+        exc.fs,
+        exc.period,
+        skip,
+        lines,
+        frf,
+        nd,
+        exact,
+        sigma,
+        rig.accel_names,
+        geometry,
     )
