@@ -103,7 +103,7 @@ def test_round_trip_of_a_session(tmp_path, a4):
             code_version="0.1.0+test",
         )
     with open_store(path) as store:  # reopened: the data are on disk
-        assert store.version == SCHEMA_VERSION == 2
+        assert store.version == SCHEMA_VERSION == 3
         assert store.integrity_check() == "ok"
         (s,) = store.sessions("GE A4")
         assert (s.id, s.robot, s.taken_at, s.label) == (sid, "GE A4", T0, "run I")
@@ -135,8 +135,8 @@ def test_round_trip_of_a_session(tmp_path, a4):
         assert list(got) == ["theta02", "beta2"]
         for sp in spectra:
             g = got[sp.name]
-            assert np.array_equal(g.freq_hz, sp.freq_hz) and np.array_equal(g.value, sp.value)
-            assert np.array_equal(g.std, sp.std) and g.unit == "deg/N"
+            assert np.array_equal(g.freq_hz, sp.freq_hz) and g.unit == "deg/N"
+            assert_stored_at_measurement_precision(g, sp)
 
         t, value, sd = store.parameter_history("GE A4", "a1")
         assert t.dtype == np.dtype("datetime64[us]") and t[0] == np.datetime64("2026-03-02T07:15")
@@ -145,15 +145,34 @@ def test_round_trip_of_a_session(tmp_path, a4):
         assert np.isnan(sd_fixed[0])
         t, f, z, zs = store.spectra_history(model, "beta2")
         assert z.shape == zs.shape == (1, FREQ_HZ.size) and np.array_equal(f, FREQ_HZ)
-        assert np.array_equal(z[0], spectra[1].value)
+        assert np.array_equal(z[0], got["beta2"].value) and np.array_equal(zs[0], got["beta2"].std)
 
     con = sqlite3.connect(path)
     tables = {r[0] for r in con.execute("SELECT name FROM sqlite_schema WHERE type='table'")}
-    assert tables == {"robots", "sessions", "estimates", "covariance", "spectra"}
+    assert tables == {
+        "robots",
+        "sessions",
+        "estimates",
+        "covariance",
+        "grids",
+        "spectra",
+        "raw_files",
+    }
+    assert con.execute("SELECT count(*) FROM grids").fetchone()[0] == 1  # the lines once
     assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     n_blob = con.execute("SELECT n, length(matrix) FROM covariance").fetchone()
     assert n_blob == (24, 24 * 24 * 8)  # little-endian float64, shape in a column
     con.close()
+
+
+def assert_stored_at_measurement_precision(got: ParameterSpectrum, given: ParameterSpectrum):
+    """The store's contract (calib.history.encoding): std to float32, each part of the
+    value to half a step of std * 2**-10 (the stored std's step)."""
+    assert np.array_equal(got.std, given.std.astype(np.float32).astype(float))
+    half_step = got.std * 2.0**-11
+    assert np.all(np.abs(got.value.real - given.value.real) <= half_step * (1 + 1e-12))
+    assert np.all(np.abs(got.value.imag - given.value.imag) <= half_step * (1 + 1e-12))
+    assert not np.array_equal(got.value, given.value)  # rounded indeed: the contract is tested
 
 
 def std_free(rec: dict, name: str, key: str):
@@ -258,7 +277,7 @@ def test_files_that_are_not_stores_are_refused(tmp_path):
     con = sqlite3.connect(newer)
     con.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
     con.close()
-    with pytest.raises(CalibInputError, match="store version 3 is newer"):
+    with pytest.raises(CalibInputError, match=f"store version {SCHEMA_VERSION + 1} is newer"):
         open_store(newer)
     with pytest.raises(CalibInputError, match="folder does not exist"):
         open_store(tmp_path / "missing" / "h.sqlite")
@@ -816,7 +835,8 @@ def test_record_command_with_spectra_and_settings(tmp_path, capsys):
         (s,) = store.sessions("GE A4")
         assert s.settings == {"shaker": "B&K 4809", "level_n": 2.5} and not s.has_static
         got = store.spectra(s.id)
-        assert np.array_equal(got["b2"].value, spectra[1].value) and got["b2"].unit == ""
+        assert_stored_at_measurement_precision(got["b2"], spectra[1])
+        assert got["b2"].unit == ""
     np.savez(tmp_path / "broken.npz", freq_hz=FREQ_HZ, **{"value:a2": spectra[0].value})
     argv = ["record", db, toml, "--taken-at", "2026-03-03T07:15:00Z"]
     assert_input_error(

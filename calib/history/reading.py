@@ -19,7 +19,9 @@ from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel
 
 from .changes import ChangeFlag, baseline_count, spectrum_flags, static_flags
-from .records import Estimate, ParameterSpectrum, RobotInfo, SessionInfo, robot_name
+from .encoding import decode_spectrum, inflate_text
+from .errors import translated
+from .records import Estimate, ParameterSpectrum, RawFile, RobotInfo, SessionInfo, robot_name
 from .schema import array_from_blob, parse_time
 
 __all__ = ["HistoryReader", "Robot"]
@@ -27,7 +29,9 @@ __all__ = ["HistoryReader", "Robot"]
 #: A robot given by name, by model or by its stored identity (looked up by name).
 Robot = str | RobotModel | RobotInfo
 ROBOT_COLUMNS = "name, joints, length_unit, angle_unit, parameter_names, parameter_units"
-_SPECTRUM_COLUMNS = "name, unit, n_freq, freq_hz, real, imag, std"
+#: A spectrum row joined with its grid (``p`` spectra, ``g`` grids), read by ``_row_spectrum``
+SPECTRUM_COLUMNS = "p.name, p.unit, g.n_freq, g.freq_hz, p.encoding, p.data"
+SPECTRUM_JOIN = "spectra p JOIN grids g ON g.id = p.grid_id"
 
 
 def row_robot(r: Sequence[Any]) -> RobotInfo:
@@ -49,10 +53,8 @@ def row_robot(r: Sequence[Any]) -> RobotInfo:
 def _row_spectrum(r: Sequence[Any]) -> ParameterSpectrum:
     name, unit, n = r[0], r[1], int(r[2])
     what = f"spectrum {name}"
-    real, imag = array_from_blob(r[4], n, what), array_from_blob(r[5], n, what)
-    return ParameterSpectrum(
-        name, array_from_blob(r[3], n, what), real + 1j * imag, array_from_blob(r[6], n, what), unit
-    )
+    value, std = decode_spectrum(r[4], r[5], n, what)
+    return ParameterSpectrum(name, array_from_blob(r[3], n, what), value, std, unit)
 
 
 def _datetime64(text: str) -> np.datetime64:
@@ -62,20 +64,38 @@ def _datetime64(text: str) -> np.datetime64:
 class HistoryReader:
     """The read-only queries of a history store (the base of ``HistoryStore``).
 
+    Every public query turns a lock held past ``timeout_s`` and a damaged file
+    into one-line errors (:mod:`calib.history.errors`).
+
     Parameters
     ----------
     conn : sqlite3.Connection
         Open, in autocommit mode, at the current schema version.
+    path : str
+        The store's file (named in error messages).
+    timeout_s : float
+        The connection's busy timeout [s] (stated in error messages).
+
+    Attributes
+    ----------
+    path : str
+        The store's file.
+    timeout_s : float
+        How long [s] a query waits for another connection's lock.
     """
 
-    def __init__(self, conn: sqlite3.Connection):
+    def __init__(self, conn: sqlite3.Connection, path: str = "", timeout_s: float = 60.0):
         self._conn = conn
+        self.path = path
+        self.timeout_s = timeout_s
 
     @property
+    @translated
     def version(self) -> int:
         """Schema version (``PRAGMA user_version``)."""
         return int(self._conn.execute("PRAGMA user_version").fetchone()[0])
 
+    @translated
     def integrity_check(self) -> str:
         """``PRAGMA integrity_check``.
 
@@ -88,6 +108,7 @@ class HistoryReader:
         return "\n".join(str(r[0]) for r in rows)
 
     # robots
+    @translated
     def robots(self) -> list[RobotInfo]:
         """Every robot in the store.
 
@@ -99,6 +120,7 @@ class HistoryReader:
         rows = self._conn.execute(f"SELECT {ROBOT_COLUMNS} FROM robots ORDER BY name").fetchall()
         return [row_robot(r) for r in rows]
 
+    @translated
     def robot(self, robot: Robot) -> RobotInfo:
         """The stored identity of a robot.
 
@@ -130,6 +152,7 @@ class HistoryReader:
         return int(row[0]), row_robot(row[1:])
 
     # reading
+    @translated
     def sessions(self, robot: Robot) -> list[SessionInfo]:
         """A robot's sessions.
 
@@ -171,6 +194,7 @@ class HistoryReader:
             for r in rows
         ]
 
+    @translated
     def result_record(self, session_id: int) -> dict[str, Any] | None:
         """The stored ``calbench-result/1`` record of a session.
 
@@ -189,8 +213,10 @@ class HistoryReader:
         ).fetchone()
         if row is None:
             raise CalibInputError(f"session {session_id} is not in the store")
-        return None if row[0] is None else json.loads(row[0])
+        text = inflate_text(row[0])
+        return None if text is None else json.loads(text)
 
+    @translated
     def estimates(self, session_id: int) -> tuple[Estimate, ...]:
         """The static estimates of a session.
 
@@ -211,6 +237,7 @@ class HistoryReader:
         ).fetchall()
         return tuple(Estimate(*r) for r in rows)
 
+    @translated
     def covariance(self, session_id: int) -> tuple[tuple[str, ...], np.ndarray] | None:
         """The covariance of a session's estimated parameters.
 
@@ -233,6 +260,7 @@ class HistoryReader:
         n = int(row[1])
         return tuple(json.loads(row[0])), array_from_blob(row[2], n * n, "covariance").reshape(n, n)
 
+    @translated
     def spectra(self, session_id: int) -> dict[str, ParameterSpectrum]:
         """The parameter spectra of a session.
 
@@ -247,11 +275,33 @@ class HistoryReader:
             By name, in the order recorded.
         """
         rows = self._conn.execute(
-            f"SELECT {_SPECTRUM_COLUMNS} FROM spectra WHERE session_id = ? ORDER BY rowid",
+            f"SELECT {SPECTRUM_COLUMNS} FROM {SPECTRUM_JOIN} WHERE p.session_id = ? "
+            "ORDER BY p.rowid",
             (int(session_id),),
         ).fetchall()
         return {r[0]: _row_spectrum(r) for r in rows}
 
+    @translated
+    def raw_files(self, session_id: int) -> tuple[RawFile, ...]:
+        """The raw data files a session references by content (none are stored).
+
+        Parameters
+        ----------
+        session_id : int
+            As returned by :meth:`record_session`.
+
+        Returns
+        -------
+        tuple of RawFile
+            In the order recorded; check one with :meth:`RawFile.matches`.
+        """
+        rows = self._conn.execute(
+            "SELECT name, sha256, bytes, path FROM raw_files WHERE session_id = ? ORDER BY rowid",
+            (int(session_id),),
+        ).fetchall()
+        return tuple(RawFile(r[0], r[1], int(r[2]), r[3]) for r in rows)
+
+    @translated
     def parameter_history(
         self, robot: Robot, name: str
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -289,6 +339,7 @@ class HistoryReader:
         std = np.array([np.nan if r[2] is None else r[2] for r in rows], dtype=float)
         return t, value, std
 
+    @translated
     def spectra_history(
         self, robot: Robot, name: str
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -314,15 +365,15 @@ class HistoryReader:
         """
         rid, info = self._robot(robot)
         rows = self._conn.execute(
-            "SELECT p.name, p.unit, p.n_freq, p.freq_hz, p.real, p.imag, p.std, s.taken_at "
-            "FROM spectra p JOIN sessions s ON s.id = p.session_id "
+            f"SELECT {SPECTRUM_COLUMNS}, s.taken_at FROM {SPECTRUM_JOIN} "
+            "JOIN sessions s ON s.id = p.session_id "
             "WHERE s.robot_id = ? AND p.name = ? ORDER BY s.taken_at",
             (rid, name),
         ).fetchall()
         if not rows:
             raise CalibInputError(f"robot {info.name!r} has no spectrum {name!r}")
         specs = [_row_spectrum(r) for r in rows]
-        t = np.array([_datetime64(r[7]) for r in rows], dtype="datetime64[us]")
+        t = np.array([_datetime64(r[6]) for r in rows], dtype="datetime64[us]")
         return (
             t,
             specs[0].freq_hz.copy(),
@@ -331,6 +382,7 @@ class HistoryReader:
         )
 
     # change detection
+    @translated
     def flag_changes(
         self,
         robot: Robot,
@@ -426,8 +478,8 @@ class HistoryReader:
         for name in sorted({n for s in sess.values() for n in s.spectra}):
             ids = [s.id for s in sess.values() if name in s.spectra]
             rows = self._conn.execute(
-                "SELECT p.name, p.unit, p.n_freq, p.freq_hz, p.real, p.imag, p.std "
-                "FROM spectra p JOIN sessions s ON s.id = p.session_id "
+                f"SELECT {SPECTRUM_COLUMNS} FROM {SPECTRUM_JOIN} "
+                "JOIN sessions s ON s.id = p.session_id "
                 "WHERE s.robot_id = ? AND p.name = ? ORDER BY s.taken_at",
                 (rid, name),
             ).fetchall()

@@ -1,11 +1,13 @@
 """The on-disk schema of the history store: tables, encodings, version and migrations.
 
-Schema (version 2, ``PRAGMA user_version``)
+Schema (version 3, ``PRAGMA user_version``)
 -------------------------------------------
 ``PRAGMA application_id`` is ``0x43614C42`` ("CaLB"). Times are ISO-8601 UTC
 text ``YYYY-MM-DDTHH:MM:SS.ffffffZ`` (fixed width, so text order is time
-order). Arrays are BLOBs of little-endian float64 with their length in a
-column (matrices row-major); nothing is pickled.
+order). Arrays are BLOBs of little-endian numbers with their length in a
+column (matrices row-major); nothing is pickled. The encodings of version 3
+(spectra at the precision of the measurement, deflated records) are
+:mod:`calib.history.encoding`.
 
 ``robots``
     ``id`` INTEGER PRIMARY KEY; ``name`` TEXT UNIQUE; ``joints`` TEXT (``R``/``P``
@@ -15,7 +17,8 @@ column (matrices row-major); nothing is pickled.
     ``id`` INTEGER PRIMARY KEY; ``robot_id`` -> robots; ``taken_at`` TEXT (when the
     data were taken; UNIQUE with ``robot_id``); ``recorded_at`` TEXT (when stored);
     ``code_version``, ``label`` TEXT; ``settings`` TEXT (JSON object: instrument
-    settings); ``static`` TEXT (the ``calbench-result/1`` record as JSON, or NULL).
+    settings); ``static``: the ``calbench-result/1`` record, exactly, as
+    zlib-deflated UTF-8 JSON (a BLOB; TEXT before version 3), or NULL.
 ``estimates``
     ``session_id`` -> sessions; ``name`` TEXT; ``number`` INTEGER (thesis number);
     ``unit`` TEXT; ``value`` REAL (estimate, or the fixed value); ``std`` REAL (NULL
@@ -24,10 +27,19 @@ column (matrices row-major); nothing is pickled.
     ``session_id`` PRIMARY KEY -> sessions; ``names`` TEXT (JSON list of the ``n``
     estimated parameters); ``n`` INTEGER; ``matrix`` BLOB (``n * n`` float64,
     in the parameters' units; NaN where the record has no correlation).
-``spectra`` (added in version 2)
-    ``session_id`` -> sessions; ``name`` TEXT; ``unit`` TEXT; ``n_freq`` INTEGER;
-    ``freq_hz``, ``real``, ``imag``, ``std`` BLOB (``n_freq`` float64 each).
-    PRIMARY KEY (session_id, name).
+``grids`` (version 3)
+    ``id`` INTEGER PRIMARY KEY; ``sha256`` TEXT UNIQUE (of ``freq_hz``); ``n_freq``
+    INTEGER; ``freq_hz`` BLOB (float64): each distinct grid of lines once.
+``spectra`` (version 2; re-encoded in version 3)
+    ``session_id`` -> sessions; ``name`` TEXT; ``unit`` TEXT; ``grid_id`` -> grids;
+    ``encoding`` TEXT (``q10`` or ``f8``); ``data`` BLOB (deflated values and
+    standard errors). PRIMARY KEY (session_id, name). Version 2 had ``n_freq``
+    and float64 ``freq_hz``, ``real``, ``imag``, ``std`` BLOBs per row.
+``raw_files`` (version 3)
+    ``session_id`` -> sessions; ``name`` TEXT (e.g. ``posture-05.npz``); ``sha256``
+    TEXT and ``bytes`` INTEGER of the file's content; ``path`` TEXT (where it was
+    when the session was recorded). PRIMARY KEY (session_id, name). Bulky raw
+    data (FRF files) stay outside the store; it references them by content.
 
 Migrations
 ----------
@@ -36,7 +48,10 @@ version ``i`` to ``i + 1``. :func:`migrate` (called by
 :func:`calib.history.store.open_store`) applies the missing ones in order, each
 in its own ``BEGIN IMMEDIATE`` transaction that also sets ``user_version``, so a
 failed or concurrent migration leaves a consistent version. A store newer than
-this code is refused.
+this code is refused. The migration to version 3 re-encodes every stored
+spectrum and record (SQL functions of :mod:`calib.history.encoding`) and then
+compacts the file (``VACUUM``) when no other connection is using it; otherwise
+the freed pages are reused by later sessions.
 """
 
 from __future__ import annotations
@@ -48,6 +63,8 @@ from datetime import UTC, datetime
 import numpy as np
 
 from calib.errors import CalibInputError
+
+from .encoding import register_functions
 
 __all__ = [
     "APPLICATION_ID",
@@ -118,8 +135,46 @@ CREATE TABLE spectra (
 CREATE INDEX spectra_by_name ON spectra(name);
 """
 
-#: SQL scripts; ``MIGRATIONS[i]`` takes a store from version ``i`` to ``i + 1``.
-MIGRATIONS: tuple[str, ...] = (_V1, _V2)
+_V3 = """\
+CREATE TABLE grids (
+    id INTEGER PRIMARY KEY,
+    sha256 TEXT NOT NULL UNIQUE,
+    n_freq INTEGER NOT NULL,
+    freq_hz BLOB NOT NULL
+);
+INSERT OR IGNORE INTO grids (sha256, n_freq, freq_hz)
+    SELECT calbench_sha256(freq_hz), n_freq, freq_hz FROM spectra ORDER BY rowid;
+CREATE TABLE spectra_v3 (
+    session_id INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    name TEXT NOT NULL,
+    unit TEXT NOT NULL DEFAULT '',
+    grid_id INTEGER NOT NULL REFERENCES grids(id),
+    encoding TEXT NOT NULL,
+    data BLOB NOT NULL,
+    PRIMARY KEY (session_id, name)
+);
+INSERT INTO spectra_v3 (rowid, session_id, name, unit, grid_id, encoding, data)
+    SELECT p.rowid, p.session_id, p.name, p.unit, g.id,
+        calbench_encoding(p.n_freq, p.real, p.imag, p.std),
+        calbench_pack(p.n_freq, p.real, p.imag, p.std)
+    FROM spectra p JOIN grids g ON g.sha256 = calbench_sha256(p.freq_hz);
+DROP TABLE spectra;
+ALTER TABLE spectra_v3 RENAME TO spectra;
+CREATE INDEX spectra_by_name ON spectra(name);
+UPDATE sessions SET static = calbench_deflate(static) WHERE static IS NOT NULL;
+CREATE TABLE raw_files (
+    session_id INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    name TEXT NOT NULL,
+    sha256 TEXT NOT NULL,
+    bytes INTEGER NOT NULL,
+    path TEXT NOT NULL,
+    PRIMARY KEY (session_id, name)
+);
+"""
+
+#: SQL scripts; ``MIGRATIONS[i]`` takes a store from version ``i`` to ``i + 1``
+#: (version 3 calls the ``calbench_*`` functions of :mod:`calib.history.encoding`).
+MIGRATIONS: tuple[str, ...] = (_V1, _V2, _V3)
 #: The version :func:`calib.history.store.open_store` brings every store to.
 SCHEMA_VERSION = len(MIGRATIONS)
 
@@ -257,6 +312,8 @@ def migrate(conn: sqlite3.Connection, path: str) -> None:
     """
     if int(conn.execute("PRAGMA user_version").fetchone()[0]) == SCHEMA_VERSION:
         return  # current: no write lock needed (a writer may be holding it)
+    register_functions(conn)
+    reencoded = False
     while True:
         conn.execute("BEGIN IMMEDIATE")
         try:
@@ -269,7 +326,7 @@ def migrate(conn: sqlite3.Connection, path: str) -> None:
                 )
             if version == SCHEMA_VERSION:
                 conn.execute("COMMIT")
-                return
+                break
             if version == 0:
                 n = conn.execute("SELECT count(*) FROM sqlite_schema").fetchone()[0]
                 if n:
@@ -279,7 +336,32 @@ def migrate(conn: sqlite3.Connection, path: str) -> None:
                 conn.execute(stmt)
             conn.execute(f"PRAGMA user_version = {version + 1}")
             conn.execute("COMMIT")
+            reencoded = reencoded or (version == 2 and _has_rows(conn))
         except BaseException:
             if conn.in_transaction:
                 conn.execute("ROLLBACK")
             raise
+    if reencoded:
+        _compact(conn)
+
+
+def _has_rows(conn: sqlite3.Connection) -> bool:
+    return conn.execute("SELECT EXISTS (SELECT 1 FROM sessions)").fetchone()[0] == 1
+
+
+def _compact(conn: sqlite3.Connection) -> None:
+    """VACUUM after the re-encoding, unless another connection is using the store.
+
+    VACUUM is atomic (a killed process leaves the migrated store as it was);
+    with another connection in the way it is skipped (no wait): the freed pages
+    are then reused by later sessions.
+    """
+    busy = conn.execute("PRAGMA busy_timeout").fetchone()[0]
+    conn.execute("PRAGMA busy_timeout = 0")
+    try:
+        conn.execute("VACUUM")
+        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    except sqlite3.OperationalError:
+        pass  # in use: compaction is an optimization, the data are migrated
+    finally:
+        conn.execute(f"PRAGMA busy_timeout = {int(busy)}")

@@ -18,6 +18,18 @@ every write is one ``BEGIN IMMEDIATE`` transaction, so concurrent writers (threa
 or processes, each with its own :func:`open_store`) queue for the write lock,
 readers never block, and a process killed in the middle of a write leaves the
 store as it was before that write (SQLite discards the uncommitted frames).
+A lock held by another connection for longer than ``timeout_s`` (60 s by
+default), and a damaged file, end in one-line errors naming the store
+(:class:`~calib.history.errors.StoreLockedError`,
+:class:`~calib.history.errors.StoreDamagedError`).
+
+Size
+----
+What a session adds is what the change tests need: the static estimates, stds
+and covariance, the exact ``calbench-result/1`` record (deflated), and the
+parameter spectra at the precision of the measurement
+(:mod:`calib.history.encoding`). Raw data (FRF files) are referenced by
+SHA-256 (:class:`~calib.history.records.RawFile`), not copied.
 """
 
 from __future__ import annotations
@@ -27,7 +39,8 @@ import json
 import os
 import sqlite3
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+import urllib.parse
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -37,9 +50,12 @@ import numpy as np
 from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel
 
-from .reading import ROBOT_COLUMNS, HistoryReader, row_robot
+from .encoding import deflate_text, encode_spectrum, grid_key
+from .errors import StoreDamagedError, store_errors, translated
+from .reading import ROBOT_COLUMNS, SPECTRUM_JOIN, HistoryReader, row_robot
 from .records import (
     ParameterSpectrum,
+    RawFile,
     RobotInfo,
     as_utc,
     json_text,
@@ -64,16 +80,19 @@ class HistoryStore(HistoryReader):
         Open, in autocommit mode, at the current schema version.
     path : str
         The store's file.
+    timeout_s : float
+        The connection's busy timeout [s].
 
     Attributes
     ----------
     path : str
         The store's file.
+    timeout_s : float
+        How long [s] a write waits for another writer's lock.
     """
 
-    def __init__(self, conn: sqlite3.Connection, path: str):
-        super().__init__(conn)
-        self.path = path
+    def __init__(self, conn: sqlite3.Connection, path: str, timeout_s: float = 60.0):
+        super().__init__(conn, path, timeout_s)
         #: Test hook: called inside the write transaction just before COMMIT.
         self._before_commit: Callable[[], None] | None = None
 
@@ -130,6 +149,7 @@ class HistoryStore(HistoryReader):
         return int(row[0])
 
     # writing
+    @translated
     def record_session(
         self,
         robot: RobotModel | RobotInfo,
@@ -140,6 +160,7 @@ class HistoryStore(HistoryReader):
         settings: Mapping[str, Any] | None = None,
         label: str | None = None,
         code_version: str | None = None,
+        raw_files: Sequence[RawFile] = (),
     ) -> int:
         """Store one calibration session in a single transaction.
 
@@ -164,6 +185,9 @@ class HistoryStore(HistoryReader):
             Free text shown by :meth:`sessions`.
         code_version : str, optional
             Default: the record's ``code_version``, else the installed calbench.
+        raw_files : sequence of RawFile, optional
+            Raw data files the session was computed from (:meth:`RawFile.of`),
+            referenced by content; their names unique.
 
         Returns
         -------
@@ -184,6 +208,11 @@ class HistoryStore(HistoryReader):
         settings_text = json_text(dict(settings or {}), "settings")
         if label is not None and not isinstance(label, str):
             raise CalibInputError("label: expected a string")
+        raws = list(raw_files)
+        if not all(isinstance(r, RawFile) for r in raws):
+            raise CalibInputError("raw_files: expected RawFile references (RawFile.of(path))")
+        if len({r.name for r in raws}) != len(raws):
+            raise CalibInputError("raw_files: each name may appear once per session")
         if code_version is None:
             code_version = str((result_record or {}).get("code_version") or "")
             if not code_version:
@@ -212,7 +241,7 @@ class HistoryStore(HistoryReader):
                     code_version,
                     label,
                     settings_text,
-                    None if static is None else static.text,
+                    None if static is None else deflate_text(static.text),
                 ),
             )
             sid = int(cur.lastrowid or 0)
@@ -228,28 +257,23 @@ class HistoryStore(HistoryReader):
                         "INSERT INTO covariance (session_id, names, n, matrix) VALUES (?, ?, ?, ?)",
                         (sid, json.dumps(names), len(names), blob(cov)),
                     )
+            for sp in specs:
+                encoding, data = encode_spectrum(sp.value, sp.std)
+                c.execute(
+                    "INSERT INTO spectra (session_id, name, unit, grid_id, encoding, data) "
+                    "VALUES (?, ?, ?, ?, ?, ?)",
+                    (sid, sp.name, sp.unit, _grid_id(c, sp.freq_hz), encoding, data),
+                )
             c.executemany(
-                "INSERT INTO spectra (session_id, name, unit, n_freq, freq_hz, real, imag, std) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                [
-                    (
-                        sid,
-                        sp.name,
-                        sp.unit,
-                        len(sp.freq_hz),
-                        blob(sp.freq_hz),
-                        blob(sp.value.real),
-                        blob(sp.value.imag),
-                        blob(sp.std),
-                    )
-                    for sp in specs
-                ],
+                "INSERT INTO raw_files (session_id, name, sha256, bytes, path) "
+                "VALUES (?, ?, ?, ?, ?)",
+                [(sid, r.name, r.sha256, int(r.bytes), r.path) for r in raws],
             )
         return sid
 
     def _check_spectrum(self, c: sqlite3.Connection, robot_id: int, sp: ParameterSpectrum) -> None:
         row = c.execute(
-            "SELECT p.unit, p.n_freq, p.freq_hz FROM spectra p JOIN sessions s "
+            f"SELECT p.unit, g.n_freq, g.freq_hz FROM {SPECTRUM_JOIN} JOIN sessions s "
             "ON s.id = p.session_id WHERE s.robot_id = ? AND p.name = ? ORDER BY s.taken_at "
             "LIMIT 1",
             (robot_id, sp.name),
@@ -271,6 +295,16 @@ class HistoryStore(HistoryReader):
             )
 
 
+def _grid_id(c: sqlite3.Connection, freq_hz: np.ndarray) -> int:
+    """The id of a grid of lines in ``grids``, inserted when new (one row per content)."""
+    key, data = grid_key(freq_hz)
+    c.execute(
+        "INSERT OR IGNORE INTO grids (sha256, n_freq, freq_hz) VALUES (?, ?, ?)",
+        (key, len(freq_hz), data),
+    )
+    return int(c.execute("SELECT id FROM grids WHERE sha256 = ?", (key,)).fetchone()[0])
+
+
 def _journal_mode_wal(conn: sqlite3.Connection, timeout_s: float) -> str:
     """``PRAGMA journal_mode = WAL``, retried while another opener holds the lock.
 
@@ -288,7 +322,9 @@ def _journal_mode_wal(conn: sqlite3.Connection, timeout_s: float) -> str:
             time.sleep(0.01)
 
 
-def open_store(path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> HistoryStore:
+def open_store(
+    path: str | os.PathLike[str], *, timeout_s: float = 60.0, create: bool = True
+) -> HistoryStore:
     """Open the history store at ``path``, creating or migrating it.
 
     Parameters
@@ -296,7 +332,12 @@ def open_store(path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> Hist
     path : str or path-like
         SQLite file; its folder must exist.
     timeout_s : float
-        How long [s] a write waits for another writer's lock before failing.
+        How long [s] a query waits for another connection's lock (the busy
+        timeout) before :class:`~calib.history.errors.StoreLockedError`; >= 0.
+    create : bool
+        Create the store when the file is missing or empty. With False a missing
+        file, an empty one, or an SQLite file without a calbench schema is
+        refused and left exactly as it was (nothing is written to it).
 
     Returns
     -------
@@ -306,12 +347,31 @@ def open_store(path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> Hist
     Raises
     ------
     CalibInputError
-        Missing folder, a file that is not a calbench store, or a newer schema.
+        Missing folder, a directory, a file that is not a calbench store (or, with
+        ``create=False``, no store yet), or a newer schema;
+        :class:`~calib.history.errors.StoreLockedError` when the lock is held for
+        longer than ``timeout_s``; :class:`~calib.history.errors.StoreDamagedError`
+        for a damaged file.
     """
     path = os.fspath(path)
+    if not (isinstance(timeout_s, int | float) and 0 <= timeout_s < float("inf")):
+        raise CalibInputError(f"timeout_s: expected seconds >= 0, got {timeout_s!r}")
+    if os.path.isdir(path):
+        raise CalibInputError("is a directory, expected a history store file", path=path)
     if not Path(path).parent.is_dir():
         raise CalibInputError("folder does not exist", path=str(Path(path).parent))
-    conn = sqlite3.connect(path, timeout=timeout_s, isolation_level=None)
+    if not create and not os.path.isfile(path):
+        raise CalibInputError("no such store", path=path)
+    with store_errors(path, timeout_s):
+        return _open(path, timeout_s, create)
+
+
+def _open(path: str, timeout_s: float, create: bool) -> HistoryStore:
+    if create:
+        conn = sqlite3.connect(path, timeout=timeout_s, isolation_level=None)
+    else:  # mode=rw: never creates the file
+        uri = "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=rw"
+        conn = sqlite3.connect(uri, timeout=timeout_s, isolation_level=None, uri=True)
     try:
         conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
         # one read transaction: the three reads see the same state of a store that another
@@ -324,6 +384,12 @@ def open_store(path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> Hist
         conn.execute("COMMIT")
         if app not in (0, APPLICATION_ID) or (app == version == 0 and n_objects):
             raise CalibInputError("not a calbench history store", path=path)  # left untouched
+        if not create and version == 0:
+            raise CalibInputError(
+                "empty file, not a calbench history store yet (nothing recorded); "
+                "'calbench history record' creates one",
+                path=path,
+            )
         if _journal_mode_wal(conn, timeout_s).lower() != "wal":
             raise CalibInputError("store: WAL journal mode is not available here", path=path)
         conn.execute("PRAGMA synchronous = FULL")
@@ -334,8 +400,10 @@ def open_store(path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> Hist
         raise
     except sqlite3.DatabaseError as e:
         conn.close()
+        if isinstance(e, StoreDamagedError):
+            raise
         raise CalibInputError(f"not a usable SQLite store ({e})", path=path) from None
     except BaseException:
         conn.close()
         raise
-    return HistoryStore(conn, path)
+    return HistoryStore(conn, path, timeout_s)
