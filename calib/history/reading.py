@@ -21,7 +21,8 @@ from calib.kinematics.model import RobotModel
 from .changes import ChangeFlag, baseline_count, spectrum_flags, static_flags
 from .encoding import decode_spectrum, inflate_text
 from .errors import translated
-from .records import Estimate, ParameterSpectrum, RawFile, RobotInfo, SessionInfo, robot_name
+from .raw import RawFile
+from .records import Estimate, ParameterSpectrum, RobotInfo, SessionInfo, robot_name
 from .schema import array_from_blob, parse_time
 
 __all__ = ["HistoryReader", "Robot"]
@@ -96,15 +97,21 @@ class HistoryReader:
         return int(self._conn.execute("PRAGMA user_version").fetchone()[0])
 
     @translated
-    def integrity_check(self) -> str:
-        """``PRAGMA integrity_check``.
+    def integrity_check(self, quick: bool = False) -> str:
+        """``PRAGMA integrity_check`` (or ``quick_check``: pages and records, no index contents).
+
+        Parameters
+        ----------
+        quick : bool
+            ``PRAGMA quick_check`` instead: O(size of the file), not more.
 
         Returns
         -------
         str
             ``"ok"`` or the problems found, one per line.
         """
-        rows = self._conn.execute("PRAGMA integrity_check").fetchall()
+        pragma = "quick_check" if quick else "integrity_check"
+        rows = self._conn.execute(f"PRAGMA {pragma}").fetchall()
         return "\n".join(str(r[0]) for r in rows)
 
     # robots

@@ -52,10 +52,10 @@ from calib.kinematics.model import RobotModel
 
 from .encoding import deflate_text, encode_spectrum, grid_key
 from .errors import StoreDamagedError, store_errors, translated
+from .raw import RawFile
 from .reading import ROBOT_COLUMNS, SPECTRUM_JOIN, HistoryReader, row_robot
 from .records import (
     ParameterSpectrum,
-    RawFile,
     RobotInfo,
     as_utc,
     json_text,
@@ -200,19 +200,9 @@ class HistoryStore(HistoryReader):
             Bad input, a robot or record that does not match the stored robot
             (the message names what differs), or a duplicate ``taken_at``.
         """
-        info = robot_info(robot)
-        t = as_utc(taken_at)
-        specs = spectra_list(spectra)
-        if result_record is None and not specs:
-            raise CalibInputError("record_session: a session needs a result_record or spectra")
-        settings_text = json_text(dict(settings or {}), "settings")
-        if label is not None and not isinstance(label, str):
-            raise CalibInputError("label: expected a string")
-        raws = list(raw_files)
-        if not all(isinstance(r, RawFile) for r in raws):
-            raise CalibInputError("raw_files: expected RawFile references (RawFile.of(path))")
-        if len({r.name for r in raws}) != len(raws):
-            raise CalibInputError("raw_files: each name may appear once per session")
+        info, t, specs, settings_text, raws = _checked_inputs(
+            robot, taken_at, result_record, spectra, settings, label, raw_files
+        )
         if code_version is None:
             code_version = str((result_record or {}).get("code_version") or "")
             if not code_version:
@@ -293,6 +283,56 @@ class HistoryStore(HistoryReader):
                 f"{sp.freq_hz[-1]:g} Hz given, the stored sessions have {len(f0)} lines "
                 f"{f0[0]:g}..{f0[-1]:g} Hz; resample to the stored lines"
             )
+
+
+def _checked_inputs(robot, taken_at, result_record, spectra, settings, label, raw_files):
+    """The input checks of :meth:`HistoryStore.record_session` that need no store."""
+    info = robot_info(robot)
+    t = as_utc(taken_at)
+    specs = spectra_list(spectra)
+    if result_record is None and not specs:
+        raise CalibInputError("record_session: a session needs a result_record or spectra")
+    settings_text = json_text(dict(settings or {}), "settings")
+    if label is not None and not isinstance(label, str):
+        raise CalibInputError("label: expected a string")
+    raws = list(raw_files)
+    if not all(isinstance(r, RawFile) for r in raws):
+        raise CalibInputError("raw_files: expected RawFile references (RawFile.of(path))")
+    if len({r.name for r in raws}) != len(raws):
+        raise CalibInputError("raw_files: each name may appear once per session")
+    return info, t, specs, settings_text, raws
+
+
+def check_session(
+    robot: RobotModel | RobotInfo,
+    *,
+    taken_at: datetime | str,
+    result_record: Mapping[str, Any] | None = None,
+    spectra: Iterable[ParameterSpectrum] | Mapping[str, ParameterSpectrum] | None = None,
+    settings: Mapping[str, Any] | None = None,
+    label: str | None = None,
+    raw_files: Sequence[RawFile] = (),
+) -> None:
+    """Check a session as :meth:`HistoryStore.record_session` would, without a store.
+
+    Everything that can be checked against the given robot alone: call it
+    before creating a store, so that bad input leaves no store behind. What
+    needs the stored sessions (a robot of the same name, a duplicate time, the
+    lines of earlier spectra) is checked by ``record_session``.
+
+    Parameters
+    ----------
+    robot, taken_at, result_record, spectra, settings, label, raw_files
+        As in :meth:`HistoryStore.record_session`.
+
+    Raises
+    ------
+    CalibInputError
+        Bad input, or a record that does not belong to ``robot``.
+    """
+    info, *_ = _checked_inputs(robot, taken_at, result_record, spectra, settings, label, raw_files)
+    if result_record is not None:
+        static_parts(result_record, info)
 
 
 def _grid_id(c: sqlite3.Connection, freq_hz: np.ndarray) -> int:
