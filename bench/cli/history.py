@@ -6,10 +6,10 @@ stderr), including a store that is a directory, damaged, not a store, or locked
 by another process for longer than ``--wait`` seconds (default 60).
 
 ``record`` reads and checks every input before it opens the store, so bad input
-never creates one, and checks the store's pages (``PRAGMA quick_check``) before it
-writes, so nothing is added to a damaged store; ``list``, ``plot`` and ``flag`` never create or initialize a
-store (a missing or empty file is an error, left as it was). The store and its
-statistics are :mod:`calib.history`.
+never creates one, and checks the store's pages (``PRAGMA quick_check``) before
+it writes, so nothing is added to a damaged store; ``list``, ``plot`` and
+``flag`` never create or initialize a store (a missing or empty file is an
+error, left as it was). The store and its statistics are :mod:`calib.history`.
 """
 
 from __future__ import annotations
