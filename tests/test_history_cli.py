@@ -103,13 +103,14 @@ def root_page(path: Path, table: str) -> int:
 # -- a damaged store -------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("table", ["spectra", "sessions"])
+@pytest.mark.parametrize("table", ["spectra", "sessions", "raw_files"])
 def test_a_store_with_one_corrupted_page_is_a_one_line_error(tmp_path, capsys, record_file, table):
     """A command that meets the damaged page fails with one line; ``record`` checks first.
 
     A reading command that does not need the page (``list`` and ``plot`` do not read the
-    spectra's table; ``plot`` reads the sessions through their index) answers from the
-    intact pages, exactly as before the damage.
+    spectra's table; ``plot`` reads the sessions through their index; none reads
+    ``raw_files``) answers from the intact pages, exactly as before the damage. ``record``
+    refuses a store with any damaged page, even one its own writes would not touch.
     """
     db = tmp_path / "h.sqlite"
     make_store(db, record_file)
@@ -117,7 +118,11 @@ def test_a_store_with_one_corrupted_page_is_a_one_line_error(tmp_path, capsys, r
     corrupt_page(db, root_page(db, table))
     before = files_of(tmp_path)
     at = (T0 + timedelta(days=9)).isoformat()
-    must_fail = {"flag", "record"} | ({"list"} if table == "sessions" else set())
+    must_fail = {
+        "spectra": {"flag", "record"},
+        "sessions": {"list", "flag", "record"},
+        "raw_files": {"record"},
+    }[table]
     for argv in (
         ("list", db, "GE A4"),
         ("flag", db, "GE A4"),
@@ -127,8 +132,8 @@ def test_a_store_with_one_corrupted_page_is_a_one_line_error(tmp_path, capsys, r
         result = run(capsys, *argv)
         if argv[0] in must_fail:
             assert_one_line_error(result, str(db), "store is damaged")
-        elif argv[0] == "list":
-            assert result[:2] == intact["list"] and result[2] == ""
+        elif argv[0] in intact:
+            assert result[:2] == intact[argv[0]] and result[2] == ""
         else:
             assert result == (0, "", "")
             (tmp_path / "t.png").unlink()

@@ -335,6 +335,34 @@ def test_a_migration_killed_midway_leaves_the_v2_store_intact(tmp_path, a4):
 # -- the change statistics: reduced records against full precision --------------------------
 
 
+@pytest.mark.parametrize("k", [1, 2, 4])
+def test_the_rounding_bound_holds_and_is_nearly_reached_by_the_worst_rounding(k):
+    """One line, equal stds: every baseline value rounds away from the session's by half a
+    step on both parts (k > 1: a spread of +-1.5 std, so R > 1, each value rounding away
+    from the baseline mean, which makes R grow), the session's value away from them.
+
+    With one baseline session the bound (2 q) is nearly reached (sqrt(2) q); with more the
+    R term of the bound is a worst case over directions this case does not align."""
+    from calib.history.encoding import decode_spectrum, encode_spectrum
+
+    s, step = 1.0, 2.0**-QUANTUM_BITS
+    eps = 1e-6
+    sign = np.array([1.0, -1.0] * (k // 2) + [-1.0] * (k % 2))
+    n = np.round(1.5 * sign * s / step)
+    base = (n - sign * (0.5 - eps)) * step  # stored as n: rounded by sign * step / 2
+    x_s = 5.0 * s + (0.5 + eps) * step  # stored one step up: rounded up
+    x = np.concatenate([base, [x_s]]) * (1 + 1j)
+    std = np.full(x.shape, s)
+    value, std_q = decode_spectrum(*encode_spectrum(x, std), x.size, "test")
+    assert np.allclose(np.abs(value - x), step / 2 * math.sqrt(2), rtol=1e-5, atol=0)
+    z, *_ = change_z(x[:, None], std[:, None], baseline=k, pool_scatter=True)
+    z_q, *_ = change_z(value[:, None], std_q[:, None], baseline=k, pool_scatter=True)
+    dz, bound = abs(z_q[0, 0] - z[0, 0]), quantization_bound(z[0, 0], k)
+    assert dz <= bound
+    if k == 1:
+        assert dz >= 0.6 * bound  # nearly reached: the bound is not loose here
+
+
 def compare_change_statistics(store, robot, full: dict, baseline: int) -> dict:
     """Every spectrum line's z from the store against full precision, and the flags.
 
