@@ -201,10 +201,12 @@ def deflate_text(text: str | None) -> bytes | None:
     Parameters
     ----------
     text : str or None
+        The text to store.
 
     Returns
     -------
     bytes or None
+        zlib data of its UTF-8 bytes.
     """
     return None if text is None else zlib.compress(text.encode("utf-8"), 9)
 
@@ -215,10 +217,12 @@ def inflate_text(data: bytes | str | None) -> str | None:
     Parameters
     ----------
     data : bytes, str or None
+        As stored: deflated bytes (version 3) or text (before).
 
     Returns
     -------
     str or None
+        The text.
     """
     if data is None or isinstance(data, str):
         return data
@@ -261,6 +265,7 @@ def register_functions(conn: sqlite3.Connection) -> None:
     Parameters
     ----------
     conn : sqlite3.Connection
+        The connection that runs the migration scripts.
     """
     for name, (n_args, fn) in SQL_FUNCTIONS.items():
         conn.create_function(name, n_args, fn, deterministic=True)

@@ -25,11 +25,31 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 class StoreLockedError(CalibInputError, sqlite3.OperationalError):
-    """Another connection held the store's lock for longer than the wait allowed."""
+    """Another connection held the store's lock for longer than the wait allowed.
+
+    Parameters
+    ----------
+    message : str
+        What happened, without the location.
+    path : str, optional
+        The store's file.
+    line : int, optional
+        Unused (the :class:`~calib.errors.CalibInputError` signature).
+    """
 
 
 class StoreDamagedError(CalibInputError, sqlite3.DatabaseError):
-    """The store's file is damaged (a malformed page) or cannot be used as a database."""
+    """The store's file is damaged (a malformed page) or cannot be used as a database.
+
+    Parameters
+    ----------
+    message : str
+        What happened, without the location.
+    path : str, optional
+        The store's file.
+    line : int, optional
+        Unused (the :class:`~calib.errors.CalibInputError` signature).
+    """
 
 
 @contextlib.contextmanager
@@ -80,7 +100,18 @@ def store_errors(path: str, timeout_s: float) -> Iterator[None]:
 
 
 def translated(method: F) -> F:
-    """Decorate a method of an object with ``path`` and ``timeout_s``: :func:`store_errors`."""
+    """Decorate a method of an object with ``path`` and ``timeout_s``: :func:`store_errors`.
+
+    Parameters
+    ----------
+    method : callable
+        A method of :class:`~calib.history.reading.HistoryReader` or its subclass.
+
+    Returns
+    -------
+    callable
+        The method, its SQLite errors translated.
+    """
 
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
