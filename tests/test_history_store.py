@@ -460,6 +460,7 @@ def test_wear_scenario_reduced_records_give_the_decisions_of_full_precision(tmp_
     with open_store(tmp_path / "wear.sqlite") as store:
         for k in (2, 4):
             got = compare_change_statistics(store, "GE A4", full, baseline=k)
+            print(f"wear scenario, baseline {k}: {got}")  # shown with pytest -s
             assert got["flags"] > 0
         flags = store.flag_changes("GE A4", baseline=2)
     assert [(f.session_id, f.parameter, f.freq_hz) for f in flags] == [

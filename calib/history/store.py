@@ -29,7 +29,7 @@ What a session adds is what the change tests need: the static estimates, stds
 and covariance, the exact ``calbench-result/1`` record (deflated), and the
 parameter spectra at the precision of the measurement
 (:mod:`calib.history.encoding`). Raw data (FRF files) are referenced by
-SHA-256 (:class:`~calib.history.records.RawFile`), not copied.
+SHA-256 (:class:`~calib.history.raw.RawFile`), not copied.
 """
 
 from __future__ import annotations
@@ -285,7 +285,15 @@ class HistoryStore(HistoryReader):
             )
 
 
-def _checked_inputs(robot, taken_at, result_record, spectra, settings, label, raw_files):
+def _checked_inputs(
+    robot: RobotModel | RobotInfo,
+    taken_at: datetime | str,
+    result_record: Mapping[str, Any] | None,
+    spectra: Iterable[ParameterSpectrum] | Mapping[str, ParameterSpectrum] | None,
+    settings: Mapping[str, Any] | None,
+    label: str | None,
+    raw_files: Sequence[RawFile],
+) -> tuple[RobotInfo, datetime, list[ParameterSpectrum], str, list[RawFile]]:
     """The input checks of :meth:`HistoryStore.record_session` that need no store."""
     info = robot_info(robot)
     t = as_utc(taken_at)
