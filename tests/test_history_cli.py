@@ -263,14 +263,14 @@ def test_a_locked_store_waits_then_fails_with_one_line(tmp_path, capsys, record_
         ((*record, "--wait", "0.5"), WRITER),
         (("list", db, "GE A4", "--wait", "0.5"), EXCLUSIVE),
     ):
-        holder = _locked(db, lock, 3.0)
+        holder = _locked(db, lock, 2.0)
         t0 = time.monotonic()
         err = assert_one_line_error(
             run(capsys, *argv), str(db), "locked", "waiting 0.5 s", "--wait"
         )
         waited = time.monotonic() - t0
         holder.join()
-        assert 0.5 <= waited < 2.9, (waited, err)  # it waited as long as asked, not longer
+        assert 0.5 <= waited < 1.9, (waited, err)  # it waited as long as asked, not longer
     with open_store(db) as store:
         assert len(store.sessions("GE A4")) == 1  # nothing of the refused record
 
@@ -301,7 +301,7 @@ def test_the_wait_is_documented_and_checked(capsys):
 def test_the_lock_error_is_still_an_sqlite_operational_error(tmp_path, record_file):
     db = tmp_path / "h.sqlite"
     make_store(db, record_file, n=1)
-    holder = _locked(db, WRITER, 2.0)
+    holder = _locked(db, WRITER, 0.8)
     try:
         with open_store(db, timeout_s=0.2) as store, pytest.raises(StoreLockedError) as e:
             store.record_session(
