@@ -466,3 +466,22 @@ def test_wear_scenario_reduced_records_give_the_decisions_of_full_precision(tmp_
     assert [(f.session_id, f.parameter, f.freq_hz) for f in flags] == [
         (f.session_id, f.parameter, f.freq_hz) for f in result.flags
     ]
+
+
+def test_spectra_beyond_the_quantized_range_are_kept_exactly(tmp_path, a4):
+    """More than 2**21 standard errors from zero, or a std outside float32: encoding f8."""
+    model, _rec = a4
+    info = RobotInfo.from_model(model)
+    f = np.arange(1.0, 11.0)
+    ordinary = ParameterSpectrum("a2", f, np.full(10, 1.0 + 1j), np.full(10, 0.01), "m/N")
+    precise = ParameterSpectrum("b2", f, np.full(10, 1.0 + 1j), np.full(10, 2.0**-22), "m/N")
+    tiny = ParameterSpectrum("c2", f, np.full(10, 1e-42 + 0j), np.full(10, 1e-40), "m/N")
+    with open_store(tmp_path / "h.sqlite") as store:
+        sid = store.record_session(info, taken_at=T0, spectra=[ordinary, precise, tiny])
+        enc = dict(store._conn.execute("SELECT name, encoding FROM spectra").fetchall())
+        assert enc == {"a2": f"q{QUANTUM_BITS}", "b2": "f8", "c2": "f8"}
+        got = store.spectra(sid)
+        assert_at_measurement_precision(got["a2"], ordinary)
+        for sp in (precise, tiny):
+            assert np.array_equal(got[sp.name].value, sp.value)
+            assert np.array_equal(got[sp.name].std, sp.std)
