@@ -46,6 +46,7 @@ from bench.vibration.session import (
     SessionDecomposition,
     agreement,
     decompose_session,
+    frf_path,
     parameter_spectra,
     vibration_session,
 )
@@ -312,7 +313,8 @@ def run_all(
     modal = _modal_stage(out / "modal.json", truth, seed, exc, resume)
     entry = None
     if history is not None:
-        entry = _record_history(history, final, static.final_record, sel, seed)
+        raw = [frf_path(out / "vibration", "posture", k) for k in postures]
+        entry = _record_history(history, final, static.final_record, sel, seed, raw)
     write_tables(out, final, static.final_record, sel)
     summary = {
         "format": "calbench-run/1",
@@ -389,9 +391,13 @@ def _record_history(
     record: Mapping[str, Any],
     session: SessionDecomposition,
     seed: int,
+    raw: list[Path],
 ) -> HistoryEntry:
-    """Record this session (static estimates with covariance, parameter spectra)."""
-    from calib.history import open_store
+    """Record this session (static estimates with covariance, parameter spectra).
+
+    The FRF files of its postures are referenced by SHA-256, not stored.
+    """
+    from calib.history import RawFile, open_store
 
     taken = datetime.now(UTC).replace(microsecond=0)
     with open_store(path) as store:
@@ -403,6 +409,7 @@ def _record_history(
             settings={"seed": seed},
             label=f"calbench run, seed {seed}",
             code_version=code_version(),
+            raw_files=[RawFile.of(p) for p in raw],
         )
         n = len(store.sessions(model))
         flags = tuple(f.describe() for f in store.flag_changes(model)) if n > 1 else ()

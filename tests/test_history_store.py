@@ -208,6 +208,11 @@ def test_size_per_session_of_a_real_calbench_run_matches_the_readme(tmp_path):
         (info,) = s.robots()
         (ses,) = s.sessions(info.name)
         rec, spectra = s.result_record(ses.id), list(s.spectra(ses.id).values())
+        raw = s.raw_files(ses.id)
+    # the run's FRF files are referenced by content, not stored
+    frf = sorted((tmp_path / "run" / "vibration").glob("posture-*.npz"))
+    assert [r.name for r in raw] == [p.name for p in frf] and len(raw) == 12
+    assert all(r.matches() for r in raw)
     # the first session's spectra at full precision are gone; the reduced ones, recorded
     # again, round to themselves: the size is that of a fresh session
     sessions = [
@@ -228,6 +233,7 @@ def test_size_per_session_of_a_real_calbench_run_matches_the_readme(tmp_path):
                     spectra=sp,
                     settings=settings,
                     label=label,
+                    raw_files=raw,
                 )
 
     def v2(path, n):
@@ -237,6 +243,7 @@ def test_size_per_session_of_a_real_calbench_run_matches_the_readme(tmp_path):
 
     new = per_session_bytes(tmp_path / "v3.sqlite", v3, 10) / 1000
     old = per_session_bytes(tmp_path / "v2.sqlite", v2, 10) / 1000
+    print(f"calbench run session: {new:.1f} kB (version 2: {old:.1f} kB)")  # pytest -s
     text = readme_store_text()
     m = README_SIZE.search(text)
     assert m

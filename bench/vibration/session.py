@@ -40,6 +40,7 @@ __all__ = [
     "SessionDecomposition",
     "agreement",
     "decompose_session",
+    "frf_path",
     "measure_posture",
     "parameter_spectra",
     "spectrum_unit",
@@ -283,6 +284,25 @@ def measure_posture(
     )
 
 
+def frf_path(folder: str | Path, tag: str, posture: int) -> Path:
+    """The FRF file of a posture's test in a session's folder: ``<tag>-<posture:02d>.npz``.
+
+    Parameters
+    ----------
+    folder : str or Path
+    tag : str
+    posture : int
+        Static plan posture number (1-based).
+
+    Returns
+    -------
+    Path
+        The raw data a history record references by content
+        (:class:`calib.history.RawFile`).
+    """
+    return Path(folder) / f"{tag}-{posture:02d}.npz"
+
+
 def vibration_session(
     robot: RobotModel,
     static_model: RobotModel,
@@ -323,7 +343,7 @@ def vibration_session(
     for k in postures:
         if progress:
             progress(f"{tag} {k}")
-        path = None if folder is None else Path(folder) / f"{tag}-{k:02d}.npz"
+        path = None if folder is None else frf_path(folder, tag, k)
         out.append(
             measure_posture(
                 robot,
