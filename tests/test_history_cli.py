@@ -287,14 +287,11 @@ def test_a_lock_released_within_the_wait_lets_the_command_through(tmp_path, caps
 
 def test_the_wait_is_documented_and_checked(capsys):
     assert DEFAULT_WAIT_S == 60.0
-    with pytest.raises(SystemExit):
-        calbench(["history", "list", "--help"])
+    assert calbench(["history", "list", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "--wait SECONDS" in text and "(default 60)" in text
     for bad in ("-1", "nan", "inf", "x"):
-        with pytest.raises(SystemExit) as e:
-            calbench(["history", "list", "h.sqlite", "GE A4", "--wait", bad])
-        assert e.value.code == 2
+        assert calbench(["history", "list", "h.sqlite", "GE A4", "--wait", bad]) == 2
         assert "--wait: expected seconds >= 0" in capsys.readouterr().err
 
 
