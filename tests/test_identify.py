@@ -247,11 +247,16 @@ def test_weights_remove_a_bad_point():
     w[5] = 0.0
     zero = MeasurementSet(data.posture, data.site, data.readings, pos, weight=w)
     clean = MeasurementSet(data.posture, data.site, data.readings, data.position, weight=w)
-    r_bad = identify(nominal, bad)
+    # least squares over every point (keep_outliers: the default would leave point 5 out)
+    r_bad = identify(nominal, bad, keep_outliers=True)
     r_zero = identify(nominal, zero)
     r_clean = identify(nominal, clean)
     assert r_bad.statistics.ssq > 10 * r_zero.statistics.ssq
     assert np.allclose(r_zero.model.vector(), r_clean.model.vector(), atol=1e-12)
+    # the safe default finds and leaves out the bad point: the zero-weight estimate
+    r_default = identify(nominal, bad)
+    assert [o.point for o in r_default.excluded] == [5]
+    assert np.allclose(r_default.model.vector(), r_zero.model.vector(), atol=1e-12)
 
 
 def test_robust_loss_resists_and_flags_gross_errors():
@@ -262,7 +267,7 @@ def test_robust_loss_resists_and_flags_gross_errors():
     dirty = MeasurementSet(data.posture, data.site, data.readings, pos)
     clean = identify(nominal, data)
     base = clean.estimated
-    lin = identify(nominal, dirty, params=base)
+    lin = identify(nominal, dirty, params=base, keep_outliers=True)  # plain least squares
     flagged = {o.point for o in lin.outliers}
     assert set(bad_points) <= flagged  # they do not pass unnoticed
     for loss in ("huber", "cauchy"):

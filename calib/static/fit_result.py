@@ -16,8 +16,10 @@ import numpy as np
 
 from calib.kinematics.model import RobotModel
 from calib.static.identifiability import IdentifiabilityReport, analyze, format_combination
+from calib.static.determined import Determination
 from calib.static.marquardt import IterationLog, MarquardtResult, Status
-from calib.static.noise import Weighting
+from calib.static.noise import NoiseModel, Weighting
+from calib.static.outliers import robust_row_scales
 from calib.static.residuals import Problem
 from calib.static.sites import site_verdicts
 from calib.static.statistics import (
@@ -32,6 +34,11 @@ __all__ = ["CalibrationResult", "Combination", "NoiseCheck", "Outlier", "assembl
 
 #: the thesis reads more iterations than this as a malfunction or data error
 THESIS_ITERATION_LIMIT = 6
+#: residuals this many times the declared noise (s of the whitened residuals) are reported
+NOISE_RATIO_LIMIT = 3.0
+#: without a declaration: position residuals above this share of the measured positions'
+#: spread mean the model does not describe the data (a calibrated arm reaches ~1e-4)
+SPREAD_RATIO_LIMIT = 0.01
 
 
 @dataclass(frozen=True)
@@ -145,7 +152,9 @@ class CalibrationResult:
     outlier_threshold : float
         Two-sided Bonferroni bound on ``|studentized|`` (5 % family-wise).
     outliers : tuple of Outlier
-        Calibration points whose studentized residual exceeds the bound.
+        Calibration points whose studentized residual (robust scale) exceeds
+        the bound, the excluded ones included; ``point`` indexes the data
+        given to ``identify``.
     jacobian_method, loss : str
         ``exact`` or ``numeric``; ``linear``, ``huber`` or ``cauchy``.
     robust_weights : array, shape (n_res,)
@@ -158,6 +167,16 @@ class CalibrationResult:
         Conditioning and convergence warnings; verdicts on estimated sites.
     noise_check : NoiseCheck, optional
         Present when a noise was declared (whitened fit).
+    excluded : tuple of Outlier
+        Points left out of the fit as gross outliers (``point`` indexes the
+        data given to ``identify``; ``t`` against the final fit, by prediction error).
+    determined : Determination, optional
+        How many parameters the data determine, against the model's structure,
+        and which are fixed at their initial values and why.
+    alerts : tuple of str
+        The warnings a user must not miss (excluded points, data that determine
+        fewer parameters than the structure allows, residuals many times the
+        noise); also in ``warnings``. The command line repeats them on stderr.
     """
 
     problem: Problem
@@ -184,6 +203,9 @@ class CalibrationResult:
     warnings: tuple[str, ...] = field(default=())
     site_notes: tuple[str, ...] = field(default=())
     noise_check: NoiseCheck | None = None
+    excluded: tuple[Outlier, ...] = field(default=())
+    determined: Determination | None = None
+    alerts: tuple[str, ...] = field(default=())
 
     @property
     def converged(self) -> bool:
@@ -267,21 +289,6 @@ class CalibrationResult:
         return c
 
 
-def _row_scales(problem: Problem, Y: np.ndarray, dof: int) -> np.ndarray:
-    """Residual scale of each row: position and attitude rows separately.
-
-    Unless the attitude weight balances them, position and attitude residuals
-    have different spreads; one pooled scale would flag the wider kind.
-    Each kind's SSQ is shared out over its rows' part of the degrees of freedom.
-    """
-    pos = problem.rows.is_position
-    share = dof / len(Y)
-    n_r, n_phi = int(pos.sum()), int((~pos).sum())
-    s_r = np.sqrt(Y[pos] @ Y[pos] / (n_r * share)) if n_r else 0.0
-    s_phi = np.sqrt(Y[~pos] @ Y[~pos] / (n_phi * share)) if n_phi else 0.0
-    return np.where(pos, s_r, s_phi)
-
-
 def assemble_result(
     problem: Problem,
     model0: RobotModel,
@@ -298,6 +305,11 @@ def assemble_result(
     ssq_floor: float,
     base_report: IdentifiabilityReport | None,
     note: str,
+    excluded: tuple[Outlier, ...] = (),
+    screening=None,
+    determined: Determination | None = None,
+    noise: NoiseModel | None = None,
+    point_index: np.ndarray | None = None,
 ) -> CalibrationResult:
     """Statistics, covariance, outliers and combinations at Marquardt's solution.
 
@@ -329,6 +341,18 @@ def assemble_result(
         The automatic base selection's analysis.
     note : str
         The selection note.
+    excluded : tuple of Outlier
+        Points left out as gross outliers (labels from the full data).
+    screening : Screening, optional
+        The outlier screen (:func:`calib.static.fitting.screen`), for its
+        reason to keep flagged points.
+    determined : Determination, optional
+        What the data determine (:func:`calib.static.determined.determination`).
+    noise : NoiseModel, optional
+        The declared noise (for the message comparing residuals with it).
+    point_index : array of int, shape (n_points,), optional
+        Index of each of ``problem``'s points in the data given to ``identify``
+        (when points were excluded); default ``arange``.
 
     Returns
     -------
@@ -358,17 +382,19 @@ def assemble_result(
         Yp = plain(Y_raw)
         chi2 = float(Yp @ Yp)
         noise_check = NoiseCheck(chi2, stats_.dof, float(sp_stats.chi2.sf(chi2, stats_.dof)))
-    # outliers: residuals without robust down-weighting against the fit's scale
+    # outliers: residuals without robust down-weighting against a robust scale, which
+    # the outliers cannot inflate (no masking)
     if stats_.dof > 0 and not exact:
-        if plain.whitened:
-            t = studentized_residuals(plain(Y_raw), Xw, stats_.s, rtol)
-        else:
-            Y_rows = Y_raw * np.sqrt(problem.row_weights)
-            t = studentized_residuals(Y_rows, Xw, _row_scales(problem, Y_rows, stats_.dof), rtol)
+        Yp = plain(Y_raw)
+        scale = robust_row_scales(
+            Yp, problem.rows.is_position, stats_.dof, whitened=plain.whitened
+        )
+        t = studentized_residuals(Yp, Xw, scale, rtol)
     else:  # rounding noise only: nothing to studentize against
         t = np.zeros_like(Yw)
     thr = outlier_threshold(len(t), alpha)
-    outliers = _outliers(problem, t, thr)
+    kept_flags = _outliers(problem, t, thr, point_index)
+    outliers = tuple(sorted(excluded + kept_flags, key=lambda o: -o.t))
     status = sol.status
     message = status.value
     warnings = []
@@ -383,16 +409,18 @@ def assemble_result(
             f"converged only after {len(logs) - 1} iterations (the thesis expects 3-4 and reads "
             f"more than {THESIS_ITERATION_LIMIT} as a malfunction or a data error)"
         )
-    if outliers:
+    if kept_flags:
         warnings.append(
-            f"{len(outliers)} calibration point(s) with |t| > {thr:.2f} (family-wise false-alarm "
-            f"rate {alpha:g}): " + "; ".join(o.label for o in outliers[:10])
+            f"{len(kept_flags)} calibration point(s) with |t| > {thr:.2f} (family-wise "
+            f"false-alarm rate {alpha:g}): " + "; ".join(o.label for o in kept_flags[:10])
         )
     if rep.rank < len(est):
         warnings.append(
             f"{len(est) - rep.rank} redundant direction(s) among the estimated parameters: "
             "they were left at their minimum-norm values and have no standard error"
         )
+    alerts = _alerts(problem, stats_, noise_check, noise, excluded, screening, determined)
+    warnings += alerts
     res = CalibrationResult(
         problem=problem,
         initial_model=model0,
@@ -418,9 +446,49 @@ def assemble_result(
         warnings=tuple(warnings),
         site_notes=tuple(site_verdicts(rep, model)),
         noise_check=noise_check,
+        excluded=excluded,
+        determined=determined,
+        alerts=tuple(alerts),
     )
     object.__setattr__(res, "_X", Xw)
     return res
+
+
+def _alerts(problem, st, noise_check, noise, excluded, screening, determined) -> list[str]:
+    """The warnings the command line repeats on stderr (CalibrationResult.alerts)."""
+    out = []
+    if excluded:
+        thr = screening.threshold if screening is not None else float("nan")
+        out.append(
+            f"{len(excluded)} gross outlier(s) left out of the fit (|t| > {thr:.2f} against a "
+            "robust scale; keep_outliers / --keep-outliers keeps them): "
+            + "; ".join(f"{o.label} |t| = {o.t:.1f}" for o in excluded[:20])
+            + (f"; and {len(excluded) - 20} more" if len(excluded) > 20 else "")
+        )
+    if screening is not None and screening.kept_reason:
+        out.append(f"outliers not excluded: {screening.kept_reason}")
+    if determined is not None and determined.warning():
+        out.append(str(determined.warning()))
+    if noise_check is not None and st.dof > 0:
+        ratio = float(np.sqrt(noise_check.chi2 / noise_check.dof))
+        if ratio > NOISE_RATIO_LIMIT:
+            out.append(
+                f"the residuals are {ratio:.3g} times the declared noise (chi2 "
+                f"{noise_check.chi2:.4g} on {noise_check.dof} degrees of freedom): the model, "
+                "the data or the noise declaration is wrong"
+            )
+    elif noise is None and st.n_position_rows and np.isfinite(st.sigma_r):
+        pos = problem.data.position[problem.data.has_position]
+        spread = float(np.sqrt(np.mean(np.sum((pos - pos.mean(axis=0)) ** 2, axis=1))))
+        if spread > 0 and st.sigma_r > SPREAD_RATIO_LIMIT * spread:
+            L, unit = problem.model.length_factor, problem.model.length_unit
+            out.append(
+                f"the position residuals (sigma_r {st.sigma_r / L:.4g} {unit}) are "
+                f"{st.sigma_r / spread:.1%} of the spread of the measured positions "
+                f"({spread / L:.4g} {unit} RMS): the model does not describe the data (swapped or "
+                "mislabelled columns, wrong units, wrong sites?)"
+            )
+    return out
 
 
 def _combinations(rep, model, est, cov) -> tuple[Combination, ...]:
@@ -453,13 +521,19 @@ def _point_scores(problem: Problem, t: np.ndarray) -> np.ndarray:
     return score
 
 
-def _outliers(problem: Problem, t: np.ndarray, thr: float) -> tuple[Outlier, ...]:
+def _outliers(problem: Problem, t: np.ndarray, thr: float, index=None) -> tuple[Outlier, ...]:
     score = _point_scores(problem, t)
     order = np.argsort(-score)
     d = problem.data
+    index = np.arange(len(d)) if index is None else index
     return tuple(
         Outlier(
-            int(i), d.posture[i], d.site[i], int(d.lines[i]), float(score[i]), d.point_label(int(i))
+            int(index[i]),
+            d.posture[i],
+            d.site[i],
+            int(d.lines[i]),
+            float(score[i]),
+            d.point_label(int(i)),
         )
         for i in order
         if score[i] > thr

@@ -14,6 +14,7 @@ Everything is SI; the thesis' file-unit sums of squares are
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -28,9 +29,12 @@ from calib.static.fit_result import (
     Outlier,
     assemble_result,
 )
-from calib.static.marquardt import IterationLog, MarquardtResult, marquardt
+from calib.static.determined import Determination, determination
+from calib.static.fitting import Fitter, check_options, exclude, screen, ssq_floor
+from calib.static.identifiability import analyze
+from calib.static.marquardt import IterationLog
 from calib.static.measurements import MeasurementSet
-from calib.static.noise import NoiseModel, Weighting, fit_weighting
+from calib.static.noise import NoiseModel, fit_weighting
 from calib.static.residuals import Problem
 from calib.static.selection import parse_selection
 
@@ -45,19 +49,6 @@ __all__ = [
 ]
 
 LOSSES = ("linear", "huber", "cauchy")
-#: tuning constants giving 95 % efficiency at the Gaussian
-_LOSS_C = {"huber": 1.345, "cauchy": 2.385}
-
-
-def _robust_weights(r: np.ndarray, loss: str) -> np.ndarray:
-    """IRLS weights ``psi(u) / u`` with ``u = r / (c * scale)``, MAD scale."""
-    scale = 1.4826 * np.median(np.abs(r))
-    if scale <= 0:
-        return np.ones_like(r)
-    u = np.abs(r) / (_LOSS_C[loss] * scale)
-    if loss == "huber":
-        return np.minimum(1.0, 1.0 / np.maximum(u, 1e-300))
-    return 1.0 / (1.0 + u**2)
 
 
 def _check_selection(selection: BaseSelection, probe: Problem, whitened: bool) -> None:
@@ -108,6 +99,7 @@ def identify(
     xtol: float = 1e-10,
     rank_rtol: float = 1e-8,
     outlier_alpha: float = 0.05,
+    keep_outliers: bool = False,
     callback: Callable[[IterationLog], None] | None = None,
 ) -> CalibrationResult:
     """Identify kinematic parameters (thesis section 2.3.2).
@@ -153,7 +145,13 @@ def identify(
     rank_rtol : float
         Relative singular-value threshold for rank and redundancy.
     outlier_alpha : float
-        Family-wise false-alarm rate of the outlier flags.
+        Family-wise false-alarm rate of the outlier flags (robust scale,
+        :mod:`calib.static.outliers`).
+    keep_outliers : bool
+        ``False`` (default): points flagged as gross outliers are left out and
+        the fit repeated without them (:mod:`calib.static.fitting`; they are
+        listed in ``CalibrationResult.excluded``). ``True``: every point stays
+        in the fit, flagged points are only reported.
     callback : callable, optional
         Receives each accepted :class:`IterationLog` (SI objective) as it is
         accepted (progress display).
@@ -161,6 +159,12 @@ def identify(
     Returns
     -------
     CalibrationResult
+
+    Raises
+    ------
+    CalibInputError
+        For bad options or data, for data that determine no parameter or
+        leave no degree of freedom, and for residuals that overflow.
     """
     if loss not in LOSSES:
         raise CalibInputError(f"loss: expected one of {', '.join(LOSSES)}, got {loss!r}")
@@ -182,6 +186,7 @@ def identify(
         raise CalibInputError(str(e)) from None
     base_report = None
     note = ""
+    check_options(rank_rtol, outlier_alpha)
     if params is None:
         params = select_from_problem(probe, plain, jacobian, rank_rtol)
     if isinstance(params, BaseSelection):
@@ -203,78 +208,79 @@ def identify(
             f"give {problem.n_residuals} residuals ({rows} per posture), more than {m} are needed "
             f"(thesis 2.3.1: more than m/6 postures when all six pose quantities are measured)"
         )
-    # SI residuals are the thesis' file-unit ones times L (weighted least squares) or
-    # the same (whitened): the absolute tolerances scale with them
-    scale = 1.0 if noise is not None else model.length_factor
-
-    def run(apply: Weighting, x0: np.ndarray) -> MarquardtResult:
-        def fun(x):
-            Y, X = problem.evaluate(x, jacobian)
-            return apply(Y), apply(X)
-
-        return marquardt(
-            fun,
-            x0,
-            residual=lambda x: apply(problem.residuals(x)),
-            max_iter=max_iter,
-            ftol=ftol,
-            xtol=xtol,
-            ssq_floor=_ssq_floor(problem, apply),
-            rtol=rank_rtol,
-            callback=callback,
-            residual_scale=scale,
-        )
-
-    sol = run(plain, problem.initial())
-    logs = list(sol.iterations)
-    if noise is not None and sol.status.converged:
-        # the joint derivatives in the noise covariance, taken at the solution
-        plain = fit_weighting(problem, sol.x, noise)
-        sol = run(plain, sol.x)
-        logs += [_renumber(lg, len(logs)) for lg in sol.iterations[1:]]
-    apply = plain
-    w_rob = np.ones(problem.n_residuals)
-    if loss != "linear":
-        for _ in range(20):
-            w_new = _robust_weights(plain(problem.residuals(sol.x)), loss)
-            apply = plain.with_robust(np.sqrt(w_new))
-            sol = run(apply, sol.x)
-            logs += [_renumber(lg, len(logs)) for lg in sol.iterations[1:]]
-            done = np.max(np.abs(w_new - w_rob)) < 1e-6
-            w_rob = w_new
-            if done:
-                break
+    determined = _determination(probe, problem, params, rank_rtol)
+    _check_determined(problem, determined)
+    fit = Fitter(problem, noise, jacobian, loss, max_iter, ftol, xtol, rank_rtol, callback)
+    first = fit(problem, problem.initial())
+    final, excluded, screened = first, (), None
+    if not keep_outliers and first.sol.status.converged:
+        screened = screen(fit, first, outlier_alpha)
+        if screened.excluded.any():
+            final, excluded, why = exclude(fit, first, screened, outlier_alpha)
+            if why:
+                screened = replace(screened, kept_reason=why)
+            elif final is not first:  # the whole story: the first fit's iterations, then the refit's
+                logs = first.logs + tuple(
+                    IterationLog(len(first.logs) + k, lg.x, lg.ssq, lg.lam, lg.step, lg.evaluations)
+                    for k, lg in enumerate(final.logs[1:])
+                )
+                final = replace(final, logs=logs)
     return assemble_result(
-        problem,
+        final.problem,
         model,
-        sol,
-        tuple(logs),
-        apply,
-        plain,
-        w_rob,
+        final.sol,
+        final.logs,
+        final.apply,
+        final.plain,
+        final.w_rob,
         jacobian=jacobian,
         loss=loss,
         rtol=rank_rtol,
         alpha=outlier_alpha,
-        ssq_floor=_ssq_floor(problem, apply),
+        ssq_floor=ssq_floor(final.problem, final.apply),
         base_report=base_report,
         note=note,
+        excluded=tuple(_point(probe.data, i, t) for i, t in excluded),
+        screening=screened,
+        determined=determined,
+        noise=noise,
+        point_index=np.flatnonzero(~np.isin(np.arange(len(probe.data)), [i for i, _ in excluded])),
     )
 
 
-def _renumber(log: IterationLog, offset: int) -> IterationLog:
-    return IterationLog(offset, log.x, log.ssq, log.lam, log.step, log.evaluations)
+def _point(d: MeasurementSet, i: int, t: float) -> Outlier:
+    return Outlier(i, d.posture[i], d.site[i], int(d.lines[i]), t, d.point_label(i))
 
 
-def _ssq_floor(problem: Problem, apply: Weighting) -> float:
-    """SSQ that rounding alone produces: the fit is exact below it.
+def _check_determined(problem: Problem, determined: Determination) -> None:
+    """No parameter determined, or no degree of freedom left: an input error."""
+    src = problem.data.source
+    if determined.rank == 0:
+        raise CalibInputError(
+            f"{src}: the data determine no parameter (the weighted Jacobian is zero: all "
+            "weights zero, or a declared noise so large that no measurement counts)"
+        )
+    rows = int(np.count_nonzero(problem.row_weights > 0))
+    if rows <= determined.rank:
+        raise CalibInputError(
+            f"{src}: no degrees of freedom left: {rows} residuals of nonzero weight for "
+            f"{determined.rank} determined parameter directions ({problem.n_postures} postures); "
+            "the fit would reproduce the data exactly and say nothing about its errors: "
+            "measure more postures"
+        )
 
-    The rounding of the larger of one file length unit and the largest
-    measured coordinate, on every position row [m]; the same number of
-    radians on attitude rows.
-    """
-    L = problem.model.length_factor
-    scale = max(1.0, float(np.nanmax(np.abs(problem.data.position), initial=0.0)) / L)
-    unit = np.where(problem.rows.is_position, L, 1.0)
-    e = apply(unit * (100.0 * np.finfo(float).eps * scale))
-    return float(e @ e)
+
+def _determination(probe: Problem, problem: Problem, params, rtol: float):
+    """What the data determine among the candidates (automatic base set or the selection)."""
+    if isinstance(params, BaseSelection):
+        cand = probe.with_estimate(params.candidates)
+        return determination(cand, params.report, params.indices, rtol)
+    X = problem.jacobian(problem.initial())
+    names = tuple(problem.model.parameters[i].name for i in problem.estimate)
+    rep = analyze(
+        X * np.sqrt(problem.row_weights)[:, None],
+        names,
+        unit_factors=problem.model.unit_factors()[list(problem.estimate)],
+        rtol=rtol,
+    )
+    return determination(problem, rep, problem.estimate, rtol)

@@ -1,0 +1,243 @@
+"""How many parameters the data determine, against what the model's structure allows.
+
+The A4's vertical parallel axes make 15 of its 38 parameters redundant
+whatever the postures (thesis 2.3.5.3): that is the structure. Data can
+determine fewer still: one or two postures, twelve identical ones, points
+of weight zero. Then the fit converges, to a model that reproduces the
+calibration points and nothing else (a held-out error of 0.67 in where the
+full data give 0.0018 in). :func:`determination` compares the rank the data
+give with the rank of the same candidates, sites, measured quantities and
+weighting form at generic postures (a seeded random draw of joint values:
+revolute joints over a full turn, prismatic ones over the data's stroke),
+and says which parameters are fixed at their initial values and why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.static.identifiability import IdentifiabilityReport, analyze
+from calib.static.measurements import MeasurementSet
+from calib.static.residuals import Problem
+
+__all__ = ["Determination", "FixedGroup", "determination", "structural_report"]
+
+#: postures of the generic draw (per candidate parameter, at least this many in all)
+GENERIC_POSTURES = 40
+
+
+@dataclass(frozen=True)
+class FixedGroup:
+    """Parameters left at their initial values, with the reason.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The fixed parameters.
+    reason : str
+        Why, in words.
+    structural : bool
+        True when no postures could determine them (the model's structure),
+        False when these data fail to (other postures would).
+    """
+
+    names: tuple[str, ...]
+    reason: str
+    structural: bool
+
+
+@dataclass(frozen=True)
+class Determination:
+    """What the data determine, against the model and its structure.
+
+    Attributes
+    ----------
+    n_model : int
+        Parameters of the model.
+    n_candidates : int
+        Parameters offered to the identification.
+    rank : int
+        Directions the data determine among the candidates.
+    structural_rank : int or None
+        The same at generic postures (None when it cannot be computed).
+    estimated : int
+        Parameters estimated.
+    fixed : tuple of FixedGroup
+        Parameters held at their initial values and why.
+    """
+
+    n_model: int
+    n_candidates: int
+    rank: int
+    structural_rank: int | None
+    estimated: int
+    fixed: tuple[FixedGroup, ...]
+
+    @property
+    def deficient(self) -> bool:
+        """True when the data determine fewer directions than the structure allows."""
+        return self.structural_rank is not None and self.rank < self.structural_rank
+
+    def warning(self) -> str | None:
+        """The deficiency in one sentence, or None.
+
+        Returns
+        -------
+        str or None
+        """
+        if not self.deficient:
+            return None
+        data_fixed = sorted({n for g in self.fixed if not g.structural for n in g.names})
+        return (
+            f"the data determine only {self.rank} of the {self.structural_rank} parameter "
+            f"directions that the model's structure allows ({self.n_model} parameters): too few, "
+            "too similar or zero-weight postures; fixed at their initial values although other "
+            "postures would determine them: " + (", ".join(data_fixed) or "none")
+        )
+
+    def to_json(self) -> dict:
+        """Plain values for RESULT.json.
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "model_parameters": self.n_model,
+            "candidates": self.n_candidates,
+            "rank": self.rank,
+            "structural_rank": self.structural_rank,
+            "estimated": self.estimated,
+            "deficient": self.deficient,
+            "fixed": [
+                {"names": list(g.names), "reason": g.reason, "structural": g.structural}
+                for g in self.fixed
+            ],
+        }
+
+
+def _generic_readings(problem: Problem, n: int) -> np.ndarray | None:
+    """Readings of ``n`` seeded random postures, or None when they cannot be made."""
+    model = problem.model
+    rng = np.random.default_rng(0)
+    theta_data = model.joint_values(problem.data.readings)
+    theta = np.empty((n, model.n_joints))
+    for j, kind in enumerate(model.joints):
+        if kind == "R":
+            theta[:, j] = rng.uniform(-np.pi, np.pi, n)
+        else:
+            lo, hi = float(theta_data[:, j].min()), float(theta_data[:, j].max())
+            half = max(hi - lo, 0.1, abs(hi)) / 2
+            theta[:, j] = rng.uniform((lo + hi) / 2 - half, (lo + hi) / 2 + half, n)
+    with np.errstate(all="ignore"):
+        V = (theta - model.theta0) / model.k
+    return V if np.all(np.isfinite(V)) else None
+
+
+def structural_report(problem: Problem, rtol: float) -> IdentifiabilityReport | None:
+    """Identifiability of ``problem``'s estimated parameters at generic postures.
+
+    The same model, sites, measured quantities, attitude form and weight as
+    ``problem``, unit point weights, :data:`GENERIC_POSTURES` postures (or
+    more: at least twice the number of candidates).
+
+    Parameters
+    ----------
+    problem : Problem
+        Its ``estimate`` are the candidates.
+    rtol : float
+        Relative singular-value threshold.
+
+    Returns
+    -------
+    IdentifiabilityReport or None
+        None when generic readings cannot be formed (a zero transducer slope).
+    """
+    model, data = problem.model, problem.data
+    n = max(GENERIC_POSTURES, 2 * len(problem.estimate))
+    V = _generic_readings(problem, n)
+    if V is None:
+        return None
+    sites = list(dict.fromkeys(data.site))
+    has_p = {s: bool(data.has_position[np.array(data.site) == s].any()) for s in sites}
+    has_a = {s: bool(data.has_attitude[np.array(data.site) == s].any()) for s in sites}
+    k = len(sites)
+    pos = np.array([np.zeros(3) if has_p[s] else np.full(3, np.nan) for s in sites] * n)
+    att = np.array([np.zeros(3) if has_a[s] else np.full(3, np.nan) for s in sites] * n)
+    generic = MeasurementSet(
+        tuple(str(q) for q in range(n) for _ in range(k)),
+        tuple(sites) * n,
+        np.repeat(V, k, axis=0),
+        pos,
+        attitude=att,
+    )
+    gp = Problem(
+        model,
+        generic,
+        problem.estimate,
+        problem.use_position,
+        problem.use_attitude,
+        problem.attitude_form,
+        problem.attitude_weight,
+    )
+    X = gp.jacobian(gp.initial())
+    X = X * np.sqrt(gp.row_weights)[:, None]
+    if not np.all(np.isfinite(X)):
+        return None
+    names = tuple(model.parameters[i].name for i in problem.estimate)
+    return analyze(X, names, unit_factors=model.unit_factors()[list(problem.estimate)], rtol=rtol)
+
+
+def determination(
+    problem: Problem,
+    data_report: IdentifiabilityReport,
+    chosen: tuple[int, ...],
+    rtol: float,
+) -> Determination:
+    """Compare what the data determine among the candidates with the structure.
+
+    Parameters
+    ----------
+    problem : Problem
+        The candidates' problem (``estimate`` = candidates).
+    data_report : IdentifiabilityReport
+        Identifiability of the candidates on the data (the same columns).
+    chosen : tuple of int
+        Parameters estimated (indices into ``model.parameters``).
+    rtol : float
+        Relative singular-value threshold.
+
+    Returns
+    -------
+    Determination
+    """
+    model = problem.model
+    cand = problem.estimate
+    generic = structural_report(problem, rtol)
+    names = {i: model.parameters[i].name for i in range(len(model.parameters))}
+    fixed: list[FixedGroup] = []
+    outside = tuple(names[i] for i in range(len(names)) if i not in set(cand))
+    if outside:
+        fixed.append(FixedGroup(outside, "not selected for estimation (params)", False))
+    struct_redundant = set()
+    if generic is not None:
+        for g in generic.groups:
+            struct_redundant |= set(g.names)
+    chosen_set = set(chosen)
+    for g in data_report.groups:
+        dropped = tuple(n for n in g.names if model.parameter(n).index not in chosen_set)
+        if not dropped:
+            continue
+        structural = generic is not None and all(n in struct_redundant for n in dropped)
+        why = "redundant in the model's structure" if structural else "not separated by these data"
+        fixed.append(FixedGroup(dropped, f"{why}: {g.describe()}", structural))
+    return Determination(
+        n_model=len(model.parameters),
+        n_candidates=len(cand),
+        rank=data_report.rank,
+        structural_rank=None if generic is None else generic.rank,
+        estimated=len(chosen),
+        fixed=tuple(fixed),
+    )
