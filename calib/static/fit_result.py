@@ -15,8 +15,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from calib.kinematics.model import RobotModel
-from calib.static.identifiability import IdentifiabilityReport, analyze, format_combination
 from calib.static.determined import Determination
+from calib.static.identifiability import IdentifiabilityReport, analyze, format_combination
 from calib.static.marquardt import IterationLog, MarquardtResult, Status
 from calib.static.noise import NoiseModel, Weighting
 from calib.static.outliers import robust_row_scales
@@ -386,9 +386,7 @@ def assemble_result(
     # the outliers cannot inflate (no masking)
     if stats_.dof > 0 and not exact:
         Yp = plain(Y_raw)
-        scale = robust_row_scales(
-            Yp, problem.rows.is_position, stats_.dof, whitened=plain.whitened
-        )
+        scale = robust_row_scales(Yp, problem.rows.is_position, stats_.dof, whitened=plain.whitened)
         t = studentized_residuals(Yp, Xw, scale, rtol)
     else:  # rounding noise only: nothing to studentize against
         t = np.zeros_like(Yw)
@@ -458,10 +456,10 @@ def _alerts(problem, st, noise_check, noise, excluded, screening, determined) ->
     """The warnings the command line repeats on stderr (CalibrationResult.alerts)."""
     out = []
     if excluded:
-        thr = screening.threshold if screening is not None else float("nan")
+        thr = screening.gross if screening is not None else float("nan")
         out.append(
-            f"{len(excluded)} gross outlier(s) left out of the fit (|t| > {thr:.2f} against a "
-            "robust scale; keep_outliers / --keep-outliers keeps them): "
+            f"{len(excluded)} gross outlier(s) left out of the fit and the fit repeated (|t| > "
+            f"{thr:.2f} against a robust scale; --keep-outliers keeps them): "
             + "; ".join(f"{o.label} |t| = {o.t:.1f}" for o in excluded[:20])
             + (f"; and {len(excluded) - 20} more" if len(excluded) > 20 else "")
         )

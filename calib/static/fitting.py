@@ -11,14 +11,19 @@ treatment of gross outliers (docs/outliers.md):
    far above the robust one), a detection fit with Cauchy's loss from the
    least-squares solution, whose weights give gross errors no pull, and the
    flags at that fit;
-2. the flagged points are left out and the fit repeated on the rest with
-   the requested loss;
+2. the gross outliers, points beyond ``GROSS_FACTOR`` times the flag bound
+   (about 7.6 for 324 residuals: no Gaussian error reaches it, nor one of a
+   noise declared half again too small; a mistyped digit, a wrong ball or
+   a bumped probe does), are left out and the fit repeated on the rest with
+   the requested loss; points between the two bounds stay in, flagged;
 3. every point, in or out, is judged again against the refit (a point left
    out by its prediction error), until the set of excluded points stops
    changing. Clean data raise no flag, and their result is that of step 0.
 
-Nothing is excluded when more than half of the points would be (then the
-model, not the points, is wrong) or when too few residuals would remain.
+Nothing is excluded when a third or more of the points would be, when the
+excluded set does not settle, or when the points kept still spread up to
+the bound (then the model, not the points, is wrong: the residuals are
+systematic), nor when too few residuals would remain; the result says why.
 """
 
 from __future__ import annotations
@@ -56,6 +61,8 @@ __all__ = [
 LOSS_C = {"huber": 1.345, "cauchy": 2.385}
 #: rounds of exclude-refit-rejudge before the set is taken as it stands
 MAX_ROUNDS = 5
+#: a flagged point is a gross outlier, and left out, beyond this multiple of the flag bound
+GROSS_FACTOR = 2.0
 
 
 def check_options(rank_rtol: float, outlier_alpha: float) -> None:
@@ -368,7 +375,9 @@ class Screening:
     scores : array, shape (n_points,)
         ``max |t|`` of each point at the screening fit (robust scale).
     threshold : float
-        The bound on ``|t|``.
+        The flag bound on ``|t|`` (Bonferroni, family-wise rate ``alpha``).
+    gross : float
+        ``GROSS_FACTOR * threshold``: points beyond it are gross outliers.
     detection : bool
         True when a Cauchy detection fit was run (the least-squares fit was
         contaminated).
@@ -379,6 +388,7 @@ class Screening:
     excluded: np.ndarray
     scores: np.ndarray
     threshold: float
+    gross: float
     detection: bool
     kept_reason: str = ""
 
@@ -402,8 +412,9 @@ def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
     p = fitter.problem
     n_pts = len(p.data)
     thr = outlier_threshold(p.n_residuals, alpha)
+    gross = GROSS_FACTOR * thr
     if float(fit.sol.Y @ fit.sol.Y) <= ssq_floor(p, fit.apply):
-        return Screening(np.zeros(n_pts, bool), np.zeros(n_pts), thr, False)
+        return Screening(np.zeros(n_pts, bool), np.zeros(n_pts), thr, gross, False)
     all_in = np.ones(n_pts, bool)
     scores = fitter.judge(fit.sol.x, all_in)
     detection = False
@@ -417,19 +428,19 @@ def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
             det = fitter(p, fit.sol.x, loss="cauchy")
             if det.sol.status.converged:
                 scores = fitter.judge(det.sol.x, all_in)
-    flagged = scores > thr
+    flagged = scores > gross
     reason = ""
     if 3 * int(flagged.sum()) >= n_pts:
         reason = (
-            f"{int(flagged.sum())} of {n_pts} points exceed the bound, a third or more: the "
+            f"{int(flagged.sum())} of {n_pts} points are gross outliers, a third or more: the "
             "model, not the points, does not describe the data (swapped or mislabelled columns, "
             "wrong units or sites, an incomplete parameter selection?)"
         )
     elif flagged.any() and restrict(p, ~flagged).n_residuals <= len(p.estimate):
         reason = "too few residuals would remain for the estimated parameters"
     if reason:
-        return Screening(np.zeros(n_pts, bool), scores, thr, detection, reason)
-    return Screening(flagged, scores, thr, detection)
+        return Screening(np.zeros(n_pts, bool), scores, thr, gross, detection, reason)
+    return Screening(flagged, scores, thr, gross, detection)
 
 
 def exclude(fitter: Fitter, fit: Fit, screened: Screening, alpha: float):
@@ -470,7 +481,7 @@ def exclude(fitter: Fitter, fit: Fit, screened: Screening, alpha: float):
             break
         refit, used, x = candidate, out.copy(), candidate.sol.x
         scores = fitter.judge(x, ~out)
-        new = scores > screened.threshold
+        new = scores > screened.gross
         if np.array_equal(new, out):
             stable = True
             break
@@ -490,7 +501,7 @@ def exclude(fitter: Fitter, fit: Fit, screened: Screening, alpha: float):
             f"{int(used.sum())} of {len(used)} points, a third or more: the model, not the "
             "points, does not describe the data"
         )
-    elif _systematic_tail(fitter.last_t[~used[p.rows.point]], screened.threshold):
+    elif _systematic_tail(fitter.last_t[~used[p.rows.point]], screened.gross):
         reason = (
             "the points kept have too many residuals just below the bound: the residuals are "
             "systematic, not a few gross errors (an incomplete parameter selection?)"

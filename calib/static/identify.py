@@ -21,6 +21,7 @@ import numpy as np
 from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel
 from calib.static.base import BaseSelection, fit_problem, select_from_problem
+from calib.static.determined import Determination, determination
 from calib.static.fit_result import (
     THESIS_ITERATION_LIMIT,
     CalibrationResult,
@@ -29,7 +30,6 @@ from calib.static.fit_result import (
     Outlier,
     assemble_result,
 )
-from calib.static.determined import Determination, determination
 from calib.static.fitting import Fitter, check_options, exclude, screen, ssq_floor
 from calib.static.identifiability import analyze
 from calib.static.marquardt import IterationLog
@@ -219,7 +219,9 @@ def identify(
             final, excluded, why = exclude(fit, first, screened, outlier_alpha)
             if why:
                 screened = replace(screened, kept_reason=why)
-            elif final is not first:  # the whole story: the first fit's iterations, then the refit's
+            elif (
+                final is not first
+            ):  # the whole story: the first fit's iterations, then the refit's
                 logs = first.logs + tuple(
                     IterationLog(len(first.logs) + k, lg.x, lg.ssq, lg.lam, lg.step, lg.evaluations)
                     for k, lg in enumerate(final.logs[1:])
