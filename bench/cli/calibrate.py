@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -139,10 +140,13 @@ def cmd_calibrate(args) -> int:
         params=params,
         loss=args.loss,
         max_iter=args.max_iter,
+        keep_outliers=args.keep_outliers,
         callback=_file_progress(args, header, model, kw["noise"] is not None),
         **kw,
     )
     check = holdout_check(model, result.model, holdout) if holdout is not None else None
+    for alert in result.alerts:  # excluded points, too few determined, residuals >> noise
+        print(f"calbench: warning: {alert}", file=sys.stderr)
     if result.selection_note:
         print(result.selection_note)
         print()

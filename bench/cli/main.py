@@ -69,6 +69,11 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         "first (six quantities per posture, as in thesis Table 2.2)",
     )
     p.add_argument(
+        "--keep-outliers",
+        action="store_true",
+        help="keep gross outliers in the fit (default: they are left out and the fit repeated)",
+    )
+    p.add_argument(
         "--site-weight",
         action="append",
         default=[],

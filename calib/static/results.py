@@ -8,7 +8,10 @@ Contract (documented in the README): ``format``, ``converged``, ``status``,
 ``units``, ``parameters`` (one entry for every model parameter: ``name``,
 ``number``, ``unit``, ``initial``, ``estimate``, ``estimated``,
 ``identifiable``, ``std``), ``correlation``, ``outliers``, ``counts``,
-``identifiability`` and, when held-out data were given, ``holdout``.
+``identifiability``, ``excluded`` (gross outliers left out of the fit),
+``determined`` (how many parameters the data determine against the model's
+structure, which are fixed at their initial values and why) and, when
+held-out data were given, ``holdout``.
 Values are in the model file's units (converted here from the SI result);
 attitude statistics in rad; ``null``
 where a value does not exist (the std of a redundant parameter).
@@ -272,6 +275,11 @@ def result_record(
             for o in result.outliers
         ],
         "outlier_threshold": result.outlier_threshold,
+        "excluded": [
+            {"posture": o.posture, "site": o.site, "line": o.line, "t": o.t}
+            for o in result.excluded
+        ],
+        "determined": None if result.determined is None else result.determined.to_json(),
     }
     if result.base_selection is not None:
         record["base_selection"] = {
