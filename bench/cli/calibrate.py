@@ -208,6 +208,8 @@ def cmd_identifiability(args) -> int:
     )
     print(sel.report.text())
     print("  a base set: " + " ".join(sel.names))
+    if sel.determined.warning():  # fewer determined than the structure allows
+        print(f"calbench: warning: {sel.determined.warning()}", file=sys.stderr)
     if args.xtx:
         print("\nX^T X (lengths in the model unit, angles in rad):")
         row_scale = 1.0 if sel.whitened else model.length_factor

@@ -20,6 +20,8 @@ import numpy as np
 
 from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel
+from calib.static.determined import Determination, determination
+from calib.static.fitting import check_finite
 from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel, Weighting, fit_weighting
@@ -60,6 +62,8 @@ class BaseSelection:
         analysed [m per SI unit, or per SI unit when whitened].
     whitened : bool
         True when a declared noise whitened the rows.
+    determined : Determination
+        The rank against the model's structure, and what is fixed and why.
     """
 
     rank: int
@@ -73,6 +77,7 @@ class BaseSelection:
     problem: Problem
     jacobian: np.ndarray
     whitened: bool
+    determined: Determination
 
 
 def _candidates(model: RobotModel, params) -> tuple[int, ...]:
@@ -212,10 +217,18 @@ def select_from_problem(
     Returns
     -------
     BaseSelection
+
+    Raises
+    ------
+    CalibInputError
+        For a threshold outside (0, 1) and for data that determine no parameter.
     """
+    if not (np.isfinite(rank_rtol) and 0.0 < rank_rtol < 1.0):
+        raise CalibInputError(f"rank_rtol: expected a number in (0, 1), got {rank_rtol!r}")
     model = problem.model
     cand = problem.estimate
     X = weighting(problem.jacobian(problem.initial(), jacobian))
+    check_finite(problem.data.source, X, None, " at the initial estimates")
     names = tuple(model.parameters[i].name for i in cand)
     rep = analyze(
         X,
@@ -224,6 +237,11 @@ def select_from_problem(
         preference=np.array(preference_order(model))[list(cand)],
         rtol=rank_rtol,
     )
+    if rep.rank == 0:
+        raise CalibInputError(
+            f"{problem.data.source}: the data determine no parameter (the weighted Jacobian is "
+            "zero: all weights zero, or a declared noise so large that no measurement counts)"
+        )
     chosen = tuple(cand[i] for i in rep.base)
     fixed = tuple(n for i, n in enumerate(names) if i not in set(rep.base))
     return BaseSelection(
@@ -238,6 +256,7 @@ def select_from_problem(
         problem=problem,
         jacobian=X,
         whitened=weighting.whitened,
+        determined=determination(problem, rep, chosen, rank_rtol),
     )
 
 

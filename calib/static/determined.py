@@ -89,12 +89,13 @@ class Determination:
         """
         if not self.deficient:
             return None
-        data_fixed = sorted({n for g in self.fixed if not g.structural for n in g.names})
+        n_fixed = sum(len(g.names) for g in self.fixed)
         return (
             f"the data determine only {self.rank} of the {self.structural_rank} parameter "
-            f"directions that the model's structure allows ({self.n_model} parameters): too few, "
-            "too similar or zero-weight postures; fixed at their initial values although other "
-            "postures would determine them: " + (", ".join(data_fixed) or "none")
+            f"directions that the model's structure allows at well-spread postures "
+            f"({self.n_model} parameters): too few, too similar or zero-weight postures; "
+            f"{n_fixed} parameters are fixed at their initial values, some of which other "
+            "postures would determine (see 'determined' in the result)"
         )
 
     def to_json(self) -> dict:

@@ -482,11 +482,16 @@ def _alerts(problem, st, noise_check, noise, excluded, screening, determined) ->
             L, unit = problem.model.length_factor, problem.model.length_unit
             out.append(
                 f"the position residuals (sigma_r {st.sigma_r / L:.4g} {unit}) are "
-                f"{st.sigma_r / spread:.1%} of the spread of the measured positions "
+                + _share(st.sigma_r / spread)
+                + " of the spread of the measured positions "
                 f"({spread / L:.4g} {unit} RMS): the model does not describe the data (swapped or "
                 "mislabelled columns, wrong units, wrong sites?)"
             )
     return out
+
+
+def _share(ratio: float) -> str:
+    return f"{ratio:.1%}" if ratio < 1 else f"{ratio:.3g} times"
 
 
 def _combinations(rep, model, est, cov) -> tuple[Combination, ...]:

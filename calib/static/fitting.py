@@ -47,9 +47,11 @@ from calib.static.residuals import Problem
 from calib.static.statistics import outlier_threshold
 
 __all__ = [
+    "OVERFLOW",
     "Fit",
     "Fitter",
     "Screening",
+    "check_finite",
     "check_options",
     "exclude",
     "restrict",
@@ -190,16 +192,38 @@ def _renumber(log: IterationLog, offset: int) -> IterationLog:
     return IterationLog(offset, log.x, log.ssq, log.lam, log.step, log.evaluations)
 
 
-def _finite_check(problem: Problem, Y: np.ndarray, X: np.ndarray, where: str) -> None:
-    """Overflow is an input error, found where it happens (not in a writer)."""
-    if np.all(np.isfinite(Y)) and np.all(np.isfinite(X)):
-        ssq = float(Y @ Y)
-        if np.isfinite(ssq):
-            return
-    raise CalibInputError(
-        f"{problem.data.source}: the weighted residuals or their derivatives {where} are not "
-        "finite (overflow): a weight, a measured value or a model value is too large"
-    )
+#: no weighted residual or derivative of a meaningful fit comes near this (m or whitened)
+OVERFLOW = 1e100
+
+
+def check_finite(source: str, Y: np.ndarray, X: np.ndarray | None = None, where: str = "") -> None:
+    """Refuse weighted residuals or derivatives that overflow, where they arise.
+
+    Squares of values beyond :data:`OVERFLOW` overflow in the sums of squares
+    and column norms that follow; such values come from a weight, a measured
+    value or a model value far out of scale, never from a meaningful fit.
+
+    Parameters
+    ----------
+    source : str
+        The data file (for the message).
+    Y : array, shape (n_res,)
+        Weighted residuals.
+    X : array, shape (n_res, m), optional
+        Weighted Jacobian.
+    where : str
+        Where they were evaluated, for the message.
+
+    Raises
+    ------
+    CalibInputError
+    """
+    for A in (Y,) if X is None else (Y, X):
+        if A.size and not (np.all(np.isfinite(A)) and np.max(np.abs(A)) < OVERFLOW):
+            raise CalibInputError(
+                f"{source}: the weighted residuals or their derivatives{where} overflow (beyond "
+                f"{OVERFLOW:g}): a weight, a measured value or a model value is far out of scale"
+            )
 
 
 class Fitter:
@@ -273,7 +297,7 @@ class Fitter:
             return apply(Y), apply(X)
 
         first = fun(x0)
-        _finite_check(problem, *first, "at the initial estimates")
+        check_finite(problem.data.source, *first, " at the initial estimates")
         sol = marquardt(
             fun,
             x0,
@@ -287,7 +311,7 @@ class Fitter:
             residual_scale=self.scale,
             first=first,
         )
-        _finite_check(problem, sol.Y, sol.X, "at the solution")
+        check_finite(problem.data.source, sol.Y, sol.X, " at the solution")
         return sol
 
     def __call__(self, problem: Problem, x0: np.ndarray, loss: str | None = None) -> Fit:

@@ -275,8 +275,7 @@ def _check_determined(problem: Problem, determined: Determination) -> None:
 def _determination(probe: Problem, problem: Problem, params, rtol: float):
     """What the data determine among the candidates (automatic base set or the selection)."""
     if isinstance(params, BaseSelection):
-        cand = probe.with_estimate(params.candidates)
-        return determination(cand, params.report, params.indices, rtol)
+        return params.determined
     X = problem.jacobian(problem.initial())
     names = tuple(problem.model.parameters[i].name for i in problem.estimate)
     rep = analyze(

@@ -54,10 +54,14 @@ class NoiseModel:
     joints: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if not self.position > 0:
-            raise ValueError("noise: position standard deviation must be > 0")
-        if self.attitude < 0:
-            raise ValueError("noise: attitude standard deviation must be >= 0")
+        if not (np.isfinite(self.position) and self.position > 0):
+            raise ValueError(
+                f"noise: position standard deviation must be finite and > 0, got {self.position}"
+            )
+        if not (np.isfinite(self.attitude) and self.attitude >= 0):
+            raise ValueError(
+                f"noise: attitude standard deviation must be finite and >= 0, got {self.attitude}"
+            )
         if self.joints is not None:
             j = np.asarray(self.joints, dtype=float)
             if j.ndim != 1 or np.any(j < 0) or not np.all(np.isfinite(j)):
@@ -102,6 +106,7 @@ def whitening_matrix(problem: Problem, x: np.ndarray, noise: NoiseModel) -> sp.c
         joint_problem = problem.with_estimate(theta0, model)
         Xt = joint_problem.jacobian(joint_problem.initial())
     posture = problem.posture_of_row
+    labels = problem.data.postures()[0]
     data_i, row_i, col_i = [], [], []
     for q in np.unique(posture):
         r = np.flatnonzero(posture == q)
@@ -109,7 +114,13 @@ def whitening_matrix(problem: Problem, x: np.ndarray, noise: NoiseModel) -> sp.c
         if Xt is not None and joints is not None:
             J = Xt[r]
             S = S + (J * joints**2) @ J.T
-        Lq = np.linalg.cholesky(S)
+        try:
+            Lq = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            raise ValueError(
+                f"noise: the declared covariance of posture {labels[q]} is not positive definite "
+                "(standard deviations too small for double precision?)"
+            ) from None
         Wq = np.linalg.solve(Lq, np.eye(len(r)))
         rr, cc = np.meshgrid(r, r, indexing="ij")
         data_i.append(Wq.ravel())

@@ -110,8 +110,8 @@ class Problem:
             raise ValueError(f"attitude_form: expected one of {ATTITUDE_FORMS}")
         w = self.attitude_weight
         w_att = thesis_attitude_weight(self.model) if w is None else float(w)
-        if not w_att > 0:
-            raise ValueError("attitude_weight must be > 0")
+        if not (np.isfinite(w_att) and w_att > 0):
+            raise ValueError(f"attitude_weight: expected a finite number > 0, got {w_att}")
         object.__setattr__(self, "attitude_weight", w_att)
         object.__setattr__(self, "_w_att", w_att)
         names = {s.name for s in self.model.sites}
