@@ -17,9 +17,17 @@ import mujoco
 import numpy as np
 
 from bench.robot.mjcf import joint_qpos_addresses, qpos_from_theta
-from bench.robot.statics import EquilibriumResult, static_equilibrium
+from bench.robot.statics import (
+    EquilibriumError,
+    EquilibriumResult,
+    check_finite_state,
+    static_equilibrium,
+)
 
-__all__ = ["HINGE_SLIDE", "Equilibrium", "hold_equilibrium", "servo_actuators"]
+__all__ = ["HINGE_SLIDE", "HOLD_TOLERANCE", "Equilibrium", "hold_equilibrium", "servo_actuators"]
+
+#: largest generalized force [N m] or [N] a held equilibrium may leave on any dof
+HOLD_TOLERANCE = 1e-6
 
 #: MuJoCo joint types whose ``qpos`` and ``qvel`` coincide (one coordinate each).
 HINGE_SLIDE = frozenset({int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)})
@@ -99,6 +107,7 @@ def _settle(mj_model, qpos, ctrl, dofs, tol=1e-9, max_iter=30) -> EquilibriumRes
     while it < max_iter and np.max(np.abs(r), initial=0.0) >= tol:
         q[qadr] -= np.linalg.solve(J, r)
         r = residual(q)
+        check_finite_state("held equilibrium", q, r)
         it += 1
     return EquilibriumResult(q, q[qadr].copy(), float(np.max(np.abs(r), initial=0.0)), it)
 
@@ -125,6 +134,12 @@ def hold_equilibrium(mj_model: mujoco.MjModel, theta: np.ndarray) -> Equilibrium
     -------
     Equilibrium
         The settled state, the servo targets and hold forces.
+
+    Raises
+    ------
+    EquilibriumError
+        When the state becomes non-finite or the residual exceeds
+        :data:`HOLD_TOLERANCE`.
     """
     theta = np.asarray(theta, dtype=float)
     servos = servo_actuators(mj_model)
@@ -152,7 +167,7 @@ def hold_equilibrium(mj_model: mujoco.MjModel, theta: np.ndarray) -> Equilibrium
     if np.any(mj_model.tendon_stiffness > 0):  # springs coupling dofs (a stinger)
         eq = _settle(mj_model, q0, ctrl, dofs)
     else:
-        eq = static_equilibrium(mj_model, data, q0, dofs, tol=1e-11)
+        eq = static_equilibrium(mj_model, data, q0, dofs, tol=1e-11, check=False)
         if not eq.residual < 1e-9:
             eq = _settle(mj_model, q0, ctrl, dofs)
     data.qpos[:] = eq.qpos
@@ -167,4 +182,12 @@ def hold_equilibrium(mj_model: mujoco.MjModel, theta: np.ndarray) -> Equilibrium
     r = data.qfrc_passive + data.qfrc_actuator - data.qfrc_bias
     if not np.allclose(eq.qpos[adr], theta, atol=0.0, rtol=0.0):
         raise RuntimeError("servo joints moved during the equilibrium solve")
-    return Equilibrium(eq.qpos.copy(), ctrl, hold, eq.deflection.copy(), float(np.max(np.abs(r))))
+    residual = float(np.max(np.abs(r)))
+    check_finite_state("held equilibrium", eq.qpos, r)
+    if not residual <= HOLD_TOLERANCE:
+        raise EquilibriumError(
+            f"held equilibrium: largest generalized force {residual:.3g} N m (or N) left, more "
+            f"than {HOLD_TOLERANCE:g}: the springy joints did not settle (a load or compliance "
+            "far out of scale)"
+        )
+    return Equilibrium(eq.qpos.copy(), ctrl, hold, eq.deflection.copy(), residual)

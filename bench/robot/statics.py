@@ -20,7 +20,39 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["EquilibriumResult", "full_equilibrium", "static_equilibrium"]
+__all__ = [
+    "EquilibriumError",
+    "EquilibriumResult",
+    "check_finite_state",
+    "full_equilibrium",
+    "static_equilibrium",
+]
+
+
+class EquilibriumError(RuntimeError):
+    """A static-equilibrium solve that did not reach its stated tolerance, or diverged."""
+
+
+def check_finite_state(what: str, *arrays: np.ndarray) -> None:
+    """Raise when a simulated state holds NaN or inf (a diverged solve or integration).
+
+    Parameters
+    ----------
+    what : str
+        The computation, for the message.
+    *arrays : array
+        State arrays (qpos, qvel, forces, sensor data).
+
+    Raises
+    ------
+    EquilibriumError
+    """
+    for a in arrays:
+        if not np.all(np.isfinite(a)):
+            raise EquilibriumError(
+                f"{what}: the state became non-finite (NaN or inf): the simulation diverged "
+                "(a load or a stiffness far out of scale, or a time step too large)"
+            )
 
 
 @dataclass(frozen=True)
@@ -55,6 +87,7 @@ def static_equilibrium(
     point_body: tuple[np.ndarray, int] | None = None,
     tol: float = 1e-10,
     max_iter: int = 30,
+    check: bool = True,
 ) -> EquilibriumResult:
     """Solve for the compliant coordinates at fixed servo positions.
 
@@ -76,12 +109,23 @@ def static_equilibrium(
         Convergence on the largest generalized force residual [N m] or [N].
     max_iter : int
         Largest number of Newton iterations.
+    check : bool
+        Raise :class:`EquilibriumError` when the residual is still ``>= tol``
+        after ``max_iter`` iterations (default); ``False`` returns the last
+        iterate for the caller to judge.
 
     Returns
     -------
     EquilibriumResult
-        The deflected configuration (the last iterate if not converged:
-        check ``residual``).
+        The deflected configuration (the last iterate if not converged and
+        ``check`` is off: see ``residual``).
+
+    Raises
+    ------
+    EquilibriumError
+        When the state becomes non-finite, or (``check``) when the solve does
+        not reach ``tol``: a load or deflection beyond what the compliance
+        model holds (its Newton step assumes small deflections).
     """
     dofs = np.asarray(dofs, dtype=int)
     qadr = np.array([mj_model.jnt_qposadr[mj_model.dof_jntid[d]] for d in dofs])
@@ -106,10 +150,18 @@ def static_equilibrium(
                 data.qfrc_applied,
             )
         r = (data.qfrc_passive - data.qfrc_bias + data.qfrc_applied)[dofs]
+        check_finite_state("static equilibrium", data.qpos, r)
         residual = float(np.max(np.abs(r))) if len(r) else 0.0
         if residual < tol:
             return EquilibriumResult(data.qpos.copy(), data.qpos[qadr].copy(), residual, it - 1)
         data.qpos[qadr] += r / k
+    if check:
+        load = "" if force is None else f" under a load of {np.linalg.norm(force):.4g} N"
+        raise EquilibriumError(
+            f"static equilibrium{load}: largest generalized force {residual:.3g} N m (or N) left "
+            f"after {max_iter} iterations, tolerance {tol:g}: the deflection is beyond the "
+            "small-deflection compliance model (a load too large, or joints too soft)"
+        )
     return EquilibriumResult(data.qpos.copy(), data.qpos[qadr].copy(), residual, max_iter)
 
 
@@ -121,6 +173,7 @@ def full_equilibrium(
     tol: float = 1e-9,
     max_iter: int = 20,
     eps: float = 1e-7,
+    accept: float | None = 1e-6,
 ) -> EquilibriumResult:
     """Static equilibrium of every dof under springs, actuators (servos) and gravity.
 
@@ -144,11 +197,19 @@ def full_equilibrium(
         Largest number of Newton iterations.
     eps : float
         Central-difference step of the stiffness matrix [rad] or [m].
+    accept : float, optional
+        Raise :class:`EquilibriumError` when the residual is still above this
+        [N m] or [N] after ``max_iter`` iterations (``None``: return it).
 
     Returns
     -------
     EquilibriumResult
         ``deflection`` is the whole ``qpos`` here (every dof is free).
+
+    Raises
+    ------
+    EquilibriumError
+        When the state becomes non-finite or the residual stays above ``accept``.
     """
     if mj_model.nq != mj_model.nv:
         raise ValueError("full_equilibrium: only hinge and slide joints are supported")
@@ -173,4 +234,11 @@ def full_equilibrium(
             K[:, j] = -(force(q + dq) - force(q - dq)) / (2 * eps)
         q = q + np.linalg.solve(K, f)
         f = force(q)
-    return EquilibriumResult(q, q.copy(), float(np.max(np.abs(f))), max_iter)
+        check_finite_state("static equilibrium", q, f)
+    residual = float(np.max(np.abs(f)))
+    if accept is not None and not residual <= accept:
+        raise EquilibriumError(
+            f"static equilibrium: largest generalized force {residual:.3g} N m (or N) left after "
+            f"{max_iter} Newton iterations, more than {accept:g}"
+        )
+    return EquilibriumResult(q, q.copy(), residual, max_iter)

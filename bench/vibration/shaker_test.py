@@ -26,6 +26,7 @@ import numpy as np
 from mujoco import rollout
 
 from bench.dynamics import LinearModel, exact_frf, linearize
+from bench.robot.statics import check_finite_state
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
 from bench.vibration.excitation import multisine, transient_periods
 from calib.frf.estimate import FRFEstimate
@@ -330,7 +331,8 @@ def run_test(
         progress(f"rollout: {exc.n_realizations} x {n_per * P_sim} steps")
     state0 = _state(rig)
     data = [mujoco.MjData(m)]
-    _, sens = rollout.rollout(m, data, np.tile(state0, (exc.n_realizations, 1)), ctrl)
+    states, sens = rollout.rollout(m, data, np.tile(state0, (exc.n_realizations, 1)), ctrl)
+    check_finite_state("shaker test rollout", states, sens)
     # sensordata at step k is for the state after step k; that is what the analyser samples
     force = rig.force_sign * sens[:, :, rig.force_row]
     accel = np.transpose(sens[:, :, rig.accel_rows], (0, 2, 1))

@@ -137,6 +137,34 @@ def _generic_readings(problem: Problem, n: int) -> np.ndarray | None:
     return V if np.all(np.isfinite(V)) else None
 
 
+#: structural reports by (model values and structure, sites, residual options, rtol):
+#: they do not depend on the measured values, and a campaign asks for the same ones
+_CACHE: dict[tuple, IdentifiabilityReport | None] = {}
+_CACHE_SIZE = 64
+
+
+def _key(problem: Problem, rtol: float) -> tuple:
+    d = problem.data
+    seen: dict[str, list[bool]] = {}
+    for s, p, a in zip(d.site, d.has_position, d.has_attitude, strict=True):
+        f = seen.setdefault(s, [False, False])
+        f[0], f[1] = f[0] or bool(p), f[1] or bool(a)
+    sites = tuple((s, *f) for s, f in seen.items())
+    m = problem.model
+    return (
+        m.joints,
+        m.vector().tobytes(),
+        tuple((s.name, s.link, np.asarray(s.xyz).tobytes()) for s in m.sites),
+        sites,
+        problem.estimate,
+        problem.use_position,
+        problem.use_attitude,
+        problem.attitude_form,
+        problem.attitude_weight,
+        rtol,
+    )
+
+
 def structural_report(problem: Problem, rtol: float) -> IdentifiabilityReport | None:
     """Identifiability of ``problem``'s estimated parameters at generic postures.
 
@@ -156,6 +184,15 @@ def structural_report(problem: Problem, rtol: float) -> IdentifiabilityReport | 
     IdentifiabilityReport or None
         None when generic readings cannot be formed (a zero transducer slope).
     """
+    key = _key(problem, rtol)
+    if key not in _CACHE:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = _structural_report(problem, rtol)
+    return _CACHE[key]
+
+
+def _structural_report(problem: Problem, rtol: float) -> IdentifiabilityReport | None:
     model, data = problem.model, problem.data
     n = max(GENERIC_POSTURES, 2 * len(problem.estimate))
     V = _generic_readings(problem, n)

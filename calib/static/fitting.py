@@ -371,7 +371,7 @@ class Fitter:
         """
         p = self.problem
         w = self.weighting(p, x)
-        Y, X = w(p.residuals(x)), w(p.jacobian(x, self.jacobian))
+        Y, X = w(p.residuals(x)), w(p.jacobian(x))  # exact: accurate and cheap
         fitted = keep[p.rows.point]
         pos = p.rows.is_position
         rank = scaled_svd(X[fitted], self.rtol).rank

@@ -208,10 +208,10 @@ def identify(
             f"give {problem.n_residuals} residuals ({rows} per posture), more than {m} are needed "
             f"(thesis 2.3.1: more than m/6 postures when all six pose quantities are measured)"
         )
-    determined = _determination(probe, problem, params, rank_rtol)
-    _check_determined(problem, determined)
     fit = Fitter(problem, noise, jacobian, loss, max_iter, ftol, xtol, rank_rtol, callback)
     first = fit(problem, problem.initial())
+    determined = _determination(problem, params, first.sol.X, rank_rtol)
+    _check_determined(problem, determined)
     final, excluded, screened = first, (), None
     if not keep_outliers and first.sol.status.converged:
         screened = screen(fit, first, outlier_alpha)
@@ -272,16 +272,15 @@ def _check_determined(problem: Problem, determined: Determination) -> None:
         )
 
 
-def _determination(probe: Problem, problem: Problem, params, rtol: float):
-    """What the data determine among the candidates (automatic base set or the selection)."""
+def _determination(problem: Problem, params, X: np.ndarray, rtol: float) -> Determination:
+    """What the data determine among the candidates (automatic base set or the selection).
+
+    For a given selection, from the fitted Jacobian ``X`` of its columns.
+    """
     if isinstance(params, BaseSelection):
         return params.determined
-    X = problem.jacobian(problem.initial())
     names = tuple(problem.model.parameters[i].name for i in problem.estimate)
     rep = analyze(
-        X * np.sqrt(problem.row_weights)[:, None],
-        names,
-        unit_factors=problem.model.unit_factors()[list(problem.estimate)],
-        rtol=rtol,
+        X, names, unit_factors=problem.model.unit_factors()[list(problem.estimate)], rtol=rtol
     )
     return determination(problem, rep, problem.estimate, rtol)
