@@ -192,7 +192,8 @@ def test_cli_names_the_excluded_points_and_keep_outliers_keeps_them(tmp_path, ca
         assert f"{data}:{ln}" in err
     assert "gross outlier" in err
     out2 = tmp_path / "K.json"
-    rc = main(["calibrate", str(MODEL), str(data), "--out", str(out2), "--quiet", "--keep-outliers"])
+    argv = ["calibrate", str(MODEL), str(data), "--out", str(out2), "--quiet", "--keep-outliers"]
+    rc = main(argv)
     capsys.readouterr()
     rec2 = json.loads(out2.read_text())
     assert rec2["excluded"] == []
