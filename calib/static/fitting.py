@@ -375,8 +375,9 @@ class Fitter:
         fitted = keep[p.rows.point]
         pos = p.rows.is_position
         rank = scaled_svd(X[fitted], self.rtol).rank
+        counted = (p.row_weights > 0)[fitted]
         s_fit = robust_row_scales(
-            Y[fitted], pos[fitted], int(fitted.sum()) - rank, whitened=w.whitened
+            Y[fitted], pos[fitted], int(counted.sum()) - rank, whitened=w.whitened, counted=counted
         )
         s = np.zeros(len(Y))
         for kind in (pos, ~pos):
@@ -445,9 +446,14 @@ def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
     if fitter.loss == "linear":
         Y = fit.plain(p.residuals(fit.sol.x))
         rank = scaled_svd(fit.sol.X, fitter.rtol).rank
-        dof = p.n_residuals - rank
-        s_rob = robust_row_scales(Y, p.rows.is_position, dof, whitened=fit.plain.whitened)
-        if (scores > thr).any() or contaminated(Y, s_rob, dof, p.rows.is_position):
+        counted = p.row_weights > 0
+        dof = int(counted.sum()) - rank
+        s_rob = robust_row_scales(
+            Y, p.rows.is_position, dof, whitened=fit.plain.whitened, counted=counted
+        )
+        if (scores > thr).any() or contaminated(
+            Y[counted], s_rob[counted], dof, p.rows.is_position[counted]
+        ):
             detection = True
             det = fitter(p, fit.sol.x, loss="cauchy")
             if det.sol.status.converged:

@@ -44,7 +44,12 @@ def _mad_scale(r: np.ndarray, share: float) -> float:
 
 
 def robust_row_scales(
-    Y: np.ndarray, is_position: np.ndarray, dof: int, *, whitened: bool
+    Y: np.ndarray,
+    is_position: np.ndarray,
+    dof: int,
+    *,
+    whitened: bool,
+    counted: np.ndarray | None = None,
 ) -> np.ndarray:
     """Robust residual scale of each row (``1.4826 MAD``, dof-corrected).
 
@@ -61,6 +66,9 @@ def robust_row_scales(
     whitened : bool
         One scale for all rows (they share the unit of the declared noise);
         otherwise position and attitude rows each get their own.
+    counted : array of bool, shape (n_res,), optional
+        Rows that enter the scale (default all): rows of weight zero carry
+        no residual and would shrink the median.
 
     Returns
     -------
@@ -69,10 +77,11 @@ def robust_row_scales(
     """
     Y = np.asarray(Y, dtype=float)
     pos = np.asarray(is_position, dtype=bool)
-    share = max(dof, 1) / max(len(Y), 1)
+    use = np.ones(len(Y), bool) if counted is None else np.asarray(counted, dtype=bool)
+    share = max(dof, 1) / max(int(use.sum()), 1)
     if whitened:
-        return np.full(len(Y), _mad_scale(Y, share))
-    return np.where(pos, _mad_scale(Y[pos], share), _mad_scale(Y[~pos], share))
+        return np.full(len(Y), _mad_scale(Y[use], share))
+    return np.where(pos, _mad_scale(Y[pos & use], share), _mad_scale(Y[~pos & use], share))
 
 
 def point_scores(point_of_row: np.ndarray, t: np.ndarray, n_points: int) -> np.ndarray:
