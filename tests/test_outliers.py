@@ -132,12 +132,18 @@ def test_scara_two_half_millimetre_outliers():
     assert rms(identify(nominal, dirty, keep_outliers=True)) > 1.5 * rms(ref)
 
 
-def test_systematic_misfit_is_not_trimmed(example):
-    """An incomplete selection (thesis case 5) leaves systematic residuals: nothing excluded."""
+@pytest.mark.parametrize("case", [2, 5])
+def test_systematic_misfit_is_not_trimmed(example, case):
+    """An incomplete selection (thesis cases) leaves systematic residuals: nothing excluded.
+
+    Case 5 flags a third of the points or more; in case 2 the flagged set does not settle
+    as points are left out.
+    """
     model, data, _ = example
-    res = identify(model, data, params="case:5")
-    kept = identify(model, data, params="case:5", keep_outliers=True)
+    res = identify(model, data, params=f"case:{case}")
+    kept = identify(model, data, params=f"case:{case}", keep_outliers=True)
     assert res.excluded == ()
+    assert any("outliers not excluded" in a for a in res.alerts)
     np.testing.assert_array_equal(res.model.vector(), kept.model.vector())
     assert len(res.outliers) > 0  # the misfit is visible in the flags
 
@@ -194,6 +200,7 @@ def test_cli_names_the_excluded_points_and_keep_outliers_keeps_them(tmp_path, ca
     out2 = tmp_path / "K.json"
     argv = ["calibrate", str(MODEL), str(data), "--out", str(out2), "--quiet", "--keep-outliers"]
     rc = main(argv)
+    assert rc == 0
     capsys.readouterr()
     rec2 = json.loads(out2.read_text())
     assert rec2["excluded"] == []

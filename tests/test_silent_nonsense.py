@@ -124,8 +124,11 @@ def test_no_degrees_of_freedom_left_is_an_input_error(example):
     with pytest.raises(CalibInputError, match="no degrees of freedom left: 3 residuals"):
         identify(model, few, params="1-3,43-46")
     # the statistics do not count zero-weight rows as degrees of freedom
-    res = identify(model, ball1.subset(np.arange(3)), params="1-3")
-    assert res.statistics.dof == 9 - 3
+    w = np.ones(len(data))
+    w[:6] = 0.0
+    part = MeasurementSet(data.posture, data.site, data.readings, data.position, weight=w)
+    res = identify(model, part, params="1-3,43-46")
+    assert res.statistics.dof == 3 * (len(data) - 6) - res.identifiability.rank
 
 
 @pytest.mark.parametrize("rtol", [float("nan"), 2.0, 0.0, -1.0, 1.0])

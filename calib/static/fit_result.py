@@ -369,7 +369,12 @@ def assemble_result(
     Y_data = Y_raw * np.sqrt(problem.data.weight[problem.rows.point])
     w_att = float(problem.attitude_weight or 0.0)
     stats_ = fit_statistics(Y_data, problem.rows.is_position, rep.rank, w_att)
-    if stats_.dof > 0:
+    # rows of weight zero carry no information: they are no degrees of freedom
+    counted = problem.row_weights > 0
+    stats_ = replace(stats_, dof=int(counted.sum()) - rep.rank)
+    if stats_.dof <= 0:
+        stats_ = replace(stats_, s=float("nan"))
+    else:
         stats_ = replace(stats_, s=float(np.sqrt(Yw @ Yw / stats_.dof)))
     cov, _ = covariance(Xw, stats_.s, rtol)
     std = np.where(rep.identifiable, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
@@ -386,7 +391,9 @@ def assemble_result(
     # the outliers cannot inflate (no masking)
     if stats_.dof > 0 and not exact:
         Yp = plain(Y_raw)
-        scale = robust_row_scales(Yp, problem.rows.is_position, stats_.dof, whitened=plain.whitened)
+        scale = robust_row_scales(
+            Yp, problem.rows.is_position, stats_.dof, whitened=plain.whitened, counted=counted
+        )
         t = studentized_residuals(Yp, Xw, scale, rtol)
     else:  # rounding noise only: nothing to studentize against
         t = np.zeros_like(Yw)
