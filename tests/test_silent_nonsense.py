@@ -137,6 +137,8 @@ def test_rank_threshold_outside_0_1_is_an_input_error(example, rtol):
     with pytest.raises(CalibInputError, match=r"rank_rtol: expected a number in \(0, 1\)"):
         identify(model, data, rank_rtol=rtol)
     with pytest.raises(CalibInputError, match=r"rank_rtol: expected a number in \(0, 1\)"):
+        identify(model, data, params="1-3,43-46", rank_rtol=rtol)
+    with pytest.raises(CalibInputError, match=r"rank_rtol: expected a number in \(0, 1\)"):
         select_base(model, data, rank_rtol=rtol)
 
 
