@@ -264,8 +264,10 @@ class Fitter:
         self.max_iter = max_iter
         self.ftol, self.xtol, self.rtol = ftol, xtol, rank_rtol
         self.callback = callback
-        #: the row studentized residuals of the last :meth:`judge`
-        self.last_t = np.zeros(0)
+        #: rows' studentized residuals, scales, weighted residuals and the fit's
+        #: degrees of freedom of the last :meth:`judge`
+        self.last_t = self.last_scale = self.last_Y = np.zeros(0)
+        self.last_dof = 0
         # SI residuals are the thesis' file-unit ones times L (weighted least squares)
         # or the same (whitened): the absolute tolerances scale with them
         self.scale = 1.0 if noise is not None else problem.model.length_factor
@@ -353,7 +355,12 @@ class Fitter:
                     break
         return Fit(problem, sol, tuple(logs), apply, plain, w_rob)
 
-    def judge(self, x: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    def judge(
+        self,
+        x: np.ndarray,
+        keep: np.ndarray,
+        evaluated: tuple[np.ndarray, np.ndarray, bool] | None = None,
+    ) -> np.ndarray:
         """``max |t|`` of every point of the full problem against a fit of ``keep``.
 
         Parameters
@@ -362,30 +369,37 @@ class Fitter:
             Estimates of the fit [SI].
         keep : array of bool, shape (n_points,)
             Points that were in the fit.
+        evaluated : (Y, X, whitened), optional
+            The weighted residuals and Jacobian of the full problem at ``x``
+            when the caller has them (a least-squares fit of every point).
 
         Returns
         -------
         array, shape (n_points,)
             Scores; points in the fit internally studentized, the others by
-            their prediction error; robust scale of the fitted rows.
+            their prediction error; robust scale of the fitted rows. The rows'
+            ``t``, scales and the fit's degrees of freedom are kept in
+            ``last_t``, ``last_scale``, ``last_dof``.
         """
         p = self.problem
-        w = self.weighting(p, x)
-        Y, X = w(p.residuals(x)), w(p.jacobian(x))  # exact: accurate and cheap
+        if evaluated is None:
+            w = self.weighting(p, x)
+            Y, X, whitened = w(p.residuals(x)), w(p.jacobian(x)), w.whitened  # exact: cheap
+        else:
+            Y, X, whitened = evaluated
         fitted = keep[p.rows.point]
         pos = p.rows.is_position
-        rank = scaled_svd(X[fitted], self.rtol).rank
+        svd = scaled_svd(X[fitted], self.rtol)
         counted = (p.row_weights > 0)[fitted]
-        s_fit = robust_row_scales(
-            Y[fitted], pos[fitted], int(counted.sum()) - rank, whitened=w.whitened, counted=counted
-        )
+        dof = int(counted.sum()) - svd.rank
+        s_fit = robust_row_scales(Y[fitted], pos[fitted], dof, whitened=whitened, counted=counted)
         s = np.zeros(len(Y))
         for kind in (pos, ~pos):
             sel = kind[fitted]
             if sel.any():
                 s[kind] = s_fit[sel][0]
-        t = prediction_studentized(Y, X, fitted, s, self.rtol)
-        self.last_t = t
+        t = prediction_studentized(Y, X, fitted, s, self.rtol, svd=svd)
+        self.last_t, self.last_scale, self.last_dof, self.last_Y = t, s, dof, Y
         return point_scores(p.rows.point, t, len(p.data))
 
 
@@ -441,23 +455,21 @@ def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
     if float(fit.sol.Y @ fit.sol.Y) <= ssq_floor(p, fit.apply):
         return Screening(np.zeros(n_pts, bool), np.zeros(n_pts), thr, gross, False)
     all_in = np.ones(n_pts, bool)
-    scores = fitter.judge(fit.sol.x, all_in)
     detection = False
     if fitter.loss == "linear":
-        Y = fit.plain(p.residuals(fit.sol.x))
-        rank = scaled_svd(fit.sol.X, fitter.rtol).rank
+        # the least-squares fit's own residuals and Jacobian (its weighting, no robust part)
+        scores = fitter.judge(fit.sol.x, all_in, (fit.sol.Y, fit.sol.X, fit.plain.whitened))
         counted = p.row_weights > 0
-        dof = int(counted.sum()) - rank
-        s_rob = robust_row_scales(
-            Y, p.rows.is_position, dof, whitened=fit.plain.whitened, counted=counted
-        )
+        Y, s_rob = fitter.last_Y[counted], fitter.last_scale[counted]
         if (scores > thr).any() or contaminated(
-            Y[counted], s_rob[counted], dof, p.rows.is_position[counted]
+            Y, s_rob, fitter.last_dof, p.rows.is_position[counted]
         ):
             detection = True
             det = fitter(p, fit.sol.x, loss="cauchy")
             if det.sol.status.converged:
                 scores = fitter.judge(det.sol.x, all_in)
+    else:
+        scores = fitter.judge(fit.sol.x, all_in)
     flagged = scores > gross
     reason = ""
     if 3 * int(flagged.sum()) >= n_pts:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from calib.static.linalg import scaled_svd
+from calib.static.linalg import ScaledSVD, scaled_svd
 
 __all__ = [
     "MAD_TO_SIGMA",
@@ -107,7 +107,12 @@ def point_scores(point_of_row: np.ndarray, t: np.ndarray, n_points: int) -> np.n
 
 
 def prediction_studentized(
-    Y: np.ndarray, X: np.ndarray, fitted: np.ndarray, scale: np.ndarray, rtol: float
+    Y: np.ndarray,
+    X: np.ndarray,
+    fitted: np.ndarray,
+    scale: np.ndarray,
+    rtol: float,
+    svd: ScaledSVD | None = None,
 ) -> np.ndarray:
     """Studentized residuals of every row against a fit of some of them.
 
@@ -128,6 +133,8 @@ def prediction_studentized(
         Residual scale of each row (unit of ``Y``); rows of scale 0 get 0.
     rtol : float
         Rank threshold on the column-scaled singular values.
+    svd : ScaledSVD, optional
+        ``scaled_svd(X[fitted], rtol)`` when the caller has it.
 
     Returns
     -------
@@ -135,7 +142,7 @@ def prediction_studentized(
         Studentized residuals [dimensionless].
     """
     fitted = np.asarray(fitted, dtype=bool)
-    svd = scaled_svd(X[fitted], rtol)
+    svd = scaled_svd(X[fitted], rtol) if svd is None else svd
     # h_i = |x_i D^-1 V S^-1|^2 over the kept directions
     A = (X / svd.D) @ (svd.Vt[: len(svd.s)][svd.keep].T / svd.s[svd.keep])
     h = np.einsum("ij,ij->i", A, A)
