@@ -206,3 +206,36 @@ def test_cli_names_the_excluded_points_and_keep_outliers_keeps_them(tmp_path, ca
     assert rec2["excluded"] == []
     assert {e["line"] for e in rec2["outliers"]} >= set(bad_lines)
     assert rec2["sigma_r"] > 10 * rec["sigma_r"]
+
+
+@pytest.mark.slow
+def test_docs_table_is_what_the_code_computes():
+    """docs/outliers.md quotes held-out errors: each row is recomputed here."""
+    from pathlib import Path
+
+    from tests.test_sites import SIGMA, campaign
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "outliers.md").read_text()
+    variants = (
+        {},
+        {"keep_outliers": True},
+        {"loss": "huber", "keep_outliers": True},
+        {"loss": "cauchy", "keep_outliers": True},
+    )
+
+    def row(label, nominal, clean, dirty, held, unit, factor):
+        def rms(m):
+            return float(np.sqrt(np.mean(position_errors(m, held) ** 2))) / factor
+
+        vals = [rms(identify(nominal, clean).model)]
+        vals += [rms(identify(nominal, dirty, **kw).model) for kw in variants]
+        return f"| {label} | " + " | ".join(f"{v:#.3g} {unit}" for v in vals) + " |"
+
+    model = read_model(MODEL)
+    data, held = read_measurements(DATA, model), read_measurements(HOLDOUT, model)
+    for n in (2, 30):
+        dirty, _ = corrupt(data, n, 0.5 * IN)
+        assert row(f"A4, {n} of 108 gross", model, data, dirty, held, "in", IN) in text
+    nominal, _truth, sdata, sheld = campaign(6, SIGMA)
+    sdirty, _ = corrupt(sdata, 2, 0.5e-3, seed=2)
+    assert row("SCARA, 2 of 120 gross", nominal, sdata, sdirty, sheld, "mm", 1e-3) in text
