@@ -220,3 +220,15 @@ def test_non_finite_states_raise():
     check_finite_state("x", np.zeros(3), np.ones(2))
     with pytest.raises(EquilibriumError, match="non-finite"):
         check_finite_state("shaker test rollout", np.array([0.0, np.nan]))
+
+
+def test_an_absurd_transducer_slope_is_reported(tmp_path):
+    """``k = 1e-300`` in the model: the fit converges to a model far from the data."""
+    text = MODEL.read_text().splitlines()
+    first = next(i for i, line in enumerate(text) if line.startswith("k = "))
+    text[first] = "k = 1e-300"
+    path = tmp_path / "model.toml"
+    path.write_text("\n".join(text) + "\n")
+    model = read_model(path)
+    res = identify(model, read_measurements(DATA, model))
+    assert any("spread of the measured positions" in a for a in res.alerts)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.static.fitting import OVERFLOW
 from calib.static.identifiability import IdentifiabilityReport, analyze
 from calib.static.measurements import MeasurementSet
 from calib.static.residuals import Problem
@@ -222,8 +223,8 @@ def _structural_report(problem: Problem, rtol: float) -> IdentifiabilityReport |
     )
     X = gp.jacobian(gp.initial())
     X = X * np.sqrt(gp.row_weights)[:, None]
-    if not np.all(np.isfinite(X)):
-        return None
+    if not (np.all(np.isfinite(X)) and np.max(np.abs(X), initial=0.0) < OVERFLOW):
+        return None  # a model value far out of scale: the fit itself reports it
     names = tuple(model.parameters[i].name for i in problem.estimate)
     return analyze(X, names, unit_factors=model.unit_factors()[list(problem.estimate)], rtol=rtol)
 

@@ -38,7 +38,7 @@ THESIS_ITERATION_LIMIT = 6
 NOISE_RATIO_LIMIT = 3.0
 #: without a declaration: position residuals above this share of the measured positions'
 #: spread mean the model does not describe the data (a calibrated arm reaches ~1e-4)
-SPREAD_RATIO_LIMIT = 0.01
+SPREAD_RATIO_LIMIT = 0.002
 
 
 @dataclass(frozen=True)
@@ -424,7 +424,9 @@ def assemble_result(
             f"{len(est) - rep.rank} redundant direction(s) among the estimated parameters: "
             "they were left at their minimum-norm values and have no standard error"
         )
-    alerts = _alerts(problem, stats_, noise_check, noise, excluded, screening, determined)
+    alerts = _alerts(
+        problem, stats_, noise_check, noise, excluded, screening, determined, status.converged
+    )
     warnings += alerts
     res = CalibrationResult(
         problem=problem,
@@ -459,8 +461,14 @@ def assemble_result(
     return res
 
 
-def _alerts(problem, st, noise_check, noise, excluded, screening, determined) -> list[str]:
-    """The warnings the command line repeats on stderr (CalibrationResult.alerts)."""
+def _alerts(
+    problem, st, noise_check, noise, excluded, screening, determined, converged
+) -> list[str]:
+    """The warnings the command line repeats on stderr (CalibrationResult.alerts).
+
+    Residuals against the noise are judged only for a converged fit (an
+    unconverged one says so in its message).
+    """
     out = []
     if excluded:
         thr = screening.gross if screening is not None else float("nan")
@@ -474,6 +482,8 @@ def _alerts(problem, st, noise_check, noise, excluded, screening, determined) ->
         out.append(f"outliers not excluded: {screening.kept_reason}")
     if determined is not None and determined.warning():
         out.append(str(determined.warning()))
+    if not converged:
+        return out
     if noise_check is not None and st.dof > 0:
         ratio = float(np.sqrt(noise_check.chi2 / noise_check.dof))
         if ratio > NOISE_RATIO_LIMIT:
