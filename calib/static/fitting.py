@@ -299,7 +299,7 @@ class Fitter:
             return apply(Y), apply(X)
 
         first = fun(x0)
-        check_finite(problem.data.source, *first, " at the initial estimates")
+        check_finite(problem.data.source, first[0], first[1], " at the initial estimates")
         sol = marquardt(
             fun,
             x0,
@@ -548,7 +548,7 @@ def exclude(fitter: Fitter, fit: Fit, screened: Screening, alpha: float):
             "the points kept have too many residuals just below the bound: the residuals are "
             "systematic, not a few gross errors (an incomplete parameter selection?)"
         )
-    if reason:
+    if reason or used is None:
         return fit, (), reason
     idx = np.flatnonzero(used)
     return refit, tuple((int(i), float(scores[i])) for i in idx), ""

@@ -212,16 +212,15 @@ def identify(
     first = fit(problem, problem.initial())
     determined = _determination(problem, params, first.sol.X, rank_rtol)
     _check_determined(problem, determined)
-    final, excluded, screened = first, (), None
+    final, screened = first, None
+    excluded: tuple[tuple[int, float], ...] = ()
     if not keep_outliers and first.sol.status.converged:
         screened = screen(fit, first, outlier_alpha)
         if screened.excluded.any():
             final, excluded, why = exclude(fit, first, screened, outlier_alpha)
             if why:
                 screened = replace(screened, kept_reason=why)
-            elif (
-                final is not first
-            ):  # the whole story: the first fit's iterations, then the refit's
+            elif final is not first:  # the first fit's iterations, then the refit's
                 logs = first.logs + tuple(
                     IterationLog(len(first.logs) + k, lg.x, lg.ssq, lg.lam, lg.step, lg.evaluations)
                     for k, lg in enumerate(final.logs[1:])
@@ -246,7 +245,7 @@ def identify(
         screening=screened,
         determined=determined,
         noise=noise,
-        point_index=np.flatnonzero(~np.isin(np.arange(len(probe.data)), [i for i, _ in excluded])),
+        point_index=np.setdiff1d(np.arange(len(probe.data)), [i for i, _ in excluded]),
     )
 
 
