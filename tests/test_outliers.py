@@ -239,3 +239,13 @@ def test_docs_table_is_what_the_code_computes():
     nominal, _truth, sdata, sheld = campaign(6, SIGMA)
     sdirty, _ = corrupt(sdata, 2, 0.5e-3, seed=2)
     assert row("SCARA, 2 of 120 gross", nominal, sdata, sdirty, sheld, "mm", 1e-3) in text
+
+
+def test_statistics_text_marks_the_points_left_out(example):
+    from calib.static.report import statistics_text
+
+    model, data, _ = example
+    dirty, _ = corrupt(data, 2, 0.5 * IN)
+    text = statistics_text(identify(model, dirty))
+    assert "2 left out of the fit" in text
+    assert text.count("(left out)") == 2

@@ -91,8 +91,15 @@ def statistics_text(result: CalibrationResult) -> str:
         f"residual std for the covariance s = {s.s:.6g} ({s.dof} degrees of freedom)",
     ]
     if result.outliers:
-        lines.append(f"outliers (|t| > {result.outlier_threshold:.2f}):")
-        lines += [f"  {o.label}: |t| = {o.t:.1f}" for o in result.outliers[:20]]
+        out = {o.point for o in result.excluded}
+        lines.append(
+            f"outliers (|t| > {result.outlier_threshold:.2f}, robust scale; "
+            f"{len(out)} left out of the fit):"
+        )
+        lines += [
+            f"  {o.label}: |t| = {o.t:.1f}" + ("  (left out)" if o.point in out else "")
+            for o in result.outliers[:20]
+        ]
     else:
         lines.append(
             f"no outliers (largest |t| {np.max(np.abs(result.studentized)):.2f} "
