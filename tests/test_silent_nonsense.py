@@ -232,3 +232,18 @@ def test_an_absurd_transducer_slope_is_reported(tmp_path):
     model = read_model(path)
     res = identify(model, read_measurements(DATA, model))
     assert any("spread of the measured positions" in a for a in res.alerts)
+
+
+def test_held_equilibrium_that_does_not_settle_raises():
+    """The dynamic model's held equilibrium under a million-fold gravity does not settle."""
+    from bench.dynamics.equilibrium import HOLD_TOLERANCE, hold_equilibrium
+    from bench.dynamics.spec import dynamic_spec
+    from bench.robot.a4 import a4_nominal
+    from bench.robot.statics import EquilibriumError
+    from bench.vibration.experiments import modal_posture
+
+    m = dynamic_spec(a4_nominal(), theta=modal_posture()).compile()
+    assert hold_equilibrium(m, modal_posture()).residual <= HOLD_TOLERANCE
+    m.opt.gravity[:] = [0.0, 0.0, -9.81e6]
+    with pytest.raises(EquilibriumError, match="held equilibrium"):
+        hold_equilibrium(m, modal_posture())

@@ -14,8 +14,9 @@ treatment of gross outliers (docs/outliers.md):
 2. the gross outliers, points beyond ``GROSS_FACTOR`` times the flag bound
    (about 7.6 for 324 residuals: no Gaussian error reaches it, the chance is
    1e-11, and the lab's non-Gaussian tails stay below it, while a mistyped
-   digit, a wrong ball or a bumped probe lands far beyond it), are left out and the fit repeated on the rest with
-   the requested loss; points between the two bounds stay in, flagged;
+   digit, a wrong ball or a bumped probe lands far beyond it), are left out
+   and the fit repeated on the rest with the requested loss; points between
+   the two bounds stay in, flagged;
 3. every point, in or out, is judged again against the refit (a point left
    out by its prediction error), until the set of excluded points stops
    changing. Clean data raise no flag, and their result is that of step 0.
