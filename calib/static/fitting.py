@@ -294,7 +294,7 @@ class Fitter:
                 raise
             raise CalibInputError(f"noise: {e}") from None
 
-    def _marquardt(self, problem: Problem, apply: Weighting, x0: np.ndarray, loss: str):
+    def _marquardt(self, problem: Problem, apply: Weighting, x0: np.ndarray, quiet: bool):
         def fun(x):
             Y, X = problem.evaluate(x, self.jacobian)
             return apply(Y), apply(X)
@@ -310,14 +310,16 @@ class Fitter:
             xtol=self.xtol,
             ssq_floor=ssq_floor(problem, apply),
             rtol=self.rtol,
-            callback=self.callback,
+            callback=None if quiet else self.callback,
             residual_scale=self.scale,
             first=first,
         )
         check_finite(problem.data.source, sol.Y, sol.X, " at the solution")
         return sol
 
-    def __call__(self, problem: Problem, x0: np.ndarray, loss: str | None = None) -> Fit:
+    def __call__(
+        self, problem: Problem, x0: np.ndarray, loss: str | None = None, *, quiet: bool = False
+    ) -> Fit:
         """Fit ``problem`` from ``x0`` with the loss (default the identification's).
 
         Parameters
@@ -328,6 +330,8 @@ class Fitter:
             Start [SI].
         loss : str, optional
             Overrides the loss (the Cauchy detection fit).
+        quiet : bool
+            No progress callback (the screen's detection fit and refits).
 
         Returns
         -------
@@ -335,12 +339,12 @@ class Fitter:
         """
         loss = self.loss if loss is None else loss
         plain = self.weighting(problem, x0)
-        sol = self._marquardt(problem, plain, x0, loss)
+        sol = self._marquardt(problem, plain, x0, quiet)
         logs = list(sol.iterations)
         if self.noise is not None and sol.status.converged:
             # the joint derivatives in the noise covariance, taken at the solution
             plain = self.weighting(problem, sol.x)
-            sol = self._marquardt(problem, plain, sol.x, loss)
+            sol = self._marquardt(problem, plain, sol.x, quiet)
             logs += [_renumber(lg, len(logs)) for lg in sol.iterations[1:]]
         apply = plain
         w_rob = np.ones(problem.n_residuals)
@@ -348,7 +352,7 @@ class Fitter:
             for _ in range(20):
                 w_new = robust_weights(plain(problem.residuals(sol.x)), loss)
                 apply = plain.with_robust(np.sqrt(w_new))
-                sol = self._marquardt(problem, apply, sol.x, loss)
+                sol = self._marquardt(problem, apply, sol.x, quiet)
                 logs += [_renumber(lg, len(logs)) for lg in sol.iterations[1:]]
                 done = np.max(np.abs(w_new - w_rob)) < 1e-6
                 w_rob = w_new
@@ -466,7 +470,7 @@ def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
             Y, s_rob, fitter.last_dof, p.rows.is_position[counted]
         ):
             detection = True
-            det = fitter(p, fit.sol.x, loss="cauchy")
+            det = fitter(p, fit.sol.x, loss="cauchy", quiet=True)
             if det.sol.status.converged:
                 scores = fitter.judge(det.sol.x, all_in)
     else:
@@ -519,7 +523,7 @@ def exclude(fitter: Fitter, fit: Fit, screened: Screening, alpha: float):
         sub = restrict(p, ~out)
         if sub.n_residuals <= len(p.estimate):
             break
-        candidate = fitter(sub, x)
+        candidate = fitter(sub, x, quiet=True)
         if not candidate.sol.status.converged:
             break
         refit, used, x = candidate, out.copy(), candidate.sol.x
