@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from calib.kinematics.model import RobotModel
+from calib.static.alerts import data_alerts
 from calib.static.determined import Determination
 from calib.static.identifiability import IdentifiabilityReport, analyze, format_combination
 from calib.static.marquardt import IterationLog, MarquardtResult, Status
@@ -34,11 +35,6 @@ __all__ = ["CalibrationResult", "Combination", "NoiseCheck", "Outlier", "assembl
 
 #: the thesis reads more iterations than this as a malfunction or data error
 THESIS_ITERATION_LIMIT = 6
-#: residuals this many times the declared noise (s of the whitened residuals) are reported
-NOISE_RATIO_LIMIT = 3.0
-#: without a declaration: position residuals above this share of the measured positions'
-#: spread mean the model does not describe the data (a calibrated arm reaches ~1e-4)
-SPREAD_RATIO_LIMIT = 0.002
 
 
 @dataclass(frozen=True)
@@ -344,7 +340,7 @@ def assemble_result(
     excluded : tuple of Outlier
         Points left out as gross outliers (labels from the full data).
     screening : Screening, optional
-        The outlier screen (:func:`calib.static.fitting.screen`), for its
+        The outlier screen (:func:`calib.static.screening.screen`), for its
         reason to keep flagged points.
     determined : Determination, optional
         What the data determine (:func:`calib.static.determined.determination`).
@@ -424,7 +420,7 @@ def assemble_result(
             f"{len(est) - rep.rank} redundant direction(s) among the estimated parameters: "
             "they were left at their minimum-norm values and have no standard error"
         )
-    alerts = _alerts(
+    alerts = data_alerts(
         problem, stats_, noise_check, noise, excluded, screening, determined, status.converged
     )
     warnings += alerts
@@ -459,56 +455,6 @@ def assemble_result(
     )
     object.__setattr__(res, "_X", Xw)
     return res
-
-
-def _alerts(
-    problem, st, noise_check, noise, excluded, screening, determined, converged
-) -> list[str]:
-    """The warnings the command line repeats on stderr (CalibrationResult.alerts).
-
-    Residuals against the noise are judged only for a converged fit (an
-    unconverged one says so in its message).
-    """
-    out = []
-    if excluded:
-        thr = screening.gross if screening is not None else float("nan")
-        out.append(
-            f"{len(excluded)} gross outlier(s) left out of the fit and the fit repeated (|t| > "
-            f"{thr:.2f} against a robust scale; --keep-outliers keeps them): "
-            + "; ".join(f"{o.label} |t| = {o.t:.1f}" for o in excluded[:20])
-            + (f"; and {len(excluded) - 20} more" if len(excluded) > 20 else "")
-        )
-    if screening is not None and screening.kept_reason:
-        out.append(f"outliers not excluded: {screening.kept_reason}")
-    if determined is not None and determined.warning():
-        out.append(str(determined.warning()))
-    if not converged:
-        return out
-    if noise_check is not None and st.dof > 0:
-        ratio = float(np.sqrt(noise_check.chi2 / noise_check.dof))
-        if ratio > NOISE_RATIO_LIMIT:
-            out.append(
-                f"the residuals are {ratio:.3g} times the declared noise (chi2 "
-                f"{noise_check.chi2:.4g} on {noise_check.dof} degrees of freedom): the model, "
-                "the data or the noise declaration is wrong"
-            )
-    elif noise is None and st.n_position_rows and np.isfinite(st.sigma_r):
-        pos = problem.data.position[problem.data.has_position]
-        spread = float(np.sqrt(np.mean(np.sum((pos - pos.mean(axis=0)) ** 2, axis=1))))
-        if spread > 0 and st.sigma_r > SPREAD_RATIO_LIMIT * spread:
-            L, unit = problem.model.length_factor, problem.model.length_unit
-            out.append(
-                f"the position residuals (sigma_r {st.sigma_r / L:.4g} {unit}) are "
-                + _share(st.sigma_r / spread)
-                + " of the spread of the measured positions "
-                f"({spread / L:.4g} {unit} RMS): the model does not describe the data (swapped or "
-                "mislabelled columns, wrong units, wrong sites?)"
-            )
-    return out
-
-
-def _share(ratio: float) -> str:
-    return f"{ratio:.1%}" if ratio < 1 else f"{ratio:.3g} times"
 
 
 def _combinations(rep, model, est, cov) -> tuple[Combination, ...]:

@@ -30,12 +30,13 @@ from calib.static.fit_result import (
     Outlier,
     assemble_result,
 )
-from calib.static.fitting import Fitter, check_options, exclude, screen, ssq_floor
+from calib.static.fitting import Fitter, check_options, ssq_floor
 from calib.static.identifiability import analyze
 from calib.static.marquardt import IterationLog
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel, fit_weighting
 from calib.static.residuals import Problem
+from calib.static.screening import exclude, screen
 from calib.static.selection import parse_selection
 
 __all__ = [
