@@ -247,3 +247,26 @@ def test_held_equilibrium_that_does_not_settle_raises():
     m.opt.gravity[:] = [0.0, 0.0, -9.81e6]
     with pytest.raises(EquilibriumError, match="held equilibrium"):
         hold_equilibrium(m, modal_posture())
+
+
+def test_a_diverged_shaker_rollout_raises(monkeypatch):
+    """The shaker test checks the rollout's states (here made NaN, as a diverged run gives)."""
+    import bench.vibration.shaker_test as st
+    from bench.dynamics import modal_posture
+    from bench.robot.a4 import a4_nominal
+    from bench.robot.statics import EquilibriumError
+    from bench.vibration.rig import build_rig
+
+    rig = build_rig(a4_nominal(), modal_posture(), orientation="A")
+    lin = st.linear_model(rig)
+    real = st.rollout.rollout
+
+    def diverged(*args, **kwargs):
+        state, sens = real(*args, **kwargs)
+        state[:, -1, :] = np.nan
+        return state, sens
+
+    monkeypatch.setattr(st.rollout, "rollout", diverged)
+    exc = st.Excitation(period_s=2.0, n_periods=1, n_realizations=1)
+    with pytest.raises(EquilibriumError, match="shaker test rollout: the state became non-finite"):
+        st.run_test(rig, exc, np.random.default_rng(0), lin=lin)
