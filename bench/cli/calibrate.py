@@ -176,10 +176,13 @@ def cmd_calibrate(args) -> int:
         params=params,
         loss=args.loss,
         max_iter=args.max_iter,
+        keep_outliers=args.keep_outliers,
         callback=_file_progress(args, header, model, kw["noise"] is not None),
         **kw,
     )
     check = holdout_check(model, result.model, holdout) if holdout is not None else None
+    for alert in result.alerts:  # excluded points, too few determined, residuals >> noise
+        print(f"calbench: warning: {alert}", file=sys.stderr)
     if result.selection_note:
         print(result.selection_note)
         print()
@@ -284,6 +287,8 @@ def cmd_identifiability(args) -> int:
             ["  registration:", *(f"    {v}" for v in registration_verdicts(sel.report, model))]
         )
     )
+    if sel.determined.warning():  # fewer determined than the structure allows
+        print(f"calbench: warning: {sel.determined.warning()}", file=sys.stderr)
     if args.xtx:
         print("\nX^T X (lengths in the model unit, angles in rad):")
         row_scale = 1.0 if sel.whitened else model.length_factor
