@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -222,14 +223,13 @@ def test_non_finite_states_raise():
         check_finite_state("shaker test rollout", np.array([0.0, np.nan]))
 
 
-def test_an_absurd_transducer_slope_is_reported(tmp_path):
-    """``k = 1e-300`` in the model: the fit converges to a model far from the data."""
-    text = MODEL.read_text().splitlines()
-    first = next(i for i, line in enumerate(text) if line.startswith("k = "))
-    text[first] = "k = 1e-300"
-    path = tmp_path / "model.toml"
-    path.write_text("\n".join(text) + "\n")
-    model = read_model(path)
+def test_an_absurd_transducer_slope_is_reported():
+    """``k = 1e-300`` in a model built through the library (the model reader refuses
+    it as implausible, tests/test_bad_inputs.py): the fit converges far from the data."""
+    nominal = read_model(MODEL)
+    k = nominal.k.copy()
+    k[0] = 1e-300
+    model = dataclasses.replace(nominal, k=k)
     res = identify(model, read_measurements(DATA, model))
     assert any("spread of the measured positions" in a for a in res.alerts)
 
