@@ -162,7 +162,9 @@ def cmd_run(args) -> int:
 
     seed = 20261212 if args.seed is None else args.seed
     out = Path(args.out or f"reports/run-{seed}")
-    history = Path(args.history or (out.parent / "history.sqlite"))
+    # the store goes inside --out unless --history names one: a run writes only where it
+    # is told (one store shared by several runs follows the robot over time)
+    history = Path(args.history) if args.history else out / "history.sqlite"
     check_folder("--out", out)
     if args.history is not None:
         check_outputs({}, {"--history": history})

@@ -236,7 +236,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--history",
         type=opt.file_name,
         metavar="STORE.sqlite",
-        help="history store to record the session in (default reports/history.sqlite)",
+        help="history store to record the session in (default DIR/history.sqlite; "
+        "name one store for several runs to follow the robot over time)",
     )
     rr.add_argument("--quiet", action="store_true")
     mo = sub.add_parser("modal", help="the modal test at the posture of thesis Figure 3.6")

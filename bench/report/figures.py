@@ -23,6 +23,7 @@ from calib.units import INCH
 __all__ = [
     "new_figure",
     "plot_convergence",
+    "plot_estimate_record",
     "plot_estimates",
     "plot_residual_histograms",
     "plot_warmup",
@@ -159,30 +160,81 @@ def plot_estimates(
     Returns
     -------
     Path
+        ``path`` (:func:`plot_estimate_record` of the estimates, without truth).
+    """
+    runs: dict[str, dict[str, Any]] = {}
+    for run, by_sel in results.items():
+        cases = {}
+        for sel, res in by_sel.items():
+            if name in res.estimated_names:
+                p = res.model.parameter(name)
+                f = res.model.unit_factors()[p.index]
+                std = float(res.std[res.estimated_names.index(name)] / f)
+                cases[sel] = {
+                    "estimate": float(res.model.vector()[p.index] / f),
+                    "std": std if np.isfinite(std) else None,
+                }
+        runs[run] = {"truth": None, "cases": cases}
+    return plot_estimate_record({"unit": unit, "runs": runs}, name, path)
+
+
+def plot_estimate_record(record: Mapping[str, Any], name: str, path: str | Path) -> Path:
+    """Estimates of one parameter across runs and cases, with each run's truth.
+
+    Two-standard-error bars where the parameter is identifiable; where it is
+    estimated but not identifiable (no standard error) the point is drawn
+    without a bar (an open marker), never with a zero-length one.
+
+    Parameters
+    ----------
+    record : mapping
+        ``unit`` and ``runs[run]``: ``truth`` (file units, or None) and
+        ``cases[selection]``: ``estimate`` and ``std`` (None: not identifiable).
+    name : str
+        Parameter name.
+    path : str or Path
+        PNG file to write.
+
+    Returns
+    -------
+    Path
         ``path``.
     """
     fig = new_figure((6.5, 3.8))
     ax = fig.subplots()
-    runs = list(results)
-    labels = list(next(iter(results.values())))
+    runs = list(record["runs"])
+    labels = list(dict.fromkeys(sel for r in record["runs"].values() for sel in r["cases"]))
     width = 0.8 / max(len(labels), 1)
+    no_std = False
     for j, sel in enumerate(labels):
-        xs, ys, es = [], [], []
+        color = f"C{j % 10}"
+        xs, ys, es, xn, yn = [], [], [], [], []
         for i, run in enumerate(runs):
-            res = results[run][sel]
-            if name in res.estimated_names:
-                col = res.estimated_names.index(name)
-                p = res.model.parameter(name)
-                f = res.model.unit_factors()[p.index]
-                xs.append(i + (j - len(labels) / 2) * width)
-                ys.append(res.model.vector()[p.index] / f)
-                std = res.std[col] / f
-                es.append(2 * std if np.isfinite(std) else 0.0)
+            c = record["runs"][run]["cases"].get(sel)
+            if c is None:
+                continue
+            x = i + (j - len(labels) / 2 + 0.5) * width
+            if c["std"] is None:
+                xn.append(x)
+                yn.append(c["estimate"])
+            else:
+                xs.append(x)
+                ys.append(c["estimate"])
+                es.append(2 * c["std"])
         if xs:
-            ax.errorbar(xs, ys, yerr=es, fmt="o", ms=4, capsize=2, label=sel)
+            ax.errorbar(xs, ys, yerr=es, fmt="o", ms=4, capsize=2, color=color, label=sel)
+        if xn:
+            no_std = True
+            ax.plot(xn, yn, "o", ms=5, mfc="none", color=color, label=None if xs else sel)
+    truths = [
+        (i, r["truth"]) for i, r in enumerate(record["runs"].values()) if r["truth"] is not None
+    ]
+    for k, (i, t) in enumerate(truths):
+        ax.hlines(t, i - 0.45, i + 0.45, colors="k", lw=1.5, label="truth" if k == 0 else None)
     ax.set_xticks(range(len(runs)), [f"run {r}" for r in runs])
-    ax.set_ylabel(f"{name} [{unit}]")
-    ax.set_title(f"Final estimates of {name} (error bars: 2 standard errors)")
+    ax.set_ylabel(f"{name} [{record['unit']}]")
+    note = "; open markers: not identifiable, no error bar" if no_std else ""
+    ax.set_title(f"Final estimates of {name} (bars: 2 standard errors{note})", fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=3)
     return save_figure(fig, path)

@@ -111,12 +111,16 @@ class Report:
     ----------
     title : str
     intro : str
+        Plain text, escaped.
     sections : list of Section
+    intro_html : str
+        Introduction as HTML (replaces ``intro`` when given).
     """
 
     title: str
     intro: str = ""
     sections: list[Section] = field(default_factory=list)
+    intro_html: str = ""
 
     def section(self, title: str) -> Section:
         """A new section appended to the report."""
@@ -137,7 +141,7 @@ class Report:
         return (
             '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
             f"<title>{html.escape(self.title)}</title><style>{_CSS}</style></head><body>"
-            f"<h1>{html.escape(self.title)}</h1><p>{html.escape(self.intro)}</p>"
+            f"<h1>{html.escape(self.title)}</h1><p>{self.intro_html or html.escape(self.intro)}</p>"
             f"<ul>{toc}</ul>{body}<script>{_CHECK}</script></body></html>"
         )
 
