@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import re
 import shutil
 import subprocess
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import stats
+from test_report_text import check_claims, check_numbers, markdown_numbers, unquoted_numbers
 
 import bench.pipeline
 from bench.cli.main import main
@@ -83,6 +86,11 @@ def test_report_opens_in_headless_chromium_without_broken_images_or_errors(quick
     assert 'data-images="ok"' in proc.stdout
     console = [ln for ln in proc.stderr.splitlines() if "CONSOLE" in ln]
     assert console == []
+    # the page as the browser built it: every quoted number is summary.json's value, no
+    # other number, no None, no raw Markdown; each verdict follows its numbers
+    s = json.loads((out / "summary.json").read_text())
+    page = check_numbers(proc.stdout, s, out)
+    check_claims("".join(page.full), s)
 
 
 def _wear_flags(tmp_path, sc):
@@ -211,6 +219,98 @@ def test_with_compliance_only_in_the_selection_the_recovery_is_exact_up_to_noise
         assert exact[name]["z_rms"] < _z_rms_upper(n, 36, 3), (name, exact[name]["z_rms"])
     biased = d["bias_where_compliance_is_elsewhere_too"]
     assert max(v["z_rms"] for v in biased.values()) > 2.0
+
+
+def test_report_and_summary_md_quote_only_the_numbers_of_summary_json(quick_run):
+    # the written files, without a browser (the Chromium test reads the built page)
+    out, _ = quick_run
+    s = json.loads((out / "summary.json").read_text())
+    page = check_numbers((out / "report.html").read_text(), s, out)
+    text = "".join(page.full)
+    check_claims(text, s)
+    md = (out / "summary.md").read_text()
+    assert "None" not in md and "nan" not in md.split()
+    check_claims(md, s)
+    # summary.md says what the page says: the same numbers
+    assert markdown_numbers(md) == sorted(unquoted_numbers(text))
+    # Table 2.1's cases, non-convergence included, and damping in the modal table
+    assert set(s["static_cases"]["I"]) == {"auto"} | {f"case {c}" for c in range(1, 10)}
+    assert "Table 2.1" in text and "identified damping [%]" in text
+    for name in ("a1", "b2"):
+        runs = s["static_estimates"][name]["runs"]
+        assert set(runs) == {"I", "II", "III", "IV"}
+        truth = json.loads((out / "static" / "run-II" / "truth.json").read_text())
+        assert runs["II"]["truth"] == truth["parameters"][name]
+        assert (out / f"estimates-{name}.png").stat().st_size > 10_000
+
+
+def test_rms_z_ranges_are_those_of_an_honest_estimator(quick_run):
+    # the range the report judges rms |z| against, computed here independently
+    _, s = quick_run
+    d = s["decomposition"]
+    assert d["rows_per_line"] == 9  # three postures, three rows each
+    for key in ("bias_where_compliance_is_elsewhere_too", "selected_only"):
+        agree = d[key] if key.startswith("bias") else d[key]["agreement_where_coherence_above_0.9"]
+        for v in agree.values():
+            lo, hi = v["z_rms_honest_range"]
+            n = v["z_lines"]
+            assert hi == pytest.approx(_z_rms_upper(n, 9, 3, d["z_alpha"]), rel=1e-12)
+            assert lo == pytest.approx(_z_rms_lower(n, 9, 3, d["z_alpha"]), rel=1e-12)
+            assert v["z_rms"] is not None
+
+
+def _z_rms_lower(n_lines: int, n_rows: int, n_params: int, alpha: float) -> float:
+    """The lower twin of :func:`_z_rms_upper`."""
+    d1, d2 = 2, 2 * (n_rows - n_params)
+    mean = d2 / (d2 - 2)
+    var = 2 * d2**2 * (d1 + d2 - 2) / (d1 * (d2 - 2) ** 2 * (d2 - 4))
+    return float(np.sqrt(mean - stats.norm.ppf(1 - alpha) * np.sqrt(var / n_lines)))
+
+
+def test_every_file_of_the_run_has_the_usual_mode(quick_run):
+    out, _ = quick_run
+    umask = os.umask(0)
+    os.umask(umask)
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert any(p.name == "calibrated-run-I.xml" for p in files) and len(files) > 30
+    modes = {p.relative_to(out).as_posix(): p.stat().st_mode & 0o777 for p in files}
+    assert {k: m for k, m in modes.items() if m != 0o666 & ~umask} == {}
+
+
+def test_modal_identification_of_the_run_raises_no_warning(quick_run):
+    # the run's own modal FRFs identified again with every warning an error (a log of a
+    # non-positive pole used to warn on every modal run)
+    from bench.vibration.modal_test import identify_modes
+
+    out, s = quick_run
+    refs = [np.load(out / f"modal-frf-{o}.npz") for o in s["modal"]["orientations"]]
+    lines = refs[0]["lines"]
+    H = np.stack([z["H"][:, lines] for z in refs], axis=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit = identify_modes(refs[0]["freq_hz"][lines], H, max_order=s["modal"]["max_order"])
+    np.testing.assert_allclose(
+        np.sort(fit.model.frequencies_hz), sorted(s["modal"]["frequencies_hz"]), rtol=1e-9
+    )
+
+
+def test_run_command_keeps_the_history_store_inside_out(quick_run, capsys, monkeypatch):
+    # without --history the store is DIR/history.sqlite, as --help says; nothing is
+    # written beside DIR
+    out, _ = quick_run
+    before = sorted(p.name for p in out.parent.iterdir())
+    monkeypatch.setattr(
+        bench.pipeline,
+        "run_all",
+        functools.partial(bench.pipeline.run_all, exc=QUICK, postures=(5, 17, 29)),
+    )
+    assert main(["run", "--out", str(out), "--seed", "3", "--resume", "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[3].startswith(f"history: session 1 of 1 in {out / 'history.sqlite'};")
+    assert (out / "history.sqlite").is_file()
+    assert sorted(p.name for p in out.parent.iterdir()) == before
+    assert main(["run", "--help"]) == 0
+    assert "default DIR/history.sqlite" in re.sub(r"\s+", " ", capsys.readouterr().out)
 
 
 def test_run_command_resumed_prints_the_readme_lines(quick_run, capsys, monkeypatch):

@@ -54,7 +54,11 @@ class Number:
     @property
     def text(self) -> str:
         """The printed text."""
-        v = self.value if isinstance(self.value, str) or self.scale == 1 else self.value * self.scale
+        v = (
+            self.value
+            if isinstance(self.value, str) or self.scale == 1
+            else self.value * self.scale
+        )
         return format(v, self.fmt)
 
     def html(self) -> str:
@@ -160,13 +164,14 @@ class Document:
             "<tr>" + "".join(_html_cell("td", v, k < left) for k, v in enumerate(r)) + "</tr>"
             for r in rows
         )
+        notes = sorted({v.reason for r in rows for v in r if isinstance(v, Missing)})
         self._section.parts.append(
             f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+            + "".join(f'<p class="note">A dash: {html.escape(n)}.</p>' for n in notes)
         )
         self.md.append("| " + " | ".join(_md_cell(h) for h in header) + " |")
         self.md.append("|" + " --- |" * len(header))
         self.md += ["| " + " | ".join(_md_cell(v) for v in r) + " |" for r in rows]
-        notes = sorted({v.reason for r in rows for v in r if isinstance(v, Missing)})
         self.md += [""] + [f"A dash: {n}." for n in notes] + ([""] if notes else [])
         return self
 

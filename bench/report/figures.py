@@ -189,7 +189,8 @@ def plot_estimate_record(record: Mapping[str, Any], name: str, path: str | Path)
     ----------
     record : mapping
         ``unit`` and ``runs[run]``: ``truth`` (file units, or None) and
-        ``cases[selection]``: ``estimate`` and ``std`` (None: not identifiable).
+        ``cases[selection]``: ``estimate``, ``std`` (None: not identifiable) and
+        optionally ``converged`` (False: not drawn, named in the title).
     name : str
         Parameter name.
     path : str or Path
@@ -206,13 +207,21 @@ def plot_estimate_record(record: Mapping[str, Any], name: str, path: str | Path)
     labels = list(dict.fromkeys(sel for r in record["runs"].values() for sel in r["cases"]))
     width = 0.8 / max(len(labels), 1)
     no_std = False
+    failed = sorted(
+        {
+            s
+            for r in record["runs"].values()
+            for s, c in r["cases"].items()
+            if not c.get("converged", True)
+        }
+    )
     for j, sel in enumerate(labels):
         color = f"C{j % 10}"
         xs, ys, es, xn, yn = [], [], [], [], []
         for i, run in enumerate(runs):
             c = record["runs"][run]["cases"].get(sel)
-            if c is None:
-                continue
+            if c is None or not c.get("converged", True):
+                continue  # a fit that did not converge is no estimate
             x = i + (j - len(labels) / 2 + 0.5) * width
             if c["std"] is None:
                 xn.append(x)
@@ -234,6 +243,8 @@ def plot_estimate_record(record: Mapping[str, Any], name: str, path: str | Path)
     ax.set_xticks(range(len(runs)), [f"run {r}" for r in runs])
     ax.set_ylabel(f"{name} [{record['unit']}]")
     note = "; open markers: not identifiable, no error bar" if no_std else ""
+    if failed:
+        note += f"; not converged, not shown: {', '.join(failed)}"
     ax.set_title(f"Final estimates of {name} (bars: 2 standard errors{note})", fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=3)

@@ -29,7 +29,7 @@ STATIC_FIGURES = (
 )
 
 _AGREE = "agreement_where_coherence_above_0.9"
-_NO_DB_LINES = "no line with coherence above 0.9 and the truth above 3 standard errors"
+_NO_DB_LINES = "no line both coherent and with a truth well above its standard error"
 
 
 def _join(parts: Sequence[Sequence[Part]], sep: str = ", ") -> list[Part]:
@@ -228,7 +228,7 @@ def _preliminary(doc: Document, s: Mapping[str, Any]) -> None:
         doc.num("static_correction/quantization_in", ".5f"),
         " in RMS, CMA noise ",
         doc.num("static_correction/cma_noise_3d_in", ".5f"),
-        " in RMS (3-D).",
+        " in RMS (three-dimensional).",
     )
 
 
@@ -371,9 +371,9 @@ def _decomposition(doc: Document, s: Mapping[str, Any], figures: Mapping[str, Pa
         "rms |z|: the rms over the coherent lines of |estimate - truth| / standard error; "
         "its range is where an honest estimator's rms |z| stays but with probability ",
         doc.num("decomposition/z_alpha", ".3g"),
-        " on either side (|z|^2 is F-distributed with the ",
+        " on either side (|z| squared is F-distributed with the ",
         doc.num("decomposition/rows_per_line", "d"),
-        f" stacked rows and {len(dd['parameters'])} parameters of each line).",
+        f" stacked rows of each line, less its parameters {sel}).",
     )
     key = f"decomposition/selected_only/{_AGREE}"
     sx = dd["selected_only"]
