@@ -16,8 +16,9 @@
    final static identification, against the true parameter vibrations
    (matrix-weighted over the postures, docs/design.md);
 4. the session recorded in the history store;
-5. ``out/report.html`` (self-contained, figures embedded), ``out/summary.json``
-   and CSV tables (:mod:`bench.report.run_report`).
+5. ``out/report.html`` (self-contained, figures embedded) and ``out/summary.md``
+   (the same text, :mod:`bench.report.run_text`), ``out/summary.json`` (every
+   number the two quote) and CSV tables (:mod:`bench.report.run_report`).
 
 With ``resume`` the saved files stand in for the simulations: the static
 campaign is read back from ``out/static`` (:func:`bench.static.records.load_static_campaign`),
@@ -265,10 +266,14 @@ def run_all(
     -------
     RunResult
         ``to_json()`` is the ``calbench-run/1`` record written to
-        ``summary.json``: ``static`` (per run: held-out RMS before/after [in],
-        noise floor [in], chi-square p, flagged), ``static_changes``,
-        ``decomposition``, ``modal`` (:meth:`ModalRecord.to_json`), ``history``
-        (with a store), ``wall_time_s``.
+        ``summary.json``: ``static`` (per run: held-out error against the exact
+        positions before/after [in], noise floor [in] and their ratio,
+        chi-square, converged, flagged), ``static_changes``, ``static_cases``
+        (Table 2.1), ``static_preliminary``, ``static_correction``,
+        ``static_estimates`` (a1, b2 with each run's truth), ``thesis``,
+        ``report_limits``, ``decomposition`` (with each rms |z|'s honest range,
+        :func:`z_rms_range`), ``modal`` (:meth:`ModalRecord.to_json`),
+        ``modal_checks``, ``history`` (with a store), ``wall_time_s``.
     """
     say = progress or (lambda m: None)
     out = Path(out_dir)

@@ -130,6 +130,17 @@ def unquoted_numbers(text: str) -> list[str]:
     return NUMBER.findall(REFERENCE.sub(" ", text))
 
 
+#: the printed unit of each recorded quantity that is not printed as recorded: shares and
+#: damping ratios in percent, time constants in minutes; every other number as recorded
+SCALES = {
+    "explained_median": 100.0,
+    "truth_damping_ratio": 100.0,
+    "identified_damping": 100.0,
+    "time_constant_s": 1 / 60,
+    "true_time_constant_s": 1 / 60,
+}
+
+
 def check_numbers(page: str, summary, folder: Path) -> ReportText:
     """Every quoted number of ``page`` is its value in ``summary``; no other number, no None.
 
@@ -139,6 +150,8 @@ def check_numbers(page: str, summary, folder: Path) -> ReportText:
     assert len(r.numbers) > 50 and r.tables >= 5
     for key, fmt, scale, text in r.numbers:
         v = lookup(summary, key)
+        name = next(p for p in reversed(key.split("/")) if not p.isdigit())
+        assert scale == SCALES.get(name, 1.0), key
         if fmt == "s":
             assert text == str(v), key
             continue
