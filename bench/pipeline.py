@@ -360,7 +360,7 @@ def run_all(
     if entry is not None:
         summary["history"] = entry.to_json()
     write_json(summary, out / "summary.json")
-    write_report(out, summary, static, figures, data[0], SELECTION)
+    write_report(out, summary, figures, data[0])
     return RunResult(
         seed,
         static,

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -138,14 +138,7 @@ def write_tables(out: str | Path, model: RobotModel, record: Mapping[str, Any], 
     _write_csv(out / "parameter-spectra.csv", header, rows)
 
 
-def write_report(
-    out: str | Path,
-    s: Mapping[str, Any],
-    static,
-    figures: Mapping[str, Path],
-    first,
-    selection: Sequence[str] = (),
-) -> Path:
+def write_report(out: str | Path, s: Mapping[str, Any], figures: Mapping[str, Path], first) -> Path:
     """``report.html`` and ``summary.md``: the same text, every number from ``s``.
 
     Parameters
@@ -154,14 +147,10 @@ def write_report(
         The run folder (the static campaign's figures are in ``out/static``).
     s : dict
         The ``calbench-run/1`` summary (:func:`bench.report.run_text.run_document`).
-    static : bench.static.records.StaticCampaign
-        Unused by the text (which reads ``s`` only); kept for the callers.
     figures : dict of str to Path
         ``fig311``, ``fig313``, ``fig_x``: the spectra figures.
     first : bench.vibration.session.PostureRecord
         The posture whose FRFs are shown.
-    selection : sequence of str
-        Unused (``s["decomposition"]["parameters"]``).
 
     Returns
     -------
