@@ -102,15 +102,13 @@ def _static(doc: Document, s: Mapping[str, Any], out: Path) -> None:
                 for k in high
             ]
         )
-        parts.append(
-            "; the identified model misses an effect these data contain"
-            + (
-                f", and the chi-square check does not flag run{'s' if len(unflagged) > 1 else ''}"
-                f" {', '.join(unflagged)}."
-                if unflagged
-                else "."
+        if unflagged:
+            plural = "s" if len(unflagged) > 1 else ""
+            parts.append(
+                f"; the chi-square check does not flag run{plural} {', '.join(unflagged)}."
             )
-        )
+        else:
+            parts.append("; the chi-square check flags them.")
         doc.text(*parts)
     else:
         doc.text(
@@ -176,7 +174,8 @@ def _cases(doc: Document, s: Mapping[str, Any]) -> None:
             txt.append(f"{', '.join(never)} did not converge in any run")
         if some:
             txt.append(f"{', '.join(some)} did not converge in some runs")
-        doc.text("Of the selections, " + "; ".join(txt) + ": their figures are not results.")
+        its = "its" if len(never) + len(some) == 1 else "their"
+        doc.text("Of the selections, " + "; ".join(txt) + f": {its} figures are not results.")
     else:
         doc.text("Every selection converged in every run.")
 
