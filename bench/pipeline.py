@@ -91,7 +91,7 @@ THESIS = {
     "robot_random_in": 0.008,
     "warmup_in": 0.010,
 }
-#: one-sided level of the honest-estimator range of an rms |z| (docs: report)
+#: one-sided level of the honest-estimator range of an rms |z| (docs/report.md)
 Z_ALPHA = 1e-3
 
 
@@ -181,8 +181,9 @@ def _selected_only_compliance() -> tuple:
 
     The joints are then held by brakes (``_BRAKES``), and the selected joints
     are made soft (at most ``K_SOFT``, damping ratio kept), so that the brakes'
-    own give is about 0.1 % of the motion: the decomposition must then recover
-    the truth exactly, up to noise.
+    own give is about 0.1 % of the motion: the decomposition should then
+    recover the truth within its standard errors (the report says, from the
+    rms |z| of each parameter, whether it does).
     """
     return tuple(
         replace(

@@ -365,3 +365,9 @@ def test_readme_main_job_lines_are_what_calbench_run_prints(tmp_path, capsys, mo
     start = text.index("prints:\n\n```\nstatic: ") + len("prints:\n\n```\n")
     readme = text[start : text.index("```\n", start)].splitlines()
     assert readme == printed[: len(readme)]
+    # and the default run's report quotes only its summary's numbers, verdicts included
+    out = tmp_path / "reports" / "run-20261212"
+    summary = json.loads((out / "summary.json").read_text())
+    page = check_numbers((out / "report.html").read_text(), summary, out)
+    check_claims("".join(page.full), summary)
+    check_claims((out / "summary.md").read_text(), summary)
