@@ -198,6 +198,7 @@ def check_claims(text: str, s) -> None:
         dd["selected_only"]["agreement_where_coherence_above_0.9"],
         dd["bias_where_compliance_is_elsewhere_too"],
     ):
+        agree = {n: v for n, v in agree.items() if v["z_rms_honest_range"] is not None}
         lo_hi = {n: v["z_rms_honest_range"] for n, v in agree.items()}
         above = [n for n, v in agree.items() if v["z_rms"] > lo_hi[n][1]]
         below = [n for n, v in agree.items() if v["z_rms"] < lo_hi[n][0]]

@@ -328,7 +328,7 @@ def _z_sentence(doc: Document, key: str, agree: Mapping[str, Mapping[str, Any]])
     """The verdict on the rms |z| of each parameter, from the numbers."""
     groups: dict[str, list[str]] = {"within": [], "above": [], "below": []}
     for n, v in agree.items():
-        if v["z_rms"] is not None:
+        if v["z_rms"] is not None and v["z_rms_honest_range"] is not None:
             groups[z_verdict(v["z_rms"], v["z_rms_honest_range"])].append(n)
 
     def quote(names: list[str]) -> list[Part]:
