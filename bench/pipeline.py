@@ -16,8 +16,9 @@
    final static identification, against the true parameter vibrations
    (matrix-weighted over the postures, docs/design.md);
 4. the session recorded in the history store;
-5. ``out/report.html`` (self-contained, figures embedded), ``out/summary.json``
-   and CSV tables (:mod:`bench.report.run_report`).
+5. ``out/report.html`` (self-contained, figures embedded) and ``out/summary.md``
+   (the same text, :mod:`bench.report.run_text`), ``out/summary.json`` (every
+   number the two quote) and CSV tables (:mod:`bench.report.run_report`).
 
 With ``resume`` the saved files stand in for the simulations: the static
 campaign is read back from ``out/static`` (:func:`bench.static.records.load_static_campaign`),
@@ -38,6 +39,14 @@ import numpy as np
 
 from bench.dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings
 from bench.report.run_report import spectra_figure, write_report, write_tables
+from bench.report.run_summary import (
+    THESIS,
+    decomposition_json,
+    modal_checks,
+    static_estimates,
+    static_json,
+)
+from bench.report.run_text import HOLDOUT_RATIO_LIMIT
 from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 from bench.static.records import StaticCampaign, load_static_campaign
 from bench.vibration.campaign import write_modal_outputs
@@ -45,7 +54,6 @@ from bench.vibration.experiments import COLLECTION_POSTURES, ModalRecord, modal_
 from bench.vibration.session import (
     PostureRecord,
     SessionDecomposition,
-    agreement,
     decompose_session,
     frf_path,
     parameter_spectra,
@@ -56,19 +64,17 @@ from calib.io import write_json
 from calib.kinematics.model import RobotModel
 from calib.version import code_version
 
-__all__ = ["REDUNDANT", "SELECTION", "HistoryEntry", "RunResult", "run_all"]
+__all__ = [
+    "REDUNDANT",
+    "SELECTION",
+    "HistoryEntry",
+    "RunResult",
+    "run_all",
+]
 
 SELECTION = ("a2", "b2", "c2")
 K_SOFT = 7.0e4  # N/m
 REDUNDANT = ("a2", "b2", "c2", "theta01")
-#: the static summary figures of each run that the run summary repeats
-_STATIC_KEYS = (
-    "holdout_rms_before_in",
-    "holdout_rms_after_in",
-    "noise_floor_in",
-    "p_value",
-    "flagged",
-)
 
 
 @dataclass(frozen=True)
@@ -157,8 +163,9 @@ def _selected_only_compliance() -> tuple:
 
     The joints are then held by brakes (``_BRAKES``), and the selected joints
     are made soft (at most ``K_SOFT``, damping ratio kept), so that the brakes'
-    own give is about 0.1 % of the motion: the decomposition must then recover
-    the truth exactly, up to noise.
+    own give is about 0.1 % of the motion: the decomposition should then
+    recover the truth within its standard errors (the report says, from the
+    rms |z| of each parameter, whether it does).
     """
     return tuple(
         replace(
@@ -193,7 +200,7 @@ def _static_stage(out: Path, seed: int, resume: bool, say) -> StaticCampaign:
         saved = load_static_campaign(out / "static", truth_si=si["truth"], final_si=si["run_I"])
         if saved is not None:
             return saved
-    static = run_static_campaign(StaticCampaignConfig(seed=seed, cases=(5,)), out / "static", say)
+    static = run_static_campaign(StaticCampaignConfig(seed=seed), out / "static", say)
     record = {
         "format": "calbench-run-models/1",
         "code_version": code_version(),
@@ -242,10 +249,14 @@ def run_all(
     -------
     RunResult
         ``to_json()`` is the ``calbench-run/1`` record written to
-        ``summary.json``: ``static`` (per run: held-out RMS before/after [in],
-        noise floor [in], chi-square p, flagged), ``static_changes``,
-        ``decomposition``, ``modal`` (:meth:`ModalRecord.to_json`), ``history``
-        (with a store), ``wall_time_s``.
+        ``summary.json``: ``static`` (per run: held-out error against the exact
+        positions before/after [in], noise floor [in] and their ratio,
+        chi-square, converged, flagged), ``static_changes``, ``static_cases``
+        (Table 2.1), ``static_preliminary``, ``static_correction``,
+        ``static_estimates`` (a1, b2 with each run's truth), ``thesis``,
+        ``report_limits``, ``decomposition`` (with each rms |z|'s honest range,
+        :func:`bench.report.run_summary.z_rms_range`), ``modal`` (:meth:`ModalRecord.to_json`),
+        ``modal_checks``, ``history`` (with a store), ``wall_time_s``.
     """
     say = progress or (lambda m: None)
     out = Path(out_dir)
@@ -321,15 +332,21 @@ def run_all(
         "format": "calbench-run/1",
         "code_version": code_version(),
         "seed": seed,
-        **_static_json(static),
-        "decomposition": _decomposition_json(sel, red, only),
+        "thesis": THESIS,
+        "report_limits": {"holdout_over_floor": HOLDOUT_RATIO_LIMIT},
+        **static_json(static),
+        "static_estimates": static_estimates(static, out),
+        "decomposition": decomposition_json(
+            sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
+        ),
         "modal": modal.to_json(),
+        "modal_checks": modal_checks(modal),
         "wall_time_s": time.perf_counter() - t0,
     }
     if entry is not None:
         summary["history"] = entry.to_json()
     write_json(summary, out / "summary.json")
-    write_report(out, summary, static, figures, data[0], SELECTION)
+    write_report(out, summary, figures, data[0])
     return RunResult(
         seed,
         static,
@@ -354,37 +371,6 @@ def _modal_stage(path: Path, truth, seed: int, exc: Excitation, resume: bool) ->
     write_modal_outputs(mt, path.with_name(path.stem), seed=seed)
     record.write(path)
     return record
-
-
-def _static_json(static: StaticCampaign) -> dict[str, Any]:
-    s = static.summary()
-    return {
-        "static": {name: {k: r[k] for k in _STATIC_KEYS} for name, r in s["runs"].items()},
-        "static_changes": {k: v["significant"] for k, v in s["changes"].items()},
-    }
-
-
-def _decomposition_json(
-    sel: SessionDecomposition, red: SessionDecomposition, only: SessionDecomposition
-) -> dict[str, Any]:
-    dec, dec_r = sel.decomposition, red.decomposition
-    return {
-        "parameters": list(SELECTION),
-        "explained_median": float(np.nanmedian(dec.explained)),
-        "bias_where_compliance_is_elsewhere_too": agreement(sel, SELECTION),
-        "selected_only": {
-            "agreement_where_coherence_above_0.9": agreement(only, SELECTION),
-            "explained_median": float(np.nanmedian(only.decomposition.explained)),
-        },
-        "redundant_case": {
-            "parameters": list(REDUNDANT),
-            "rank": dec_r.identifiability.rank,
-            "condition_number": dec_r.identifiability.condition_number,
-            "a2_magnitude_ratio_median": float(
-                np.median(np.abs(dec_r.spectrum("a2")) / np.abs(dec.spectrum("a2")))
-            ),
-        },
-    }
 
 
 def _record_history(
