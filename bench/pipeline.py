@@ -256,7 +256,8 @@ def run_all(
         ``static_estimates`` (a1, b2 with each run's truth), ``thesis``,
         ``report_limits``, ``decomposition`` (with each rms |z|'s honest range,
         :func:`bench.report.run_summary.z_rms_range`), ``modal`` (:meth:`ModalRecord.to_json`),
-        ``modal_checks``, ``history`` (with a store), ``wall_time_s``.
+        ``modal_checks``, ``history`` (with a store); the wall time goes to
+        ``timing.json``.
     """
     say = progress or (lambda m: None)
     out = Path(out_dir)
@@ -341,12 +342,14 @@ def run_all(
         ),
         "modal": modal.to_json(),
         "modal_checks": modal_checks(modal),
-        "wall_time_s": time.perf_counter() - t0,
     }
     if entry is not None:
         summary["history"] = entry.to_json()
     write_json(summary, out / "summary.json")
     write_report(out, summary, figures, data[0])
+    # run metadata apart, so that every other file repeats byte for byte for a seed
+    wall_time_s = time.perf_counter() - t0
+    write_json({"format": "calbench-timing/1", "total_s": wall_time_s}, out / "timing.json")
     return RunResult(
         seed,
         static,
@@ -357,7 +360,7 @@ def run_all(
         only,
         modal,
         entry,
-        summary["wall_time_s"],
+        wall_time_s,
         summary,
     )
 

@@ -53,9 +53,13 @@ def test_run_writes_report_summary_tables_and_history(quick_run):
 
 def test_run_resumes_from_saved_data(quick_run, tmp_path):
     out, s = quick_run
-    again = run_all(out, seed=3, exc=QUICK, postures=(5, 17, 29), resume=True).to_json()
+    first = json.loads((out / "timing.json").read_text())["total_s"]
+    assert "wall_time_s" not in s  # run metadata is kept out of summary.json
+    r = run_all(out, seed=3, exc=QUICK, postures=(5, 17, 29), resume=True)
+    again = r.to_json()
     assert again["decomposition"]["explained_median"] == s["decomposition"]["explained_median"]
-    assert again["wall_time_s"] < s["wall_time_s"]
+    assert r.wall_time_s < first
+    assert json.loads((out / "timing.json").read_text())["total_s"] == r.wall_time_s
 
 
 @pytest.mark.skipif(
