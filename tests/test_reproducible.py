@@ -229,3 +229,34 @@ def test_static_exits_1_when_a_run_did_not_converge(tmp_path, monkeypatch, capsy
     assert "| II |" in captured.out and "yes (not converged)" in captured.out
     record["runs"]["II"]["converged"] = record["runs"]["IV"]["converged"] = True
     assert main(["static", "--out", str(tmp_path / "st"), "--quiet"]) == 0
+
+
+@pytest.mark.slow
+def test_main_job_files_byte_identical_across_hash_seeds(tmp_path):
+    """``calbench run`` (a quick configuration): every file but timing.json and the store.
+
+    The history store is a database that records when each session was taken;
+    everything else, the report and its embedded figures included, repeats.
+    """
+    code = (
+        "import sys; from bench.pipeline import run_all; "
+        "from bench.vibration.shaker_test import Excitation; "
+        "run_all(sys.argv[1], seed=3, postures=(5, 17), "
+        "exc=Excitation(period_s=2.0, n_periods=2, n_realizations=2))"
+    )
+    outs = []
+    for hashseed in ("0", "4242"):
+        out = tmp_path / f"run-{hashseed}"
+        env = {**os.environ, "PYTHONHASHSEED": hashseed, "OPENBLAS_NUM_THREADS": "1"}
+        proc = subprocess.run(
+            [sys.executable, "-c", code, str(out)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=900,
+        )
+        assert proc.returncode == 0, proc.stderr
+        (out / "history.sqlite").unlink(missing_ok=True)
+        outs.append(out)
+    assert_same_tree(*outs)
+    assert {"report.html", "summary.json", "summary.md", "timing.json"} <= set(tree(outs[0]))

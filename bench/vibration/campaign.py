@@ -15,9 +15,11 @@ n_outputs, n_samples) [m/s^2] unless left out. Each FRF file has a UFF twin
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -34,6 +36,7 @@ from bench.vibration.experiments import (
 )
 from bench.vibration.modal_test import ModalRecord, ModalTest, modal_test
 from bench.vibration.shaker_test import Excitation, ShakerRecording
+from calib.errors import CalibInputError
 from calib.frf.uff58 import UFFGeometry, write_uff58
 from calib.io import atomic_output, write_json
 from calib.static.results import parameter_values
@@ -135,8 +138,30 @@ def save_frf(
         coherence=np.clip(test.frf.coherence[:, lines], 0.0, 1.0),
         geometry=geometry,
         estimator=test.frf.estimator,
+        created=simulated_file_time(),
     )
     return path
+
+
+def simulated_file_time() -> datetime:
+    """The time stamp simulated files carry: ``SOURCE_DATE_EPOCH`` (default the epoch).
+
+    The wall-clock time of a simulation carries no information about its data,
+    and a stamp of "now" would make two runs of one seed differ; the
+    reproducible-builds convention lets a user set it.
+
+    Returns
+    -------
+    datetime
+        UTC.
+    """
+    raw = os.environ.get("SOURCE_DATE_EPOCH", "0")
+    try:
+        return datetime.fromtimestamp(int(raw), UTC)
+    except (ValueError, OverflowError, OSError):
+        raise CalibInputError(
+            f"SOURCE_DATE_EPOCH: expected an integer number of seconds, got {raw!r}"
+        ) from None
 
 
 def plot_frfs(
