@@ -21,6 +21,7 @@ from bench.cli.campaigns import (
     cmd_wear,
 )
 from bench.cli.common import EXIT_INPUT
+from bench.cli import study as study_cli
 from bench.cli.history import add_history_parser, cmd_history
 from calib.errors import CalibInputError
 
@@ -232,6 +233,7 @@ def _build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, metavar="DIR")
     e.add_argument("--seed", type=int, default=None)
     add_history_parser(sub)
+    study_cli.add_parser(sub)
     return parser
 
 
@@ -245,6 +247,7 @@ COMMANDS = {
     "wear": cmd_wear,
     "example": cmd_example,
     "history": cmd_history,
+    "study": study_cli.run,
 }
 
 
