@@ -77,7 +77,7 @@ class CovarianceCalibration:
 
 
 def covariance_calibration(
-    tasks: Sequence[Task], outcomes: dict[int, TaskOutcome]
+    tasks: Sequence[Task], outcomes: dict[int, TaskOutcome], *, min_dof: int = 10
 ) -> CovarianceCalibration:
     """Pool ``z = (estimate - expected) / std`` over replicates and cells, per parameter.
 
@@ -88,6 +88,9 @@ def covariance_calibration(
     ----------
     tasks : sequence of Task
     outcomes : dict of int to TaskOutcome
+    min_dof : int
+        Parameters with fewer pooled degrees of freedom are left out (a
+        parameter the automatic base set chose in a few tasks only).
 
     Returns
     -------
@@ -120,10 +123,11 @@ def covariance_calibration(
         ss[p] += float(np.sum((z - z.mean()) ** 2))
         dof[p] += len(z) - 1
         cells.append(CellSpread(p, cell, len(z), float(np.std(d, ddof=1)), float(np.sqrt(np.mean(s**2)))))
-    names = tuple(p for p in order if dof[p] > 0)
+    names = tuple(p for p in order if dof[p] >= max(min_dof, 1))
     k = np.array([dof[p] for p in names], dtype=int)
     ratio = np.array([np.sqrt(ss[p] / dof[p]) for p in names])
     band = np.column_stack(
         [np.sqrt(stats.chi2.ppf(0.025, k) / k), np.sqrt(stats.chi2.ppf(0.975, k) / k)]
     ) if len(k) else np.zeros((0, 2))
-    return CovarianceCalibration(names, ratio, k, band, tuple(cells))
+    kept = tuple(c for c in cells if c.parameter in names)
+    return CovarianceCalibration(names, ratio, k, band, kept)
