@@ -85,7 +85,7 @@ def test_bad_study_file_one_line_exit_2_nothing_written(tmp_path, text, message)
     with pytest.raises(CalibInputError, match=message.replace("[", r"\[").replace("(", r"\(")):
         read_spec(path)
     out = tmp_path / "out"
-    rc, stdout, err = run_cli("study", str(path), "--out", str(out), "--scheduler", "serial")
+    rc, _stdout, err = run_cli("study", str(path), "--out", str(out), "--scheduler", "serial")
     assert rc == 2
     assert err.count("\n") == 1 and str(path) in err and "Traceback" not in err
     assert not out.exists()
@@ -100,7 +100,7 @@ def test_bad_options_exit_2(tmp_path):
     )
     assert rc == 2 and "parent folder does not exist" in err
     # a setting the robot cannot run is refused before any task runs
-    spec_of(TINY.replace('holdout = 5', 'holdout = 5\nn_postures = 40'), path)
+    spec_of(TINY.replace("holdout = 5", "holdout = 5\nn_postures = 40"), path)
     rc, _, err = run_cli("study", str(path), "--out", str(tmp_path / "o2"), "--scheduler", "serial")
     assert rc == 2 and "reference plan of 'a4' has 36 postures" in err
     assert not (tmp_path / "o2").exists()
@@ -123,7 +123,10 @@ def test_seeds_come_from_coordinates_not_order(tmp_path):
     tasks = make_tasks(spec)
     # the same task in a study whose factors are listed in another order
     other = read_spec(
-        spec_of(TINY.replace('plan = ["thesis", "uniform"]', 'plan = ["uniform", "thesis"]'), tmp_path / "t.toml")
+        spec_of(
+            TINY.replace('plan = ["thesis", "uniform"]', 'plan = ["uniform", "thesis"]'),
+            tmp_path / "t.toml",
+        )
     )
     by_coords = {tuple(sorted(t.coords.items())): t.seed for t in make_tasks(other)}
     for t in tasks:
@@ -170,7 +173,9 @@ def test_serial_one_and_two_workers_byte_identical(serial_tiny):
     assert res.failed == 0 and res.computed == 4
     for n in (1, 2):
         with (
-            LocalCluster(n_workers=n, threads_per_worker=1, processes=False, dashboard_address=None) as cl,
+            LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=False, dashboard_address=None
+            ) as cl,
             Client(cl) as client,
         ):
             run_study(spec, d / f"w{n}", client=client, stream=None, figures=False)
@@ -179,10 +184,21 @@ def test_serial_one_and_two_workers_byte_identical(serial_tiny):
 
 
 def test_result_table_contents(serial_tiny):
-    spec, d, res = serial_tiny
+    _spec, d, res = serial_tiny
     head = (d / "serial" / "results.csv").read_text().splitlines()[0].split(",")
-    for col in ("task_id", "replicate", "seed", "plan", "holdout_rms_before", "holdout_rms_after",
-                "holdout_max_after", "rank", "iterations", "converged", "error"):
+    for col in (
+        "task_id",
+        "replicate",
+        "seed",
+        "plan",
+        "holdout_rms_before",
+        "holdout_rms_after",
+        "holdout_max_after",
+        "rank",
+        "iterations",
+        "converged",
+        "error",
+    ):
         assert col in head
     for o in res.outcomes.values():
         m = o.metrics
@@ -196,7 +212,11 @@ def test_result_table_contents(serial_tiny):
         len(o.estimates) for o in res.outcomes.values()
     )
     con.close()
-    assert {p.name for p in res.files} >= {"results.csv", "summary.md", "covariance-calibration.png"}
+    assert {p.name for p in res.files} >= {
+        "results.csv",
+        "summary.md",
+        "covariance-calibration.png",
+    }
 
 
 def test_resume_refuses_another_spec_and_an_existing_store(serial_tiny, tmp_path):
@@ -206,7 +226,9 @@ def test_resume_refuses_another_spec_and_an_existing_store(serial_tiny, tmp_path
     other = replace(spec, seed=spec.seed + 1)
     with pytest.raises(CalibInputError, match="the stored study differs"):
         run_study(other, d / "serial", scheduler="serial", stream=None, resume=True)
-    again = run_study(spec, d / "serial", scheduler="serial", stream=None, resume=True, figures=False)
+    again = run_study(
+        spec, d / "serial", scheduler="serial", stream=None, resume=True, figures=False
+    )
     assert again.computed == 0 and again.skipped == 4
 
 
@@ -218,8 +240,9 @@ def _kill_and_resume(tmp_path, scheduler_args, n_tasks_text, kill_after):
     out = tmp_path / "k"
     cmd = [sys.executable, "-m", "bench", "study", str(spec), "--out", str(out), *scheduler_args]
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env, start_new_session=True
+    )
     db = out / "study.sqlite"
     done = 0
     t0 = time.monotonic()
@@ -260,7 +283,9 @@ def _kill_and_resume(tmp_path, scheduler_args, n_tasks_text, kill_after):
 def test_killed_study_resumes_without_redoing_tasks(tmp_path):
     text = TINY.replace("replicates = 2", "replicates = 6")
     out, spec = _kill_and_resume(tmp_path, ["--scheduler", "serial"], text, kill_after=3)
-    fresh = run_study(read_spec(spec), tmp_path / "fresh", scheduler="serial", stream=None, figures=False)
+    fresh = run_study(
+        read_spec(spec), tmp_path / "fresh", scheduler="serial", stream=None, figures=False
+    )
     assert fresh.failed == 0
     assert (out / "results.csv").read_bytes() == (tmp_path / "fresh" / "results.csv").read_bytes()
 
@@ -268,7 +293,7 @@ def test_killed_study_resumes_without_redoing_tasks(tmp_path):
 @pytest.mark.slow
 def test_killed_local_cluster_study_resumes(tmp_path):
     text = TINY.replace("replicates = 2", "replicates = 15")
-    out, spec = _kill_and_resume(tmp_path, ["--workers", "2"], text, kill_after=6)
+    out, _spec = _kill_and_resume(tmp_path, ["--workers", "2"], text, kill_after=6)
     assert (out / "covariance-calibration.png").exists()
 
 
@@ -280,7 +305,9 @@ def test_failed_task_is_recorded_and_reported(tmp_path):
     fixed = "holdout = 5\nn_postures = 1\nparams = '1-3,7-9,13-15,19-21,25-27,43-46'"
     text = TINY.replace("holdout = 5", fixed).replace("replicates = 2", "replicates = 1")
     path = spec_of(text, tmp_path / "f.toml")
-    rc, stdout, err = run_cli("study", str(path), "--out", str(tmp_path / "f"), "--scheduler", "serial")
+    rc, stdout, err = run_cli(
+        "study", str(path), "--out", str(tmp_path / "f"), "--scheduler", "serial"
+    )
     assert rc == 1
     assert "2 failed" in stdout and "too few postures" in err
     rows = (tmp_path / "f" / "results.csv").read_text().splitlines()
@@ -324,7 +351,9 @@ def test_covariance_calibration_small(tmp_path):
     alpha = 1e-3 / len(cc.parameters)
     lo = np.sqrt(stats.chi2.ppf(alpha / 2, cc.dof) / cc.dof)
     hi = np.sqrt(stats.chi2.ppf(1 - alpha / 2, cc.dof) / cc.dof)
-    assert np.all((cc.ratio > lo) & (cc.ratio < hi)), dict(zip(cc.parameters, cc.ratio, strict=True))
+    assert np.all((cc.ratio > lo) & (cc.ratio < hi)), dict(
+        zip(cc.parameters, cc.ratio, strict=True)
+    )
 
 
 @pytest.mark.slow
@@ -354,16 +383,32 @@ def test_wear_metrics_from_flags(tmp_path, monkeypatch):
     from calib.history import ChangeFlag
 
     def flag(month, name):
-        return ChangeFlag(month + 1, datetime(2027, 1 + month, 1, tzinfo=UTC), name, "spectrum",
-                          5.0, 3.0, 7.0, 1e-4, 1e-5, "m/N")
+        return ChangeFlag(
+            month + 1,
+            datetime(2027, 1 + month, 1, tzinfo=UTC),
+            name,
+            "spectrum",
+            5.0,
+            3.0,
+            7.0,
+            1e-4,
+            1e-5,
+            "m/N",
+        )
 
     def fake(path, *, seed, sc):
         flags = (flag(2, "c2"), flag(4, "b2"), flag(5, "a2"))
         return wear.WearResult(flags, sc.onset, sc.baseline_months, sc.months)
 
     monkeypatch.setattr(wear, "run_wear_scenario", fake)
-    spec = parse_spec({"format": "calbench-study/1", "seed": 1, "kind": "wear",
-                       "fixed": {"months": 6, "onset": 3, "baseline": 1}})
+    spec = parse_spec(
+        {
+            "format": "calbench-study/1",
+            "seed": 1,
+            "kind": "wear",
+            "fixed": {"months": 6, "onset": 3, "baseline": 1},
+        }
+    )
     m = wear_task.run_wear_task(make_tasks(spec)[0])
     assert (m.detected, m.detection_month, m.detection_delay) == (True, 4, 1)
     assert (m.healthy_tested, m.false_alarms, m.thrust_flags) == (2, 1, 1)

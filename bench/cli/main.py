@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from bench.cli import study as study_cli
 from bench.cli.calibrate import cmd_calibrate, cmd_identifiability
 from bench.cli.campaigns import (
     cmd_example,
@@ -21,7 +22,6 @@ from bench.cli.campaigns import (
     cmd_wear,
 )
 from bench.cli.common import EXIT_INPUT
-from bench.cli import study as study_cli
 from bench.cli.history import add_history_parser, cmd_history
 from calib.errors import CalibInputError
 

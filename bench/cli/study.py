@@ -1,4 +1,6 @@
-"""``calbench study SPEC.toml --out DIR [--scheduler local|serial|ADDRESS] [--workers N] [--resume]``.
+"""``calbench study SPEC.toml --out DIR [--scheduler local|serial|ADDRESS] [--workers N]``.
+
+With ``--resume`` a killed study continues without redoing finished tasks.
 
 Exit status: 0 every task ran; 1 some tasks failed (recorded in the table
 with their error); 2 bad input (one line naming the file and key or option).
@@ -33,10 +35,16 @@ def add_parser(sub) -> None:
         "no Dask; or a running scheduler's address such as tcp://host:8786",
     )
     p.add_argument(
-        "--workers", type=int, default=None, metavar="N", help="workers of the local cluster (default: CPUs)"
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="workers of the local cluster (default: CPUs)",
     )
     p.add_argument(
-        "--resume", action="store_true", help="continue the study in DIR; finished tasks are not redone"
+        "--resume",
+        action="store_true",
+        help="continue the study in DIR; finished tasks are not redone",
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -67,5 +75,3 @@ def run(args: argparse.Namespace) -> int:
         if f.suffix == ".png":
             print(f"figure {f}")
     return EXIT_NOT_CONVERGED if res.failed else EXIT_OK
-
-

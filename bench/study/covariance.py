@@ -122,12 +122,18 @@ def covariance_calibration(
         z = d / s
         ss[p] += float(np.sum((z - z.mean()) ** 2))
         dof[p] += len(z) - 1
-        cells.append(CellSpread(p, cell, len(z), float(np.std(d, ddof=1)), float(np.sqrt(np.mean(s**2)))))
+        cells.append(
+            CellSpread(p, cell, len(z), float(np.std(d, ddof=1)), float(np.sqrt(np.mean(s**2))))
+        )
     names = tuple(p for p in order if dof[p] >= max(min_dof, 1))
     k = np.array([dof[p] for p in names], dtype=int)
     ratio = np.array([np.sqrt(ss[p] / dof[p]) for p in names])
-    band = np.column_stack(
-        [np.sqrt(stats.chi2.ppf(0.025, k) / k), np.sqrt(stats.chi2.ppf(0.975, k) / k)]
-    ) if len(k) else np.zeros((0, 2))
+    band = (
+        np.column_stack(
+            [np.sqrt(stats.chi2.ppf(0.025, k) / k), np.sqrt(stats.chi2.ppf(0.975, k) / k)]
+        )
+        if len(k)
+        else np.zeros((0, 2))
+    )
     kept = tuple(c for c in cells if c.parameter in names)
     return CovarianceCalibration(names, ratio, k, band, kept)

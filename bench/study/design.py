@@ -146,7 +146,5 @@ def make_tasks(spec: StudySpec) -> list[Task]:
         for r in range(spec.replicates):
             levels = tuple(zip(names, combo, strict=True))
             settings = {**spec.fixed, **dict(levels)}
-            tasks.append(
-                Task(len(tasks), spec.kind, spec.seed, r, levels, settings, spec.robots)
-            )
+            tasks.append(Task(len(tasks), spec.kind, spec.seed, r, levels, settings, spec.robots))
     return tasks

@@ -58,7 +58,7 @@ def plot_heldout(
     x: str,
     panel: str,
 ) -> Path:
-    """Held-out RMS after calibration [um] against factor ``x``, lines per plan, panels per ``panel``.
+    """Held-out RMS after calibration [um] against ``x``: lines per plan, panels per ``panel``.
 
     Parameters
     ----------
@@ -80,7 +80,12 @@ def plot_heldout(
     colors = dict(zip(plans, ("C0", "C1", "C2", "C3", "C4"), strict=False))
     for ax, pv in zip(axes, panels, strict=True):
         for plan in plans:
-            sel = [t for t in ok if _level(t, panel, spec.fixed[panel]) == pv and _level(t, "plan", spec.fixed["plan"]) == plan]
+            sel = [
+                t
+                for t in ok
+                if _level(t, panel, spec.fixed[panel]) == pv
+                and _level(t, "plan", spec.fixed["plan"]) == plan
+            ]
             xs = sorted({_level(t, x, spec.fixed[x]) for t in sel})
             med, lo, hi, floor = [], [], [], []
             for xv in xs:
@@ -102,7 +107,9 @@ def plot_heldout(
         if x == "noise_um":
             ax.set_xscale("log")
         unit = " um" if panel == "noise_um" else ""
-        ax.set_title(f"{panel} = {pv:g}{unit}" if isinstance(pv, int | float) else f"{panel} = {pv}")
+        ax.set_title(
+            f"{panel} = {pv:g}{unit}" if isinstance(pv, int | float) else f"{panel} = {pv}"
+        )
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("held-out RMS after calibration [um]")
     axes[0].legend(fontsize=7)
@@ -150,7 +157,9 @@ def plot_covariance_calibration(
     return save_figure(fig, path)
 
 
-def plot_wear(spec: StudySpec, tasks: Sequence[Task], outcomes: dict[int, TaskOutcome], path: Path) -> Path:
+def plot_wear(
+    spec: StudySpec, tasks: Sequence[Task], outcomes: dict[int, TaskOutcome], path: Path
+) -> Path:
     """Detection delay and false-alarm rate against the radial stiffness loss per month."""
     ok = [t for t in tasks if t.task_id in outcomes and outcomes[t.task_id].metrics is not None]
     losses = sorted({_level(t, "stiffness_loss", spec.fixed["stiffness_loss"]) for t in ok})
@@ -204,9 +213,29 @@ def study_figures(
     if not any(o.metrics is not None for o in outcomes.values()):
         return out
     if "n_postures" in names:
-        out.append(plot_heldout(spec, tasks, outcomes, folder / "heldout-vs-postures.png", x="n_postures", panel="noise_um"))
+        out.append(
+            plot_heldout(
+                spec,
+                tasks,
+                outcomes,
+                folder / "heldout-vs-postures.png",
+                x="n_postures",
+                panel="noise_um",
+            )
+        )
     if "noise_um" in names:
-        out.append(plot_heldout(spec, tasks, outcomes, folder / "error-vs-noise.png", x="noise_um", panel="n_postures"))
+        out.append(
+            plot_heldout(
+                spec,
+                tasks,
+                outcomes,
+                folder / "error-vs-noise.png",
+                x="noise_um",
+                panel="n_postures",
+            )
+        )
     if spec.replicates >= 2:
-        out.append(plot_covariance_calibration(tasks, outcomes, folder / "covariance-calibration.png"))
+        out.append(
+            plot_covariance_calibration(tasks, outcomes, folder / "covariance-calibration.png")
+        )
     return out

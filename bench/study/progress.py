@@ -28,7 +28,12 @@ class StudyProgress:
     """
 
     def __init__(
-        self, total: int, done: int = 0, *, stream: TextIO | None = sys.stderr, interval: float = 1.0
+        self,
+        total: int,
+        done: int = 0,
+        *,
+        stream: TextIO | None = sys.stderr,
+        interval: float = 1.0,
     ) -> None:
         self.total, self.done, self.start_done = total, done, done
         self.stream, self.interval = stream, interval
@@ -45,14 +50,18 @@ class StudyProgress:
         eta = f"ETA {left / rate:.0f} s" if rate > 0 and left else ("done" if not left else "ETA ?")
         pct = 100.0 * self.done / self.total if self.total else 100.0
         err = f", {self.errors} failed" if self.errors else ""
-        return f"study: {self.done}/{self.total} tasks ({pct:.0f} %), {rate:.2f} tasks/s, {eta}{err}"
+        return (
+            f"study: {self.done}/{self.total} tasks ({pct:.0f} %), {rate:.2f} tasks/s, {eta}{err}"
+        )
 
     def update(self, n: int = 1, *, failed: bool = False) -> None:
         """Count ``n`` finished tasks and print when due."""
         self.done += n
         self.errors += int(failed)
         now = time.perf_counter()
-        if self.stream is not None and (now - self.last >= self.interval or self.done == self.total):
+        if self.stream is not None and (
+            now - self.last >= self.interval or self.done == self.total
+        ):
             self.last = now
             print(self.line(), file=self.stream, flush=True)
 

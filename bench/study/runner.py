@@ -187,7 +187,9 @@ def run_study(
         store.start_run(label, workers)
         prog = StudyProgress(len(tasks), len(done), stream=stream)
         if done:
-            prog.say(f"resuming: {len(done)} of {len(tasks)} tasks already done, {len(todo)} to run")
+            prog.say(
+                f"resuming: {len(done)} of {len(tasks)} tasks already done, {len(todo)} to run"
+            )
         t0 = time.perf_counter()
         if todo:
             if client is None and scheduler == "serial":

@@ -90,8 +90,10 @@ class Setting:
             if not isinstance(v, str):
                 raise CalibInputError(f"{where}: expected a string, got {v!r}")
         elif self.kind == "ints":
-            if not isinstance(v, list) or not v or not all(
-                isinstance(x, int) and not isinstance(x, bool) for x in v
+            if (
+                not isinstance(v, list)
+                or not v
+                or not all(isinstance(x, int) and not isinstance(x, bool) for x in v)
             ):
                 raise CalibInputError(f"{where}: expected a list of whole numbers, got {v!r}")
             v = tuple(v)
@@ -147,15 +149,23 @@ STATIC_SETTINGS: dict[str, Setting] = {
             _choice("thesis", "uniform", "optimal"),
         ),
         Setting("n_postures", "int", 36, "calibration postures", _at_least(1)),
+        Setting("noise_um", "float", 25.4, "CMA noise per axis [um] (0.001 in = 25.4)", _positive),
         Setting(
-            "noise_um", "float", 25.4, "CMA noise per axis [um] (0.001 in = 25.4)", _positive
+            "markers", "int", 0, "sites measured per posture (0: all the robot's)", _at_least(0)
         ),
-        Setting("markers", "int", 0, "sites measured per posture (0: all the robot's)", _at_least(0)),
-        Setting("params", "str", "auto", "parameters estimated: 'auto' (base set) or a selection", _params),
+        Setting(
+            "params",
+            "str",
+            "auto",
+            "parameters estimated: 'auto' (base set) or a selection",
+            _params,
+        ),
         Setting("outliers", "float", 0.0, "fraction of points with a gross error", _fraction),
         Setting("outlier_size", "float", 30.0, "gross error, in multiples of noise_um", _positive),
         Setting("loss", "str", "linear", "loss of the fit", _choice("linear", "huber", "cauchy")),
-        Setting("holdout", "int", 30, "held-out postures (uniform, noise-free truth)", _at_least(1)),
+        Setting(
+            "holdout", "int", 30, "held-out postures (uniform, noise-free truth)", _at_least(1)
+        ),
         Setting("candidates", "int", 400, "candidate postures of the optimal plan", _at_least(2)),
     )
 }
@@ -168,7 +178,13 @@ WEAR_SETTINGS: dict[str, Setting] = {
             "stiffness_loss", "float", 0.15, "radial bearing stiffness lost per worn month", _loss
         ),
         Setting("damping_loss", "float", 0.2, "radial bearing damping lost per worn month", _loss),
-        Setting("months", "int", 6, "monthly sessions (2 to 12)", lambda v: None if 2 <= v <= 12 else "expected 2 to 12 months"),
+        Setting(
+            "months",
+            "int",
+            6,
+            "monthly sessions (2 to 12)",
+            lambda v: None if 2 <= v <= 12 else "expected 2 to 12 months",
+        ),
         Setting("onset", "int", 3, "first worn month, 0-based", _at_least(1)),
         Setting("baseline", "int", 2, "leading healthy months forming the baseline", _at_least(1)),
         Setting("postures", "ints", (5, 17), "static-plan postures of each monthly session"),
@@ -308,17 +324,23 @@ def _robots(raw: Any, src: str, folder: Path) -> dict[str, RobotFile]:
         if name == "a4":
             raise CalibInputError(f"{where}: 'a4' is built in; choose another name")
         if not isinstance(tab, dict) or "model" not in tab or "limits" not in tab:
-            raise CalibInputError(f"{where}: expected keys model = 'file.toml', limits = [[lo, hi], ...]")
+            raise CalibInputError(
+                f"{where}: expected keys model = 'file.toml', limits = [[lo, hi], ...]"
+            )
         unknown = set(tab) - {"model", "limits", "plan"}
         if unknown:
             raise CalibInputError(f"{where}: unknown key {sorted(unknown)[0]!r}")
         lim = tab["limits"]
-        ok = isinstance(lim, list) and lim and all(
-            isinstance(x, list)
-            and len(x) == 2
-            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in x)
-            and x[0] < x[1]
-            for x in lim
+        ok = (
+            isinstance(lim, list)
+            and lim
+            and all(
+                isinstance(x, list)
+                and len(x) == 2
+                and all(isinstance(v, int | float) and not isinstance(v, bool) for v in x)
+                and x[0] < x[1]
+                for x in lim
+            )
         )
         if not ok:
             raise CalibInputError(
@@ -342,7 +364,9 @@ def _factor(name: str, raw: Any, setting: Setting, design: str, where: str) -> F
         if design != "random":
             raise CalibInputError(f"{where}: a range {{low, high}} needs design = 'random'")
         if setting.kind != "float":
-            raise CalibInputError(f"{where}: a range needs a number setting ({name} is {setting.kind})")
+            raise CalibInputError(
+                f"{where}: a range needs a number setting ({name} is {setting.kind})"
+            )
         unknown = set(raw) - {"low", "high", "log"}
         if unknown or "low" not in raw or "high" not in raw:
             raise CalibInputError(f"{where}: expected {{ low = X, high = Y, log = false }}")
@@ -362,7 +386,9 @@ def _factor(name: str, raw: Any, setting: Setting, design: str, where: str) -> F
     return Factor(name, levels=levels)
 
 
-def parse_spec(raw: dict[str, Any], source: str = "<memory>", folder: Path | None = None) -> StudySpec:
+def parse_spec(
+    raw: dict[str, Any], source: str = "<memory>", folder: Path | None = None
+) -> StudySpec:
     """A :class:`StudySpec` from the parsed TOML tables.
 
     Parameters
@@ -379,10 +405,23 @@ def parse_spec(raw: dict[str, Any], source: str = "<memory>", folder: Path | Non
     StudySpec
     """
     src = source
-    allowed = {"format", "name", "kind", "seed", "replicates", "design", "samples", "fixed", "factors", "robots"}
+    allowed = {
+        "format",
+        "name",
+        "kind",
+        "seed",
+        "replicates",
+        "design",
+        "samples",
+        "fixed",
+        "factors",
+        "robots",
+    }
     for key in raw:
         if key not in allowed:
-            raise CalibInputError(f"{src}: unknown key {key!r} (expected {', '.join(sorted(allowed))})")
+            raise CalibInputError(
+                f"{src}: unknown key {key!r} (expected {', '.join(sorted(allowed))})"
+            )
     if raw.get("format") != FORMAT:
         raise CalibInputError(f"{src}: format: expected {FORMAT!r}, got {raw.get('format')!r}")
     name = raw.get("name", Path(source).stem)
@@ -404,7 +443,9 @@ def parse_spec(raw: dict[str, Any], source: str = "<memory>", folder: Path | Non
     samples = raw.get("samples", 0)
     if design == "random":
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-            raise CalibInputError(f"{src}: samples: a random design needs samples >= 1, got {samples!r}")
+            raise CalibInputError(
+                f"{src}: samples: a random design needs samples >= 1, got {samples!r}"
+            )
     elif "samples" in raw:
         raise CalibInputError(f"{src}: samples: only for design = 'random'")
     fixed = {k: s.default for k, s in settings.items()}
@@ -425,7 +466,8 @@ def parse_spec(raw: dict[str, Any], source: str = "<memory>", folder: Path | Non
             raise CalibInputError(f"{src}: {key}: both in [fixed] and in [factors]")
         fixed[key] = settings[key].coerce(v, f"{src}: fixed.{key}")
     factors = tuple(
-        _factor(k, v, settings[k], design, f"{src}: factors.{k}") for k, v in tables["factors"].items()
+        _factor(k, v, settings[k], design, f"{src}: factors.{k}")
+        for k, v in tables["factors"].items()
     )
     robots = _robots(raw.get("robots", {}), src, folder or Path("."))
     if kind == "static":

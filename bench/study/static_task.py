@@ -148,7 +148,7 @@ def _simulate(task: Task, setup: RobotSetup, truth, theta, hold, sites, rng):
 
 
 def _inject(data: MeasurementSet, rng, fraction: float, size: float) -> tuple[MeasurementSet, int]:
-    n = int(round(fraction * len(data)))
+    n = round(fraction * len(data))
     if n == 0:
         return data, 0
     idx = rng.choice(len(data), size=n, replace=False)
@@ -204,7 +204,9 @@ def run_static_task(task: Task) -> tuple[StaticMetrics, tuple[EstimateRow, ...]]
     for col, idx in enumerate(res.estimated):
         sd = float(res.std[col])
         rows.append(
-            EstimateRow(nominal.parameters[idx].name, float(x[idx]), float(xe[idx]), float(xt[idx]), sd)
+            EstimateRow(
+                nominal.parameters[idx].name, float(x[idx]), float(xe[idx]), float(xt[idx]), sd
+            )
         )
         if res.identifiability.identifiable[col] and np.isfinite(sd) and sd > 0:
             zs.append(abs(x[idx] - xe[idx]) / sd)

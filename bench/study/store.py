@@ -117,7 +117,9 @@ class StudyStore:
         p = Path(path)
         exists = p.exists()
         if exists and not resume:
-            raise CalibInputError(f"{p}: a study is already stored here (use --resume to continue it)")
+            raise CalibInputError(
+                f"{p}: a study is already stored here (use --resume to continue it)"
+            )
         if resume and not exists:
             raise CalibInputError(f"{p}: --resume: no study stored here")
         conn = sqlite3.connect(p, timeout=60.0, isolation_level=None)
@@ -132,7 +134,11 @@ class StudyStore:
 
     def _create(self, n_tasks: int) -> None:
         mtypes = _metric_types(self.spec.kind)
-        cols = ["task_id INTEGER PRIMARY KEY", "replicate INTEGER NOT NULL", "seed INTEGER NOT NULL"]
+        cols = [
+            "task_id INTEGER PRIMARY KEY",
+            "replicate INTEGER NOT NULL",
+            "seed INTEGER NOT NULL",
+        ]
         cols += [f'"{f}"' for f in self.factors]
         cols += [f'"{m}" {mtypes[m]}' for m in self.metrics]
         cols += ["error TEXT NOT NULL", "time_s REAL NOT NULL", "run INTEGER NOT NULL"]
@@ -205,7 +211,12 @@ class StudyStore:
         c.executemany(
             "INSERT INTO estimates VALUES (?, ?, ?, ?, ?, ?, ?)",
             [
-                (task.task_id, i, e.parameter, *(_sql_value(v) for v in (e.estimate, e.expected, e.truth, e.std)))
+                (
+                    task.task_id,
+                    i,
+                    e.parameter,
+                    *(_sql_value(v) for v in (e.estimate, e.expected, e.truth, e.std)),
+                )
                 for i, e in enumerate(outcome.estimates)
             ],
         )
@@ -234,7 +245,9 @@ class StudyStore:
         for tid, error, t, *mv in self.conn.execute(
             f"SELECT task_id, error, time_s, {cols} FROM tasks ORDER BY task_id"
         ):
-            metrics = None if error else cls(*(conv(n, v) for n, v in zip(self.metrics, mv, strict=True)))
+            metrics = (
+                None if error else cls(*(conv(n, v) for n, v in zip(self.metrics, mv, strict=True)))
+            )
             out[tid] = TaskOutcome(tid, metrics, tuple(est.get(tid, ())), float(t), error)
         return out
 
@@ -261,7 +274,11 @@ class StudyStore:
                 "SELECT task_id, parameter, estimate, expected, truth, std FROM estimates "
                 "ORDER BY task_id, ordinal",
             ),
-            ("timing.csv", ["task_id", "time_s", "run"], "SELECT task_id, time_s, run FROM tasks ORDER BY task_id"),
+            (
+                "timing.csv",
+                ["task_id", "time_s", "run"],
+                "SELECT task_id, time_s, run FROM tasks ORDER BY task_id",
+            ),
         ):
             buf = io.StringIO()
             w = csv.writer(buf, lineterminator="\n")

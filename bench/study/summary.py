@@ -113,10 +113,15 @@ def summarize(
     out = []
     for factor, level, ts in groups:
         for metric, unit in METRICS[spec.kind]:
-            v = np.array([metric_values(outcomes[t.task_id], metric) for t in ts if t.task_id in outcomes])
+            v = np.array(
+                [metric_values(outcomes[t.task_id], metric) for t in ts if t.task_id in outcomes]
+            )
             v = v[np.isfinite(v)]
             if len(v):
-                mean, med, p5, p95 = (float(np.mean(v)), *(float(x) for x in np.percentile(v, [50, 5, 95])))
+                mean, med, p5, p95 = (
+                    float(np.mean(v)),
+                    *(float(x) for x in np.percentile(v, [50, 5, 95])),
+                )
             else:
                 mean = med = p5 = p95 = float("nan")
             out.append(LevelSummary(factor, level, metric, unit, len(v), mean, med, p5, p95))
@@ -140,7 +145,16 @@ def write_summary(
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["factor", "level", "metric", "unit", "n", "mean", "median", "p5", "p95"])
     for r in rows:
-        w.writerow([r.factor, r.level, r.metric, r.unit, r.n, *(repr(x) for x in (r.mean, r.median, r.p5, r.p95))])
+        w.writerow(
+            [
+                r.factor,
+                r.level,
+                r.metric,
+                r.unit,
+                r.n,
+                *(repr(x) for x in (r.mean, r.median, r.p5, r.p95)),
+            ]
+        )
     atomic_write_text(folder / "summary.csv", buf.getvalue())
     lines = [
         f"# Study {spec.name}: {len(outcomes)} of {len(tasks)} tasks",
@@ -153,7 +167,8 @@ def write_summary(
     for r in rows:
         unit = "um" if r.unit == "m" else r.unit
         lines.append(
-            f"| {r.factor} | {r.level} | {r.metric} [{unit}] | {r.n} | {_md_value(r.median, r.unit)} "
+            f"| {r.factor} | {r.level} | {r.metric} [{unit}] | {r.n} "
+            f"| {_md_value(r.median, r.unit)} "
             f"| {_md_value(r.p5, r.unit)} | {_md_value(r.p95, r.unit)} |"
         )
     atomic_write_text(folder / "summary.md", "\n".join(lines) + "\n")

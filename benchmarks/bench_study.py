@@ -1,0 +1,90 @@
+"""Benchmark of calibration studies on Dask: throughput on 1 and 2 workers, scheduler overhead.
+
+The same study tasks (the MuJoCo static lab, an optimal plan of 24 postures
+chosen from 150 candidates, 30 held-out postures: about a second each on
+the 2-core development machine) run
+
+1. in a plain loop in this process (``bench.study.task.run_task``), the baseline;
+2. on an embedded ``LocalCluster`` with 1 worker process, and
+3. with 2 worker processes (one thread each),
+
+each worker warmed up by one task first (imports, MuJoCo compile caches), so
+the figures compare steady throughput. Printed: tasks per second of each,
+the 2-worker / 1-worker ratio, and the scheduler's overhead per task,
+``(T_1 worker - T_loop) / N``, relative to the mean task time.
+
+    .venv/bin/python benchmarks/bench_study.py [--tasks N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+from bench.study.design import make_tasks
+from bench.study.spec import parse_spec
+from bench.study.task import run_task
+
+SPEC = {
+    "format": "calbench-study/1",
+    "name": "bench",
+    "seed": 1,
+    "fixed": {"lab": "mujoco", "plan": "optimal", "n_postures": 24, "candidates": 150},
+}
+
+
+def _on_cluster(tasks, n_workers: int) -> float:
+    from distributed import Client, LocalCluster, as_completed
+
+    with (
+        LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        # warm every worker with one task of its own
+        warm = [
+            client.submit(run_task, tasks[0], key=f"warm-{w}", workers=[w], pure=False)
+            for w in client.scheduler_info()["workers"]
+        ]
+        client.gather(warm)
+        t0 = time.perf_counter()
+        futures = [client.submit(run_task, t, key=f"task-{t.task_id}", pure=False) for t in tasks]
+        for _fut, out in as_completed(futures, with_results=True):
+            assert not out.error, out.error
+        return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", type=int, default=24, help="tasks per measurement (default 24)")
+    args = ap.parse_args()
+    spec = parse_spec({**SPEC, "replicates": args.tasks})
+    tasks = make_tasks(spec)
+    run_task(tasks[0])  # warm this process too
+    t0 = time.perf_counter()
+    outs = [run_task(t) for t in tasks]
+    t_loop = time.perf_counter() - t0
+    assert not any(o.error for o in outs)
+    t1 = _on_cluster(tasks, 1)
+    t2 = _on_cluster(tasks, 2)
+    n = len(tasks)
+    per = t_loop / n
+    over = (t1 - t_loop) / n
+    print(f"{n} tasks, mean task {per:.3f} s in a plain loop")
+    print(f"plain loop : {n / t_loop:6.3f} tasks/s ({t_loop:.1f} s)")
+    print(f"1 worker   : {n / t1:6.3f} tasks/s ({t1:.1f} s)")
+    print(f"2 workers  : {n / t2:6.3f} tasks/s ({t2:.1f} s), {t1 / t2:.2f}x the 1-worker rate")
+    print(
+        f"scheduler overhead per task (1 worker - loop): {over * 1e3:.1f} ms "
+        f"= {100 * over / per:.1f} % of a task"
+    )
+
+
+if __name__ == "__main__":
+    main()
