@@ -172,13 +172,14 @@ def test_serial_one_and_two_workers_byte_identical(serial_tiny):
     spec, d, res = serial_tiny
     assert res.failed == 0 and res.computed == 4
     for n in (1, 2):
-        with (
-            LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=False, dashboard_address=None
-            ) as cl,
-            Client(cl) as client,
-        ):
-            run_study(spec, d / f"w{n}", client=client, stream=None, figures=False)
+        with LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cl:
+            if n == 1:  # a client of the caller's
+                with Client(cl) as client:
+                    run_study(spec, d / f"w{n}", client=client, stream=None, figures=False)
+            else:  # a running scheduler by its address
+                run_study(spec, d / f"w{n}", scheduler=cl.scheduler_address, stream=None)
         for name in ("results.csv", "estimates.csv", "summary.csv"):
             assert (d / f"w{n}" / name).read_bytes() == (d / "serial" / name).read_bytes(), name
 
@@ -300,6 +301,15 @@ def test_killed_local_cluster_study_resumes(tmp_path):
 # -- failures, progress ----------------------------------------------------------------
 
 
+@pytest.mark.slow
+def test_unreachable_scheduler_exit_2(tmp_path):
+    path = spec_of(TINY, tmp_path / "s.toml")
+    out = tmp_path / "o"
+    rc, _, err = run_cli("study", str(path), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9")
+    assert rc == 2 and "--scheduler tcp://127.0.0.1:9: cannot connect" in err
+    assert err.count("\n") == 1
+
+
 def test_failed_task_is_recorded_and_reported(tmp_path):
     # one posture of three sites (9 residuals) cannot determine 19 parameters
     fixed = "holdout = 5\nn_postures = 1\nparams = '1-3,7-9,13-15,19-21,25-27,43-46'"
@@ -347,13 +357,13 @@ def test_covariance_calibration_small(tmp_path):
     spec = _cov_spec(tmp_path, 10, "kinematic")
     res = run_study(spec, tmp_path / "c", scheduler="serial", stream=None, figures=False)
     cc = covariance_calibration(res.tasks, res.outcomes)
-    assert len(cc.parameters) >= 20 and np.all(cc.dof >= 10)
-    alpha = 1e-3 / len(cc.parameters)
-    lo = np.sqrt(stats.chi2.ppf(alpha / 2, cc.dof) / cc.dof)
-    hi = np.sqrt(stats.chi2.ppf(1 - alpha / 2, cc.dof) / cc.dof)
-    assert np.all((cc.ratio > lo) & (cc.ratio < hi)), dict(
-        zip(cc.parameters, cc.ratio, strict=True)
-    )
+    keep = cc.dof >= 10  # parameters the base set chose in (nearly) every task
+    ratio, dof = cc.ratio[keep], cc.dof[keep]
+    assert len(ratio) >= 20
+    alpha = 1e-3 / len(ratio)
+    lo = np.sqrt(stats.chi2.ppf(alpha / 2, dof) / dof)
+    hi = np.sqrt(stats.chi2.ppf(1 - alpha / 2, dof) / dof)
+    assert np.all((ratio > lo) & (ratio < hi)), dict(zip(cc.parameters, cc.ratio, strict=True))
 
 
 @pytest.mark.slow
@@ -363,7 +373,7 @@ def test_covariance_calibration_within_20_percent(tmp_path, lab):
     spec = _cov_spec(tmp_path, 200, lab)
     res = run_study(spec, tmp_path / "c", scheduler="serial", stream=None)
     cc = covariance_calibration(res.tasks, res.outcomes)
-    assert len(cc.parameters) >= 24 and np.all(cc.dof >= 10)
+    assert cc.assessed.sum() >= 24
     assert cc.worst() < 0.2, dict(zip(cc.parameters, 1 / cc.ratio, strict=True))
     # and the noise floor predicts the mean square held-out error of the kinematic lab
     # (at least one degree of freedom per task: 3 sqrt(2 / n) bounds the ratio's error)

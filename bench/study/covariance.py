@@ -22,7 +22,11 @@ import numpy as np
 from bench.study.design import Task
 from bench.study.records import TaskOutcome
 
-__all__ = ["CellSpread", "CovarianceCalibration", "covariance_calibration"]
+__all__ = ["ASSESS_DOF", "CellSpread", "CovarianceCalibration", "covariance_calibration"]
+
+#: pooled degrees of freedom a parameter needs before "within 20 %" is decided for it: the
+#: ratio's sampling error is about 1 / sqrt(2 dof), so 100 puts 20 % three sampling errors away
+ASSESS_DOF = 100
 
 
 @dataclass(frozen=True)
@@ -71,13 +75,19 @@ class CovarianceCalibration:
     band: np.ndarray
     cells: tuple[CellSpread, ...]
 
+    @property
+    def assessed(self) -> np.ndarray:
+        """Mask of the parameters with at least :data:`ASSESS_DOF` pooled degrees of freedom."""
+        return self.dof >= ASSESS_DOF
+
     def worst(self) -> float:
-        """Largest ``|predicted / observed - 1|`` over the parameters."""
-        return float(np.max(np.abs(1.0 / self.ratio - 1.0))) if len(self.ratio) else float("nan")
+        """Largest ``|predicted / observed - 1|`` over the :attr:`assessed` parameters."""
+        r = self.ratio[self.assessed]
+        return float(np.max(np.abs(1.0 / r - 1.0))) if len(r) else float("nan")
 
 
 def covariance_calibration(
-    tasks: Sequence[Task], outcomes: dict[int, TaskOutcome], *, min_dof: int = 10
+    tasks: Sequence[Task], outcomes: dict[int, TaskOutcome], *, min_dof: int = 2
 ) -> CovarianceCalibration:
     """Pool ``z = (estimate - expected) / std`` over replicates and cells, per parameter.
 
@@ -89,8 +99,8 @@ def covariance_calibration(
     tasks : sequence of Task
     outcomes : dict of int to TaskOutcome
     min_dof : int
-        Parameters with fewer pooled degrees of freedom are left out (a
-        parameter the automatic base set chose in a few tasks only).
+        Parameters with fewer pooled degrees of freedom are left out (the
+        automatic base set may choose a parameter in a few tasks only).
 
     Returns
     -------

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.report.figures import new_figure, save_figure
-from bench.study.covariance import covariance_calibration
+from bench.study.covariance import ASSESS_DOF, covariance_calibration
 from bench.study.design import Task
 from bench.study.records import TaskOutcome
 from bench.study.spec import StudySpec
@@ -37,6 +37,15 @@ __all__ = [
 ]
 
 UM = 1e-6
+
+
+def _plain_log_axis(axis) -> None:
+    """Ticks at 1, 2, 5 per decade labelled as plain numbers (a log axis of um)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def _level(t: Task, name: str, default):
@@ -75,7 +84,8 @@ def plot_heldout(
     panels = sorted({_level(t, panel, spec.fixed[panel]) for t in ok})
     panels = _panel_levels(panels)
     plans = sorted({_level(t, "plan", spec.fixed["plan"]) for t in ok})
-    fig = new_figure((4.2 * len(panels), 3.6))
+    fig = new_figure((4.2 * len(panels), 3.8))
+    fig.set_layout_engine("constrained")
     axes = fig.subplots(1, len(panels), squeeze=False, sharey=True)[0]
     colors = dict(zip(plans, ("C0", "C1", "C2", "C3", "C4"), strict=False))
     for ax, pv in zip(axes, panels, strict=True):
@@ -103,9 +113,12 @@ def plot_heldout(
             ax.fill_between(xs, lo, hi, color=c, alpha=0.15, linewidth=0)
             ax.plot(xs, floor, "--", color=c, linewidth=1, label=f"{plan} noise floor")
         ax.set_yscale("log")
+        _plain_log_axis(ax.yaxis)
         ax.set_xlabel("calibration postures" if x == "n_postures" else "CMA noise per axis [um]")
         if x == "noise_um":
             ax.set_xscale("log")
+            _plain_log_axis(ax.xaxis)
+            ax.set_xticks(sorted({_level(t, x, spec.fixed[x]) for t in ok}))
         unit = " um" if panel == "noise_um" else ""
         ax.set_title(
             f"{panel} = {pv:g}{unit}" if isinstance(pv, int | float) else f"{panel} = {pv}"
@@ -122,7 +135,8 @@ def plot_covariance_calibration(
 ) -> Path:
     """Observed spread of the estimates over replicates against the predicted standard errors."""
     cc = covariance_calibration(tasks, outcomes)
-    fig = new_figure((10.0, 4.0))
+    fig = new_figure((10.0, 4.2))
+    fig.set_layout_engine("constrained")
     a, b = fig.subplots(1, 2)
     if cc.cells:
         pred = np.array([c.predicted for c in cc.cells])
@@ -138,21 +152,27 @@ def plot_covariance_calibration(
     a.set_title("each parameter in each cell")
     k = np.arange(len(cc.parameters))
     b.axhspan(0.8, 1.2, color="0.9", label="predicted within 20 %")
-    if len(k):
-        b.errorbar(
-            k,
-            cc.ratio,
-            yerr=np.abs(cc.band.T - 1.0) * cc.ratio,
-            fmt="o",
-            markersize=4,
-            capsize=2,
-            label="observed / predicted (95 % sampling band)",
-        )
+    for mask, style, lab in (
+        (cc.assessed, "o", f"observed / predicted, dof >= {ASSESS_DOF} (95 % sampling band)"),
+        (~cc.assessed, "x", f"dof < {ASSESS_DOF} (not assessed)"),
+    ):
+        if mask.any():
+            b.errorbar(
+                k[mask],
+                cc.ratio[mask],
+                yerr=np.abs(cc.band[mask].T - 1.0) * cc.ratio[mask],
+                fmt=style,
+                markersize=4,
+                capsize=2,
+                label=lab,
+            )
     b.axhline(1.0, color="k", linewidth=1)
     b.set_xticks(k)
     b.set_xticklabels(cc.parameters, rotation=90, fontsize=7)
     b.set_ylabel("observed spread / predicted standard error")
-    b.set_title(f"pooled over cells (dof {int(cc.dof.min()) if len(k) else 0} or more)")
+    ok = cc.assessed
+    worst = f"worst {100 * cc.worst():.0f} %" if ok.any() else "none assessed"
+    b.set_title(f"pooled over cells: {int(ok.sum())} parameters with dof >= {ASSESS_DOF}, {worst}")
     b.legend(fontsize=7, loc="upper right")
     return save_figure(fig, path)
 
@@ -163,7 +183,8 @@ def plot_wear(
     """Detection delay and false-alarm rate against the radial stiffness loss per month."""
     ok = [t for t in tasks if t.task_id in outcomes and outcomes[t.task_id].metrics is not None]
     losses = sorted({_level(t, "stiffness_loss", spec.fixed["stiffness_loss"]) for t in ok})
-    fig = new_figure((9.0, 3.6))
+    fig = new_figure((9.0, 3.8))
+    fig.set_layout_engine("constrained")
     a, b = fig.subplots(1, 2)
     med, lo, hi, rate, fa, fa_lo, fa_hi = [], [], [], [], [], [], []
     for s in losses:

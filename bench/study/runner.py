@@ -102,7 +102,7 @@ def _connect(scheduler: str, workers: int | None, processes: bool):
             threads_per_worker=1,
             processes=processes,
             dashboard_address=None,
-            silence_logs=logging.ERROR,
+            silence_logs=logging.CRITICAL,  # not the workers' shutdown chatter
         )
         return Client(cluster), cluster
     try:
@@ -178,39 +178,44 @@ def run_study(
         raise CalibInputError(f"--out {folder}: not a folder")
     if not folder.parent.resolve().is_dir():
         raise CalibInputError(f"--out {folder}: its parent folder does not exist")
-    folder.mkdir(exist_ok=True)
-    store = StudyStore.open(folder / "study.sqlite", spec, len(tasks), resume=resume)
+    db = folder / "study.sqlite"
+    if db.exists() and not resume:
+        raise CalibInputError(f"{db}: a study is already stored here (use --resume to continue it)")
+    if resume and not db.exists():
+        raise CalibInputError(f"{db}: --resume: no study stored here")
+    # connect before anything is written: an unreachable scheduler leaves no folder behind
+    cl, own = client, None
+    if client is None and scheduler != "serial":
+        cl, own = _connect(scheduler, workers, processes)
     try:
-        done = store.done()
-        todo = [t for t in tasks if t.task_id not in done]
-        label = "client" if client is not None else scheduler
-        store.start_run(label, workers)
-        prog = StudyProgress(len(tasks), len(done), stream=stream)
-        if done:
-            prog.say(
-                f"resuming: {len(done)} of {len(tasks)} tasks already done, {len(todo)} to run"
-            )
-        t0 = time.perf_counter()
-        if todo:
-            if client is None and scheduler == "serial":
+        folder.mkdir(exist_ok=True)
+        store = StudyStore.open(db, spec, len(tasks), resume=resume)
+        try:
+            done = store.done()
+            todo = [t for t in tasks if t.task_id not in done]
+            store.start_run("client" if client is not None else scheduler, workers)
+            prog = StudyProgress(len(tasks), len(done), stream=stream)
+            if done:
+                prog.say(
+                    f"resuming: {len(done)} of {len(tasks)} tasks already done, {len(todo)} to run"
+                )
+            t0 = time.perf_counter()
+            if todo and cl is None:
                 _serial(todo, store, prog)
-            else:
-                own = None
-                cl = client
-                if cl is None:
-                    cl, own = _connect(scheduler, workers, processes)
-                try:
-                    _distributed(todo, store, prog, cl, spec.digest)
-                finally:
-                    if client is None:
-                        cl.close()
-                        if own is not None:
-                            own.close()
-        wall = time.perf_counter() - t0
-        outcomes = store.outcomes()
-        files = list(store.export(folder))
+            elif todo:
+                _distributed(todo, store, prog, cl, spec.digest)
+            wall = time.perf_counter() - t0
+            store.finish_run(len(todo), wall)
+            runs = store.runs()
+            outcomes = store.outcomes()
+            files = list(store.export(folder))
+        finally:
+            store.close()
     finally:
-        store.close()
+        if client is None and cl is not None:
+            cl.close()
+            if own is not None:
+                own.close()
     files += _answers(spec, tasks, outcomes, folder, figures)
     failed = sum(1 for o in outcomes.values() if o.error)
     record = {
@@ -223,6 +228,7 @@ def run_study(
         "skipped": len(done),
         "failed": failed,
         "wall_s": wall,
+        "runs": runs,
     }
     atomic_write_text(folder / "study.json", json.dumps(record, indent=2) + "\n")
     files.append(folder / "study.json")

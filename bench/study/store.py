@@ -17,7 +17,8 @@ Tables (file ``study.sqlite``):
 
 - ``meta(key, value)``: ``format``, the spec (JSON) and its digest, the
   number of tasks, the code version of the first run;
-- ``runs(run, started, scheduler, workers, code_version)``: one row per invocation;
+- ``runs(run, started, scheduler, workers, code_version, computed, wall_s)``: one row
+  per invocation (``computed`` and ``wall_s`` once it finished);
 - ``tasks``: ``task_id``, ``replicate``, ``seed``, one column per factor, one
   per metric (:mod:`bench.study.records`), ``error``, ``time_s``, ``run``
   (the invocation that computed it);
@@ -147,7 +148,8 @@ class StudyStore:
         c.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
         c.execute(
             "CREATE TABLE runs (run INTEGER PRIMARY KEY, started TEXT NOT NULL, "
-            "scheduler TEXT NOT NULL, workers INTEGER, code_version TEXT NOT NULL)"
+            "scheduler TEXT NOT NULL, workers INTEGER, code_version TEXT NOT NULL, "
+            "computed INTEGER, wall_s REAL)"
         )
         c.execute(f"CREATE TABLE tasks ({', '.join(cols)})")
         c.execute(
@@ -192,6 +194,18 @@ class StudyStore:
         c.execute("COMMIT")
         self.run = int(cur.lastrowid or 0)
         return self.run
+
+    def finish_run(self, computed: int, wall_s: float) -> None:
+        """Record how many tasks this invocation computed and its wall time [s]."""
+        self.conn.execute(
+            "UPDATE runs SET computed = ?, wall_s = ? WHERE run = ?", (computed, wall_s, self.run)
+        )
+
+    def runs(self) -> list[dict[str, Any]]:
+        """Every invocation: run, started, scheduler, workers, code_version, computed, wall_s."""
+        cur = self.conn.execute("SELECT * FROM runs ORDER BY run")
+        names = [d[0] for d in cur.description]
+        return [dict(zip(names, row, strict=True)) for row in cur]
 
     def done(self) -> set[int]:
         """Ids of the tasks already in the table."""
