@@ -446,3 +446,71 @@ stiffness_loss = [0.0, 0.3]
     assert not healthy.detected and healthy.false_alarms == 0
     assert worn.detected and worn.detection_delay >= 0
     assert (tmp_path / "w" / "wear.png").exists()
+
+
+# -- the README's numbers come from the shipped study's committed results -----------------
+
+SHIPPED = ROOT / "docs" / "study" / "plans"
+
+
+def _readme_study_lines() -> list[str]:
+    """The README sentences of the shipped study, computed from its committed results."""
+    import csv
+    import json
+
+    rows = list(csv.DictReader((SHIPPED / "results.csv").open()))
+
+    def med(key, **f):
+        v = [float(r[key]) for r in rows if all(r[k] == str(x) for k, x in f.items())]
+        return float(np.median(v)) * 1e6
+
+    def cell(n):
+        parts = []
+        for p in ("thesis", "uniform", "optimal"):
+            a = med("holdout_rms_after", plan=p, n_postures=n, noise_um=25.4)
+            f = med("noise_floor", plan=p, n_postures=n, noise_um=25.4)
+            parts.append(f"{p} {a:.1f} um (floor {f:.1f})")
+        return ", ".join(parts)
+
+    cov = list(csv.DictReader((SHIPPED / "covariance.csv").open()))
+    assessed = [c for c in cov if c["assessed"] == "true"]
+    worst = max(abs(float(c["predicted_over_observed"]) - 1) for c in assessed)
+    dofs = [int(c["dof"]) for c in assessed]
+    cells = [(n, s) for n in (12, 18, 24, 36) for s in (12.7, 25.4, 50.8)]
+    best = sum(
+        min(
+            ("thesis", "uniform", "optimal"),
+            key=lambda p: med("holdout_rms_after", plan=p, n_postures=n, noise_um=s),
+        )
+        == "optimal"
+        for n, s in cells
+    )
+    wall = json.loads((SHIPPED / "study.json").read_text())["runs"][0]["wall_s"]
+    return [
+        f"counts x 3 noise levels x 10 replicates = {len(rows)} tasks) took {wall:.0f} s on the",
+        f"- the nominal model misses the held-out points by {med('holdout_rms_before'):.0f} um "
+        "RMS (median);",
+        f"- with the thesis' CMA (25.4 um per axis), at 12 postures: {cell(12)};",
+        f"- at 36 postures: {cell(36)};",
+        f"- covariance: the predicted standard errors of the {len(assessed)} parameters "
+        f"estimated in (nearly) every task are within {100 * worst:.0f} % of the observed "
+        f"spread over replicates (pooled over the 36 cells, {min(dofs)} to {max(dofs)} "
+        "degrees of freedom each).",
+        f"held-out error in {best} of the {len(cells)} (postures, noise) cells.",
+    ]
+
+
+def test_readme_study_numbers_match_the_shipped_results():
+    text = (ROOT / "README.md").read_text()
+    flat = " ".join(text.split())
+    for line in _readme_study_lines():
+        assert " ".join(line.split()) in flat, line
+
+
+@pytest.mark.slow
+def test_shipped_study_reproduces_its_committed_results(tmp_path):
+    """The shipped study rerun on the embedded cluster: byte-identical to docs/study/plans."""
+    spec = read_spec(STUDIES / "plans.toml")
+    run_study(spec, tmp_path / "p", workers=2, stream=None)
+    for name in ("results.csv", "covariance.csv"):
+        assert (tmp_path / "p" / name).read_bytes() == (SHIPPED / name).read_bytes(), name

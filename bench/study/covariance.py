@@ -22,7 +22,13 @@ import numpy as np
 from bench.study.design import Task
 from bench.study.records import TaskOutcome
 
-__all__ = ["ASSESS_DOF", "CellSpread", "CovarianceCalibration", "covariance_calibration"]
+__all__ = [
+    "ASSESS_DOF",
+    "CellSpread",
+    "CovarianceCalibration",
+    "covariance_calibration",
+    "write_covariance",
+]
 
 #: pooled degrees of freedom a parameter needs before "within 20 %" is decided for it: the
 #: ratio's sampling error is about 1 / sqrt(2 dof), so 100 puts 20 % three sampling errors away
@@ -147,3 +153,27 @@ def covariance_calibration(
     )
     kept = tuple(c for c in cells if c.parameter in names)
     return CovarianceCalibration(names, ratio, k, band, kept)
+
+
+def write_covariance(cc: CovarianceCalibration, path) -> None:
+    """Write ``covariance.csv``: one row per parameter of :class:`CovarianceCalibration`.
+
+    Columns: parameter, dof, observed/predicted, predicted/observed, the
+    95 % sampling band of the first, assessed (``true``/``false``).
+
+    Parameters
+    ----------
+    cc : CovarianceCalibration
+    path : str or Path
+    """
+    from calib.io import atomic_write_text
+
+    lines = [
+        "parameter,dof,observed_over_predicted,predicted_over_observed,band_low,band_high,assessed"
+    ]
+    for i, p in enumerate(cc.parameters):
+        r = float(cc.ratio[i])
+        lo, hi = (float(v) for v in cc.band[i])
+        flag = "true" if cc.assessed[i] else "false"
+        lines.append(f"{p},{int(cc.dof[i])},{r!r},{1.0 / r!r},{lo!r},{hi!r},{flag}")
+    atomic_write_text(path, "\n".join(lines) + "\n")

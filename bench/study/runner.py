@@ -149,7 +149,8 @@ def run_study(
     out : str or Path
         Output folder (created): ``study.sqlite``, ``results.csv``,
         ``estimates.csv``, ``timing.csv``, ``summary.csv``, ``summary.md``,
-        ``study.json`` and the figures.
+        ``covariance.csv`` (static studies with replicates), ``study.json``
+        and the figures.
     scheduler : str
         ``"local"`` (an embedded ``LocalCluster`` of ``workers`` processes),
         ``"serial"`` (in this process, no Dask) or a scheduler address
@@ -242,6 +243,11 @@ def _answers(spec, tasks, outcomes, folder: Path, figures: bool) -> list[Path]:
     from bench.study.summary import write_summary
 
     files = write_summary(spec, tasks, outcomes, folder)
+    if spec.kind == "static" and spec.replicates >= 2:
+        from bench.study.covariance import covariance_calibration, write_covariance
+
+        write_covariance(covariance_calibration(tasks, outcomes), folder / "covariance.csv")
+        files.append(folder / "covariance.csv")
     if figures:
         from bench.study.figures import study_figures
 
