@@ -8,6 +8,7 @@ the 2-core development machine) run
 2. on an embedded ``LocalCluster`` with 1 worker process, and
 3. with 2 worker processes (one thread each),
 
+with the study's Dask settings (:func:`bench.study.runner.dask_settings`),
 each worker warmed up by one task first (imports, MuJoCo compile caches), so
 the figures compare steady throughput. Printed: tasks per second of each,
 the 2-worker / 1-worker ratio, and the scheduler's overhead per task,
@@ -35,9 +36,13 @@ SPEC = {
 
 
 def _on_cluster(tasks, n_workers: int) -> float:
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
+    from bench.study.runner import dask_settings
+
     with (
+        dask.config.set(dask_settings()),
         LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,

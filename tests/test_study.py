@@ -354,7 +354,7 @@ plan = ["thesis", "uniform"]
 
 def test_covariance_calibration_small(tmp_path):
     """Two plans x 10 replicates: observed/predicted within each parameter's chi-square band."""
-    spec = _cov_spec(tmp_path, 10, "kinematic")
+    spec = _cov_spec(tmp_path, 10, "mujoco")
     res = run_study(spec, tmp_path / "c", scheduler="serial", stream=None, figures=False)
     cc = covariance_calibration(res.tasks, res.outcomes)
     keep = cc.dof >= 10  # parameters the base set chose in (nearly) every task
@@ -364,6 +364,10 @@ def test_covariance_calibration_small(tmp_path):
     lo = np.sqrt(stats.chi2.ppf(alpha / 2, dof) / dof)
     hi = np.sqrt(stats.chi2.ppf(1 - alpha / 2, dof) / dof)
     assert np.all((ratio > lo) & (ratio < hi)), dict(zip(cc.parameters, cc.ratio, strict=True))
+    # all parameters at once, correlations included: sum of d^T C^-1 d over the tasks
+    ms = [o.metrics for o in res.outcomes.values()]
+    z2, k = sum(m.z2 for m in ms), sum(m.z2_dof for m in ms)
+    assert stats.chi2.ppf(5e-4, k) < z2 < stats.chi2.ppf(1 - 5e-4, k), (z2, k)
 
 
 @pytest.mark.slow

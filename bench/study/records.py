@@ -50,6 +50,12 @@ class StaticMetrics:
     max_abs_z : float
         Largest ``|estimate - expected| / std`` over the identifiable estimates,
         ``expected`` the same identification from noise-free data.
+    z2 : float
+        ``d^T C^-1 d`` over the identifiable estimates, ``d = estimate -
+        expected`` and ``C`` their covariance: chi-square with ``z2_dof``
+        degrees of freedom when the covariance is right.
+    z2_dof : int
+        Identifiable estimates in ``z2``.
     """
 
     holdout_rms_before: float
@@ -64,6 +70,8 @@ class StaticMetrics:
     outliers_flagged: int
     chi2_p: float
     max_abs_z: float
+    z2: float
+    z2_dof: int
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ byte-identical ``results.csv``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -33,7 +34,7 @@ from calib.errors import CalibInputError
 from calib.io import atomic_write_text
 from calib.version import code_version
 
-__all__ = ["StudyRun", "check_tasks", "run_study"]
+__all__ = ["StudyRun", "check_tasks", "dask_settings", "run_study"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +91,31 @@ def _serial(todo, store, prog) -> None:
             out = run_task(t)
             store.add(t, out)
             prog.update(failed=bool(out.error))
+
+
+def dask_settings() -> dict[str, Any]:
+    """Dask configuration for the embedded cluster's worker processes.
+
+    Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_`` in each worker's environment;
+    that fixes glibc's mmap threshold, so every numpy array above 128 KiB is
+    mapped and zero-filled anew: study tasks (many mid-size arrays) ran 2-3x
+    slower in a worker than in a plain loop on the development machine. The
+    BLAS thread limits of the default stay; the statistical profiler, which
+    takes the GIL every 10 ms, is off.
+
+    Returns
+    -------
+    dict
+        For ``dask.config.set``.
+    """
+    return {
+        "distributed.nanny.pre-spawn-environ": {
+            "OMP_NUM_THREADS": 1,
+            "MKL_NUM_THREADS": 1,
+            "OPENBLAS_NUM_THREADS": 1,
+        },
+        "distributed.worker.profile.enabled": False,
+    }
 
 
 def _connect(scheduler: str, workers: int | None, processes: bool):
@@ -186,8 +212,16 @@ def run_study(
         raise CalibInputError(f"{db}: --resume: no study stored here")
     # connect before anything is written: an unreachable scheduler leaves no folder behind
     cl, own = client, None
+    stack = contextlib.ExitStack()
     if client is None and scheduler != "serial":
-        cl, own = _connect(scheduler, workers, processes)
+        import dask
+
+        stack.enter_context(dask.config.set(dask_settings()))
+        try:
+            cl, own = _connect(scheduler, workers, processes)
+        except BaseException:
+            stack.close()
+            raise
     try:
         folder.mkdir(exist_ok=True)
         store = StudyStore.open(db, spec, len(tasks), resume=resume)
@@ -217,6 +251,7 @@ def run_study(
             cl.close()
             if own is not None:
                 own.close()
+        stack.close()
     files += _answers(spec, tasks, outcomes, folder, figures)
     failed = sum(1 for o in outcomes.values() if o.error)
     record = {

@@ -200,7 +200,7 @@ def run_static_task(task: Task) -> tuple[StaticMetrics, tuple[EstimateRow, ...]]
     J = plan_jacobian(res.model, res.model.joint_values(Vh), res.estimated, sites=sites)
     floor = float(np.sqrt(np.sum(J * (J @ res.covariance)) / (len(J) // 3)))
     x, xe, xt = res.model.vector(), expected.model.vector(), eff.vector()
-    rows, zs = [], []
+    rows, zs, cols = [], [], []
     for col, idx in enumerate(res.estimated):
         sd = float(res.std[col])
         rows.append(
@@ -210,6 +210,15 @@ def run_static_task(task: Task) -> tuple[StaticMetrics, tuple[EstimateRow, ...]]
         )
         if res.identifiability.identifiable[col] and np.isfinite(sd) and sd > 0:
             zs.append(abs(x[idx] - xe[idx]) / sd)
+            cols.append(col)
+    z2 = float("nan")
+    if cols:
+        # in units of the standard errors: the correlation matrix is well scaled
+        est = np.array(res.estimated)[cols]
+        sd = res.std[cols]
+        dz = (x[est] - xe[est]) / sd
+        corr = res.covariance[np.ix_(cols, cols)] / np.outer(sd, sd)
+        z2 = float(dz @ np.linalg.solve(corr, dz))
     metrics = StaticMetrics(
         holdout_rms_before=float(np.sqrt(np.mean(e0**2))),
         holdout_rms_after=float(np.sqrt(np.mean(e1**2))),
@@ -223,5 +232,7 @@ def run_static_task(task: Task) -> tuple[StaticMetrics, tuple[EstimateRow, ...]]
         outliers_flagged=len(res.outliers),
         chi2_p=float("nan") if res.noise_check is None else float(res.noise_check.p_value),
         max_abs_z=float(max(zs, default=float("nan"))),
+        z2=z2,
+        z2_dof=len(cols),
     )
     return metrics, tuple(rows)
