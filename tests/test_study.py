@@ -518,3 +518,42 @@ def test_shipped_study_reproduces_its_committed_results(tmp_path):
     run_study(spec, tmp_path / "p", workers=2, stream=None)
     for name in ("results.csv", "covariance.csv"):
         assert (tmp_path / "p" / name).read_bytes() == (SHIPPED / name).read_bytes(), name
+
+
+# -- any robot: a model file and its joint travel ------------------------------------------
+
+
+def test_robot_from_model_file(tmp_path):
+    """A robot given as a model TOML (here the A4 written out, in mm and rad) runs like the A4."""
+    from bench.robot.a4 import A4_JOINT_LIMITS, a4_nominal
+    from calib.io import write_model
+    from calib.units import DEG, INCH
+
+    write_model(a4_nominal(length_unit="mm", angle_unit="rad"), tmp_path / "arm.toml")
+    lim = A4_JOINT_LIMITS * np.array([DEG, DEG, INCH / 1e-3, DEG])[:, None]
+    limits = "[" + ", ".join(f"[{float(lo)!r}, {float(hi)!r}]" for lo, hi in lim) + "]"
+    text = f"""name = "arm"
+seed = 4
+replicates = 2
+[robots.arm]
+model = "arm.toml"
+limits = {limits}
+[fixed]
+robot = "arm"
+lab = "kinematic"
+plan = "uniform"
+holdout = 5
+[factors]
+markers = [1, 3]
+"""
+    spec = read_spec(spec_of(text, tmp_path / "arm-study.toml"))
+    res = run_study(spec, tmp_path / "o", scheduler="serial", stream=None, figures=False)
+    assert res.failed == 0
+    for t in res.tasks:
+        m = res.outcomes[t.task_id].metrics
+        assert m.converged and m.holdout_rms_after < 0.01 * m.holdout_rms_before
+    # the thesis plan needs a reference plan, which this robot does not have
+    bad = spec_of(text.replace('plan = "uniform"', 'plan = "thesis"'), tmp_path / "bad.toml")
+    with pytest.raises(CalibInputError, match="has no reference plan"):
+        run_study(read_spec(bad), tmp_path / "b", scheduler="serial", stream=None)
+    assert not (tmp_path / "b").exists()
