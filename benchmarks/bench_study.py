@@ -1,7 +1,7 @@
 """Benchmark of calibration studies on Dask: throughput on 1 and 2 workers, scheduler overhead.
 
 The same study tasks (the MuJoCo static lab, an optimal plan of 24 postures
-chosen from 150 candidates, 30 held-out postures: about a second each on
+chosen from 300 candidates, 30 held-out postures: about a second each on
 the 2-core development machine) run
 
 1. in a plain loop in this process (``bench.study.task.run_task``), the baseline;
@@ -14,14 +14,17 @@ the figures compare steady throughput. Printed: tasks per second of each,
 the 2-worker / 1-worker ratio, and the scheduler's overhead per task,
 ``(T_1 worker - T_loop) / N``, relative to the mean task time.
 
-    .venv/bin/python benchmarks/bench_study.py [--tasks N]
+    .venv/bin/python benchmarks/bench_study.py [--tasks N] [--rounds R]
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import time
+
+import numpy as np
 
 from bench.study.design import make_tasks
 from bench.study.spec import parse_spec
@@ -31,7 +34,7 @@ SPEC = {
     "format": "calbench-study/1",
     "name": "bench",
     "seed": 1,
-    "fixed": {"lab": "mujoco", "plan": "optimal", "n_postures": 24, "candidates": 150},
+    "fixed": {"lab": "mujoco", "plan": "optimal", "n_postures": 24, "candidates": 300},
 }
 
 
@@ -68,20 +71,31 @@ def _on_cluster(tasks, n_workers: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", type=int, default=24, help="tasks per measurement (default 24)")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
     args = ap.parse_args()
     spec = parse_spec({**SPEC, "replicates": args.tasks})
     tasks = make_tasks(spec)
     run_task(tasks[0])  # warm this process too
-    t0 = time.perf_counter()
-    outs = [run_task(t) for t in tasks]
-    t_loop = time.perf_counter() - t0
-    assert not any(o.error for o in outs)
-    t1 = _on_cluster(tasks, 1)
-    t2 = _on_cluster(tasks, 2)
     n = len(tasks)
+    loop, one, two = [], [], []
+    for _ in range(args.rounds):  # interleaved: the busy machine's load drifts
+        t0 = time.perf_counter()
+        outs = [run_task(t) for t in tasks]
+        loop.append(time.perf_counter() - t0)
+        assert not any(o.error for o in outs)
+        one.append(_on_cluster(tasks, 1))
+        two.append(_on_cluster(tasks, 2))
+        print(
+            f"round {len(loop)}: loop {loop[-1]:.1f} s, 1 worker {one[-1]:.1f} s, "
+            f"2 workers {two[-1]:.1f} s (load average {os.getloadavg()[0]:.1f})",
+            flush=True,
+        )
+    t_loop, t1, t2 = (float(np.median(v)) for v in (loop, one, two))
+    over = float(np.median([(b - a) / n for a, b in zip(loop, one, strict=True)]))
     per = t_loop / n
-    over = (t1 - t_loop) / n
-    print(f"{n} tasks, mean task {per:.3f} s in a plain loop")
+    print(
+        f"{n} tasks x {args.rounds} interleaved rounds (medians), mean task {per:.3f} s in a loop"
+    )
     print(f"plain loop : {n / t_loop:6.3f} tasks/s ({t_loop:.1f} s)")
     print(f"1 worker   : {n / t1:6.3f} tasks/s ({t1:.1f} s)")
     print(f"2 workers  : {n / t2:6.3f} tasks/s ({t2:.1f} s), {t1 / t2:.2f}x the 1-worker rate")
