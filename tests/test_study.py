@@ -435,11 +435,9 @@ kind = "wear"
 seed = 2
 replicates = 1
 [fixed]
-months = 4
-onset = 2
-baseline = 1
-postures = [5]
-n_realizations = 1
+months = 5
+onset = 3
+baseline = 2
 [factors]
 stiffness_loss = [0.0, 0.3]
 """

@@ -190,7 +190,7 @@ WEAR_SETTINGS: dict[str, Setting] = {
         Setting("postures", "ints", (5, 17), "static-plan postures of each monthly session"),
         Setting("period_s", "float", 2.0, "multisine period [s]", _positive),
         Setting("n_periods", "int", 2, "periods per realization (>= 2)", _at_least(2)),
-        Setting("n_realizations", "int", 2, "realizations per shaker test", _at_least(1)),
+        Setting("n_realizations", "int", 2, "realizations per shaker test (>= 2)", _at_least(2)),
     )
 }
 
