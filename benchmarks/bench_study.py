@@ -1,7 +1,7 @@
 """Benchmark of calibration studies on Dask: throughput on 1 and 2 workers, scheduler overhead.
 
 The same study tasks (the MuJoCo static lab, an optimal plan of 24 postures
-chosen from 300 candidates, 30 held-out postures: about a second each on
+chosen from 800 candidates, 30 held-out postures: about a second each on
 the 2-core development machine) run
 
 1. in a plain loop in this process (``bench.study.task.run_task``), the baseline;
@@ -34,11 +34,12 @@ SPEC = {
     "format": "calbench-study/1",
     "name": "bench",
     "seed": 1,
-    "fixed": {"lab": "mujoco", "plan": "optimal", "n_postures": 24, "candidates": 300},
+    "fixed": {"lab": "mujoco", "plan": "optimal", "n_postures": 24, "candidates": 800},
 }
 
 
-def _on_cluster(tasks, n_workers: int) -> float:
+def _on_cluster(tasks, n_workers: int) -> tuple[float, float]:
+    """Wall time of the tasks on a fresh cluster [s], and the sum of their own run times [s]."""
     import dask
     from distributed import Client, LocalCluster, as_completed
 
@@ -63,9 +64,11 @@ def _on_cluster(tasks, n_workers: int) -> float:
         client.gather(warm)
         t0 = time.perf_counter()
         futures = [client.submit(run_task, t, key=f"task-{t.task_id}", pure=False) for t in tasks]
+        busy = 0.0
         for _fut, out in as_completed(futures, with_results=True):
             assert not out.error, out.error
-        return time.perf_counter() - t0
+            busy += out.time_s
+        return time.perf_counter() - t0, busy
 
 
 def main() -> None:
@@ -77,14 +80,17 @@ def main() -> None:
     tasks = make_tasks(spec)
     run_task(tasks[0])  # warm this process too
     n = len(tasks)
-    loop, one, two = [], [], []
+    loop, one, two, busy_loop, busy_one = [], [], [], [], []
     for _ in range(args.rounds):  # interleaved: the busy machine's load drifts
         t0 = time.perf_counter()
         outs = [run_task(t) for t in tasks]
         loop.append(time.perf_counter() - t0)
+        busy_loop.append(sum(o.time_s for o in outs))
         assert not any(o.error for o in outs)
-        one.append(_on_cluster(tasks, 1))
-        two.append(_on_cluster(tasks, 2))
+        w1, b1 = _on_cluster(tasks, 1)
+        one.append(w1)
+        busy_one.append(b1)
+        two.append(_on_cluster(tasks, 2)[0])
         print(
             f"round {len(loop)}: loop {loop[-1]:.1f} s, 1 worker {one[-1]:.1f} s, "
             f"2 workers {two[-1]:.1f} s (load average {os.getloadavg()[0]:.1f})",
@@ -92,6 +98,9 @@ def main() -> None:
         )
     t_loop, t1, t2 = (float(np.median(v)) for v in (loop, one, two))
     over = float(np.median([(b - a) / n for a, b in zip(loop, one, strict=True)]))
+    # of that: the scheduler's own share (wall minus the tasks' run times on the worker)
+    sched = float(np.median([(w - b) / n for w, b in zip(one, busy_one, strict=True)]))
+    slow = float(np.median([b / a for a, b in zip(busy_loop, busy_one, strict=True)]))
     per = t_loop / n
     print(
         f"{n} tasks x {args.rounds} interleaved rounds (medians), mean task {per:.3f} s in a loop"
@@ -102,6 +111,10 @@ def main() -> None:
     print(
         f"scheduler overhead per task (1 worker - loop): {over * 1e3:.1f} ms "
         f"= {100 * over / per:.1f} % of a task"
+    )
+    print(
+        f"  of which Dask itself (1-worker wall - the tasks' own run times): {sched * 1e3:.1f} ms "
+        f"= {100 * sched / per:.1f} %; the same tasks ran {slow:.2f}x as long in the worker"
     )
 
 
