@@ -274,7 +274,7 @@ def _kill_and_resume(tmp_path, scheduler_args, n_tasks_text, kill_after):
     rows = con.execute("SELECT task_id, run FROM tasks").fetchall()
     con.close()
     runs = dict(rows)
-    # every task killed-run task is kept from the first run, the others come from the resume
+    # the tasks of the killed run are kept from it, the others come from the resume
     assert {t for t, r_ in runs.items() if r_ == 1} == set(before)
     total = len(make_tasks(read_spec(spec)))
     assert len(runs) == total and sum(1 for r_ in runs.values() if r_ == 2) == total - len(before)
