@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from bench.cli import import_robot
 from bench.cli import lab as lab_cli
 from bench.cli import options as opt
+from bench.cli import study as study_cli
 from bench.cli.calibrate import cmd_calibrate, cmd_identifiability
 from bench.cli.campaigns import (
     cmd_example,
@@ -281,6 +282,7 @@ def _build_parser() -> argparse.ArgumentParser:
     add_history_parser(sub)
     lab_cli.add_parser(sub)
     import_robot.add_parser(sub)
+    study_cli.add_parser(sub)
     return parser
 
 
@@ -296,6 +298,7 @@ COMMANDS = {
     "history": cmd_history,
     "lab": lab_cli.run,
     "import": import_robot.run,
+    "study": study_cli.run,
 }
 
 
