@@ -29,6 +29,7 @@ from calib.static.registration import registration_verdicts
 from calib.static.residuals import Problem
 from calib.static.selection import parse_selection, preference_order
 from calib.static.sites import site_verdicts
+from calib.static.threads import limited
 
 __all__ = ["BaseSelection", "fit_problem", "select_base"]
 
@@ -199,6 +200,7 @@ def select_base(
     return select_from_problem(problem, weighting, jacobian, rank_rtol)
 
 
+@limited
 def select_from_problem(
     problem: Problem, weighting: Weighting, jacobian: str = "exact", rank_rtol: float = 1e-8
 ) -> BaseSelection:

@@ -378,11 +378,13 @@ def assemble_result(
     exact = float(Yw @ Yw) <= ssq_floor
     noise_check = None
     if plain.whitened:
-        from scipy import stats as sp_stats  # lazy: scipy.stats is slow to import
+        # scipy.stats.chi2.sf(x, df) is chdtrc(df, x), bit for bit, without scipy.stats
+        from scipy.special import chdtrc
 
         Yp = plain(Y_raw)
         chi2 = float(Yp @ Yp)
-        noise_check = NoiseCheck(chi2, stats_.dof, float(sp_stats.chi2.sf(chi2, stats_.dof)))
+        p_value = float(chdtrc(stats_.dof, chi2)) if stats_.dof > 0 else float("nan")
+        noise_check = NoiseCheck(chi2, stats_.dof, p_value)
     # outliers: residuals without robust down-weighting against a robust scale, which
     # the outliers cannot inflate (no masking)
     if stats_.dof > 0 and not exact:

@@ -38,6 +38,7 @@ from calib.static.noise import NoiseModel, fit_weighting
 from calib.static.residuals import Problem
 from calib.static.screening import exclude, screen
 from calib.static.selection import parse_selection
+from calib.static.threads import limited
 
 __all__ = [
     "LOSSES",
@@ -81,6 +82,7 @@ def _check_selection(selection: BaseSelection, probe: Problem, whitened: bool) -
         )
 
 
+@limited
 def identify(
     model: RobotModel,
     data: MeasurementSet,

@@ -201,9 +201,10 @@ def _systematic_tail(t: np.ndarray, threshold: float) -> bool:
     that cannot fit the data spread up to the bound and beyond. Allowed:
     the expected count ``e`` plus ``4 sqrt(e) + 2``.
     """
-    from scipy import stats  # lazy: scipy.stats is slow to import
+    # scipy.stats.norm.sf(x) is ndtr(-x), bit for bit, without importing scipy.stats
+    from scipy.special import ndtr
 
     n = len(t)
-    e = n * 2.0 * (stats.norm.sf(3.0) - stats.norm.sf(threshold))
+    e = n * 2.0 * (ndtr(-3.0) - ndtr(-threshold))
     count = int(np.count_nonzero((np.abs(t) > 3.0) & (np.abs(t) <= threshold)))
     return count > e + 4.0 * np.sqrt(e) + 2.0

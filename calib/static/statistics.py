@@ -197,6 +197,7 @@ def outlier_threshold(n: int, alpha: float = 0.05) -> float:
     float
         The bound on ``|t|``.
     """
-    from scipy import stats  # lazy: scipy.stats is slow to import
+    # scipy.stats.norm.isf(q) is -ndtri(q), bit for bit; scipy.stats costs seconds to import
+    from scipy.special import ndtri
 
-    return float(stats.norm.isf(alpha / (2.0 * max(n, 1))))
+    return float(-ndtri(alpha / (2.0 * max(n, 1))))
