@@ -18,6 +18,7 @@ from calib.kinematics.model import RobotModel
 from calib.static.alerts import data_alerts
 from calib.static.determined import Determination
 from calib.static.identifiability import IdentifiabilityReport, analyze, format_combination
+from calib.static.linalg import ScaledSVD, scaled_svd
 from calib.static.marquardt import IterationLog, MarquardtResult, Status
 from calib.static.noise import NoiseModel, Weighting
 from calib.static.outliers import robust_row_scales
@@ -306,6 +307,7 @@ def assemble_result(
     determined: Determination | None = None,
     noise: NoiseModel | None = None,
     point_index: np.ndarray | None = None,
+    svd: ScaledSVD | None = None,
 ) -> CalibrationResult:
     """Statistics, covariance, outliers and combinations at Marquardt's solution.
 
@@ -349,6 +351,9 @@ def assemble_result(
     point_index : array of int, shape (n_points,), optional
         Index of each of ``problem``'s points in the data given to ``identify``
         (when points were excluded); default ``arange``.
+    svd : ScaledSVD, optional
+        ``scaled_svd(sol.X, rtol)`` when the caller has it; the analyses below
+        share one factorization of the Jacobian.
 
     Returns
     -------
@@ -359,7 +364,9 @@ def assemble_result(
     Yw, Xw = sol.Y, sol.X
     Y_raw = problem.residuals(sol.x)
     names = tuple(model.parameters[i].name for i in est)
-    rep = analyze(Xw, names, unit_factors=model.unit_factors()[est], rtol=rtol)
+    # one factorization for the identifiability, the covariance and the leverages
+    svd = scaled_svd(Xw, rtol) if svd is None else svd
+    rep = analyze(Xw, names, unit_factors=model.unit_factors()[est], rtol=rtol, factor=svd)
     # thesis statistics on the data-weighted residuals, the residual scale of the
     # covariance on what the fit minimized
     Y_data = Y_raw * np.sqrt(problem.data.weight[problem.rows.point])
@@ -372,7 +379,7 @@ def assemble_result(
         stats_ = replace(stats_, s=float("nan"))
     else:
         stats_ = replace(stats_, s=float(np.sqrt(Yw @ Yw / stats_.dof)))
-    cov, _ = covariance(Xw, stats_.s, rtol)
+    cov, _ = covariance(Xw, stats_.s, rtol, svd=svd)
     std = np.where(rep.identifiable, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
     combos = _combinations(rep, model, est, cov)
     exact = float(Yw @ Yw) <= ssq_floor
@@ -392,7 +399,7 @@ def assemble_result(
         scale = robust_row_scales(
             Yp, problem.rows.is_position, stats_.dof, whitened=plain.whitened, counted=counted
         )
-        t = studentized_residuals(Yp, Xw, scale, rtol)
+        t = studentized_residuals(Yp, Xw, scale, rtol, svd=svd)
     else:  # rounding noise only: nothing to studentize against
         t = np.zeros_like(Yw)
     thr = outlier_threshold(len(t), alpha)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.errors import CalibInputError
-from calib.static.linalg import scaled_svd
+from calib.static.linalg import ScaledSVD, scaled_svd
 from calib.static.marquardt import IterationLog, MarquardtResult, marquardt
 from calib.static.noise import NoiseModel, Weighting, fit_weighting
 from calib.static.outliers import point_scores, prediction_studentized, robust_row_scales
@@ -335,6 +335,7 @@ class Fitter:
         x: np.ndarray,
         keep: np.ndarray,
         evaluated: tuple[np.ndarray, np.ndarray, bool] | None = None,
+        svd: ScaledSVD | None = None,
     ) -> np.ndarray:
         """``max |t|`` of every point of the full problem against a fit of ``keep``.
 
@@ -347,6 +348,9 @@ class Fitter:
         evaluated : (Y, X, whitened), optional
             The weighted residuals and Jacobian of the full problem at ``x``
             when the caller has them (a least-squares fit of every point).
+        svd : ScaledSVD, optional
+            ``scaled_svd`` of the fitted rows of that Jacobian (every point
+            fitted), when the caller has it.
 
         Returns
         -------
@@ -364,7 +368,8 @@ class Fitter:
             Y, X, whitened = evaluated
         fitted = keep[p.rows.point]
         pos = p.rows.is_position
-        svd = scaled_svd(X[fitted], self.rtol)
+        if svd is None or evaluated is None or not fitted.all():
+            svd = scaled_svd(X[fitted], self.rtol)
         counted = (p.row_weights > 0)[fitted]
         dof = int(counted.sum()) - svd.rank
         s_fit = robust_row_scales(Y[fitted], pos[fitted], dof, whitened=whitened, counted=counted)

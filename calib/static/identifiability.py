@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.static.linalg import triangular_factor
+from calib.static.linalg import ScaledSVD, triangular_factor
 
 __all__ = ["IdentifiabilityReport", "RedundantGroup", "analyze", "format_combination"]
 
@@ -229,6 +229,7 @@ def analyze(
     unit_factors: np.ndarray | None = None,
     preference: np.ndarray | None = None,
     rtol: float = 1e-8,
+    factor: ScaledSVD | None = None,
 ) -> IdentifiabilityReport:
     """Analyse a Jacobian for rank, redundancy and a base set.
 
@@ -246,6 +247,9 @@ def analyze(
         tie (within 1 %); default: column order.
     rtol : float
         Relative singular-value threshold for the numerical rank.
+    factor : ScaledSVD, optional
+        ``scaled_svd(X, ...)`` when the caller has it: its triangular factor is
+        reused (the same numbers; a tall ``X`` is not factored again).
 
     Returns
     -------
@@ -270,7 +274,12 @@ def analyze(
         )
     # X^T X = R^T R: the small triangular factor carries rank, null space and
     # column pivoting of a tall Jacobian
-    R = triangular_factor(Xs)
+    # scaled_svd's Xs is this one bit for bit unless a column is zero (its -0.0 stay)
+    same = factor is not None and factor.Xs.shape == X.shape and np.array_equal(factor.D, norms)
+    if same and factor.R is not None and not no_effect.any():
+        R = factor.R
+    else:
+        R = triangular_factor(Xs)
     _, s, Vt = np.linalg.svd(R, full_matrices=True)
     s_full = np.zeros(m)
     s_full[: len(s)] = s

@@ -32,6 +32,7 @@ from calib.static.fit_result import (
 )
 from calib.static.fitting import Fitter, check_options, ssq_floor
 from calib.static.identifiability import analyze
+from calib.static.linalg import ScaledSVD, scaled_svd
 from calib.static.marquardt import IterationLog
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel, fit_weighting
@@ -213,12 +214,14 @@ def identify(
         )
     fit = Fitter(problem, noise, jacobian, loss, max_iter, ftol, xtol, rank_rtol, callback)
     first = fit(problem, problem.initial())
-    determined = _determination(problem, params, first.sol.X, rank_rtol)
+    # the solution's Jacobian factored once: the determination, the screen and the result use it
+    svd = scaled_svd(first.sol.X, rank_rtol)
+    determined = _determination(problem, params, first.sol.X, rank_rtol, svd)
     _check_determined(problem, determined)
     final, screened = first, None
     excluded: tuple[tuple[int, float], ...] = ()
     if not keep_outliers and first.sol.status.converged:
-        screened = screen(fit, first, outlier_alpha)
+        screened = screen(fit, first, outlier_alpha, svd)
         if screened.excluded.any():
             final, excluded, why = exclude(fit, first, screened, outlier_alpha)
             if why:
@@ -249,6 +252,7 @@ def identify(
         determined=determined,
         noise=noise,
         point_index=np.setdiff1d(np.arange(len(probe.data)), [i for i, _ in excluded]),
+        svd=svd if final is first else None,
     )
 
 
@@ -274,15 +278,17 @@ def _check_determined(problem: Problem, determined: Determination) -> None:
         )
 
 
-def _determination(problem: Problem, params, X: np.ndarray, rtol: float) -> Determination:
+def _determination(
+    problem: Problem, params, X: np.ndarray, rtol: float, svd: ScaledSVD
+) -> Determination:
     """What the data determine among the candidates (automatic base set or the selection).
 
-    For a given selection, from the fitted Jacobian ``X`` of its columns.
+    For a given selection, from the fitted Jacobian ``X`` of its columns
+    (``svd`` its factorization).
     """
     if isinstance(params, BaseSelection):
         return params.determined
     names = tuple(problem.model.parameters[i].name for i in problem.estimate)
-    rep = analyze(
-        X, names, unit_factors=problem.model.unit_factors()[list(problem.estimate)], rtol=rtol
-    )
+    factors = problem.model.unit_factors()[list(problem.estimate)]
+    rep = analyze(X, names, unit_factors=factors, rtol=rtol, factor=svd)
     return determination(problem, rep, problem.estimate, rtol)

@@ -87,6 +87,10 @@ class ScaledSVD:
         Right singular vectors (rows).
     keep : array of bool, shape (k,)
         ``s > rtol * s_max``.
+    R : array, shape (min(n, m), m), optional
+        The triangular factor of ``Xs`` whose SVD this is
+        (:func:`triangular_factor`): the expensive part, which other analyses
+        of the same matrix reuse (:func:`calib.static.identifiability.analyze`).
     """
 
     Xs: np.ndarray
@@ -94,6 +98,7 @@ class ScaledSVD:
     s: np.ndarray
     Vt: np.ndarray
     keep: np.ndarray
+    R: np.ndarray | None = None
 
     @property
     def rank(self) -> int:
@@ -145,6 +150,7 @@ def scaled_svd(X: np.ndarray, rtol: float, *, full_v: bool = False) -> ScaledSVD
     """
     D = column_norms(X)
     Xs = X / D
-    _, s, Vt = np.linalg.svd(triangular_factor(Xs), full_matrices=full_v)
+    R = triangular_factor(Xs)
+    _, s, Vt = np.linalg.svd(R, full_matrices=full_v)
     smax = s[0] if s.size and s[0] > 0 else 1.0
-    return ScaledSVD(Xs, D, s, Vt, s > rtol * smax)
+    return ScaledSVD(Xs, D, s, Vt, s > rtol * smax, R)

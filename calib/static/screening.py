@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.static.fitting import Fit, Fitter, restrict, ssq_floor
+from calib.static.linalg import ScaledSVD
 from calib.static.outliers import contaminated
 from calib.static.statistics import outlier_threshold
 
@@ -72,7 +73,7 @@ class Screening:
     kept_reason: str = ""
 
 
-def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
+def screen(fitter: Fitter, fit: Fit, alpha: float, svd: ScaledSVD | None = None) -> Screening:
     """Flag gross outliers at ``fit`` with a robust scale (module docstring, step 1).
 
     Parameters
@@ -83,6 +84,8 @@ def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
         The converged fit of the full problem.
     alpha : float
         Family-wise false-alarm rate of the flags.
+    svd : ScaledSVD, optional
+        ``scaled_svd(fit.sol.X, rtol)`` when the caller has it (not refactored).
 
     Returns
     -------
@@ -98,7 +101,8 @@ def screen(fitter: Fitter, fit: Fit, alpha: float) -> Screening:
     detection = False
     if fitter.loss == "linear":
         # the least-squares fit's own residuals and Jacobian (its weighting, no robust part)
-        scores = fitter.judge(fit.sol.x, all_in, (fit.sol.Y, fit.sol.X, fit.plain.whitened))
+        evaluated = (fit.sol.Y, fit.sol.X, fit.plain.whitened)
+        scores = fitter.judge(fit.sol.x, all_in, evaluated, svd=svd)
         counted = p.row_weights > 0
         Y, s_rob = fitter.last_Y[counted], fitter.last_scale[counted]
         if (scores > thr).any() or contaminated(

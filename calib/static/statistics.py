@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.static.linalg import scaled_svd
+from calib.static.linalg import ScaledSVD, scaled_svd
 
 __all__ = [
     "FitStatistics",
@@ -120,7 +120,9 @@ def fit_statistics(
     )
 
 
-def covariance(X_weighted: np.ndarray, s: float, rtol: float = 1e-8) -> tuple[np.ndarray, int]:
+def covariance(
+    X_weighted: np.ndarray, s: float, rtol: float = 1e-8, svd: ScaledSVD | None = None
+) -> tuple[np.ndarray, int]:
     """Covariance of the estimates (eq. 2.15) on the identifiable subspace.
 
     Parameters
@@ -131,6 +133,8 @@ def covariance(X_weighted: np.ndarray, s: float, rtol: float = 1e-8) -> tuple[np
         Residual standard deviation.
     rtol : float
         Rank threshold on the column-scaled singular values.
+    svd : ScaledSVD, optional
+        ``scaled_svd(X_weighted, rtol)`` when the caller has it.
 
     Returns
     -------
@@ -139,14 +143,18 @@ def covariance(X_weighted: np.ndarray, s: float, rtol: float = 1e-8) -> tuple[np
         parameters and for combinations orthogonal to the null space.
     rank : int
     """
-    svd = scaled_svd(X_weighted, rtol)
+    svd = scaled_svd(X_weighted, rtol) if svd is None else svd
     V = svd.Vt[: len(svd.s)][svd.keep].T / svd.s[svd.keep]
     cov_s = V @ V.T * s**2
     return cov_s / np.outer(svd.D, svd.D), svd.rank
 
 
 def studentized_residuals(
-    Y_weighted: np.ndarray, X_weighted: np.ndarray, s: float | np.ndarray, rtol: float = 1e-8
+    Y_weighted: np.ndarray,
+    X_weighted: np.ndarray,
+    s: float | np.ndarray,
+    rtol: float = 1e-8,
+    svd: ScaledSVD | None = None,
 ) -> np.ndarray:
     """Internally studentized residuals ``Y_i / (s_i sqrt(1 - h_ii))``.
 
@@ -164,6 +172,8 @@ def studentized_residuals(
         Residual scale, in the unit of ``Y_weighted``.
     rtol : float
         Rank threshold on the column-scaled singular values.
+    svd : ScaledSVD, optional
+        ``scaled_svd(X_weighted, rtol)`` when the caller has it.
 
     Returns
     -------
@@ -173,7 +183,7 @@ def studentized_residuals(
     s = np.broadcast_to(np.asarray(s, dtype=float), np.shape(Y_weighted))
     if not np.any(s > 0):
         return np.zeros_like(Y_weighted)
-    h = scaled_svd(X_weighted, rtol).leverages()
+    h = (scaled_svd(X_weighted, rtol) if svd is None else svd).leverages()
     with np.errstate(divide="ignore", invalid="ignore"):
         t = Y_weighted / (s * np.sqrt(np.clip(1.0 - h, 1e-12, None)))
     return np.where(s > 0, t, 0.0)
