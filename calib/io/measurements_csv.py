@@ -44,13 +44,18 @@ def _expected_columns(n: int) -> str:
 def _csv_rows(text: str, path: str) -> list[tuple[int, list[str]]]:
     """Non-blank, non-comment physical lines as ``(line number, stripped cells)``."""
     rows = []
+    strip, limit = str.strip, csv.field_size_limit()
     for no, line in enumerate(re.split(r"\r\n|\r|\n", text), 1):
-        if line.strip() and not line.lstrip().startswith("#"):
-            try:
-                cells = next(csv.reader([line], strict=True))
-            except csv.Error as exc:
-                raise CalibInputError(f"CSV syntax error: {exc}", path=path, line=no) from None
-            rows.append((no, [c.strip() for c in cells]))
+        stripped = line.strip()
+        if stripped and stripped[0] != "#":
+            if '"' in line or "\0" in line or len(line) >= limit:
+                try:
+                    cells = next(csv.reader([line], strict=True))
+                except csv.Error as exc:
+                    raise CalibInputError(f"CSV syntax error: {exc}", path=path, line=no) from None
+            else:  # without quotes the csv module splits at the commas, no more
+                cells = line.split(",")
+            rows.append((no, list(map(strip, cells))))
     return rows
 
 
@@ -177,6 +182,14 @@ def read_measurements(
     cols = _columns(header, n, partial(CalibInputError, path=src, line=hline))
     if len(rows) == 1:
         raise CalibInputError("no data rows after the header", path=src, line=hline)
+    fast = _fast_set(rows, header, cols, model, src)
+    if fast is not None:
+        V, pos, att, w = fast.readings, fast.position, fast.attitude, fast.weight
+        if check_plausible and (bad := measurement_problem(V, pos, att, w, model)):
+            raise CalibInputError(
+                f"column {bad.key!r}: {bad.message}", path=src, line=fast.lines[bad.where[0]]
+            )
+        return fast
     points, lines = [], []
     seen: dict[tuple[str, str], int] = {}
     first: dict[str, tuple[int, np.ndarray, list[str]]] = {}  # posture -> line, V, V texts
@@ -209,6 +222,72 @@ def read_measurements(
             f"column {bad.key!r}: {bad.message}", path=src, line=lines[bad.where[0]]
         )
     return MeasurementSet(posture, site, V, pos, att, w, src, np.array(lines))
+
+
+#: a number that ``Decimal`` and ``float`` read alike; 17 characters hold at most
+#: 17 significant digits, where :func:`calib.units.to_si` is ``float(text) * factor``
+_PLAIN = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+_PLAIN_LEN = 17
+
+
+def _plain_column(texts: list[str], factor: float) -> np.ndarray | None:
+    """``to_si`` of every cell of a column when all are plain finite numbers, else None."""
+    if not texts or max(map(len, texts)) > _PLAIN_LEN:
+        return None
+    if not all(map(_PLAIN.fullmatch, texts)):
+        return None
+    x = np.array(list(map(float, texts))) * factor
+    return x if np.all(np.isfinite(x)) else None
+
+
+def _fast_set(rows, header, cols, model: RobotModel, src: str) -> MeasurementSet | None:
+    """The usual file at C speed: the values :func:`read_measurements`' loop gives, or None.
+
+    Every row complete, every number plain (:data:`_PLAIN`), a position on every
+    row, attitudes on all rows or on none, known sites, no repeated point and one
+    reading per posture; anything else (None) goes through the loop, which
+    names the line and what is wrong.
+    """
+    data = rows[1:]
+    ncol = len(header)
+    if any(len(cells) != ncol for _no, cells in data):
+        return None
+    columns = list(zip(*(cells for _no, cells in data), strict=True))
+    posture, site = columns[cols["posture"]], columns[cols["site"]]
+    names = {s.name for s in model.sites}
+    if not all(posture) or not set(site) <= names:
+        return None
+    if len(set(zip(posture, site, strict=True))) != len(data):
+        return None
+
+    def block(names_: tuple[str, ...] | list[str], factor: float) -> np.ndarray | None:
+        parts = [_plain_column(list(columns[cols[c]]), factor) for c in names_]
+        return None if any(p is None for p in parts) else np.stack(parts, axis=1)  # type: ignore[arg-type]
+
+    V = block(_v_names(model.n_joints), 1.0)
+    pos = block(_POS, model.length_factor)
+    if V is None or pos is None:
+        return None
+    att = np.full((len(data), 3), np.nan)
+    if any(c in cols for c in _ATT):
+        if all(not t for c in _ATT for t in columns[cols[c]]):
+            pass  # attitude columns left empty: not measured
+        elif (att_ := block(_ATT, model.angle_factor)) is not None:
+            att = att_
+        else:
+            return None
+    w = np.ones(len(data))
+    if "weight" in cols:
+        w_ = _plain_column(list(columns[cols["weight"]]), 1.0)
+        if w_ is None or np.any(w_ < 0):
+            return None
+        w = w_
+    first: dict[str, int] = {}
+    first_of = [first.setdefault(p, i) for i, p in enumerate(posture)]
+    if not np.array_equal(V, V[first_of]):
+        return None
+    lines = np.array([no for no, _cells in data])
+    return MeasurementSet(tuple(posture), tuple(site), V, pos, att, w, src, lines)
 
 
 def _csv_cell(s: str) -> str:

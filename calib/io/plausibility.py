@@ -200,6 +200,19 @@ def measurement_problem(
     turn = np.array([2 * math.pi if j == "R" else 1.0 for j in model.joints])
     bad_q = ~(np.abs(theta) <= MAX_JOINT_TURNS * turn)
     law = "k V + theta0" + (" + poly terms" if model.poly.shape[1] else "")
+    lo, hi = WEIGHT_RANGE
+    with np.errstate(invalid="ignore"):
+        bad = (
+            bad_v.any()
+            or bad_q.any()
+            or (np.isfinite(position) & ~(np.abs(position) <= MAX_LENGTH)).any()
+            or (np.isfinite(attitude) & ~(np.abs(attitude) <= MAX_ANGLE)).any()
+            or not np.all(
+                np.isfinite(weight) & ((weight == 0.0) | ((lo <= weight) & (weight <= hi)))
+            )
+        )
+    if not bad:  # the usual case, vectorized; the loop finds the first value and says why
+        return None
     for i in range(len(readings)):
         for j in range(readings.shape[1]):
             if bad_v[i, j]:

@@ -193,6 +193,13 @@ class MeasurementSet:
 
 def _check_postures(posture, site, V: np.ndarray) -> None:
     """Points of one posture share readings; each (posture, site) appears once."""
+    # the usual case at C speed; the loop below finds the first offence (its message)
+    labels = [str(p) for p in posture]
+    if len(set(zip(labels, map(str, site), strict=True))) == len(labels):
+        where: dict[str, int] = {}
+        first_of = [where.setdefault(p, i) for i, p in enumerate(labels)]
+        if np.array_equal(V, V[first_of]):
+            return
     first: dict[str, int] = {}
     seen: set[tuple[str, str]] = set()
     for i, (p, s) in enumerate(zip(posture, site, strict=True)):
