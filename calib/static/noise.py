@@ -24,11 +24,14 @@ errors of one posture are correlated.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from calib.static.residuals import Problem, thesis_attitude_weight
+
+if TYPE_CHECKING:  # scipy.sparse is imported by whitening alone: fits without noise skip it
+    import scipy.sparse as sp
 
 __all__ = ["NoiseModel", "Weighting", "fit_weighting", "whitening_matrix"]
 
@@ -126,6 +129,8 @@ def whitening_matrix(problem: Problem, x: np.ndarray, noise: NoiseModel) -> sp.c
         data_i.append(Wq.ravel())
         row_i.append(rr.ravel())
         col_i.append(cc.ravel())
+    import scipy.sparse as sp
+
     return sp.csr_matrix(
         (np.concatenate(data_i), (np.concatenate(row_i), np.concatenate(col_i))),
         shape=(n_res, n_res),

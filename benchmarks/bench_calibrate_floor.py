@@ -1,0 +1,204 @@
+"""Benchmark: whole-process ``calbench calibrate`` against the SVD floor and start-up.
+
+Run:  python benchmarks/bench_calibrate_floor.py [--repeat N] [--postures 1000,10000]
+
+Each command runs in a fresh interpreter, the commands interleaved round by
+round so that a busy machine slows them alike; the figure per command is the
+median wall time over ``N`` rounds, with its peak resident memory
+(``os.wait4``). Problems: the shipped A4 example (36 postures, three balls)
+and the A4 with every parameter perturbed at 1,000 and 10,000 random
+postures, three balls, 0.001 in CMA noise (written once to a temporary
+folder by :func:`write_problem`).
+
+- ``calibrate``: ``calbench calibrate MODEL DATA --out RESULT.json --quiet``
+  (reading, automatic base set, identification, outlier screen, result file);
+- ``5 SVDs``: a fresh python that loads the weighted Jacobian of the same fit
+  (rows x estimated parameters, from a ``.npy`` file) and takes five thin
+  SVDs of it with ``numpy.linalg.svd`` (the issue's floor: five Marquardt
+  iterations, one factorization each), once with the environment's BLAS
+  threads and once with ``OPENBLAS_NUM_THREADS=1``;
+- ``import numpy, scipy.linalg``: the start-up baseline of a numpy program.
+
+Ratios: calibrate / 5 SVDs at each size; calibrate on the example / the
+import baseline. Peak memory per row of the Jacobian shows that memory
+grows linearly (the increase from 1,000 to 10,000 postures over the rows added).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "run_once", "write_problem"]
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "bench" / "examples" / "a4"
+
+
+def write_problem(
+    n_postures: int | None, folder: Path, seed: int = 1
+) -> tuple[Path, Path, tuple[int, int]]:
+    """Model, data and the weighted Jacobian (``J.npy``) of an A4 problem.
+
+    Parameters
+    ----------
+    n_postures : int or None
+        Random postures; None for the shipped example (36 postures).
+    folder : Path
+        Where to write ``model.toml``, ``data.csv`` and ``J.npy``.
+    seed : int
+        Seed of the truth, the postures and the noise.
+
+    Returns
+    -------
+    model, data : Path
+        The files ``calbench calibrate`` reads.
+    shape : (int, int)
+        Rows and columns of the Jacobian.
+    """
+    from bench.robot.a4 import a4_nominal, a4_random_postures
+    from bench.static.synthetic import measure_sites, perturb, readings_for_postures
+    from calib.io import read_measurements, read_model, write_measurements, write_model
+    from calib.static.base import select_base
+    from calib.units import INCH
+
+    folder.mkdir(parents=True, exist_ok=True)
+    if n_postures is None:
+        model_path, data_path = EXAMPLE / "model.toml", EXAMPLE / "data.csv"
+    else:
+        rng = np.random.default_rng(seed)
+        nominal = a4_nominal()
+        truth = perturb(nominal, rng)
+        V = readings_for_postures(truth, a4_random_postures(rng, n_postures))
+        data = measure_sites(truth, V, rng, noise=0.001 * INCH)
+        model_path, data_path = folder / "model.toml", folder / "data.csv"
+        write_model(nominal, model_path)
+        write_measurements(data, nominal, data_path, float_format="%.8g")
+    model = read_model(model_path)
+    data = read_measurements(data_path, model)
+    sel = select_base(model, data)
+    prob = sel.problem.with_estimate(sel.indices)
+    J = prob.jacobian(prob.initial()) * np.sqrt(prob.row_weights)[:, None]
+    np.save(folder / "J.npy", J)
+    return model_path, data_path, J.shape
+
+
+def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
+    """Wall time [s] and peak resident memory [MB] of one command.
+
+    Parameters
+    ----------
+    cmd : list of str
+        The command.
+    env : dict, optional
+        Its environment (default the current one).
+
+    Returns
+    -------
+    (float, float)
+    """
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode not in (0, 3):  # 3: not converged (still a full run)
+        raise SystemExit(f"{' '.join(cmd)} failed with exit status {proc.returncode}")
+    return wall, usage.ru_maxrss / 1024.0
+
+
+def _calbench() -> list[str]:
+    script = Path(sys.executable).with_name("calbench")
+    if script.exists():
+        return [str(script)]
+    return [sys.executable, "-c", "import sys; from bench.cli import main; sys.exit(main())"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=5, help="rounds (default 5)")
+    ap.add_argument(
+        "--postures", default="1000,10000", help="random posture counts (default 1000,10000)"
+    )
+    ap.add_argument("--write", nargs=2, metavar=("N", "DIR"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.write:
+        write_problem(int(args.write[0]) or None, Path(args.write[1]))
+        return
+    sizes: list[int | None] = [None] + [int(s) for s in args.postures.split(",") if s]
+    env1 = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    with tempfile.TemporaryDirectory() as tmp:
+        commands: dict[str, tuple[list[str], dict | None]] = {
+            "import numpy, scipy.linalg": (
+                [sys.executable, "-c", "import numpy, scipy.linalg"],
+                None,
+            )
+        }
+        rows: dict[str, int] = {}
+        cols: dict[str, int] = {}
+        for n in sizes:
+            label = "36 (example)" if n is None else f"{n:,}"
+            folder = Path(tmp) / (label.split()[0].replace(",", ""))
+            # in a child: this process stays small, and so do the peaks of the ones it forks
+            # (Linux keeps a forked child's peak resident memory across exec)
+            subprocess.run(
+                [sys.executable, __file__, "--write", str(n or 0), str(folder)], check=True
+            )
+            rows[label], cols[label] = np.load(folder / "J.npy", mmap_mode="r").shape
+            model = EXAMPLE / "model.toml" if n is None else folder / "model.toml"
+            data = EXAMPLE / "data.csv" if n is None else folder / "data.csv"
+            out = folder / "RESULT.json"
+            commands[f"calibrate {label}"] = (
+                [*_calbench(), "calibrate", str(model), str(data), "--out", str(out), "--quiet"],
+                None,
+            )
+            svd = (
+                "import numpy as np; J = np.load({!r}); "
+                "[np.linalg.svd(J, full_matrices=False) for _ in range(5)]"
+            ).format(str(folder / "J.npy"))
+            commands[f"5 SVDs {label}"] = ([sys.executable, "-c", svd], None)
+            commands[f"5 SVDs {label}, 1 thread"] = ([sys.executable, "-c", svd], env1)
+        for cmd, env in commands.values():  # warm the file cache
+            run_once(cmd, env)
+        times: dict[str, list[float]] = {k: [] for k in commands}
+        peak: dict[str, float] = {}
+        for _ in range(args.repeat):
+            for label, (cmd, env) in commands.items():
+                wall, mb = run_once(cmd, env)
+                times[label].append(wall)
+                peak[label] = max(peak.get(label, 0.0), mb)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"{'command':40s} {'median':>9s} {'min':>9s} {'peak RSS':>9s}")
+    for label in commands:
+        print(f"{label:40s} {med[label]:8.3f}s {min(times[label]):8.3f}s {peak[label]:7.1f}MB")
+    print()
+    base = med["import numpy, scipy.linalg"]
+    for label, nrows in rows.items():
+        c = med[f"calibrate {label}"]
+        print(
+            f"postures {label:13s} rows {nrows:6d}: calibrate / 5 SVDs = "
+            f"{c / med[f'5 SVDs {label}']:.2f} (1 BLAS thread for the SVDs: "
+            f"{c / med[f'5 SVDs {label}, 1 thread']:.2f}); / import numpy, scipy.linalg = "
+            f"{c / base:.2f}"
+        )
+    labels = list(rows)
+    if len(labels) >= 3:
+        a, b = labels[-2], labels[-1]
+        growth = (peak[f"calibrate {b}"] - peak[f"calibrate {a}"]) * 2**20
+        print(
+            f"peak memory of calibrate from {a} to {b} postures: "
+            f"{growth / (rows[b] - rows[a]):.0f} bytes per added Jacobian row "
+            f"(one row of the Jacobian: {8 * cols[b]} bytes)"
+        )
+
+
+if __name__ == "__main__":
+    main()
