@@ -275,10 +275,10 @@ def analyze(
     # X^T X = R^T R: the small triangular factor carries rank, null space and
     # column pivoting of a tall Jacobian
     # scaled_svd's Xs is this one bit for bit unless a column is zero (its -0.0 stay)
-    same = factor is not None and factor.Xs.shape == X.shape and np.array_equal(factor.D, norms)
-    if same and factor.R is not None and not no_effect.any():
-        R = factor.R
-    else:
+    R = None
+    if factor is not None and factor.Xs.shape == X.shape and not no_effect.any():
+        R = factor.R if np.array_equal(factor.D, norms) else None
+    if R is None:
         R = triangular_factor(Xs)
     _, s, Vt = np.linalg.svd(R, full_matrices=True)
     s_full = np.zeros(m)
