@@ -8,8 +8,8 @@ alike; the figure per statement is the median wall time over ``N`` rounds
 (the minimum is printed too). The target of issue 9 is ``import calib`` <=
 1.5x the baseline, without mujoco, matplotlib or scipy.stats. The typical
 first line of a library user (``from calib import read_model, identify``)
-is timed as well: it imports what an identification needs (scipy.stats only
-when the statistics ask for a quantile), so it is reported, not bounded. Run from the
+is timed as well: it imports what an identification needs (the quantiles come
+from scipy.special, never scipy.stats), so it is reported, not bounded. Run from the
 repository root or with calbench installed; ``python -X importtime -c
 "import calib"`` shows where the time goes.
 """
