@@ -25,6 +25,7 @@ from .linear import (
     bias_jacobians,
     elastic_elements,
     exact_frf,
+    frequency_states,
     linearize,
     mck,
 )
@@ -68,6 +69,7 @@ __all__ = [
     "elastic_elements",
     "equilibrium_keyframe",
     "exact_frf",
+    "frequency_states",
     "hold_equilibrium",
     "linearize",
     "mck",

@@ -38,6 +38,7 @@ __all__ = [
     "bias_jacobians",
     "elastic_elements",
     "exact_frf",
+    "frequency_states",
     "linearize",
     "mck",
 ]
@@ -417,6 +418,45 @@ def mck(
 # -- FRFs -----------------------------------------------------------------------------------------
 
 
+def frequency_states(lin: LinearModel, freq_hz: np.ndarray, input_index: int) -> np.ndarray:
+    """State response to a unit input, ``(zI - A)^-1 B[:, input]`` at ``z = exp(j 2 pi f dt)``.
+
+    One batched LAPACK call for all frequencies (blocks of :data:`_SOLVE_BLOCK`),
+    each system solved exactly as a separate ``np.linalg.solve(z I - A, b)``
+    solves it, bit for bit.
+
+    Parameters
+    ----------
+    lin : LinearModel
+        The discrete model (:func:`linearize`).
+    freq_hz : array, shape (n_freq,)
+        Frequencies [Hz].
+    input_index : int
+        Column of ``B`` (actuator).
+
+    Returns
+    -------
+    array, shape (n_freq, n_states), complex
+        State per input unit, one row per frequency.
+    """
+    f = np.atleast_1d(np.asarray(freq_hz, dtype=float))
+    n = lin.A.shape[0]
+    b = np.ascontiguousarray(lin.B[:, input_index])
+    eye = np.eye(n)
+    X = np.empty((len(f), n), dtype=complex)
+    for k0 in range(0, len(f), _SOLVE_BLOCK):
+        z = np.exp(2j * np.pi * f[k0 : k0 + _SOLVE_BLOCK] * lin.dt)
+        M = z[:, None, None] * eye - lin.A
+        X[k0 : k0 + len(z)] = np.linalg.solve(M, np.broadcast_to(b[:, None], (len(z), n, 1)))[
+            ..., 0
+        ]
+    return X
+
+
+#: frequencies per batched solve (bounds the memory of the stacked matrices)
+_SOLVE_BLOCK = 256
+
+
 def exact_frf(
     lin: LinearModel,
     freq_hz: np.ndarray,
@@ -439,7 +479,7 @@ def exact_frf(
         Rows of ``C``.
     method : {"control", "direct"}
         python-control (``control.ss`` and ``control.frequency_response``) or
-        one linear solve per frequency.
+        one linear solve per frequency (:func:`frequency_states`).
 
     Returns
     -------
@@ -462,10 +502,8 @@ def exact_frf(
         return H
     if method != "direct":
         raise ValueError(f"method: expected 'control' or 'direct', got {method!r}")
-    n = lin.A.shape[0]
+    X = frequency_states(lin, f, input_index)
     H = np.empty((len(rows), len(f)), dtype=complex)
-    for k, fk in enumerate(f):
-        z = np.exp(2j * np.pi * fk * lin.dt)
-        x = np.linalg.solve(z * np.eye(n) - lin.A, B[:, 0])
-        H[:, k] = C @ x + D[:, 0]
+    for k in range(len(f)):
+        H[:, k] = C @ X[k] + D[:, 0]
     return H

@@ -7,7 +7,8 @@ through what a real measurement does to them, in this order:
    0.25 mV/g), its electrical noise (white, rms in volts), and, on the force
    (input) channel, 60 Hz hum from the 120 V mains;
 2. the analyser's anti-alias filter and the sampling at the analyser's rate
-   (a zero-phase FIR low-pass and decimation: :func:`calib.frf.filters.decimate`);
+   (a zero-phase FIR low-pass and decimation: :func:`calib.frf.filters.decimate`,
+   computed bit for bit by the compiled :func:`bench.vibration.fir.decimate`);
 3. AC-coupled signal conditioning (the static part removed), a gain chosen so
    the channel fills about half of +/- 10 V, and the ADC's quantization to
    ``bits`` bits;
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.frf.filters import decimate
+from bench.vibration.fir import compiled, decimate, scaled_sum
 from calib.units import LBF, G
 
 __all__ = ["ACCELEROMETER", "LOAD_CELL", "Transducer", "acquire"]
@@ -104,13 +105,21 @@ def acquire(
         The reading in physical units, at ``fs_sim / decimation``.
     """
     x = np.asarray(x, dtype=float)
-    v = transducer.sensitivity * x
-    if noise:
-        v = v + transducer.noise_v * rng.standard_normal(v.shape)
-        if transducer.hum_v:
-            t = np.arange(v.shape[-1]) / fs_sim
-            v = v + transducer.hum_v * np.sin(2 * np.pi * 60.0 * t + rng.uniform(0, 2 * np.pi))
-    v = decimate(v, decimation, axis=-1) if decimation > 1 else v
+    if noise and not transducer.hum_v and decimation > 1 and x.ndim >= 2 and compiled():
+        v = _noisy_decimated(x, transducer, rng, decimation)
+    else:
+        # each step rounds as v = s x, v = v + sigma n, v = v + hum did, but in place;
+        # np.multiply keeps the memory layout of x, which decimate reads without a copy
+        v = np.multiply(x, transducer.sensitivity)
+        if noise:
+            n = rng.standard_normal(v.shape)
+            n *= transducer.noise_v
+            v += n
+            del n
+            if transducer.hum_v:
+                t = np.arange(v.shape[-1]) / fs_sim
+                v += transducer.hum_v * np.sin(2 * np.pi * 60.0 * t + rng.uniform(0, 2 * np.pi))
+        v = decimate(v, decimation) if decimation > 1 else v
     # AC coupling: the static part (gravity in the accelerometer, the stinger's
     # preload in the load cell) carries no vibration and would swamp the ADC
     v = v - v.mean(axis=-1, keepdims=True)
@@ -120,3 +129,28 @@ def acquire(
         lsb = 2 * full_scale_v / 2**bits
         v = np.round(np.clip(v * gain, -full_scale_v, full_scale_v) / lsb) * lsb / gain
     return v / transducer.sensitivity
+
+
+def _noisy_decimated(
+    x: np.ndarray, transducer: Transducer, rng: np.random.Generator, decimation: int
+) -> np.ndarray:
+    """``decimate(s x + sigma n)`` one block ``x[i]`` at a time (no hum).
+
+    The noise is drawn block after block in C order, the very numbers and
+    sequence of one ``rng.standard_normal(x.shape)``, and each block's sum is
+    formed time-major in one compiled pass: the same result, bit for bit, as
+    the whole-array path of :func:`acquire`, without its full-size temporaries.
+    """
+    n_samples = x.shape[-1]
+    out = np.empty((*x.shape[:-1], -(-n_samples // decimation)))
+    # buffers reused block after block: fresh pages cost as much as the arithmetic
+    noise = np.empty(x.shape[1:])
+    v = np.empty((n_samples, noise.size // n_samples))
+    for i in range(x.shape[0]):
+        rng.standard_normal(out=noise)
+        rows = x[i].reshape(-1, n_samples)
+        s = scaled_sum(
+            rows, transducer.sensitivity, noise.reshape(-1, n_samples), transducer.noise_v, v
+        )
+        out[i] = decimate(s[None], decimation).reshape(out.shape[1:])
+    return out

@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from bench.dynamics import LinearModel, exact_frf, linearize
+from bench.dynamics import LinearModel, frequency_states, linearize
 from bench.robot.statics import check_finite_state
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
 from bench.vibration.excitation import multisine, transient_periods
@@ -298,8 +298,16 @@ def exact_inertance(rig: Rig, lin: LinearModel, freq_hz: np.ndarray) -> np.ndarr
     array, shape (n_accel_rows, n_freq), complex
         Inertance of each accelerometer row against the load cell's force [m/s^2/N].
     """
-    Ha = exact_frf(lin, freq_hz, rig.shaker_index, rig.accel_rows, method="direct")
-    Hf = exact_frf(lin, freq_hz, rig.shaker_index, [rig.force_row], method="direct")
+    # one state solve for both (what exact_frf "direct" computes per row set)
+    X = frequency_states(lin, freq_hz, rig.shaker_index)
+    Ca, Cf = lin.C[rig.accel_rows], lin.C[[rig.force_row]]
+    Da = lin.D[rig.accel_rows][:, rig.shaker_index]
+    Df = lin.D[[rig.force_row]][:, rig.shaker_index]
+    Ha = np.empty((len(rig.accel_rows), len(X)), dtype=complex)
+    Hf = np.empty((1, len(X)), dtype=complex)
+    for k, x in enumerate(X):
+        Ha[:, k] = Ca @ x + Da
+        Hf[:, k] = Cf @ x + Df
     return Ha / (rig.force_sign * Hf)
 
 
@@ -322,6 +330,14 @@ def slowest_decay(lin: LinearModel, f_max: float) -> float:
     p = lin.poles_continuous()
     osc = p[(p.imag > 2 * np.pi * 0.5) & (p.imag < 2 * np.pi * 2 * f_max)]
     return float(np.min(-osc.real)) if osc.size else float(np.min(-p.real))
+
+
+def _rows(rows: np.ndarray) -> slice | np.ndarray:
+    """``rows`` as a slice when they are consecutive (a view instead of a copy)."""
+    rows = np.asarray(rows, dtype=int)
+    if rows.size and np.array_equal(rows, np.arange(rows[0], rows[0] + rows.size)):
+        return slice(int(rows[0]), int(rows[0]) + rows.size)
+    return rows
 
 
 def _state(rig: Rig) -> np.ndarray:
@@ -400,7 +416,9 @@ def run_test(
     check_finite_state("shaker test rollout", states, sens)
     # sensordata at step k is for the state after step k; that is what the analyser samples
     force = rig.force_sign * sens[:, :, rig.force_row]
-    accel = np.transpose(sens[:, :, rig.accel_rows], (0, 2, 1))
+    # (realization, output, sample) as a view of the time-major sensordata when the rows
+    # are consecutive: acquire keeps that layout, which the compiled FIR reads in place
+    accel = np.transpose(sens[:, :, _rows(rig.accel_rows)], (0, 2, 1))
     f_meas = acquire(force, exc.fs_sim, force_sensor, rng, decimation=exc.decimation, noise=noise)
     a_meas = acquire(accel, exc.fs_sim, accelerometer, rng, decimation=exc.decimation, noise=noise)
     keep = (n_per - 1) * exc.period
