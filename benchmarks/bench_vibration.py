@@ -1,12 +1,17 @@
 """Benchmarks of the vibration lab.
 
-Run:  python benchmarks/bench_vibration.py
+Run:  python benchmarks/bench_vibration.py [--repeat N]
 
-1. Pipeline cost on top of physics: simulated seconds per wall second of one
-   shaker test (``bench.vibration.shaker_test.run_test``: excitation, rollout,
-   acquisition chain, robust FRF estimation, exact FRF) against raw
-   ``mujoco.rollout`` stepping of the same model for the same number of
-   steps, in the same process.
+1. Simulation at MuJoCo's rate (issue 13): the modal test's two references
+   (orientations D and C, 20 triaxial accelerometers, the default
+   excitation) and the 12-posture data collection run, each shaker test
+   (``bench.vibration.shaker_test.run_test``: excitation, rollout, acquisition
+   chain, robust FRF estimation, exact FRF; for the 12 postures also the
+   linearization, as ``collection_run`` does) against a raw
+   ``mujoco.rollout`` of the same model, initial state and number of steps,
+   in the same process, interleaved test / raw. CPU time of the process
+   (user + system; wall time beside it, the machine being shared) summed over
+   the tests; the ratio is the median over ``--repeat`` passes.
 2. FRF estimation throughput: ``calib.frf.estimate.estimate_frf`` (periodic
    blocks) against a straightforward ``scipy.signal.csd``/``welch`` H1 with
    the same blocks (rectangular window, one period per segment, no overlap).
@@ -14,6 +19,8 @@ Run:  python benchmarks/bench_vibration.py
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
 
 import mujoco
@@ -22,32 +29,77 @@ from mujoco import rollout
 from scipy import signal
 
 from bench.dynamics import modal_posture
-from bench.robot.a4 import a4_nominal
-from bench.vibration.rig import build_rig
+from bench.robot.a4 import a4_nominal, a4_posture_plan
+from bench.vibration.experiments import COLLECTION_POSTURES
+from bench.vibration.fir import compiled
+from bench.vibration.modal_test import MODAL_ORIENTATIONS
+from bench.vibration.rig import EE_ACCELEROMETER, MODAL_LOCATIONS, build_rig
 from bench.vibration.shaker_test import Excitation, _state, linear_model, run_test
 from calib.frf import estimate_frf
 
 
-def pipeline() -> None:
-    rig = build_rig(a4_nominal(), modal_posture())
-    lin = linear_model(rig)
-    exc = Excitation(period_s=4.0, n_periods=3, n_realizations=4)
-    t0 = time.perf_counter()
-    td = run_test(rig, exc, np.random.default_rng(0), lin=lin)
-    wall = time.perf_counter() - t0
-    n_per = td.skip_periods + exc.n_periods + 1
-    nstep = n_per * exc.period * exc.decimation
-    sim_s = exc.n_realizations * nstep * rig.model.opt.timestep
+def _clock() -> np.ndarray:
+    t = os.times()
+    return np.array([t.user + t.system, time.perf_counter()])
+
+
+def _raw(rig, exc: Excitation, skip: int) -> np.ndarray:
+    """CPU and wall time of a raw rollout of the test's model, state and steps."""
+    nstep = (skip + exc.n_periods + 1) * exc.period * exc.decimation
     ctrl = np.tile(rig.ctrl, (exc.n_realizations, nstep, 1))
     state0 = np.tile(_state(rig), (exc.n_realizations, 1))
-    t0 = time.perf_counter()
+    c0 = _clock()
     rollout.rollout(rig.model, [mujoco.MjData(rig.model)], state0, ctrl)
-    raw = time.perf_counter() - t0
-    print(
-        f"shaker test: {sim_s:.0f} simulated s in {wall:.2f} s wall "
-        f"({sim_s / wall:.0f} sim-s per s); raw rollout of the same steps {raw:.2f} s "
-        f"({sim_s / raw:.0f} sim-s per s): pipeline/raw time ratio {wall / raw:.2f}"
+    return _clock() - c0
+
+
+def _pass(rigs, lins, exc: Excitation, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """One pass: each test then its raw rollout; (test, raw) [cpu s, wall s], simulated s."""
+    rng = np.random.default_rng(seed)
+    test, raw, sim = np.zeros(2), np.zeros(2), 0.0
+    for rig, lin in zip(rigs, lins, strict=True):
+        c0 = _clock()
+        td = run_test(rig, exc, rng, lin=lin if lin is not None else linear_model(rig))
+        test += _clock() - c0
+        raw += _raw(rig, exc, td.skip_periods)
+        n_per = td.skip_periods + exc.n_periods + 1
+        sim += exc.n_realizations * n_per * exc.period * exc.decimation * rig.model.opt.timestep
+        del td
+    return test, raw, sim
+
+
+def simulation(repeat: int) -> None:
+    model = a4_nominal()
+    exc = Excitation()
+    modal = [
+        build_rig(model, modal_posture(), orientation=o, accelerometers=MODAL_LOCATIONS)
+        for o in MODAL_ORIENTATIONS
+    ]
+    plan = a4_posture_plan()
+    postures = [
+        build_rig(model, plan[k - 1], orientation="A", accelerometers=EE_ACCELEROMETER)
+        for k in COLLECTION_POSTURES
+    ]
+    # warm-up: imports, the FIR kernels' compilation cache
+    small = Excitation(period_s=1.0, n_periods=2, n_realizations=2, skip_tol=0.5)
+    _pass(modal[:1] + postures[:1], [None, None], small, 0)
+    cases = (
+        ("modal test, references " + ", ".join(MODAL_ORIENTATIONS), modal, True),
+        (f"{len(postures)}-posture shaker test", postures, False),
     )
+    print(f"compiled FIR: {compiled()}")
+    for label, rigs, pre_linearized in cases:
+        lins = [linear_model(r) if pre_linearized else None for r in rigs]
+        runs = [_pass(rigs, lins, exc, seed) for seed in range(repeat)]
+        ratio_cpu = np.median([t[0] / r[0] for t, r, _ in runs])
+        ratio_wall = np.median([t[1] / r[1] for t, r, _ in runs])
+        t, r, sim = runs[int(np.argsort([t[0] / r[0] for t, r, _ in runs])[len(runs) // 2])]
+        print(
+            f"{label}: {sim:.0f} simulated s; test {t[0]:.2f} s CPU ({t[1]:.2f} s wall), "
+            f"raw rollout {r[0]:.2f} s CPU ({r[1]:.2f} s wall): "
+            f"test/raw {ratio_cpu:.2f}x CPU, {ratio_wall:.2f}x wall "
+            f"(median of {repeat})"
+        )
 
 
 def estimation() -> None:
@@ -75,5 +127,8 @@ def estimation() -> None:
 
 
 if __name__ == "__main__":
-    pipeline()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3, help="passes per case (median ratio)")
+    args = ap.parse_args()
+    simulation(args.repeat)
     estimation()

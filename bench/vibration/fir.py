@@ -1,4 +1,4 @@
-"""The analyser's anti-alias FIR and decimation, compiled, bit for bit :func:`calib.frf.filters.decimate`.
+"""The anti-alias FIR and decimation, compiled: bit for bit :func:`calib.frf.filters.decimate`.
 
 :func:`calib.frf.filters.decimate` (scipy's ``resample_poly`` with the
 Kaiser taps of :mod:`calib.frf.filters`) is the reference: its polyphase
