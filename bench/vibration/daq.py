@@ -105,7 +105,7 @@ def acquire(
         The reading in physical units, at ``fs_sim / decimation``.
     """
     x = np.asarray(x, dtype=float)
-    if noise and not transducer.hum_v and decimation > 1 and x.ndim >= 2 and compiled():
+    if noise and not transducer.hum_v and decimation > 1 and x.ndim >= 2 and x.size and compiled():
         v = _noisy_decimated(x, transducer, rng, decimation)
     else:
         # each step rounds as v = s x, v = v + sigma n, v = v + hum did, but in place;
@@ -122,13 +122,21 @@ def acquire(
         v = decimate(v, decimation) if decimation > 1 else v
     # AC coupling: the static part (gravity in the accelerometer, the stinger's
     # preload in the load cell) carries no vibration and would swamp the ADC
-    v = v - v.mean(axis=-1, keepdims=True)
+    # (in place on the fresh array v, each operation rounding as the expression
+    # round(clip(v gain) / lsb) lsb / gain / sensitivity does)
+    v -= v.mean(axis=-1, keepdims=True)
     if noise:
         rms = np.sqrt(np.mean(v**2, axis=-1, keepdims=True))
         gain = fill * full_scale_v / np.maximum(4 * rms, 1e-30)
         lsb = 2 * full_scale_v / 2**bits
-        v = np.round(np.clip(v * gain, -full_scale_v, full_scale_v) / lsb) * lsb / gain
-    return v / transducer.sensitivity
+        v *= gain
+        np.clip(v, -full_scale_v, full_scale_v, out=v)
+        v /= lsb
+        np.round(v, out=v)
+        v *= lsb
+        v /= gain
+    v /= transducer.sensitivity
+    return v
 
 
 def _noisy_decimated(
