@@ -41,8 +41,34 @@ def _expected_columns(n: int) -> str:
     return f"expected columns {cols} (optional: phi1, phi2, phi3, weight)"
 
 
+#: characters ``str.strip`` removes from an ASCII cell (besides the line break)
+_ASCII_SPACE = re.compile(r"[ \t\r\x0b\x0c\x1c-\x1f]")
+
+
+def _simple_rows(text: str) -> list[tuple[int, list[str]]] | None:
+    """:func:`_csv_rows` of a file without quotes, comments, blank lines or spaces, or None.
+
+    ASCII without anything ``str.strip`` removes, ``"``, ``#`` or NUL, one
+    ``\n`` per line and no overlong line: each line is its cells split at
+    the commas, as :func:`_csv_rows` would give them, at C speed.
+    """
+    if not text.isascii() or '"' in text or "#" in text or "\0" in text:
+        return None
+    if _ASCII_SPACE.search(text):
+        return None
+    lines = text.split("\n")
+    if lines[-1] == "":
+        lines.pop()
+    if "" in lines or max(map(len, lines), default=0) >= csv.field_size_limit():
+        return None
+    return list(zip(range(1, len(lines) + 1), [line.split(",") for line in lines], strict=True))
+
+
 def _csv_rows(text: str, path: str) -> list[tuple[int, list[str]]]:
     """Non-blank, non-comment physical lines as ``(line number, stripped cells)``."""
+    simple = _simple_rows(text)
+    if simple is not None:
+        return simple
     rows = []
     strip, limit = str.strip, csv.field_size_limit()
     for no, line in enumerate(re.split(r"\r\n|\r|\n", text), 1):
@@ -230,13 +256,23 @@ _PLAIN = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
 _PLAIN_LEN = 17
 
 
+#: the characters of :data:`_PLAIN` numbers; among strings of these alone, ``float``
+#: accepts exactly the :data:`_PLAIN` ones (no underscores, spaces or letters but e)
+_PLAIN_CHARS = re.compile(r"[0-9eE+.,-]*", re.ASCII)
+
+
 def _plain_column(texts: list[str], factor: float) -> np.ndarray | None:
     """``to_si`` of every cell of a column when all are plain finite numbers, else None."""
     if not texts or max(map(len, texts)) > _PLAIN_LEN:
         return None
-    if not all(map(_PLAIN.fullmatch, texts)):
+    # one scan of the column for its characters (cells hold no comma), then float
+    # refuses what is not a plain number
+    if not _PLAIN_CHARS.fullmatch(",".join(texts)):
         return None
-    x = np.array(list(map(float, texts))) * factor
+    try:
+        x = np.array(list(map(float, texts))) * factor
+    except ValueError:
+        return None
     return x if np.all(np.isfinite(x)) else None
 
 

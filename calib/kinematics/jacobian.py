@@ -26,12 +26,17 @@ from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import rot_y, rot_z
 
 __all__ = [
+    "POINT_BLOCK",
     "joint_jacobian",
     "parameter_twists",
     "point_jacobian",
     "site_jacobian",
     "site_positions",
 ]
+
+
+#: points per block of :func:`point_jacobian`'s kernel (its temporaries stay in cache)
+POINT_BLOCK = 1024
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -142,7 +147,7 @@ def point_jacobian(
     q = np.asarray(posture, dtype=int)
     order = {s.name: i for i, s in enumerate(model.sites)}
     try:
-        site_index = np.array([order[s] for s in sites], dtype=int)
+        site_index = np.fromiter(map(order.__getitem__, sites), dtype=int, count=len(q))
     except KeyError as e:
         raise ValueError(f"site {e.args[0]!r} is not in the model") from None
     link = np.array([s.link for s in model.sites], dtype=int)[site_index]
@@ -150,21 +155,30 @@ def point_jacobian(
     T = frames.T_world_slot[link, q]  # (P, 4, 4)
     p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
     twist, first = twists
-    tw_c = twist[:, :, est]  # (6, N, m): one contiguous (N, m) array per component
-    mask = first[est][None, :] <= link[:, None]  # (P, m)
-    wx, wy, wz, vx, vy, vz = (tw_c[c][q] for c in range(6))
-    px, py, pz = (p_world[:, c, None] for c in range(3))
-    # dp = omega x p + v, one component at a time
+    first_est = first[est]
     dp = np.empty((len(q), 3, len(est)))
-    dp[:, 0] = (wy * pz - wz * py + vx) * mask
-    dp[:, 1] = (wz * px - wx * pz + vy) * mask
-    dp[:, 2] = (wx * py - wy * px + vz) * mask
+    # block by block over the points, so that the gathered twists and the
+    # products stay in cache (no temporary as large as the Jacobian); every
+    # element is the same expression as on whole arrays, so the same number
+    for a in range(0, len(q), POINT_BLOCK):
+        b = min(a + POINT_BLOCK, len(q))
+        qb = q[a:b]
+        # (block, m) per component: the posture's twists of the wanted columns
+        wx, wy, wz, vx, vy, vz = (twist[c][qb][:, est] for c in range(6))
+        mask = first_est[None, :] <= link[a:b, None]  # (block, m)
+        px, py, pz = (p_world[a:b, c, None] for c in range(3))
+        # dp = omega x p + v, one component at a time
+        dp[a:b, 0] = (wy * pz - wz * py + vx) * mask
+        dp[a:b, 1] = (wz * px - wx * pz + vy) * mask
+        dp[a:b, 2] = (wx * py - wy * px + vz) * mask
     # site coordinates: the point moves along its link frame's axes
-    point_site = np.asarray(sites, dtype=object)
+    point_site = None
     for col, idx in enumerate(est):
         p = model.parameters[idx]
         if p.kind != "site":
             continue
+        if point_site is None:
+            point_site = np.asarray(sites, dtype=object)
         sel = point_site == p.name.rsplit(".", 1)[0]
         dp[sel, :, col] = T[sel, :3, p.component]
     return p_world, dp

@@ -66,6 +66,14 @@ class BaseSelection:
         True when a declared noise whitened the rows.
     determined : Determination
         The rank against the model's structure, and what is fixed and why.
+    residuals : array, shape (n_res,), optional
+        The weighted residuals at the initial estimates, evaluated with
+        ``jacobian`` (:func:`calib.static.identify.identify` starts from them
+        and from ``jacobian`` instead of evaluating both again).
+    weighting : Weighting, optional
+        The row weighting that was applied.
+    method : str
+        How ``jacobian`` was evaluated (``"exact"`` or ``"numeric"``).
     """
 
     rank: int
@@ -80,6 +88,9 @@ class BaseSelection:
     jacobian: np.ndarray
     whitened: bool
     determined: Determination
+    residuals: np.ndarray | None = None
+    weighting: Weighting | None = None
+    method: str = "exact"
 
 
 def _candidates(model: RobotModel, params) -> tuple[int, ...]:
@@ -230,7 +241,12 @@ def select_from_problem(
         raise CalibInputError(f"rank_rtol: expected a number in (0, 1), got {rank_rtol!r}")
     model = problem.model
     cand = problem.estimate
-    X = weighting(problem.jacobian(problem.initial(), jacobian))
+    if jacobian not in ("exact", "numeric"):
+        raise ValueError(f"jacobian method: expected 'exact' or 'numeric', got {jacobian!r}")
+    # the residuals come with the exact Jacobian at no cost: the fit starts from both
+    Y0, X0 = problem.evaluate(problem.initial(), jacobian)
+    X = weighting(X0, own=True)
+    del X0
     check_finite(problem.data.source, X, None, " at the initial estimates")
     names = tuple(model.parameters[i].name for i in cand)
     rep = analyze(
@@ -260,6 +276,9 @@ def select_from_problem(
         jacobian=X,
         whitened=weighting.whitened,
         determined=determination(problem, rep, chosen, rank_rtol),
+        residuals=weighting(Y0),
+        weighting=weighting,
+        method=jacobian,
     )
 
 

@@ -264,17 +264,24 @@ class Fitter:
                 raise
             raise CalibInputError(f"noise: {e}") from None
 
-    def _marquardt(self, problem: Problem, apply: Weighting, x0: np.ndarray, quiet: bool):
+    def _marquardt(
+        self,
+        problem: Problem,
+        apply: Weighting,
+        x0: np.ndarray,
+        quiet: bool,
+        first: tuple[np.ndarray, np.ndarray] | None = None,
+    ):
         def fun(x):
             Y, X = problem.evaluate(x, self.jacobian)
-            return apply(Y), apply(X)
+            return apply(Y, own=True), apply(X, own=True)
 
-        first = fun(x0)
+        first = fun(x0) if first is None else first
         check_finite(problem.data.source, first[0], first[1], " at the initial estimates")
         sol = marquardt(
             fun,
             x0,
-            residual=lambda x: apply(problem.residuals(x)),
+            residual=lambda x: apply(problem.residuals(x), own=True),
             max_iter=self.max_iter,
             ftol=self.ftol,
             xtol=self.xtol,
@@ -288,7 +295,13 @@ class Fitter:
         return sol
 
     def __call__(
-        self, problem: Problem, x0: np.ndarray, loss: str | None = None, *, quiet: bool = False
+        self,
+        problem: Problem,
+        x0: np.ndarray,
+        loss: str | None = None,
+        *,
+        quiet: bool = False,
+        first: tuple[Weighting, np.ndarray, np.ndarray] | None = None,
     ) -> Fit:
         """Fit ``problem`` from ``x0`` with the loss (default the identification's).
 
@@ -302,14 +315,21 @@ class Fitter:
             Overrides the loss (the Cauchy detection fit).
         quiet : bool
             No progress callback (the screen's detection fit and refits).
+        first : (Weighting, array, array), optional
+            The weighting at ``x0`` and the weighted residuals (n_res,) and
+            Jacobian (n_res, m) it gives there, when the caller has them (the
+            base selection evaluated them): not evaluated again.
 
         Returns
         -------
         Fit
         """
         loss = self.loss if loss is None else loss
-        plain = self.weighting(problem, x0)
-        sol = self._marquardt(problem, plain, x0, quiet)
+        if first is None:
+            plain, start = self.weighting(problem, x0), None
+        else:
+            plain, start = first[0], first[1:]
+        sol = self._marquardt(problem, plain, x0, quiet, start)
         logs = list(sol.iterations)
         if self.noise is not None and sol.status.converged:
             # the joint derivatives in the noise covariance, taken at the solution

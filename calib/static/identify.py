@@ -36,7 +36,7 @@ from calib.static.linalg import ScaledSVD, scaled_svd
 from calib.static.marquardt import IterationLog
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel, fit_weighting
-from calib.static.residuals import Problem
+from calib.static.residuals import Problem, thesis_attitude_weight
 from calib.static.screening import exclude, screen
 from calib.static.selection import parse_selection
 from calib.static.threads import limited
@@ -182,16 +182,22 @@ def identify(
         site_weights=site_weights,
         posture_weights=posture_weights,
     )
-    probe = fit_problem(model, data, tuple(range(len(model.parameters))), **options)  # type: ignore[arg-type]
+    everything = tuple(range(len(model.parameters)))
+    probe = _chosen_problem(params, model, data, everything, options)
+    if probe is None:
+        probe = fit_problem(model, data, everything, **options)  # type: ignore[arg-type]
     data = probe.data
-    try:
-        plain = fit_weighting(probe, probe.initial(), noise)
-    except ValueError as e:
-        raise CalibInputError(str(e)) from None
+    plain = None
+    if params is None or noise is not None:  # a bad noise declaration is refused here
+        try:
+            plain = fit_weighting(probe, probe.initial(), noise)
+        except ValueError as e:
+            raise CalibInputError(str(e)) from None
     base_report = None
     note = ""
     check_options(rank_rtol, outlier_alpha)
     if params is None:
+        assert plain is not None
         params = select_from_problem(probe, plain, jacobian, rank_rtol)
     if isinstance(params, BaseSelection):
         _check_selection(params, probe, noise is not None)
@@ -213,7 +219,7 @@ def identify(
             f"(thesis 2.3.1: more than m/6 postures when all six pose quantities are measured)"
         )
     fit = Fitter(problem, noise, jacobian, loss, max_iter, ftol, xtol, rank_rtol, callback)
-    first = fit(problem, problem.initial())
+    first = fit(problem, problem.initial(), first=_selection_start(params, fit, problem))
     # the solution's Jacobian factored once: the determination, the screen and the result use it
     svd = scaled_svd(first.sol.X, rank_rtol)
     determined = _determination(problem, params, first.sol.X, rank_rtol, svd)
@@ -254,6 +260,66 @@ def identify(
         point_index=np.setdiff1d(np.arange(len(probe.data)), [i for i, _ in excluded]),
         svd=svd if final is first else None,
     )
+
+
+def _chosen_problem(params, model, data, everything, options) -> Problem | None:
+    """The base selection's problem when it is the one ``identify`` would build, else None.
+
+    Same model and data objects, every parameter a candidate, no extra weights
+    and the same residual options: building it again would give the same
+    rows, weights and layout.
+    """
+    if not isinstance(params, BaseSelection):
+        return None
+    chosen = params.problem
+    w = options["attitude_weight"]
+    same = (
+        chosen.model is model
+        and chosen.data is data
+        and chosen.estimate == everything
+        and not options["site_weights"]
+        and not options["posture_weights"]
+        and chosen.use_position == options["use_position"]
+        and chosen.use_attitude == options["use_attitude"]
+        and chosen.attitude_form == options["attitude_form"]
+        and chosen.attitude_weight == (thesis_attitude_weight(model) if w is None else float(w))
+    )
+    return chosen if same else None
+
+
+def _selection_start(params, fit: Fitter, problem: Problem):
+    """The base selection's weighted residuals and Jacobian at the start, for the fit.
+
+    Used when they are what the fit would evaluate: the same evaluation
+    method and the same weighting at the initial estimates (every column of
+    the fit's Jacobian is a column of the selection's, computed alike).
+    """
+    if not isinstance(params, BaseSelection) or params.residuals is None:
+        return None
+    if params.method != fit.jacobian or params.weighting is None:
+        return None
+    chosen = params.problem
+    if not np.array_equal(problem.initial(), chosen.initial()[_columns(chosen, problem)]):
+        return None
+    plain = fit.weighting(problem, problem.initial())
+    given = params.weighting
+    if not _same_weighting(plain, given):
+        return None
+    X = np.ascontiguousarray(params.jacobian[:, _columns(chosen, problem)])
+    return plain, params.residuals.copy(), X
+
+
+def _columns(chosen: Problem, problem: Problem) -> list[int]:
+    where = {p: i for i, p in enumerate(chosen.estimate)}
+    return [where[p] for p in problem.estimate]
+
+
+def _same_weighting(a, b) -> bool:
+    if not np.array_equal(a.sw, b.sw) or (a.W is None) != (b.W is None) or a.sr is not None:
+        return False
+    if a.W is None:
+        return True
+    return a.W.shape == b.W.shape and (a.W != b.W).nnz == 0
 
 
 def _point(d: MeasurementSet, i: int, t: float) -> Outlier:

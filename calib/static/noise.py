@@ -181,24 +181,31 @@ class Weighting:
         """
         return Weighting(self.sw, self.W, sr)
 
-    def __call__(self, A: np.ndarray) -> np.ndarray:
+    def __call__(self, A: np.ndarray, *, own: bool = False) -> np.ndarray:
         """Apply the weighting.
 
         Parameters
         ----------
         A : array, shape (n_res,) or (n_res, m)
             Residuals [m, rad] or Jacobian rows.
+        own : bool
+            The caller gives ``A`` away (a freshly evaluated Jacobian): it is
+            scaled in place instead of copied (the same numbers).
 
         Returns
         -------
         array, same shape
             Weighted rows [m], or whitened rows [dimensionless].
         """
-        A = A * (self.sw if A.ndim == 1 else self.sw[:, None])
+        sw = self.sw if A.ndim == 1 else self.sw[:, None]
+        if own and self.W is None and A.dtype == np.float64 and A.flags.writeable:
+            A = np.multiply(A, sw, out=A)
+        else:
+            A = A * sw
         if self.W is not None:
             A = self.W @ A
-        if self.sr is not None:
-            A = A * (self.sr if A.ndim == 1 else self.sr[:, None])
+        if self.sr is not None:  # A is a new array here: scaled in place
+            np.multiply(A, self.sr if A.ndim == 1 else self.sr[:, None], out=A)
         return A
 
 

@@ -134,6 +134,7 @@ class Problem:
         pos = self.data.has_position & self.use_position
         att = self.data.has_attitude & self.use_attitude
         object.__setattr__(self, "_pos_points", np.flatnonzero(pos))
+        object.__setattr__(self, "_pos_sites", [self.data.site[i] for i in np.flatnonzero(pos)])
         object.__setattr__(self, "_att_points", np.flatnonzero(att))
         object.__setattr__(self, "_row_info", self._make_row_info())
         if self.n_residuals == 0:
@@ -220,6 +221,12 @@ class Problem:
         -------
         Problem
         """
+        if model is None or model is self.model:
+            # the same points and rows: the layout is this problem's, not worked out again
+            new = object.__new__(Problem)
+            new.__dict__.update(self.__dict__)
+            object.__setattr__(new, "estimate", tuple(estimate))
+            return new
         return Problem(
             self.model if model is None else model,
             self.data,
@@ -340,9 +347,7 @@ class Problem:
         twists = parameter_twists(model, frames)
         q = self._posture_index  # type: ignore[attr-defined]
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
-        p_world, dp = point_jacobian(
-            model, frames, twists, est, q[pp], list(np.asarray(self.data.site, dtype=object)[pp])
-        )
+        p_world, dp = point_jacobian(model, frames, twists, est, q[pp], self._pos_sites)
         T_att = self._attitude_frames(frames)
         Y = self._residuals_from(p_world, T_att)
         blocks = [dp.reshape(-1, len(est))]
@@ -361,7 +366,8 @@ class Problem:
                 dRt = np.cross(omega[:, :, None, :], R.transpose(0, 2, 1)[:, None], axis=-1)
                 dR = dRt.transpose(0, 1, 3, 2).reshape(len(ap), len(est), 9)
                 blocks.append(dR.transpose(0, 2, 1).reshape(-1, len(est)))
-        return Y, np.concatenate(blocks, axis=0)
+        # one block (no attitude rows): the reshaped array itself, not a copy of it
+        return Y, blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=0)
 
     def numeric_jacobian(self, x: np.ndarray) -> np.ndarray:
         """Central-difference Jacobian of the predictions (section 2.3.4).
