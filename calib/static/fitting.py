@@ -163,6 +163,9 @@ def _renumber(log: IterationLog, offset: int) -> IterationLog:
     return IterationLog(offset, log.x, log.ssq, log.lam, log.step, log.evaluations)
 
 
+#: whitenings a :class:`Fitter` keeps for reuse (problem, estimates)
+WHITENINGS_KEPT = 4
+
 #: no weighted residual or derivative of a meaningful fit comes near this (m or whitened)
 OVERFLOW = 1e100
 
@@ -242,6 +245,7 @@ class Fitter:
         # SI residuals are the thesis' file-unit ones times L (weighted least squares)
         # or the same (whitened): the absolute tolerances scale with them
         self.scale = 1.0 if noise is not None else problem.model.length_factor
+        self._whitenings: list[tuple[Problem, bytes, Weighting]] = []
 
     def weighting(self, problem: Problem, x: np.ndarray) -> Weighting:
         """The fit's row weighting of ``problem`` at ``x`` (noise linearized there).
@@ -257,8 +261,18 @@ class Fitter:
         -------
         Weighting
         """
+        if self.noise is None:
+            return fit_weighting(problem, x, None)
+        # a whitening depends on the problem and x alone: the detection fit and the
+        # judgements ask again for ones the fits computed (each is its own object)
+        key = np.asarray(x, dtype=float).tobytes()
+        for p, k, w in self._whitenings:
+            if p is problem and k == key:
+                return w
         try:
-            return fit_weighting(problem, x, self.noise)
+            w = fit_weighting(problem, x, self.noise)
+            self._whitenings = [*self._whitenings[-(WHITENINGS_KEPT - 1) :], (problem, key, w)]
+            return w
         except (ValueError, np.linalg.LinAlgError) as e:
             if isinstance(e, CalibInputError):
                 raise

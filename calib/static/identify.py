@@ -20,6 +20,7 @@ import numpy as np
 
 from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel
+from calib.static.assemble import assemble_result
 from calib.static.base import BaseSelection, fit_problem, select_from_problem
 from calib.static.determined import Determination, determination
 from calib.static.fit_result import (
@@ -28,7 +29,6 @@ from calib.static.fit_result import (
     Combination,
     NoiseCheck,
     Outlier,
-    assemble_result,
 )
 from calib.static.fitting import Fitter, check_options, ssq_floor
 from calib.static.identifiability import analyze

@@ -109,6 +109,45 @@ def whitening_matrix(problem: Problem, x: np.ndarray, noise: NoiseModel) -> sp.c
         joint_problem = problem.with_estimate(theta0, model)
         Xt = joint_problem.jacobian(joint_problem.initial())
     posture = problem.posture_of_row
+    try:
+        data_i, row_i, col_i = _blocks(posture, var, Xt, joints)
+    except np.linalg.LinAlgError:
+        data_i, row_i, col_i = _blocks_one_by_one(problem, posture, var, Xt, joints)
+    import scipy.sparse as sp
+
+    return sp.csr_matrix((data_i, (row_i, col_i)), shape=(n_res, n_res))
+
+
+def _blocks(posture: np.ndarray, var: np.ndarray, Xt, joints):
+    """The entries of every posture's ``W_q``, postures of one size factored together.
+
+    The same numbers, in the same order, as :func:`_blocks_one_by_one`: a
+    stack of small matrices goes through the same BLAS and LAPACK calls, one
+    matrix at a time, as each matrix alone. Raises ``LinAlgError`` when a
+    block is not positive definite (the loop then names the posture).
+    """
+    order = np.argsort(posture, kind="stable")  # rows of each posture, ascending
+    _q, starts, counts = np.unique(posture[order], return_index=True, return_counts=True)
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * len(starts)
+    for size in np.unique(counts):
+        g = np.flatnonzero(counts == size)
+        R = order[starts[g][:, None] + np.arange(size)]  # (G, size) rows of each posture
+        S = var[R][:, :, None] * np.eye(size)  # np.diag of each posture's variances
+        if Xt is not None and joints is not None:
+            J = Xt[R]  # (G, size, n)
+            S = S + (J * joints**2) @ J.transpose(0, 2, 1)
+        L = np.linalg.cholesky(S)
+        W = np.linalg.solve(L, np.broadcast_to(np.eye(size), S.shape))
+        data = W.reshape(len(g), -1)
+        rows = np.repeat(R, size, axis=1)  # meshgrid(r, r, indexing="ij"), flattened
+        cols = np.tile(R, (1, size))
+        for k, j in enumerate(g):
+            pieces[j] = (data[k], rows[k], cols[k])
+    return tuple(np.concatenate([p[i] for p in pieces]) for i in range(3))  # type: ignore[index]
+
+
+def _blocks_one_by_one(problem: Problem, posture: np.ndarray, var: np.ndarray, Xt, joints):
+    """:func:`_blocks` posture by posture, naming the first block that cannot be factored."""
     labels = problem.data.postures()[0]
     data_i, row_i, col_i = [], [], []
     for q in np.unique(posture):
@@ -129,12 +168,7 @@ def whitening_matrix(problem: Problem, x: np.ndarray, noise: NoiseModel) -> sp.c
         data_i.append(Wq.ravel())
         row_i.append(rr.ravel())
         col_i.append(cc.ravel())
-    import scipy.sparse as sp
-
-    return sp.csr_matrix(
-        (np.concatenate(data_i), (np.concatenate(row_i), np.concatenate(col_i))),
-        shape=(n_res, n_res),
-    )
+    return np.concatenate(data_i), np.concatenate(row_i), np.concatenate(col_i)
 
 
 class Weighting:

@@ -76,6 +76,15 @@ def thesis_attitude_weight(model: RobotModel) -> float:
     return model.length_factor**2
 
 
+def _same_layout(a: RobotModel, b: RobotModel) -> bool:
+    """Whether two models give the same residual layout (joints, site names and links)."""
+    if a is b:
+        return True
+    return a.joints == b.joints and [(s.name, s.link) for s in a.sites] == [
+        (s.name, s.link) for s in b.sites
+    ]
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """A calibration problem: a model structure, data, and what is estimated.
@@ -221,11 +230,13 @@ class Problem:
         -------
         Problem
         """
-        if model is None or model is self.model:
-            # the same points and rows: the layout is this problem's, not worked out again
+        if model is None or _same_layout(model, self.model):
+            # the same points, rows and sites: the layout is this problem's, not worked out again
             new = object.__new__(Problem)
             new.__dict__.update(self.__dict__)
             object.__setattr__(new, "estimate", tuple(estimate))
+            if model is not None:
+                object.__setattr__(new, "model", model)
             return new
         return Problem(
             self.model if model is None else model,
@@ -347,7 +358,8 @@ class Problem:
         twists = parameter_twists(model, frames)
         q = self._posture_index  # type: ignore[attr-defined]
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
-        p_world, dp = point_jacobian(model, frames, twists, est, q[pp], self._pos_sites)
+        sites = self._pos_sites  # type: ignore[attr-defined]
+        p_world, dp = point_jacobian(model, frames, twists, est, q[pp], sites)
         T_att = self._attitude_frames(frames)
         Y = self._residuals_from(p_world, T_att)
         blocks = [dp.reshape(-1, len(est))]

@@ -207,7 +207,8 @@ def outlier_threshold(n: int, alpha: float = 0.05) -> float:
     float
         The bound on ``|t|``.
     """
-    # scipy.stats.norm.isf(q) is -ndtri(q), bit for bit; scipy.stats costs seconds to import
-    from scipy.special import ndtri
+    # scipy.stats.norm.isf(q) is -scipy.special.ndtri(q), bit for bit, and so is
+    # calib.static.normal.ndtri, which spares the fit the import of scipy.special
+    from calib.static.normal import ndtri
 
     return float(-ndtri(alpha / (2.0 * max(n, 1))))
