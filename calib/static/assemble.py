@@ -117,6 +117,7 @@ def assemble_result(
     model = model0.with_vector(problem.full_vector(sol.x))
     Yw, Xw = sol.Y, sol.X
     Y_raw = problem.residuals(sol.x)
+    problem.forget()  # the result keeps the problem, not its last frames
     names = tuple(model.parameters[i].name for i in est)
     # one factorization for the identifiability, the covariance and the leverages
     svd = scaled_svd(Xw, rtol) if svd is None else svd

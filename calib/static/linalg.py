@@ -91,6 +91,9 @@ class ScaledSVD:
         The triangular factor of ``Xs`` whose SVD this is
         (:func:`triangular_factor`): the expensive part, which other analyses
         of the same matrix reuse (:func:`calib.static.identifiability.analyze`).
+    X : array, shape (n, m), optional
+        The matrix that was factored (``Xs = X / D``), so that callers can
+        tell the factorization of their matrix (no copy).
     """
 
     Xs: np.ndarray
@@ -99,6 +102,7 @@ class ScaledSVD:
     Vt: np.ndarray
     keep: np.ndarray
     R: np.ndarray | None = None
+    X: np.ndarray | None = None
 
     @property
     def rank(self) -> int:
@@ -125,10 +129,15 @@ class ScaledSVD:
         Returns
         -------
         array, shape (n,)
-            Leverages ``h_ii`` in [0, 1].
+            Leverages ``h_ii`` in [0, 1] (computed once; a read-only array).
         """
-        U = self.Xs @ (self.Vt[: len(self.s)][self.keep].T / self.s[self.keep])
-        return np.einsum("ij,ij->i", U, U)
+        h = self.__dict__.get("_leverages")
+        if h is None:
+            U = self.Xs @ (self.Vt[: len(self.s)][self.keep].T / self.s[self.keep])
+            h = np.einsum("ij,ij->i", U, U)
+            h.flags.writeable = False
+            object.__setattr__(self, "_leverages", h)
+        return h
 
 
 def scaled_svd(X: np.ndarray, rtol: float, *, full_v: bool = False) -> ScaledSVD:
@@ -153,4 +162,4 @@ def scaled_svd(X: np.ndarray, rtol: float, *, full_v: bool = False) -> ScaledSVD
     R = triangular_factor(Xs)
     _, s, Vt = np.linalg.svd(R, full_matrices=full_v)
     smax = s[0] if s.size and s[0] > 0 else 1.0
-    return ScaledSVD(Xs, D, s, Vt, s > rtol * smax, R)
+    return ScaledSVD(Xs, D, s, Vt, s > rtol * smax, R, X)

@@ -143,9 +143,12 @@ def prediction_studentized(
     """
     fitted = np.asarray(fitted, dtype=bool)
     svd = scaled_svd(X[fitted], rtol) if svd is None else svd
-    # h_i = |x_i D^-1 V S^-1|^2 over the kept directions
-    A = (X / svd.D) @ (svd.Vt[: len(svd.s)][svd.keep].T / svd.s[svd.keep])
-    h = np.einsum("ij,ij->i", A, A)
+    if svd.X is X and fitted.all():
+        h = svd.leverages()  # every row fitted: the leverages of the factored matrix
+    else:
+        # h_i = |x_i D^-1 V S^-1|^2 over the kept directions
+        A = (X / svd.D) @ (svd.Vt[: len(svd.s)][svd.keep].T / svd.s[svd.keep])
+        h = np.einsum("ij,ij->i", A, A)
     factor = np.where(fitted, np.clip(1.0 - h, 1e-12, None), 1.0 + h)
     s = np.asarray(scale, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -76,6 +76,23 @@ def thesis_attitude_weight(model: RobotModel) -> float:
     return model.length_factor**2
 
 
+#: a problem keeps a copy of its last Jacobian when it has at most this many elements
+#: (small fits evaluate again where the last one ended; large ones keep their memory)
+CACHED_JACOBIAN_ELEMENTS = 1 << 18
+
+
+@dataclass(frozen=True, eq=False)
+class _Evaluation:
+    """The last evaluation of a :class:`Problem` (estimates as bytes)."""
+
+    key: bytes
+    estimate: tuple[int, ...]
+    model: RobotModel
+    frames: ChainFrames
+    Y: np.ndarray | None
+    X: np.ndarray | None
+
+
 def _same_layout(a: RobotModel, b: RobotModel) -> bool:
     """Whether two models give the same residual layout (joints, site names and links)."""
     if a is b:
@@ -280,9 +297,18 @@ class Problem:
         array, shape (n_res,)
             Position rows [m], attitude rows [rad] (Euler) or matrix elements.
         """
-        m = self.model.with_vector(self.full_vector(x)) if model is None else model
-        frames = self._frames(m)
-        return self._residuals_from(self._positions(m, frames), self._attitude_frames(frames))
+        if model is not None:
+            frames = self._frames(model)
+            return self._residuals_from(
+                self._positions(model, frames), self._attitude_frames(frames)
+            )
+        last = self._last_at(x)
+        if last is not None and last.Y is not None:
+            return last.Y.copy()
+        m, frames = (last.model, last.frames) if last is not None else self._model_frames(x)
+        Y = self._residuals_from(self._positions(m, frames), self._attitude_frames(frames))
+        self._remember(x, m, frames, Y.copy(), None)  # the caller may scale Y in place
+        return Y
 
     def _residuals_from(self, p_world: np.ndarray, T_att: np.ndarray) -> np.ndarray:
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
@@ -352,8 +378,10 @@ class Problem:
         X : array, shape (n_res, n_estimated)
             :meth:`jacobian` [m or rad per SI unit].
         """
-        model = self.model.with_vector(self.full_vector(x))
-        frames = self._frames(model)
+        last = self._last_at(x)
+        if last is not None and last.X is not None:
+            return last.Y.copy(), last.X.copy()  # type: ignore[union-attr]
+        model, frames = (last.model, last.frames) if last is not None else self._model_frames(x)
         est = np.asarray(self.estimate, dtype=int)
         twists = parameter_twists(model, frames)
         q = self._posture_index  # type: ignore[attr-defined]
@@ -379,7 +407,37 @@ class Problem:
                 dR = dRt.transpose(0, 1, 3, 2).reshape(len(ap), len(est), 9)
                 blocks.append(dR.transpose(0, 2, 1).reshape(-1, len(est)))
         # one block (no attitude rows): the reshaped array itself, not a copy of it
-        return Y, blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=0)
+        X = blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=0)
+        small = X.size <= CACHED_JACOBIAN_ELEMENTS
+        self._remember(x, model, frames, Y.copy(), X.copy() if small else None)
+        return Y, X
+
+    # -- the last evaluation, for the next call at the same estimates ------------
+    def _model_frames(self, x: np.ndarray) -> tuple[RobotModel, ChainFrames]:
+        model = self.model.with_vector(self.full_vector(x))
+        return model, self._frames(model)
+
+    def _last_at(self, x: np.ndarray) -> _Evaluation | None:
+        last = self.__dict__.get("_last")
+        key = np.asarray(x, dtype=float).tobytes()
+        if last is not None and last.key == key and last.estimate == self.estimate:
+            return last
+        return None
+
+    def _remember(self, x, model, frames, Y, X) -> None:
+        key = np.asarray(x, dtype=float).tobytes()
+        object.__setattr__(self, "_last", _Evaluation(key, self.estimate, model, frames, Y, X))
+
+    def forget(self) -> None:
+        """Drop the kept last evaluation (its frames hold memory of the size of the data).
+
+        A problem keeps the model, frames, residuals and (for small problems)
+        Jacobian of its last evaluation: a Marquardt step evaluates the
+        residuals at a trial point and then, once accepted, the Jacobian
+        there; a relinearized or reweighted fit starts where the last ended.
+        Each is returned as computed then (copies), so results do not change.
+        """
+        self.__dict__.pop("_last", None)
 
     def numeric_jacobian(self, x: np.ndarray) -> np.ndarray:
         """Central-difference Jacobian of the predictions (section 2.3.4).
