@@ -1,0 +1,270 @@
+"""The whole-process calibration at its floor, with the same numbers (issue 13 items 1-2).
+
+Each shortcut of the fit is compared, byte for byte, with the path it
+replaces: the Cephes normal quantile with scipy's, the blocked Jacobian
+kernel with one block, the plain-CSV splitter with the general one, the
+batched whitening with the posture-by-posture loop, the fit started from
+the base selection's evaluation with one that evaluates again, and a problem
+that keeps its last evaluation with one that does not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import calib.io.measurements_csv as mcsv
+import calib.kinematics.jacobian as jac
+import calib.static.noise as noise_mod
+import calib.static.residuals as res_mod
+from bench.examples import A4_EXAMPLE_DIR
+from calib.io import read_measurements, read_model
+from calib.static.base import fit_problem, select_base
+from calib.static.identify import identify
+from calib.static.measurements import MeasurementSet
+from calib.static.noise import NoiseModel, whitening_matrix
+from calib.static.normal import ndtri
+from calib.units import INCH
+
+
+@pytest.fixture(scope="module")
+def example():
+    model = read_model(A4_EXAMPLE_DIR / "model.toml")
+    return model, read_measurements(A4_EXAMPLE_DIR / "data.csv", model)
+
+
+def _same_result(a, b) -> None:
+    for k in ("covariance", "std", "residuals", "studentized", "robust_weights"):
+        assert getattr(a, k).tobytes() == getattr(b, k).tobytes(), k
+    assert a.model.vector().tobytes() == b.model.vector().tobytes()
+    assert [lg.ssq for lg in a.iterations] == [lg.ssq for lg in b.iterations]
+    assert a.outliers == b.outliers and a.excluded == b.excluded
+    sa, sb = (np.array(list(vars(r.statistics).values()), dtype=float) for r in (a, b))
+    assert sa.tobytes() == sb.tobytes()  # NaN statistics (no attitude rows) alike
+
+
+def test_ndtri_is_scipys_bit_for_bit():
+    """The outlier bound needs no scipy.special: the same Cephes quantile."""
+    from scipy.special import ndtri as scipy_ndtri
+
+    rng = np.random.default_rng(0)
+    n = np.arange(1, 40001)
+    y = np.concatenate(
+        [
+            rng.random(20000),
+            10.0 ** -rng.uniform(0.0, 300.0, 20000),  # far tail (x >= 8 branch too)
+            0.05 / (2.0 * n),  # the Bonferroni arguments of outlier_threshold
+            1.0 - rng.random(2000) * 1e-3,
+            [0.0, 1.0, 0.5, np.exp(-2.0), 1.0 - np.exp(-2.0)],
+        ]
+    )
+    ours = np.array([ndtri(v) for v in y])
+    assert ours.tobytes() == scipy_ndtri(y).tobytes()
+    assert np.isnan(ndtri(-0.1)) and np.isnan(ndtri(1.5))
+
+
+def _reference_point_jacobian(monkeypatch, *args):
+    monkeypatch.setattr(jac, "POINT_BLOCK", 10**9)  # one block: whole arrays
+    out = jac.point_jacobian(*args)
+    monkeypatch.undo()
+    return out
+
+
+@pytest.mark.parametrize("block", [1, 7, 1024])
+def test_blocked_jacobian_kernel_equals_whole_arrays(monkeypatch, example, block):
+    """The kernel blocked over points gives the whole-array numbers, sites estimated too."""
+    from calib.kinematics.chain import chain_frames
+
+    model, data = example
+    prob = fit_problem(model, data, tuple(range(len(model.parameters))))
+    _labels, index, readings = data.postures()
+    frames = chain_frames(model, readings)
+    twists = jac.parameter_twists(model, frames)
+    est = np.arange(len(model.parameters))[::-1]  # every column, in another order
+    args = (model, frames, twists, est, index, list(data.site))
+    ref = _reference_point_jacobian(monkeypatch, *args)
+    monkeypatch.setattr(jac, "POINT_BLOCK", block)
+    got = jac.point_jacobian(*args)
+    assert got[0].tobytes() == ref[0].tobytes() and got[1].tobytes() == ref[1].tobytes()
+    assert prob.n_residuals == got[1].size // len(est)
+
+
+def test_blocked_kernel_with_site_parameters(monkeypatch):
+    """Site-coordinate columns (SCARA campaign with estimated sites) as on whole arrays."""
+    from calib.kinematics.chain import chain_frames
+    from tests.test_sites import SIGMA, campaign
+
+    nominal, _truth, data, _held = campaign(6, SIGMA)
+    _labels, index, readings = data.postures()
+    frames = chain_frames(nominal, readings)
+    twists = jac.parameter_twists(nominal, frames)
+    est = np.array([p.index for p in nominal.parameters])
+    assert any(p.kind == "site" for p in nominal.parameters)
+    args = (nominal, frames, twists, est, index, list(data.site))
+    ref = _reference_point_jacobian(monkeypatch, *args)
+    monkeypatch.setattr(jac, "POINT_BLOCK", 5)
+    assert jac.point_jacobian(*args)[1].tobytes() == ref[1].tobytes()
+
+
+def _general_rows(monkeypatch):
+    monkeypatch.setattr(mcsv, "_simple_rows", lambda text: None)
+
+
+H = "posture,site,V1,V2,V3,V4,x,y,z\n"
+SPLITS = {
+    "plain": H + "1,ball1,10,20,30,40,1.5,-2,3e1\n1,ball2,10,20,30,40,1,2,3\n",
+    "no final newline": H + "1,ball1,10,20,30,40,1.5,-2,3e1",
+    "blank line": H + "1,ball1,10,20,30,40,1,2,3\n\n2,ball1,1,2,3,4,1,2,3\n",
+    "comment": "# a comment\n" + H + "1,ball1,10,20,30,40,1,2,3\n",
+    "spaces": H + "1, ball1 ,10,20,30,40,1,2,3\n",
+    "tab and CR": H.replace("\n", "\r\n") + "1,ball1,10,20,30,40,1,2,3\t\r\n",
+    "quotes": H + '"1",ball1,10,20,30,40,1,2,3\n',
+    "form feed": H + "1,ball1\x0c,10,20,30,40,1,2,3\n",
+    "non-ASCII label": H + "p\u00e4,ball1,10,20,30,40,1,2,3\n",
+    "underscore number": H + "1,ball1,1_0,20,30,40,1,2,3\n",
+    "letters": H + "1,ball1,10,20,30,40,1,2,inf\n",
+    "long number": H + "1,ball1,10,20,30,40,1.000000000000000001,2,3\n",
+}
+
+
+@pytest.mark.parametrize("case", sorted(SPLITS))
+def test_plain_csv_split_reads_and_refuses_as_the_general_one(
+    monkeypatch, tmp_path, example, case
+):
+    """The C-speed splitter gives what the line-by-line split gives (or hands the file on)."""
+    from calib.errors import CalibInputError
+
+    model, _ = example
+    path = tmp_path / "d.csv"
+    path.write_bytes(SPLITS[case].encode())
+    text = path.read_text(encoding="utf-8-sig")
+    simple = mcsv._simple_rows(text)
+    if simple is not None:
+        assert simple == _split_slowly(monkeypatch, text)
+
+    def read():
+        try:
+            d = read_measurements(path, model)
+        except CalibInputError as e:
+            return str(e)
+        return (d.posture, d.site, d.readings.tobytes(), d.position.tobytes(), tuple(d.lines))
+
+    fast = read()
+    _general_rows(monkeypatch)
+    assert read() == fast
+
+
+def _split_slowly(monkeypatch, text):
+    with monkeypatch.context() as m:
+        _general_rows(m)
+        return mcsv._csv_rows(text, "x")
+
+
+def test_plain_column_check_is_the_plain_number_pattern():
+    """Characters of plain numbers plus ``float`` accept exactly the plain-number pattern."""
+    rng = np.random.default_rng(3)
+    alphabet = list("0123456789+-.eE") + ["_", " ", "i", "n", "f", "a", "x"]
+    texts = ["".join(rng.choice(alphabet, size=rng.integers(1, 8))) for _ in range(5000)]
+    texts += ["1", "-0", "+.5", "5.", "1e5", "1E-5", ".e1", "e1", "1e", "--1", "1.2.3", "nan"]
+    for t in texts:
+        # plain and finite (1e718 overflows: the loop names it)
+        expected = mcsv._PLAIN.fullmatch(t) is not None and np.isfinite(float(t))
+        got = mcsv._plain_column([t], 1.0)
+        if expected:
+            assert got is not None and got[0] == float(t), t
+        else:
+            assert got is None, t
+
+
+def _whitening_by_the_loop(monkeypatch, problem, x, noise):
+    def refuse(*a):
+        raise np.linalg.LinAlgError
+
+    with monkeypatch.context() as m:
+        m.setattr(noise_mod, "_blocks", refuse)  # the posture-by-posture loop
+        return whitening_matrix(problem, x, noise)
+
+
+@pytest.mark.parametrize("joints", [None, (1e-4, 2e-4, 1e-5, 3e-4)])
+def test_batched_whitening_equals_the_posture_loop(monkeypatch, example, joints):
+    """Postures of one size whitened together give the loop's matrix, entry for entry."""
+    model, data = example
+    # postures with three, two and one measured ball: blocks of 9, 6 and 3 rows
+    keep = np.ones(len(data), bool)
+    keep[[1, 2, 4, 30, 31, 60]] = False
+    prob = fit_problem(model, data.subset(keep), tuple(range(len(model.parameters))))
+    noise = NoiseModel(position=2.5e-5, joints=None if joints is None else np.array(joints))
+    x = prob.initial() * (1.0 + 1e-3)
+    a = whitening_matrix(prob, x, noise)
+    b = _whitening_by_the_loop(monkeypatch, prob, x, noise)
+    assert a.data.tobytes() == b.data.tobytes()
+    assert np.array_equal(a.indices, b.indices) and np.array_equal(a.indptr, b.indptr)
+
+
+def test_whitening_names_the_posture_it_cannot_factor(example):
+    """A block that is not positive definite is still named (the loop finds it)."""
+    model, data = example
+    prob = fit_problem(model, data, tuple(range(len(model.parameters))))
+    noise = NoiseModel(position=1e-300, joints=np.array([1e-3, 1e-3, 1e-3, 1e-3]))
+    with pytest.raises(ValueError, match="posture .* is not positive definite"):
+        whitening_matrix(prob, prob.initial(), noise)
+
+
+def _without_the_selections_start(sel):
+    from dataclasses import replace
+
+    return replace(sel, residuals=None)
+
+
+def test_fit_starts_from_the_selections_evaluation(monkeypatch, example):
+    """identify(params=select_base(...)) evaluates the Jacobian once fewer, same result."""
+    model, data = example
+    sel = select_base(model, data)
+    calls = []
+    real = res_mod.Problem.residuals_and_jacobian
+
+    def counted(self, x):
+        if self.n_residuals == sel.problem.n_residuals:
+            calls.append(1)
+        return real(self, x)
+
+    monkeypatch.setattr(res_mod.Problem, "residuals_and_jacobian", counted)
+    reused = identify(model, data, params=sel)
+    n_reused = len(calls)
+    calls.clear()
+    again = identify(model, data, params=_without_the_selections_start(sel))
+    assert n_reused == len(calls) - 1
+    _same_result(reused, again)
+
+
+def test_problem_keeps_its_last_evaluation_without_changing_results(monkeypatch, example):
+    """A fit that evaluates again at the same estimates gets the same numbers it got before."""
+    model, data = example
+    rng = np.random.default_rng(1)
+    pos = data.position.copy()
+    idx = rng.choice(len(data), 2, replace=False)
+    pos[idx] += 0.5 * INCH / np.sqrt(3.0)
+    dirty = MeasurementSet(data.posture, data.site, data.readings, pos, source=data.source)
+    noise = NoiseModel(position=0.001 * INCH, joints=np.array([2e-5, 2e-5, 1e-7, 2e-5]))
+    kept = identify(model, dirty, noise=noise, loss="huber")
+    monkeypatch.setattr(res_mod.Problem, "_remember", lambda self, *a: None)
+    fresh = identify(model, dirty, noise=noise, loss="huber")
+    _same_result(kept, fresh)
+    assert len(kept.iterations) > 6  # relinearized and reweighted runs: the paths were taken
+    assert "_last" not in kept.problem.__dict__  # the result does not keep the frames
+
+
+def test_in_place_weighting_gives_the_copy(example):
+    """Weighting a Jacobian it is given in place leaves the numbers of a copy."""
+    from calib.static.noise import fit_weighting
+
+    model, data = example
+    w = np.linspace(0.5, 2.0, len(data))
+    d = MeasurementSet(data.posture, data.site, data.readings, data.position, weight=w)
+    prob = fit_problem(model, d, tuple(range(len(model.parameters))))
+    weighting = fit_weighting(prob, prob.initial(), None).with_robust(
+        np.linspace(0.9, 1.0, prob.n_residuals)
+    )
+    X = prob.jacobian(prob.initial())
+    copy = weighting(X)
+    assert weighting(X.copy(), own=True).tobytes() == copy.tobytes()
