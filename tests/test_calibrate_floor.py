@@ -106,6 +106,28 @@ def test_blocked_kernel_with_site_parameters(monkeypatch):
     assert jac.point_jacobian(*args)[1].tobytes() == ref[1].tobytes()
 
 
+def test_blocked_kernel_with_sites_on_several_links(monkeypatch, example):
+    """Points on different links (the column masks differ within a block) as on whole arrays."""
+    from dataclasses import replace
+
+    from calib.kinematics.chain import chain_frames
+    from calib.kinematics.model import Site
+
+    model, data = example
+    extra = (Site("elbow", 2, np.array([0.1, 0.02, -0.03])), Site("wrist", 4, np.zeros(3)))
+    model = replace(model, sites=(*model.sites, *extra))
+    _labels, index, readings = data.postures()
+    names = [("elbow", "wrist", s)[i % 3] for i, s in enumerate(data.site)]
+    frames = chain_frames(model, readings)
+    twists = jac.parameter_twists(model, frames)
+    est = np.arange(len(model.parameters))
+    args = (model, frames, twists, est, index, names)
+    ref = _reference_point_jacobian(monkeypatch, *args)
+    assert not np.all(ref[1] != 0, axis=(0, 1)).all()  # some columns vanish on some links
+    monkeypatch.setattr(jac, "POINT_BLOCK", 4)
+    assert jac.point_jacobian(*args)[1].tobytes() == ref[1].tobytes()
+
+
 def _general_rows(monkeypatch):
     monkeypatch.setattr(mcsv, "_simple_rows", lambda text: None)
 
@@ -115,7 +137,7 @@ SPLITS = {
     "plain": H + "1,ball1,10,20,30,40,1.5,-2,3e1\n1,ball2,10,20,30,40,1,2,3\n",
     "no final newline": H + "1,ball1,10,20,30,40,1.5,-2,3e1",
     "blank line": H + "1,ball1,10,20,30,40,1,2,3\n\n2,ball1,1,2,3,4,1,2,3\n",
-    "comment": "# a comment\n" + H + "1,ball1,10,20,30,40,1,2,3\n",
+    "comment": "#comment\n" + H + "1,ball1,10,20,30,40,1,2,3\n",
     "spaces": H + "1, ball1 ,10,20,30,40,1,2,3\n",
     "tab and CR": H.replace("\n", "\r\n") + "1,ball1,10,20,30,40,1,2,3\t\r\n",
     "quotes": H + '"1",ball1,10,20,30,40,1,2,3\n',
@@ -252,6 +274,28 @@ def test_problem_keeps_its_last_evaluation_without_changing_results(monkeypatch,
     _same_result(kept, fresh)
     assert len(kept.iterations) > 6  # relinearized and reweighted runs: the paths were taken
     assert "_last" not in kept.problem.__dict__  # the result does not keep the frames
+
+
+def test_kept_evaluation_is_not_changed_by_its_callers(example):
+    """Callers scale what they get in place: the kept evaluation is theirs no longer."""
+    model, data = example
+    prob = fit_problem(model, data, tuple(range(len(model.parameters))))
+    x = prob.initial() * (1.0 + 1e-4)
+    fresh = fit_problem(model, data, prob.estimate)
+    Y_ref, X_ref = fresh.residuals_and_jacobian(x)
+    for _ in range(2):
+        Y = prob.residuals(x)
+        assert Y.tobytes() == Y_ref.tobytes()
+        Y *= 3.0
+    for _ in range(3):
+        Y, X = prob.residuals_and_jacobian(x)
+        assert Y.tobytes() == Y_ref.tobytes() and X.tobytes() == X_ref.tobytes()
+        Y *= 3.0
+        X *= 3.0
+    assert prob.residuals(x).tobytes() == Y_ref.tobytes()
+    # a problem with other estimated columns shares the layout, not the evaluation
+    other = prob.with_estimate(prob.estimate[::-1])
+    assert other.jacobian(x).tobytes() == fresh.with_estimate(other.estimate).jacobian(x).tobytes()
 
 
 def test_in_place_weighting_gives_the_copy(example):
