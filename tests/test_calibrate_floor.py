@@ -150,9 +150,7 @@ SPLITS = {
 
 
 @pytest.mark.parametrize("case", sorted(SPLITS))
-def test_plain_csv_split_reads_and_refuses_as_the_general_one(
-    monkeypatch, tmp_path, example, case
-):
+def test_plain_csv_split_reads_and_refuses_as_the_general_one(monkeypatch, tmp_path, example, case):
     """The C-speed splitter gives what the line-by-line split gives (or hands the file on)."""
     from calib.errors import CalibInputError
 
@@ -185,7 +183,7 @@ def _split_slowly(monkeypatch, text):
 def test_plain_column_check_is_the_plain_number_pattern():
     """Characters of plain numbers plus ``float`` accept exactly the plain-number pattern."""
     rng = np.random.default_rng(3)
-    alphabet = list("0123456789+-.eE") + ["_", " ", "i", "n", "f", "a", "x"]
+    alphabet = [*"0123456789+-.eE", "_", " ", "i", "n", "f", "a", "x"]
     texts = ["".join(rng.choice(alphabet, size=rng.integers(1, 8))) for _ in range(5000)]
     texts += ["1", "-0", "+.5", "5.", "1e5", "1E-5", ".e1", "e1", "1e", "--1", "1.2.3", "nan"]
     for t in texts:
@@ -228,7 +226,7 @@ def test_whitening_names_the_posture_it_cannot_factor(example):
     model, data = example
     prob = fit_problem(model, data, tuple(range(len(model.parameters))))
     noise = NoiseModel(position=1e-300, joints=np.array([1e-3, 1e-3, 1e-3, 1e-3]))
-    with pytest.raises(ValueError, match="posture .* is not positive definite"):
+    with pytest.raises(ValueError, match=r"posture .* is not positive definite"):
         whitening_matrix(prob, prob.initial(), noise)
 
 
@@ -295,7 +293,8 @@ def test_kept_evaluation_is_not_changed_by_its_callers(example):
     assert prob.residuals(x).tobytes() == Y_ref.tobytes()
     # a problem with other estimated columns shares the layout, not the evaluation
     other = prob.with_estimate(prob.estimate[::-1])
-    assert other.jacobian(x).tobytes() == fresh.with_estimate(other.estimate).jacobian(x).tobytes()
+    alone = fit_problem(model, data, other.estimate)
+    assert other.jacobian(x).tobytes() == alone.jacobian(x).tobytes()
 
 
 def test_in_place_weighting_gives_the_copy(example):
