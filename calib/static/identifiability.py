@@ -265,8 +265,6 @@ def analyze(
     # exact zeros only: comparing columns with each other would make the verdict unit-dependent
     no_effect = norms == 0.0
     D = np.where(no_effect, 1.0, norms)
-    Xs = X / D
-    Xs[:, no_effect] = 0.0
     if m == 0:
         empty = np.zeros((0, 0))
         return IdentifiabilityReport(
@@ -278,8 +276,11 @@ def analyze(
     R = None
     if factor is not None and factor.Xs.shape == X.shape and not no_effect.any():
         R = factor.R if np.array_equal(factor.D, norms) else None
-    if R is None:
+    if R is None:  # the scaled matrix only when there is no factor of it to reuse
+        Xs = X / D
+        Xs[:, no_effect] = 0.0
         R = triangular_factor(Xs)
+        del Xs
     _, s, Vt = np.linalg.svd(R, full_matrices=True)
     s_full = np.zeros(m)
     s_full[: len(s)] = s

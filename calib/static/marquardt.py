@@ -218,6 +218,7 @@ def marquardt(
         size = float(np.linalg.norm(D * x))
         reduction = (ssq - ssq_new) / ssq
         x = x_new
+        del svd, X  # the factorization and the Jacobian of the step: not kept beside the new one
         Y, X = fun(x)
         evals += 1
         ssq = float(Y @ Y)
