@@ -17,11 +17,18 @@ folder by :func:`write_problem`).
   SVDs of it with ``numpy.linalg.svd`` (the issue's floor: five Marquardt
   iterations, one factorization each), once with the environment's BLAS
   threads and once with ``OPENBLAS_NUM_THREADS=1``;
-- ``import numpy, scipy.linalg``: the start-up baseline of a numpy program.
+- ``import numpy, scipy.linalg``: the start-up baseline of a numpy program
+  (and ``import numpy``, the SVD floor's own start-up).
 
 Ratios: calibrate / 5 SVDs at each size; calibrate on the example / the
 import baseline. Peak memory per row of the Jacobian shows that memory
 grows linearly (the increase from 1,000 to 10,000 postures over the rows added).
+
+The honest floor is the one on one BLAS thread: ``calbench calibrate`` runs
+its fits on one thread (:mod:`calib.static.threads`), so the floor it is held
+to must do the same arithmetic with the same resources; on this shared
+2-core machine the SVDs with the default (two) threads are several times
+slower than on one, which would flatter calibrate. Both are printed.
 """
 
 from __future__ import annotations
@@ -140,7 +147,8 @@ def main() -> None:
             "import numpy, scipy.linalg": (
                 [sys.executable, "-c", "import numpy, scipy.linalg"],
                 None,
-            )
+            ),
+            "import numpy": ([sys.executable, "-c", "import numpy"], None),
         }
         rows: dict[str, int] = {}
         cols: dict[str, int] = {}
@@ -184,10 +192,10 @@ def main() -> None:
     for label, nrows in rows.items():
         c = med[f"calibrate {label}"]
         print(
-            f"postures {label:13s} rows {nrows:6d}: calibrate / 5 SVDs = "
-            f"{c / med[f'5 SVDs {label}']:.2f} (1 BLAS thread for the SVDs: "
-            f"{c / med[f'5 SVDs {label}, 1 thread']:.2f}); / import numpy, scipy.linalg = "
-            f"{c / base:.2f}"
+            f"postures {label:13s} rows {nrows:6d}: calibrate / 5 SVDs on 1 BLAS thread "
+            f"(the honest floor) = {c / med[f'5 SVDs {label}, 1 thread']:.2f}; with the "
+            f"default threads {c / med[f'5 SVDs {label}']:.2f}; / import numpy, scipy.linalg "
+            f"= {c / base:.2f}; / import numpy = {c / med['import numpy']:.2f}"
         )
     labels = list(rows)
     if len(labels) >= 3:

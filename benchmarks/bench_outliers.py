@@ -8,8 +8,10 @@ of ``tests/test_sites.py`` (120 points, mm, 0.025 mm noise, sites estimated)
 with two points moved by 0.5 mm (seed 2). Figures: held-out RMS position
 error of the default, of least squares over every point (``keep_outliers``),
 of Huber and of Cauchy, each as a ratio to the clean fit's; and the time of
-the default on clean data as a ratio to ``keep_outliers`` (the screen's cost),
-measured in the same process. docs/outliers.md quotes the table.
+the default as a ratio to ``keep_outliers`` (the screen's cost) on clean data,
+on two gross errors, and on two gross errors with a declared noise (as in the
+static campaign of ``calbench run``), measured in the same process.
+docs/outliers.md quotes the table.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 from calib.io import read_measurements, read_model  # noqa: E402
 from calib.static.identify import identify  # noqa: E402
+from calib.static.noise import NoiseModel  # noqa: E402
 from calib.static.results import position_errors  # noqa: E402
 from tests.test_outliers import DATA, HOLDOUT, IN, MODEL, corrupt  # noqa: E402
 from tests.test_sites import SIGMA, campaign  # noqa: E402
@@ -71,12 +74,20 @@ def main() -> None:
     sdirty, _ = corrupt(sdata, 2, 0.5e-3, seed=2)
     print(_row(f"SCARA, 2 of {len(sdata)} gross", nominal, sdata, sdirty, sheld, "mm", 1e-3))
     identify(model, data)  # warm caches
-    t_default = _best(lambda: identify(model, data))
-    t_keep = _best(lambda: identify(model, data, keep_outliers=True))
-    print(
-        f"\nclean A4 example: default {1e3 * t_default:.0f} ms, keep_outliers "
-        f"{1e3 * t_keep:.0f} ms ({t_default / t_keep:.2f}x)"
-    )
+    print()
+    dirty2, _ = corrupt(data, 2, 0.5 * IN)
+    noise = NoiseModel(position=0.001 * IN, joints=np.array([2e-5, 2e-5, 1e-7, 2e-5]))
+    for label, d, kw in (
+        ("clean A4 example", data, {}),
+        ("A4, 2 of 108 gross", dirty2, {}),
+        ("A4, 2 of 108 gross, declared noise", dirty2, {"noise": noise}),
+    ):
+        t_default = _best(lambda d=d, kw=kw: identify(model, d, **kw))
+        t_keep = _best(lambda d=d, kw=kw: identify(model, d, keep_outliers=True, **kw))
+        print(
+            f"{label}: default {1e3 * t_default:.0f} ms, keep_outliers "
+            f"{1e3 * t_keep:.0f} ms ({t_default / t_keep:.2f}x)"
+        )
 
 
 if __name__ == "__main__":

@@ -311,3 +311,21 @@ def test_in_place_weighting_gives_the_copy(example):
     X = prob.jacobian(prob.initial())
     copy = weighting(X)
     assert weighting(X.copy(), own=True).tobytes() == copy.tobytes()
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, 2e100, -2e100, None])
+def test_overflow_check_without_temporaries(bad):
+    """min/max against the bound refuse exactly what isfinite and max |A| refused."""
+    from calib.errors import CalibInputError
+    from calib.static.fitting import check_finite
+
+    X = np.linspace(-1e99, 1e99, 60).reshape(20, 3)
+    if bad is not None:
+        X[7, 1] = bad
+    refused = not (np.all(np.isfinite(X)) and np.max(np.abs(X)) < 1e100)
+    try:
+        check_finite("f.csv", np.zeros(20), X)
+    except CalibInputError:
+        assert refused
+    else:
+        assert not refused

@@ -193,7 +193,9 @@ def check_finite(source: str, Y: np.ndarray, X: np.ndarray | None = None, where:
     CalibInputError
     """
     for A in (Y,) if X is None else (Y, X):
-        if A.size and not (np.all(np.isfinite(A)) and np.max(np.abs(A)) < OVERFLOW):
+        # finite and |A| < OVERFLOW everywhere, without temporaries: a NaN makes min and
+        # max NaN and both comparisons false
+        if A.size and not (A.min() > -OVERFLOW and A.max() < OVERFLOW):
             raise CalibInputError(
                 f"{source}: the weighted residuals or their derivatives{where} overflow (beyond "
                 f"{OVERFLOW:g}): a weight, a measured value or a model value is far out of scale"
