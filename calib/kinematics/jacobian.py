@@ -78,7 +78,8 @@ def parameter_twists(model: RobotModel, frames: ChainFrames) -> tuple[np.ndarray
         R_A = A[:, :3, :3]
         alpha, beta = model.shape[i, 3], model.shape[i, 4]
         origin = (A[:, :3, 3] + R_A @ model.shape[i, :3]).T  # (3, N)
-        local = np.stack([ez, rot_z(alpha) @ ey, rot_z(alpha) @ rot_y(beta) @ ex])
+        Rz = rot_z(alpha)  # one rotation for both axes (the same matrix)
+        local = np.stack([ez, Rz @ ey, Rz @ rot_y(beta) @ ex])
         u = np.einsum("nij,kj->ink", R_A, local)  # (3, N, 3): axes of alpha, beta, gamma
         twist[3:, :, 6 * i : 6 * i + 3] = R_A.transpose(1, 0, 2)
         twist[:3, :, 6 * i + 3 : 6 * i + 6] = u
