@@ -329,3 +329,16 @@ def test_overflow_check_without_temporaries(bad):
         assert refused
     else:
         assert not refused
+
+
+@pytest.mark.parametrize("shape", [(1, 3), (2048, 5), (2049, 5), (10000, 24), (4097, 1)])
+def test_blocked_column_norms_are_numpys(shape):
+    """Column norms block by block, the running sums carried: numpy's own, bit for bit."""
+    from calib.static.linalg import euclidean_column_norms
+
+    rng = np.random.default_rng(7)
+    X = rng.standard_normal(shape) * 10.0 ** rng.uniform(-8, 8, shape)
+    X[::5] = 0.0
+    assert euclidean_column_norms(X).tobytes() == np.linalg.norm(X, axis=0).tobytes()
+    F = np.asfortranarray(X)
+    assert euclidean_column_norms(F).tobytes() == np.linalg.norm(F, axis=0).tobytes()

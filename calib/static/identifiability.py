@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.static.linalg import ScaledSVD, triangular_factor
+from calib.static.linalg import ScaledSVD, euclidean_column_norms, triangular_factor
 
 __all__ = ["IdentifiabilityReport", "RedundantGroup", "analyze", "format_combination"]
 
@@ -261,7 +261,7 @@ def analyze(
         raise ValueError("names: one per Jacobian column")
     f = np.ones(m) if unit_factors is None else np.asarray(unit_factors, dtype=float)
     pref = np.arange(m) if preference is None else np.asarray(preference)
-    norms = np.linalg.norm(X, axis=0)
+    norms = euclidean_column_norms(X)  # np.linalg.norm(X, axis=0), bit for bit
     # exact zeros only: comparing columns with each other would make the verdict unit-dependent
     no_effect = norms == 0.0
     D = np.where(no_effect, 1.0, norms)

@@ -17,10 +17,19 @@ from typing import cast
 
 import numpy as np
 
-__all__ = ["ScaledSVD", "column_norms", "scaled_svd", "triangular_factor"]
+__all__ = [
+    "NORM_BLOCK_ROWS",
+    "ScaledSVD",
+    "column_norms",
+    "euclidean_column_norms",
+    "scaled_svd",
+    "triangular_factor",
+]
 
 #: rows per block of the TSQR factorization
 BLOCK_ROWS = 4096
+#: rows per block of :func:`euclidean_column_norms`
+NORM_BLOCK_ROWS = 2048
 
 
 def column_norms(X: np.ndarray) -> np.ndarray:
@@ -36,9 +45,40 @@ def column_norms(X: np.ndarray) -> np.ndarray:
     array, shape (m,)
         ``D = diag(|X_j|)`` in the unit of ``X``'s columns.
     """
-    D = np.linalg.norm(X, axis=0)
+    D = euclidean_column_norms(X)
     D[D == 0] = 1.0
     return D
+
+
+def euclidean_column_norms(X: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(X, axis=0)``, bit for bit, without a temporary of ``X``'s size.
+
+    numpy sums a C-ordered matrix along axis 0 row after row, so the squares
+    of a block of rows, with the running sums as the block's first row, give
+    the same sums; other layouts go to numpy itself.
+
+    Parameters
+    ----------
+    X : array, shape (n, m)
+        A matrix.
+
+    Returns
+    -------
+    array, shape (m,)
+        Column norms (zeros stay zero).
+    """
+    n, m = X.shape if X.ndim == 2 else (0, 0)
+    if X.dtype != np.float64 or not X.flags.c_contiguous or n <= NORM_BLOCK_ROWS or m == 0:
+        return np.linalg.norm(X, axis=0)
+    buf = np.empty((NORM_BLOCK_ROWS + 1, m))
+    np.multiply(X[:NORM_BLOCK_ROWS], X[:NORM_BLOCK_ROWS], out=buf[:NORM_BLOCK_ROWS])
+    acc = np.add.reduce(buf[:NORM_BLOCK_ROWS], axis=0)
+    for a in range(NORM_BLOCK_ROWS, n, NORM_BLOCK_ROWS):
+        blk = X[a : a + NORM_BLOCK_ROWS]
+        buf[0] = acc
+        np.multiply(blk, blk, out=buf[1 : len(blk) + 1])
+        acc = np.add.reduce(buf[: len(blk) + 1], axis=0)
+    return np.sqrt(acc)
 
 
 def triangular_factor(X: np.ndarray) -> np.ndarray:
