@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -112,7 +113,9 @@ def _two_threads(fn):
 
 def run(n_postures: int | None, repeat: int, straightforward: bool) -> dict[str, float]:
     nominal, data = problem(n_postures)
-    sel = select_base(nominal, data)
+    # the selection without its evaluation at the start: identify evaluates the residuals
+    # and the Jacobian there itself, as scipy does (calbench calibrate reuses them)
+    sel = replace(select_base(nominal, data), residuals=None)
     prob = Problem(nominal, data, sel.indices)
     x0 = prob.initial()
     times: dict[str, float] = {}
