@@ -342,3 +342,24 @@ def test_blocked_column_norms_are_numpys(shape):
     assert euclidean_column_norms(X).tobytes() == np.linalg.norm(X, axis=0).tobytes()
     F = np.asfortranarray(X)
     assert euclidean_column_norms(F).tobytes() == np.linalg.norm(F, axis=0).tobytes()
+
+
+def test_calibrate_imports_no_scipy(tmp_path):
+    """`calbench calibrate` on the example (held-out file too) loads no module of scipy."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    ex = A4_EXAMPLE_DIR
+    argv = ["calbench", "calibrate", str(ex / "model.toml"), str(ex / "data.csv")]
+    argv += ["--out", str(tmp_path / "r.json"), "--holdout", str(ex / "holdout.csv"), "--quiet"]
+    code = (
+        f"import sys\nsys.argv = {argv!r}\nfrom bench.cli.main import main\nrc = main()\n"
+        "print([m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')])\n"
+        "sys.exit(rc)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
+    )
+    assert out.stdout.strip().splitlines()[-1] == "[]"
