@@ -3,7 +3,8 @@
 ``calbench study SPEC.toml --out DIR`` (:mod:`bench.cli.study`). The modules,
 in the order of the data flow:
 
-- :mod:`bench.study.spec`: the study file (``calbench-study/1``) -> :class:`StudySpec`;
+- :mod:`bench.study.spec`: the study file (``calbench-study/1``) -> :class:`StudySpec`,
+  with the settings of each kind from :mod:`bench.study.settings`;
 - :mod:`bench.study.design`: the tasks (grid or random sample, replicates) and
   their seeds, derived from the study seed and each task's coordinates;
 - :mod:`bench.study.robots`: the robots a study can use (the A4, any model TOML);
