@@ -552,3 +552,55 @@ def test_bad_data_named():
         decimate(bad, 2)
     with pytest.raises(ValueError, match="cutoff_hz"):
         antialias_lowpass(f, 100.0, 45.0)
+
+
+# ---------------------------------------------------------------- against scipy, vectorized
+
+
+@pytest.mark.parametrize(
+    ("window", "nperseg", "overlap", "detrend"),
+    [
+        (None, 256, 0.5, None),  # the default: Hann, computed in numpy
+        ("hamming", 255, 0.25, "linear"),  # odd segment: no Nyquist line
+        (("kaiser", 8.0), 300, 0.0, "constant"),
+        ("boxcar", 128, 0.75, None),
+    ],
+)
+def test_welch_spectra_equal_scipy_welch_and_csd_to_1e_12(window, nperseg, overlap, detrend):
+    """One rfft of all segments and channels, cross-spectra by einsum: scipy's numbers."""
+    rng = np.random.default_rng(7)
+    f = rng.standard_normal(6000) + 0.3  # an offset for the detrending to remove
+    y = np.vstack([np.convolve(f, [0.2, -1.0, 0.5], "same"), rng.standard_normal((4, 6000))])
+    y += np.linspace(0.0, 2.0, 6000)  # a trend
+    est = estimate_frf(f, y, 50.0, window=window, nperseg=nperseg, overlap=overlap, detrend=detrend)
+    noverlap = min(round(overlap * nperseg), nperseg - 1)
+    kw = dict(
+        fs=50.0,
+        window="hann" if window is None else window,
+        nperseg=nperseg,
+        noverlap=noverlap,
+        detrend=False if detrend is None else detrend,
+    )
+    freq, Gff = signal.welch(f, **kw)
+    _, Gyy = signal.welch(y, axis=-1, **kw)
+    _, Gfy = signal.csd(f[None], y, axis=-1, **kw)
+    np.testing.assert_array_equal(est.freq_hz, freq)
+    for ours, ref in ((est.Gff, Gff), (est.Gyy, Gyy), (est.Gfy, Gfy)):
+        np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    assert est.n_averages == (6000 - noverlap) // (nperseg - noverlap)
+
+
+def test_periodic_spectra_equal_scipy_to_1e_12():
+    """Periodic blocks (one rectangular block per period) against scipy, several outputs."""
+    rng = np.random.default_rng(8)
+    period, n_blocks = 400, 7
+    f = rng.standard_normal(period * n_blocks)
+    y = rng.standard_normal((5, period * n_blocks)) + f
+    est = estimate_frf(f, y, 100.0, period=period, lines=np.arange(1, 150))
+    kw = dict(fs=100.0, window="boxcar", nperseg=period, noverlap=0, detrend=False)
+    _, Gff = signal.welch(f, **kw)
+    _, Gyy = signal.welch(y, axis=-1, **kw)
+    _, Gfy = signal.csd(f[None], y, axis=-1, **kw)
+    for ours, ref in ((est.Gff, Gff), (est.Gyy, Gyy), (est.Gfy, Gfy)):
+        np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_allclose(est.H[:, 1:150], (Gfy / Gff)[:, 1:150], rtol=1e-12)

@@ -8,7 +8,9 @@ for a block of DFT ``X`` with ``N_w = sum(w**2)`` (the ``scipy.signal.csd``
 Periodic excitation: each whole period after the transient is one
 rectangular-window FFT block (:func:`periodic_blocks`), leakage-free on the
 DFT lines ``k fs / period`` once the transient has decayed. Random
-excitation: Welch averaging (:func:`welch_spectra`).
+excitation: Welch averaging (:func:`welch_spectra`). Either way the spectra of
+the force and of every response come from one ``rfft`` of all blocks and
+channels and one ``einsum`` for the cross-spectra (:func:`block_spectra`).
 
 Bias of random excitation (Welch) on lightly damped structures: the window
 smooths the spectra over its resolution bandwidth ``B_e`` (Hann: 1.5 fs /
@@ -36,6 +38,7 @@ from .arrays import divide, line_indices
 __all__ = [
     "ESTIMATORS",
     "EXCITED_REL_POWER",
+    "block_spectra",
     "default_nperseg",
     "density_scale",
     "excited_lines",
@@ -229,6 +232,71 @@ def default_nperseg(n: int, overlap: float) -> int:
     )
 
 
+def block_spectra(
+    blocks: np.ndarray, scale: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Averaged auto and cross spectra of force and responses from their block DFTs.
+
+    One pass over the blocks of every channel at once: the auto-spectra as
+    ``mean(re^2 + im^2)``, the cross-spectra ``E[conj(F) Y]`` as one
+    ``einsum`` over blocks (no loop over channels).
+
+    Parameters
+    ----------
+    blocks : complex array, shape (1 + n_outputs, n_blocks, n_freq)
+        DFT of each (windowed) block; row 0 the force, rows 1.. the responses.
+    scale : array, shape (n_freq,)
+        One-sided density factors (:func:`density_scale`) [1/Hz].
+
+    Returns
+    -------
+    Gff : array, shape (n_freq,)
+        [force^2/Hz].
+    Gyy : array, shape (n_outputs, n_freq)
+        [response^2/Hz].
+    Gfy : complex array, shape (n_outputs, n_freq)
+        ``E[conj(F) Y]`` [force response/Hz].
+    """
+    n_blocks = blocks.shape[1]
+    power = blocks.real**2
+    power += blocks.imag**2
+    auto = scale * (power.sum(axis=1) / n_blocks)
+    F, Y = blocks[0], blocks[1:]
+    Gfy = scale * (np.einsum("bk,obk->ok", F.conj(), Y) / n_blocks)
+    return auto[0], auto[1:], Gfy
+
+
+def _window(window: str | tuple | np.ndarray, nperseg: int) -> np.ndarray:
+    """Window samples: Hann in numpy (the default; no scipy.signal import), else scipy's."""
+    if isinstance(window, np.ndarray):
+        if window.size != nperseg:
+            raise CalibInputError(
+                f"window: expected {nperseg} samples (nperseg), got {window.size}"
+            )
+        return window
+    if window in ("hann", ("hann",)):
+        # scipy.signal.get_window("hann", n): the periodic (DFT-even) Hann window
+        return 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)
+    from scipy import signal as sps  # heavy: only for the other windows
+
+    try:
+        return sps.get_window(window, nperseg)
+    except ValueError as exc:
+        raise CalibInputError(f"window: {exc}") from None
+
+
+def _detrended(seg: np.ndarray, detrend: str | bool) -> np.ndarray:
+    """Segments (..., nperseg) with their mean or least-squares line removed (a new array)."""
+    if detrend == "constant":
+        return seg - seg.mean(axis=-1, keepdims=True)
+    if detrend == "linear":
+        n = seg.shape[-1]
+        t = np.arange(n) - (n - 1) / 2.0  # centred: the line's two terms are orthogonal
+        slope = (seg @ t) / (t @ t)
+        return seg - seg.mean(axis=-1, keepdims=True) - slope[..., None] * t
+    return np.array(seg)
+
+
 def welch_spectra(
     f: np.ndarray,
     y: np.ndarray,
@@ -240,6 +308,12 @@ def welch_spectra(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Welch-averaged auto and cross spectra of one force and several responses.
 
+    The ``scipy.signal.welch``/``csd`` estimates (``scaling="density"``,
+    ``average="mean"``, no padding), computed with one ``rfft`` of the
+    segments of every channel at once and the cross-spectra by one
+    ``einsum`` (:func:`block_spectra`); tests/test_spectral.py compares them
+    with scipy's to 1e-12.
+
     Parameters
     ----------
     f : array, shape (n_samples,)
@@ -249,11 +323,11 @@ def welch_spectra(
     fs : float
         Sampling frequency [Hz].
     window : str, tuple or array
-        ``scipy.signal.get_window`` spec or samples.
+        ``scipy.signal.get_window`` spec or ``nperseg`` samples.
     nperseg, noverlap : int
         Segment length and overlap [samples].
     detrend : {False, "constant", "linear"}
-        Segment detrending.
+        Segment detrending (before the window, as scipy).
 
     Returns
     -------
@@ -269,15 +343,16 @@ def welch_spectra(
     Raises
     ------
     CalibInputError
-        ``"window: ..."`` when scipy refuses the window.
+        ``"window: ..."`` when scipy refuses the window or it has the wrong length.
     """
-    from scipy import signal as sps  # heavy: only for random excitation
-
-    kw = dict(fs=fs, nperseg=nperseg, noverlap=noverlap, detrend=detrend, scaling="density")
-    try:
-        freq, Gff = sps.welch(f, window=window, **kw)
-        _, Gyy = sps.welch(y, window=window, axis=-1, **kw)
-        _, Gfy = sps.csd(f[None, :], y, window=window, axis=-1, **kw)
-    except ValueError as exc:
-        raise CalibInputError(f"window: {exc}") from None
-    return freq, Gff, Gyy, Gfy
+    win = _window(window, nperseg)
+    step = nperseg - noverlap
+    n_seg = welch_segments(f.size, nperseg, noverlap)
+    x = np.concatenate([f[None, :], y], axis=0)
+    seg = np.lib.stride_tricks.sliding_window_view(x, nperseg, axis=-1)[:, ::step][:, :n_seg]
+    seg = _detrended(seg, detrend)
+    seg *= win
+    blocks = np.fft.rfft(seg, axis=-1)
+    scale = density_scale(fs, nperseg, float(np.sum(win**2)))
+    Gff, Gyy, Gfy = block_spectra(blocks, scale)
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), Gff, Gyy, Gfy

@@ -38,6 +38,7 @@ from calib.validation import integer, positive, real_samples
 from .arrays import divide, line_indices, scatter_lines
 from .averaging import (
     ESTIMATORS,
+    block_spectra,
     default_nperseg,
     density_scale,
     excited_lines,
@@ -168,12 +169,9 @@ class FRFEstimate:
 
 
 def _estimate_periodic(f, y, fs, period, skip, estimator, lines) -> FRFEstimate:
-    F = periodic_blocks(f, period, skip, "force")  # (n_blocks, n_freq)
-    Y = periodic_blocks(y, period, skip, "response")  # (n_out, n_blocks, n_freq)
-    scale = density_scale(fs, period, float(period))
-    Gff = scale * np.mean(np.abs(F) ** 2, axis=0)
-    Gyy = scale * np.mean(np.abs(Y) ** 2, axis=1)
-    Gfy = scale * np.mean(np.conj(F) * Y, axis=1)
+    # force and responses in one transform: (1 + n_out, n_blocks, n_freq)
+    blocks = periodic_blocks(np.concatenate([f[None], y], axis=0), period, skip, "force")
+    Gff, Gyy, Gfy = block_spectra(blocks, density_scale(fs, period, float(period)))
     n_freq = period // 2 + 1
     idx = excited_lines(Gff, lines, n_freq)
     H, coherence = frf_from_spectra(Gff[idx], Gyy[:, idx], Gfy[:, idx], estimator)
@@ -181,7 +179,7 @@ def _estimate_periodic(f, y, fs, period, skip, estimator, lines) -> FRFEstimate:
         freq_hz=np.arange(n_freq) * fs / period,
         H=scatter_lines(H, idx, n_freq),
         coherence=scatter_lines(coherence, idx, n_freq),
-        n_averages=F.shape[0],
+        n_averages=blocks.shape[1],
         estimator=estimator,
         Gff=Gff,
         Gyy=Gyy,
