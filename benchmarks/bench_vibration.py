@@ -12,9 +12,12 @@ Run:  python benchmarks/bench_vibration.py [--repeat N]
    in the same process, interleaved test / raw. CPU time of the process
    (user + system; wall time beside it, the machine being shared) summed over
    the tests; the ratio is the median over ``--repeat`` passes.
-2. FRF estimation throughput: ``calib.frf.estimate.estimate_frf`` (periodic
-   blocks) against a straightforward ``scipy.signal.csd``/``welch`` H1 with
-   the same blocks (rectangular window, one period per segment, no overlap).
+2. FRF estimation throughput: ``calib.frf.estimate.estimate_frf`` against
+   ``scipy.signal.welch``/``csd`` vectorized over the outputs (one call each
+   for the force, the responses and the cross-spectra, then H1 and the
+   coherence) on the same data: periodic blocks (rectangular window, one
+   period per segment, no overlap) and Welch segments (Hann, 50 % overlap);
+   CPU time, interleaved, median ratio (``--frf-only`` runs only this part).
 """
 
 from __future__ import annotations
@@ -102,33 +105,58 @@ def simulation(repeat: int) -> None:
         )
 
 
-def estimation() -> None:
+def _scipy_spectra(f: np.ndarray, y: np.ndarray, **kw) -> tuple[np.ndarray, ...]:
+    """H1 and coherence from scipy's welch/csd, vectorized over the outputs (no Python loop)."""
+    _, Gff = signal.welch(f, **kw)
+    _, Gyy = signal.welch(y, axis=-1, **kw)
+    _, Gfy = signal.csd(f[None], y, axis=-1, **kw)
+    return Gfy / Gff, np.abs(Gfy) ** 2 / (Gff * Gyy)
+
+
+def estimation(repeat: int) -> None:
+    """calib.estimate_frf against scipy.signal.welch/csd on the same data, interleaved."""
     rng = np.random.default_rng(1)
     fs, period, blocks, outs = 500.0, 2000, 24, 60
     f = rng.standard_normal(period * blocks)
     y = rng.standard_normal((outs, period * blocks))
-    t0 = time.perf_counter()
-    for _ in range(3):
-        estimate_frf(f, y, fs, period=period)
-    ours = (time.perf_counter() - t0) / 3
-    t0 = time.perf_counter()
-    for _ in range(3):
-        kw = dict(fs=fs, window="boxcar", nperseg=period, noverlap=0, detrend=False)
-        _, Gff = signal.welch(f, **kw)
-        for k in range(outs):
-            _, Gfy = signal.csd(f, y[k], **kw)
-            _, Gyy = signal.welch(y[k], **kw)
-            _ = Gfy / Gff, np.abs(Gfy) ** 2 / (Gff * Gyy)
-    base = (time.perf_counter() - t0) / 3
-    print(
-        f"FRF estimation, {outs} outputs x {blocks} blocks of {period}: calib {ours * 1e3:.1f} ms, "
-        f"scipy.signal.csd loop {base * 1e3:.1f} ms: {base / ours:.1f}x"
+    cases = (
+        (
+            f"periodic blocks ({outs} outputs x {blocks} blocks of {period})",
+            dict(period=period),
+            dict(fs=fs, window="boxcar", nperseg=period, noverlap=0, detrend=False),
+        ),
+        (
+            f"Welch segments ({outs} outputs, Hann, 2048 samples, 50 % overlap)",
+            dict(nperseg=2048, overlap=0.5),
+            dict(fs=fs, window="hann", nperseg=2048, noverlap=1024, detrend=False),
+        ),
     )
+    for label, ours_kw, scipy_kw in cases:
+        estimate_frf(f, y, fs, **ours_kw)  # warm-up
+        _scipy_spectra(f, y, **scipy_kw)
+        ratios, t_ours, t_scipy = [], [], []
+        for _ in range(repeat):
+            c0 = time.process_time()
+            estimate_frf(f, y, fs, **ours_kw)
+            a = time.process_time() - c0
+            c0 = time.process_time()
+            _scipy_spectra(f, y, **scipy_kw)
+            b = time.process_time() - c0
+            ratios.append(b / a)
+            t_ours.append(a)
+            t_scipy.append(b)
+        print(
+            f"FRF estimation, {label}: calib {np.median(t_ours) * 1e3:.1f} ms, "
+            f"scipy.signal welch/csd (vectorized) {np.median(t_scipy) * 1e3:.1f} ms: "
+            f"{np.median(ratios):.1f}x (CPU, median of {repeat})"
+        )
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="passes per case (median ratio)")
+    ap.add_argument("--frf-only", action="store_true", help="only the FRF estimation part")
     args = ap.parse_args()
-    simulation(args.repeat)
-    estimation()
+    if not args.frf_only:
+        simulation(args.repeat)
+    estimation(max(args.repeat, 9))

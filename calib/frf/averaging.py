@@ -9,8 +9,8 @@ Periodic excitation: each whole period after the transient is one
 rectangular-window FFT block (:func:`periodic_blocks`), leakage-free on the
 DFT lines ``k fs / period`` once the transient has decayed. Random
 excitation: Welch averaging (:func:`welch_spectra`). Either way the spectra of
-the force and of every response come from one ``rfft`` of all blocks and
-channels and one ``einsum`` for the cross-spectra (:func:`block_spectra`).
+the responses come from one ``rfft`` of all blocks and channels (one more for
+the force) and the sums over blocks from ``einsum`` (:func:`block_spectra`).
 
 Bias of random excitation (Welch) on lightly damped structures: the window
 smooths the spectra over its resolution bandwidth ``B_e`` (Hann: 1.5 fs /
@@ -233,18 +233,20 @@ def default_nperseg(n: int, overlap: float) -> int:
 
 
 def block_spectra(
-    blocks: np.ndarray, scale: np.ndarray
+    F: np.ndarray, Y: np.ndarray, scale: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Averaged auto and cross spectra of force and responses from their block DFTs.
 
-    One pass over the blocks of every channel at once: the auto-spectra as
-    ``mean(re^2 + im^2)``, the cross-spectra ``E[conj(F) Y]`` as one
-    ``einsum`` over blocks (no loop over channels).
+    Sums over blocks of every channel at once by ``einsum`` (no loop over
+    channels, no temporaries the size of the blocks): the auto-spectra as
+    ``mean(re^2 + im^2)``, the cross-spectra as ``E[conj(F) Y]``.
 
     Parameters
     ----------
-    blocks : complex array, shape (1 + n_outputs, n_blocks, n_freq)
-        DFT of each (windowed) block; row 0 the force, rows 1.. the responses.
+    F : complex array, shape (n_blocks, n_freq)
+        DFT of each (windowed) block of the force.
+    Y : complex array, shape (n_outputs, n_blocks, n_freq)
+        The same blocks of the responses.
     scale : array, shape (n_freq,)
         One-sided density factors (:func:`density_scale`) [1/Hz].
 
@@ -257,13 +259,11 @@ def block_spectra(
     Gfy : complex array, shape (n_outputs, n_freq)
         ``E[conj(F) Y]`` [force response/Hz].
     """
-    n_blocks = blocks.shape[1]
-    power = blocks.real**2
-    power += blocks.imag**2
-    auto = scale * (power.sum(axis=1) / n_blocks)
-    F, Y = blocks[0], blocks[1:]
-    Gfy = scale * (np.einsum("bk,obk->ok", F.conj(), Y) / n_blocks)
-    return auto[0], auto[1:], Gfy
+    w = scale / F.shape[0]
+    Gff = w * (np.einsum("bk,bk->k", F.real, F.real) + np.einsum("bk,bk->k", F.imag, F.imag))
+    Gyy = w * (np.einsum("obk,obk->ok", Y.real, Y.real) + np.einsum("obk,obk->ok", Y.imag, Y.imag))
+    Gfy = w * np.einsum("bk,obk->ok", F.conj(), Y)
+    return Gff, Gyy, Gfy
 
 
 def _window(window: str | tuple | np.ndarray, nperseg: int) -> np.ndarray:
@@ -310,9 +310,9 @@ def welch_spectra(
 
     The ``scipy.signal.welch``/``csd`` estimates (``scaling="density"``,
     ``average="mean"``, no padding), computed with one ``rfft`` of the
-    segments of every channel at once and the cross-spectra by one
-    ``einsum`` (:func:`block_spectra`); tests/test_spectral.py compares them
-    with scipy's to 1e-12.
+    segments of all responses at once (one of the force) and the sums over
+    segments by ``einsum`` (:func:`block_spectra`); tests/test_spectral.py
+    compares them with scipy's to 1e-12.
 
     Parameters
     ----------
@@ -348,11 +348,13 @@ def welch_spectra(
     win = _window(window, nperseg)
     step = nperseg - noverlap
     n_seg = welch_segments(f.size, nperseg, noverlap)
-    x = np.concatenate([f[None, :], y], axis=0)
-    seg = np.lib.stride_tricks.sliding_window_view(x, nperseg, axis=-1)[:, ::step][:, :n_seg]
-    seg = _detrended(seg, detrend)
-    seg *= win
-    blocks = np.fft.rfft(seg, axis=-1)
+
+    def blocks(x: np.ndarray) -> np.ndarray:
+        seg = np.lib.stride_tricks.sliding_window_view(x, nperseg, axis=-1)
+        seg = _detrended(seg[..., ::step, :][..., :n_seg, :], detrend)
+        seg *= win
+        return np.fft.rfft(seg, axis=-1)
+
     scale = density_scale(fs, nperseg, float(np.sum(win**2)))
-    Gff, Gyy, Gfy = block_spectra(blocks, scale)
+    Gff, Gyy, Gfy = block_spectra(blocks(f), blocks(y), scale)
     return np.fft.rfftfreq(nperseg, 1.0 / fs), Gff, Gyy, Gfy

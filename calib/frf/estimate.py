@@ -54,10 +54,20 @@ ROBUST = "robust"
 """Estimator name of a realization-averaged FRF (:mod:`calib.frf.robust`)."""
 
 
+def _samples(x: object, name: str) -> np.ndarray:
+    """:func:`calib.validation.real_samples` without its copy of float input (read only here)."""
+    arr = np.asarray(x)
+    if arr.dtype != np.float64:
+        return real_samples(arr, name)
+    if not np.all(np.isfinite(arr)):
+        return real_samples(arr, name)  # names the NaN or inf samples
+    return arr
+
+
 def _signals(force, response) -> tuple[np.ndarray, np.ndarray]:
     """Validate one record: force (n,), response (n_outputs, n) or (n,)."""
-    f = real_samples(force, "force")
-    y = real_samples(response, "response")
+    f = _samples(force, "force")
+    y = _samples(response, "response")
     if f.ndim != 1:
         raise CalibInputError(f"force: expected shape (n_samples,), got {f.shape}")
     if y.ndim == 1:
@@ -169,9 +179,9 @@ class FRFEstimate:
 
 
 def _estimate_periodic(f, y, fs, period, skip, estimator, lines) -> FRFEstimate:
-    # force and responses in one transform: (1 + n_out, n_blocks, n_freq)
-    blocks = periodic_blocks(np.concatenate([f[None], y], axis=0), period, skip, "force")
-    Gff, Gyy, Gfy = block_spectra(blocks, density_scale(fs, period, float(period)))
+    F = periodic_blocks(f, period, skip, "force")  # (n_blocks, n_freq)
+    Y = periodic_blocks(y, period, skip, "response")  # (n_out, n_blocks, n_freq)
+    Gff, Gyy, Gfy = block_spectra(F, Y, density_scale(fs, period, float(period)))
     n_freq = period // 2 + 1
     idx = excited_lines(Gff, lines, n_freq)
     H, coherence = frf_from_spectra(Gff[idx], Gyy[:, idx], Gfy[:, idx], estimator)
@@ -179,7 +189,7 @@ def _estimate_periodic(f, y, fs, period, skip, estimator, lines) -> FRFEstimate:
         freq_hz=np.arange(n_freq) * fs / period,
         H=scatter_lines(H, idx, n_freq),
         coherence=scatter_lines(coherence, idx, n_freq),
-        n_averages=blocks.shape[1],
+        n_averages=F.shape[0],
         estimator=estimator,
         Gff=Gff,
         Gyy=Gyy,
