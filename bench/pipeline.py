@@ -28,7 +28,6 @@ the FRF files and ``modal.json`` from where they were written.
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -47,6 +46,7 @@ from bench.report.run_summary import (
     static_json,
 )
 from bench.report.run_text import HOLDOUT_RATIO_LIMIT
+from bench.stages import StageClock, StageTime
 from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 from bench.static.records import StaticCampaign, load_static_campaign
 from bench.vibration.campaign import write_modal_outputs
@@ -129,6 +129,8 @@ class RunResult:
     wall_time_s : float
     record : dict
         The ``calbench-run/1`` record written to ``summary.json``.
+    stages : tuple of StageTime
+        CPU and wall time of each stage (also in ``timing.json``).
     """
 
     seed: int
@@ -142,6 +144,7 @@ class RunResult:
     history: HistoryEntry | None
     wall_time_s: float
     record: Mapping[str, Any] = field(repr=False, default_factory=dict)
+    stages: tuple[StageTime, ...] = ()
 
     @property
     def explained_median(self) -> float:
@@ -243,7 +246,8 @@ def run_all(
         Static plan postures of the vibration tests (default the thesis' twelve);
         fewer, with a shorter ``exc``, for a quick run.
     progress : callable, optional
-        Called with one line of text per stage.
+        Called with one line of text as each stage starts and one with its
+        CPU and wall time as it ends (:class:`bench.stages.StageClock`).
 
     Returns
     -------
@@ -256,100 +260,113 @@ def run_all(
         ``static_estimates`` (a1, b2 with each run's truth), ``thesis``,
         ``report_limits``, ``decomposition`` (with each rms |z|'s honest range,
         :func:`bench.report.run_summary.z_rms_range`), ``modal`` (:meth:`ModalRecord.to_json`),
-        ``modal_checks``, ``history`` (with a store); the wall time goes to
-        ``timing.json``.
+        ``modal_checks``, ``history`` (with a store); the wall and CPU time,
+        per stage too, go to ``timing.json``.
     """
     say = progress or (lambda m: None)
     out = Path(out_dir)
     (out / "vibration").mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    clock = StageClock(say)
     exc = exc or Excitation(period_s=4.0, n_periods=3, n_realizations=4)
     say("static campaign")
-    static = _static_stage(out, seed, resume, say)
+    with clock.stage("static campaign"):
+        static = _static_stage(out, seed, resume, say)
     truth, final = static.truth, static.final_model
     rng = np.random.default_rng(seed + 1)
     names = tuple(dict.fromkeys(SELECTION + REDUNDANT))
     common = dict(names=names, folder=out / "vibration", resume=resume, seed=seed)
-    data = vibration_session(
-        truth,
-        final,
-        postures,
-        exc,
-        rng,
-        compliance=A4_VIBRATION_COMPLIANCE,
-        tag="posture",
-        with_truth=True,
-        progress=lambda m: say(f"vibration {m}"),
-        **common,
-    )
+    with clock.stage(f"vibration, {len(postures)} postures"):
+        data = vibration_session(
+            truth,
+            final,
+            postures,
+            exc,
+            rng,
+            compliance=A4_VIBRATION_COMPLIANCE,
+            tag="posture",
+            with_truth=True,
+            progress=lambda m: say(f"vibration {m}"),
+            **common,
+        )
     short = replace(exc, period_s=2.0, n_periods=2, n_realizations=3)
-    exact_data = vibration_session(
-        truth,
-        final,
-        postures,
-        short,
-        rng,
-        compliance=_selected_only_compliance(),
-        servo=_BRAKES,
-        tag="selected-only",
-        with_truth=True,
-        progress=lambda m: say(f"vibration {m}, compliance only in {', '.join(SELECTION)}"),
-        **common,
-    )
+    only_in = ", ".join(SELECTION)
+    with clock.stage(f"vibration, compliance only in {only_in}"):
+        exact_data = vibration_session(
+            truth,
+            final,
+            postures,
+            short,
+            rng,
+            compliance=_selected_only_compliance(),
+            servo=_BRAKES,
+            tag="selected-only",
+            with_truth=True,
+            progress=lambda m: say(f"vibration {m}, compliance only in {only_in}"),
+            **common,
+        )
     say("decomposition")
-    sel, red, only = (
-        decompose_session(data, SELECTION),
-        decompose_session(data, REDUNDANT),
-        decompose_session(exact_data, SELECTION),
-    )
-    figures = {
-        "fig311": spectra_figure(
-            sel,
-            out / "spectra-a2-b2-c2.png",
-            "Parameter vibration spectra (cf. thesis Figure 3.11)",
-            final,
-        ),
-        "fig313": spectra_figure(
-            red,
-            out / "spectra-with-theta01.png",
-            "With theta01 added (cf. thesis Figure 3.13)",
-            final,
-        ),
-        "fig_x": spectra_figure(
-            only,
-            out / "spectra-selected-only.png",
-            "Compliance only in a2, b2, c2: estimate against truth",
-            final,
-        ),
-    }
+    with clock.stage("decomposition"):
+        sel, red, only = (
+            decompose_session(data, SELECTION),
+            decompose_session(data, REDUNDANT),
+            decompose_session(exact_data, SELECTION),
+        )
+    with clock.stage("spectra figures"):
+        figures = {
+            "fig311": spectra_figure(
+                sel,
+                out / "spectra-a2-b2-c2.png",
+                "Parameter vibration spectra (cf. thesis Figure 3.11)",
+                final,
+            ),
+            "fig313": spectra_figure(
+                red,
+                out / "spectra-with-theta01.png",
+                "With theta01 added (cf. thesis Figure 3.13)",
+                final,
+            ),
+            "fig_x": spectra_figure(
+                only,
+                out / "spectra-selected-only.png",
+                "Compliance only in a2, b2, c2: estimate against truth",
+                final,
+            ),
+        }
     say("modal test")
-    modal = _modal_stage(out / "modal.json", truth, seed, exc, resume)
+    with clock.stage("modal test"):
+        modal = _modal_stage(out / "modal.json", truth, seed, exc, resume)
     entry = None
     if history is not None:
-        raw = [frf_path(out / "vibration", "posture", k) for k in postures]
-        entry = _record_history(history, final, static.final_record, sel, seed, raw)
-    write_tables(out, final, static.final_record, sel)
-    summary = {
-        "format": "calbench-run/1",
-        "code_version": code_version(),
-        "seed": seed,
-        "thesis": THESIS,
-        "report_limits": {"holdout_over_floor": HOLDOUT_RATIO_LIMIT},
-        **static_json(static),
-        "static_estimates": static_estimates(static, out),
-        "decomposition": decomposition_json(
-            sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
-        ),
-        "modal": modal.to_json(),
-        "modal_checks": modal_checks(modal),
-    }
-    if entry is not None:
-        summary["history"] = entry.to_json()
-    write_json(summary, out / "summary.json")
-    write_report(out, summary, figures, data[0])
+        with clock.stage("history store"):
+            raw = [frf_path(out / "vibration", "posture", k) for k in postures]
+            entry = _record_history(history, final, static.final_record, sel, seed, raw)
+    with clock.stage("tables, summary and report"):
+        write_tables(out, final, static.final_record, sel)
+        summary = {
+            "format": "calbench-run/1",
+            "code_version": code_version(),
+            "seed": seed,
+            "thesis": THESIS,
+            "report_limits": {"holdout_over_floor": HOLDOUT_RATIO_LIMIT},
+            **static_json(static),
+            "static_estimates": static_estimates(static, out),
+            "decomposition": decomposition_json(
+                sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
+            ),
+            "modal": modal.to_json(),
+            "modal_checks": modal_checks(modal),
+        }
+        if entry is not None:
+            summary["history"] = entry.to_json()
+        write_json(summary, out / "summary.json")
+        write_report(out, summary, figures, data[0])
     # run metadata apart, so that every other file repeats byte for byte for a seed
-    wall_time_s = time.perf_counter() - t0
-    write_json({"format": "calbench-timing/1", "total_s": wall_time_s}, out / "timing.json")
+    timing = clock.to_json()
+    say(
+        f"total: {timing['cpu_s']:.1f} s CPU (of which MuJoCo rollout "
+        f"{timing['rollout_cpu_s']:.1f} s), {timing['total_s']:.1f} s wall"
+    )
+    write_json(timing, out / "timing.json")
     return RunResult(
         seed,
         static,
@@ -360,8 +377,9 @@ def run_all(
         only,
         modal,
         entry,
-        wall_time_s,
+        timing["total_s"],
         summary,
+        tuple(clock.stages),
     )
 
 

@@ -18,6 +18,7 @@ rate ``min(zeta omega)`` of the linearized model (docs/facts.md).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -42,9 +43,27 @@ __all__ = [
     "exact_inertance",
     "linear_model",
     "rig_geometry",
+    "rollout_cpu_s",
     "run_test",
     "slowest_decay",
 ]
+
+#: process CPU seconds spent in ``rollout`` by :func:`run_test` so far (one cell: no global)
+_ROLLOUT_CPU_S = [0.0]
+
+
+def rollout_cpu_s() -> float:
+    """CPU time spent inside MuJoCo's ``rollout`` by every :func:`run_test` of the process [s].
+
+    The simulation floor of a job: :class:`bench.stages.StageClock` reports the
+    difference over each stage.
+
+    Returns
+    -------
+    float
+        Process CPU seconds (user + system), accumulated since import.
+    """
+    return _ROLLOUT_CPU_S[0]
 
 
 @dataclass(frozen=True)
@@ -412,7 +431,9 @@ def run_test(
         progress(f"rollout: {exc.n_realizations} x {n_per * P_sim} steps")
     state0 = _state(rig)
     data = [mujoco.MjData(m)]
+    c0 = time.process_time()
     states, sens = rollout.rollout(m, data, np.tile(state0, (exc.n_realizations, 1)), ctrl)
+    _ROLLOUT_CPU_S[0] += time.process_time() - c0
     check_finite_state("shaker test rollout", states, sens)
     # sensordata at step k is for the state after step k; that is what the analyser samples
     force = rig.force_sign * sens[:, :, rig.force_row]
