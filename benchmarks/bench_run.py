@@ -18,8 +18,10 @@ same process) is the figure that is comparable between runs. With
 ``--baseline SRC`` (another source tree, e.g. ``git worktree add /tmp/base
 f5073ef``) each repeat also runs that tree's ``calbench run`` right after
 this one's, and the ratio of the two CPU times is reported (median over
-repeats). ``--write`` saves the medians as JSON (the README's figures are
-checked against it by tests/test_stages.py).
+repeats); ``--keep DIR`` keeps the folders (``DIR/this-K``,
+``DIR/baseline-K``) for ``tools/compare_runs.py``. ``--write`` saves the
+medians as JSON (the README's figures are checked against it by
+tests/test_stages.py).
 """
 
 from __future__ import annotations
@@ -46,20 +48,28 @@ def _child_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def run_once(src: Path, out: Path) -> dict:
-    """One whole-process ``calbench run`` of the tree ``src`` into ``out``."""
+def run_once(src: Path, work: Path, keep: Path) -> dict:
+    """One whole-process ``calbench run`` of the tree ``src`` in ``work/run``, moved to ``keep``.
+
+    Every tree runs in the same folder: the history store records the absolute
+    paths of the raw files and summary.json the store's, so that two trees'
+    folders can then be compared byte for byte (tools/compare_runs.py).
+    """
     env = dict(os.environ, PYTHONPATH=str(src))
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    out = work / "run"
+    shutil.rmtree(out, ignore_errors=True)
     c0, w0 = _child_cpu(), time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "bench", "run", "--out", str(out), "--quiet"],
         check=True,
         env=env,
-        cwd=out.parent,
         stdout=subprocess.DEVNULL,
     )
     cpu, wall = _child_cpu() - c0, time.perf_counter() - w0
     timing = json.loads((out / "timing.json").read_text())
+    shutil.rmtree(keep, ignore_errors=True)
+    out.rename(keep)
     return {"process_cpu_s": cpu, "process_wall_s": wall, "timing": timing}
 
 
@@ -93,9 +103,9 @@ def main() -> None:
     load = []
     for k in range(args.repeat):
         load.append(os.getloadavg()[0])
-        ours.append(run_once(ROOT, work / f"run-{k}"))
+        ours.append(run_once(ROOT, work, work / f"this-{k}"))
         if args.baseline is not None:
-            base.append(run_once(args.baseline.resolve(), work / f"baseline-{k}"))
+            base.append(run_once(args.baseline.resolve(), work, work / f"baseline-{k}"))
         load.append(os.getloadavg()[0])
     stages = _median_stages(ours)
     cpu = float(np.median([r["process_cpu_s"] for r in ours]))

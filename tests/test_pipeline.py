@@ -27,13 +27,62 @@ QUICK = Excitation(period_s=2.0, n_periods=2, n_realizations=2)
 FLOAT = r"[-+]?\d+(?:\.\d+)?"
 
 
+#: what the quick run said on its progress printer
+PROGRESS: list[str] = []
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     s = run_all(
-        out / "run", seed=3, exc=QUICK, postures=(5, 17, 29), history=out / "history.sqlite"
+        out / "run",
+        seed=3,
+        exc=QUICK,
+        postures=(5, 17, 29),
+        history=out / "history.sqlite",
+        progress=PROGRESS.append,
     ).to_json()
     return out / "run", s
+
+
+def test_run_reports_the_cpu_time_of_each_stage(quick_run):
+    """timing.json and the progress printer: every stage with its CPU, rollout and wall time."""
+    out, _ = quick_run
+    t = json.loads((out / "timing.json").read_text())
+    names = [s["name"] for s in t["stages"]]
+    assert names == [
+        "static campaign",
+        "vibration, 3 postures",
+        "vibration, compliance only in a2, b2, c2",
+        "decomposition",
+        "spectra figures",
+        "modal test",
+        "history store",
+        "tables, summary and report",
+    ]
+    by = {s["name"]: s for s in t["stages"]}
+    simulated = ("vibration, 3 postures", "vibration, compliance only in a2, b2, c2", "modal test")
+    for s in t["stages"]:
+        assert 0 <= s["rollout_cpu_s"] <= s["cpu_s"] and s["wall_s"] > 0
+        assert (s["rollout_cpu_s"] > 0) == (s["name"] in simulated), s
+    # the static lab's MuJoCo is no rollout; most of a shaker test is
+    assert by["vibration, 3 postures"]["rollout_cpu_s"] > 0.5 * by["vibration, 3 postures"]["cpu_s"]
+    assert t["rollout_cpu_s"] == pytest.approx(sum(s["rollout_cpu_s"] for s in t["stages"]))
+    assert sum(s["cpu_s"] for s in t["stages"]) <= t["cpu_s"]
+    assert sum(s["wall_s"] for s in t["stages"]) <= t["total_s"]
+    # each stage's line on the progress printer, in order, with the numbers of timing.json
+    lines = [m for m in PROGRESS if " s CPU" in m]
+    expected = [
+        f"{s['name']}: {s['cpu_s']:.1f} s CPU"
+        + (f" (of which MuJoCo rollout {s['rollout_cpu_s']:.1f} s)" if s["rollout_cpu_s"] else "")
+        + f", {s['wall_s']:.1f} s wall"
+        for s in t["stages"]
+    ]
+    assert lines[:-1] == expected
+    assert lines[-1] == (
+        f"total: {t['cpu_s']:.1f} s CPU (of which MuJoCo rollout {t['rollout_cpu_s']:.1f} s), "
+        f"{t['total_s']:.1f} s wall"
+    )
 
 
 def test_run_writes_report_summary_tables_and_history(quick_run):
