@@ -269,97 +269,97 @@ def run_all(
     clock = StageClock(say)
     exc = exc or Excitation(period_s=4.0, n_periods=3, n_realizations=4)
     say("static campaign")
-    with clock.stage("static campaign"):
-        static = _static_stage(out, seed, resume, say)
+    clock.begin("static campaign")
+    static = _static_stage(out, seed, resume, say)
     truth, final = static.truth, static.final_model
     rng = np.random.default_rng(seed + 1)
     names = tuple(dict.fromkeys(SELECTION + REDUNDANT))
     common = dict(names=names, folder=out / "vibration", resume=resume, seed=seed)
-    with clock.stage(f"vibration, {len(postures)} postures"):
-        data = vibration_session(
-            truth,
-            final,
-            postures,
-            exc,
-            rng,
-            compliance=A4_VIBRATION_COMPLIANCE,
-            tag="posture",
-            with_truth=True,
-            progress=lambda m: say(f"vibration {m}"),
-            **common,
-        )
+    clock.begin(f"vibration, {len(postures)} postures")
+    data = vibration_session(
+        truth,
+        final,
+        postures,
+        exc,
+        rng,
+        compliance=A4_VIBRATION_COMPLIANCE,
+        tag="posture",
+        with_truth=True,
+        progress=lambda m: say(f"vibration {m}"),
+        **common,
+    )
     short = replace(exc, period_s=2.0, n_periods=2, n_realizations=3)
-    only_in = ", ".join(SELECTION)
-    with clock.stage(f"vibration, compliance only in {only_in}"):
-        exact_data = vibration_session(
-            truth,
-            final,
-            postures,
-            short,
-            rng,
-            compliance=_selected_only_compliance(),
-            servo=_BRAKES,
-            tag="selected-only",
-            with_truth=True,
-            progress=lambda m: say(f"vibration {m}, compliance only in {only_in}"),
-            **common,
-        )
+    clock.begin(f"vibration, compliance only in {', '.join(SELECTION)}")
+    exact_data = vibration_session(
+        truth,
+        final,
+        postures,
+        short,
+        rng,
+        compliance=_selected_only_compliance(),
+        servo=_BRAKES,
+        tag="selected-only",
+        with_truth=True,
+        progress=lambda m: say(f"vibration {m}, compliance only in {', '.join(SELECTION)}"),
+        **common,
+    )
     say("decomposition")
-    with clock.stage("decomposition"):
-        sel, red, only = (
-            decompose_session(data, SELECTION),
-            decompose_session(data, REDUNDANT),
-            decompose_session(exact_data, SELECTION),
-        )
-    with clock.stage("spectra figures"):
-        figures = {
-            "fig311": spectra_figure(
-                sel,
-                out / "spectra-a2-b2-c2.png",
-                "Parameter vibration spectra (cf. thesis Figure 3.11)",
-                final,
-            ),
-            "fig313": spectra_figure(
-                red,
-                out / "spectra-with-theta01.png",
-                "With theta01 added (cf. thesis Figure 3.13)",
-                final,
-            ),
-            "fig_x": spectra_figure(
-                only,
-                out / "spectra-selected-only.png",
-                "Compliance only in a2, b2, c2: estimate against truth",
-                final,
-            ),
-        }
+    clock.begin("decomposition")
+    sel, red, only = (
+        decompose_session(data, SELECTION),
+        decompose_session(data, REDUNDANT),
+        decompose_session(exact_data, SELECTION),
+    )
+    clock.begin("spectra figures")
+    figures = {
+        "fig311": spectra_figure(
+            sel,
+            out / "spectra-a2-b2-c2.png",
+            "Parameter vibration spectra (cf. thesis Figure 3.11)",
+            final,
+        ),
+        "fig313": spectra_figure(
+            red,
+            out / "spectra-with-theta01.png",
+            "With theta01 added (cf. thesis Figure 3.13)",
+            final,
+        ),
+        "fig_x": spectra_figure(
+            only,
+            out / "spectra-selected-only.png",
+            "Compliance only in a2, b2, c2: estimate against truth",
+            final,
+        ),
+    }
     say("modal test")
-    with clock.stage("modal test"):
-        modal = _modal_stage(out / "modal.json", truth, seed, exc, resume)
+    clock.begin("modal test")
+    modal = _modal_stage(out / "modal.json", truth, seed, exc, resume)
     entry = None
     if history is not None:
-        with clock.stage("history store"):
-            raw = [frf_path(out / "vibration", "posture", k) for k in postures]
-            entry = _record_history(history, final, static.final_record, sel, seed, raw)
-    with clock.stage("tables, summary and report"):
-        write_tables(out, final, static.final_record, sel)
-        summary = {
-            "format": "calbench-run/1",
-            "code_version": code_version(),
-            "seed": seed,
-            "thesis": THESIS,
-            "report_limits": {"holdout_over_floor": HOLDOUT_RATIO_LIMIT},
-            **static_json(static),
-            "static_estimates": static_estimates(static, out),
-            "decomposition": decomposition_json(
-                sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
-            ),
-            "modal": modal.to_json(),
-            "modal_checks": modal_checks(modal),
-        }
-        if entry is not None:
-            summary["history"] = entry.to_json()
-        write_json(summary, out / "summary.json")
-        write_report(out, summary, figures, data[0])
+        clock.begin("history store")
+        raw = [frf_path(out / "vibration", "posture", k) for k in postures]
+        entry = _record_history(history, final, static.final_record, sel, seed, raw)
+    clock.begin("tables, summary and report")
+    write_tables(out, final, static.final_record, sel)
+    summary = {
+        "format": "calbench-run/1",
+        "code_version": code_version(),
+        "seed": seed,
+        "thesis": THESIS,
+        "report_limits": {"holdout_over_floor": HOLDOUT_RATIO_LIMIT},
+        **static_json(static),
+        "static_estimates": static_estimates(static, out),
+        "decomposition": decomposition_json(
+            sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
+        ),
+        "modal": modal.to_json(),
+        "modal_checks": modal_checks(modal),
+    }
+    if entry is not None:
+        summary["history"] = entry.to_json()
+    write_json(summary, out / "summary.json")
+    write_report(out, summary, figures, data[0])
+    clock.end()
     # run metadata apart, so that every other file repeats byte for byte for a seed
     timing = clock.to_json()
     say(
@@ -367,6 +367,7 @@ def run_all(
         f"{timing['rollout_cpu_s']:.1f} s), {timing['total_s']:.1f} s wall"
     )
     write_json(timing, out / "timing.json")
+    wall_time_s = timing["total_s"]
     return RunResult(
         seed,
         static,
@@ -377,7 +378,7 @@ def run_all(
         only,
         modal,
         entry,
-        timing["total_s"],
+        wall_time_s,
         summary,
         tuple(clock.stages),
     )

@@ -66,6 +66,10 @@ class StageTime:
 class StageClock:
     """Times stages one after the other and reports each as it ends.
 
+    ``begin(name)`` ends the stage before it, so that a job marks where each
+    stage starts with one line (``end()`` after the last); ``with
+    clock.stage(name):`` times a block.
+
     Attributes
     ----------
     say : callable
@@ -79,6 +83,30 @@ class StageClock:
     _start: tuple[float, float] = field(
         default_factory=lambda: (time.process_time(), time.perf_counter())
     )
+    _open: tuple[str, float, float, float] | None = None
+
+    def begin(self, name: str) -> None:
+        """End the open stage (:meth:`end`) and start stage ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Label of the stage (the progress line and ``timing.json``).
+        """
+        self.end()
+        self._open = (name, time.process_time(), time.perf_counter(), _rollout_cpu_s())
+
+    def end(self) -> None:
+        """End the open stage, if any: record it and say its :meth:`StageTime.text`."""
+        if self._open is None:
+            return
+        name, c0, w0, r0 = self._open
+        self._open = None
+        st = StageTime(
+            name, time.process_time() - c0, time.perf_counter() - w0, _rollout_cpu_s() - r0
+        )
+        self.stages.append(st)
+        self.say(st.text())
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
@@ -89,18 +117,11 @@ class StageClock:
         name : str
             Label of the stage (the progress line and ``timing.json``).
         """
-        c0, w0, r0 = time.process_time(), time.perf_counter(), _rollout_cpu_s()
+        self.begin(name)
         try:
             yield
         finally:
-            st = StageTime(
-                name,
-                time.process_time() - c0,
-                time.perf_counter() - w0,
-                _rollout_cpu_s() - r0,
-            )
-            self.stages.append(st)
-            self.say(st.text())
+            self.end()
 
     @property
     def cpu_s(self) -> float:

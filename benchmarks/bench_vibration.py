@@ -17,14 +17,18 @@ Run:  python benchmarks/bench_vibration.py [--repeat N]
    for the force, the responses and the cross-spectra, then H1 and the
    coherence) on the same data: periodic blocks (rectangular window, one
    period per segment, no overlap) and Welch segments (Hann, 50 % overlap);
-   CPU time, interleaved, median ratio (``--frf-only`` runs only this part).
+   CPU time, interleaved, median ratio (``--frf-only`` runs only this part,
+   ``--write-frf JSON`` saves it: docs/speed/frf.json, which the README's
+   sentence is checked against by tests/test_stages.py).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -113,7 +117,7 @@ def _scipy_spectra(f: np.ndarray, y: np.ndarray, **kw) -> tuple[np.ndarray, ...]
     return Gfy / Gff, np.abs(Gfy) ** 2 / (Gff * Gyy)
 
 
-def estimation(repeat: int) -> None:
+def estimation(repeat: int) -> dict:
     """calib.estimate_frf against scipy.signal.welch/csd on the same data, interleaved."""
     rng = np.random.default_rng(1)
     fs, period, blocks, outs = 500.0, 2000, 24, 60
@@ -131,6 +135,7 @@ def estimation(repeat: int) -> None:
             dict(fs=fs, window="hann", nperseg=2048, noverlap=1024, detrend=False),
         ),
     )
+    record = {"format": "calbench-bench-frf/1", "repeat": repeat, "cases": []}
     for label, ours_kw, scipy_kw in cases:
         estimate_frf(f, y, fs, **ours_kw)  # warm-up
         _scipy_spectra(f, y, **scipy_kw)
@@ -150,13 +155,26 @@ def estimation(repeat: int) -> None:
             f"scipy.signal welch/csd (vectorized) {np.median(t_scipy) * 1e3:.1f} ms: "
             f"{np.median(ratios):.1f}x (CPU, median of {repeat})"
         )
+        record["cases"].append(
+            {
+                "case": label.split(" (")[0],
+                "calib_ms": float(np.median(t_ours) * 1e3),
+                "scipy_ms": float(np.median(t_scipy) * 1e3),
+                "ratio": float(np.median(ratios)),
+            }
+        )
+    return record
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="passes per case (median ratio)")
     ap.add_argument("--frf-only", action="store_true", help="only the FRF estimation part")
+    ap.add_argument("--write-frf", type=Path, help="write the FRF estimation figures (JSON)")
     args = ap.parse_args()
     if not args.frf_only:
         simulation(args.repeat)
-    estimation(max(args.repeat, 9))
+    frf = estimation(max(args.repeat, 9))
+    if args.write_frf is not None:
+        args.write_frf.parent.mkdir(parents=True, exist_ok=True)
+        args.write_frf.write_text(json.dumps(frf, indent=2) + "\n")

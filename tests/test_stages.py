@@ -96,3 +96,35 @@ def test_readme_states_the_measured_stage_costs():
     # the quick-start sentence quotes the same measurement
     m = re.search(r"`calbench run`, about (\d+) minutes? on 2 cores: (\d+) s of CPU", flat)
     assert m and int(m.group(2)) == round(rec["process_cpu_s"])
+    assert int(m.group(1)) == round(rec["process_wall_s"] / 60)
+    # docs/speed.md states the same figures
+    speed = " ".join((ROOT / "docs" / "speed.md").read_text(encoding="utf-8").split())
+    assert sentence in speed, sentence
+
+
+def test_readme_states_the_measured_frf_estimation_speed():
+    """The FRF sentence of the Benchmarks section is bench_vibration.py's --write-frf output."""
+    rec = json.loads((ROOT / "docs" / "speed" / "frf.json").read_text())
+    c = {x["case"]: x for x in rec["cases"]}
+    flat = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    text = (
+        f"{c['periodic blocks']['ratio']:.1f}x faster for periodic blocks, "
+        f"{c['Welch segments']['ratio']:.1f}x for Welch segments (Hann, 50 % overlap; CPU, "
+        f"median of {rec['repeat']}"
+    )
+    assert text in flat, text
+
+
+def test_begin_ends_the_stage_before_and_end_closes_the_last():
+    said: list[str] = []
+    clock = StageClock(said.append)
+    clock.end()  # nothing open: nothing recorded
+    clock.begin("a")
+    spent_a = _spin(0.05)
+    clock.begin("b")
+    spent_b = _spin(0.05)
+    clock.end()
+    clock.end()
+    a, b = clock.stages
+    assert [a.name, b.name] == ["a", "b"] and len(said) == 2
+    assert spent_a <= a.cpu_s <= spent_a + 0.05 and spent_b <= b.cpu_s <= spent_b + 0.05
