@@ -100,6 +100,7 @@ def test_readme_states_the_measured_stage_costs():
     # docs/speed.md states the same figures
     speed = " ".join((ROOT / "docs" / "speed.md").read_text(encoding="utf-8").split())
     assert sentence in speed, sentence
+    assert f"{ratio} its simulation floor" in speed, ratio
 
 
 def test_readme_states_the_measured_frf_estimation_speed():
