@@ -17,7 +17,7 @@ the ratio of the whole process to its own rollout time (both measured in the
 same process) is the figure that is comparable between runs. With
 ``--baseline SRC`` (another source tree, e.g. ``git worktree add /tmp/base
 f5073ef``) each repeat also runs that tree's ``calbench run`` right after
-this one's, and the ratio of the two CPU times is reported (median over
+this one's (before it in odd repeats), and the ratio of the two CPU times is reported (median over
 repeats); ``--keep DIR`` keeps the folders (``DIR/this-K``,
 ``DIR/baseline-K``) for ``tools/compare_runs.py``. ``--write`` saves the
 medians as JSON (the README's figures are checked against it by
@@ -103,8 +103,11 @@ def main() -> None:
     load = []
     for k in range(args.repeat):
         load.append(os.getloadavg()[0])
+        # alternate which tree goes first, so that a trend of the load cancels in the medians
+        if args.baseline is not None and k % 2:
+            base.append(run_once(args.baseline.resolve(), work, work / f"baseline-{k}"))
         ours.append(run_once(ROOT, work, work / f"this-{k}"))
-        if args.baseline is not None:
+        if args.baseline is not None and not k % 2:
             base.append(run_once(args.baseline.resolve(), work, work / f"baseline-{k}"))
         load.append(os.getloadavg()[0])
     stages = _median_stages(ours)
