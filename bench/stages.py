@@ -81,9 +81,9 @@ class StageClock:
     say: Callable[[str], None] = field(default=lambda msg: None)
     stages: list[StageTime] = field(default_factory=list)
     _start: tuple[float, float] = field(
-        default_factory=lambda: (time.process_time(), time.perf_counter())
+        init=False, repr=False, default_factory=lambda: (time.process_time(), time.perf_counter())
     )
-    _open: tuple[str, float, float, float] | None = None
+    _open: tuple[str, float, float, float] | None = field(init=False, repr=False, default=None)
 
     def begin(self, name: str) -> None:
         """End the open stage (:meth:`end`) and start stage ``name``.
