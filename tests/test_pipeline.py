@@ -60,13 +60,12 @@ def test_run_reports_the_cpu_time_of_each_stage(quick_run):
         "history store",
         "tables, summary and report",
     ]
-    by = {s["name"]: s for s in t["stages"]}
+    # the static lab's MuJoCo is no rollout (numba's first compile of the anti-alias FIR may
+    # fall in a vibration stage of a fresh checkout, so no share of the stage is asserted)
     simulated = ("vibration, 3 postures", "vibration, compliance only in a2, b2, c2", "modal test")
     for s in t["stages"]:
         assert 0 <= s["rollout_cpu_s"] <= s["cpu_s"] and s["wall_s"] > 0
         assert (s["rollout_cpu_s"] > 0) == (s["name"] in simulated), s
-    # the static lab's MuJoCo is no rollout; most of a shaker test is
-    assert by["vibration, 3 postures"]["rollout_cpu_s"] > 0.5 * by["vibration, 3 postures"]["cpu_s"]
     assert t["rollout_cpu_s"] == pytest.approx(sum(s["rollout_cpu_s"] for s in t["stages"]))
     assert sum(s["cpu_s"] for s in t["stages"]) <= t["cpu_s"]
     assert sum(s["wall_s"] for s in t["stages"]) <= t["total_s"]
