@@ -38,6 +38,7 @@ from calib.validation import integer, positive, real_samples
 from .arrays import divide, line_indices, scatter_lines
 from .averaging import (
     ESTIMATORS,
+    block_spectra,
     default_nperseg,
     density_scale,
     excited_lines,
@@ -53,10 +54,20 @@ ROBUST = "robust"
 """Estimator name of a realization-averaged FRF (:mod:`calib.frf.robust`)."""
 
 
+def _samples(x: object, name: str) -> np.ndarray:
+    """:func:`calib.validation.real_samples` without its copy of float input (read only here)."""
+    arr = np.asarray(x)
+    if arr.dtype != np.float64:
+        return real_samples(arr, name)
+    if not np.all(np.isfinite(arr)):
+        return real_samples(arr, name)  # names the NaN or inf samples
+    return arr
+
+
 def _signals(force, response) -> tuple[np.ndarray, np.ndarray]:
     """Validate one record: force (n,), response (n_outputs, n) or (n,)."""
-    f = real_samples(force, "force")
-    y = real_samples(response, "response")
+    f = _samples(force, "force")
+    y = _samples(response, "response")
     if f.ndim != 1:
         raise CalibInputError(f"force: expected shape (n_samples,), got {f.shape}")
     if y.ndim == 1:
@@ -170,10 +181,7 @@ class FRFEstimate:
 def _estimate_periodic(f, y, fs, period, skip, estimator, lines) -> FRFEstimate:
     F = periodic_blocks(f, period, skip, "force")  # (n_blocks, n_freq)
     Y = periodic_blocks(y, period, skip, "response")  # (n_out, n_blocks, n_freq)
-    scale = density_scale(fs, period, float(period))
-    Gff = scale * np.mean(np.abs(F) ** 2, axis=0)
-    Gyy = scale * np.mean(np.abs(Y) ** 2, axis=1)
-    Gfy = scale * np.mean(np.conj(F) * Y, axis=1)
+    Gff, Gyy, Gfy = block_spectra(F, Y, density_scale(fs, period, float(period)))
     n_freq = period // 2 + 1
     idx = excited_lines(Gff, lines, n_freq)
     H, coherence = frf_from_spectra(Gff[idx], Gyy[:, idx], Gfy[:, idx], estimator)
