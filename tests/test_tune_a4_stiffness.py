@@ -59,7 +59,7 @@ def test_check_fails_for_constants_off_the_optimum(monkeypatch):
 
 
 def test_printed_block_is_the_committed_source():
-    source = (ROOT / "bench" / "dynamics" / "spec.py").read_text(encoding="utf-8")
+    source = (ROOT / "bench" / "robot" / "compliance.py").read_text(encoding="utf-8")
     block = tuner.format_constants(A4_VIBRATION_COMPLIANCE)
     assert block in source
     assert tuner.replace_constants(source, A4_VIBRATION_COMPLIANCE) == source
@@ -103,11 +103,11 @@ def test_script_check_runs_from_the_command_line():
 
 def test_write_restores_the_committed_constants(tmp_path, monkeypatch, capsys):
     """``--write`` on a spec.py whose constants were edited brings back the tuner's output."""
-    source = (ROOT / "bench" / "dynamics" / "spec.py").read_text(encoding="utf-8")
+    source = (ROOT / "bench" / "robot" / "compliance.py").read_text(encoding="utf-8")
     edited = list(A4_VIBRATION_COMPLIANCE)
     c = edited[2]
     edited[2] = type(c)(c.slot, c.kind, c.axis, 99999.0, 1.0)
-    target = tmp_path / "spec.py"
+    target = tmp_path / "compliance.py"
     target.write_text(tuner.replace_constants(source, edited), encoding="utf-8")
     monkeypatch.setattr(tuner, "SPEC_PATH", target)
     assert tuner.main(["--write"]) == 0

@@ -54,8 +54,7 @@ from a4_stiffness_tuning import (
     tuning_problem,
 )
 
-from bench.dynamics import A4_VIBRATION_COMPLIANCE
-from bench.robot.compliance import CompliantJoint
+from bench.robot.compliance import A4_COMPLIANCE, CompliantJoint
 from calib.io import atomic_write_text
 
 __all__ = [
@@ -74,9 +73,9 @@ __all__ = [
 ]
 
 #: The file holding the committed constants.
-SPEC_PATH = Path(__file__).resolve().parents[1] / "bench" / "dynamics" / "spec.py"
+SPEC_PATH = Path(__file__).resolve().parents[1] / "bench" / "robot" / "compliance.py"
 _BLOCK = re.compile(
-    r"^A4_VIBRATION_COMPLIANCE: tuple\[CompliantJoint, \.\.\.\] = \(\n.*?^\)\n",
+    r"^A4_COMPLIANCE: tuple\[CompliantJoint, \.\.\.\] = \(\n.*?^\)\n",
     re.MULTILINE | re.DOTALL,
 )
 
@@ -98,7 +97,7 @@ def format_constants(compliance: Sequence[CompliantJoint]) -> str:
         ``A4_VIBRATION_COMPLIANCE: tuple[CompliantJoint, ...] = (`` ... ``)``,
         one joint a line, ending with a newline.
     """
-    lines = ["A4_VIBRATION_COMPLIANCE: tuple[CompliantJoint, ...] = ("]
+    lines = ["A4_COMPLIANCE: tuple[CompliantJoint, ...] = ("]
     for c in compliance:
         lines.append(
             f'    CompliantJoint({c.slot}, "{c.kind}", "{c.axis}", '
@@ -124,7 +123,7 @@ def replace_constants(source: str, compliance: Sequence[CompliantJoint]) -> str:
     """
     new, n = _BLOCK.subn(lambda _: format_constants(compliance), source)
     if n != 1:
-        raise ValueError(f"expected one A4_VIBRATION_COMPLIANCE block, found {n}")
+        raise ValueError(f"expected one A4_COMPLIANCE block, found {n}")
     return new
 
 
@@ -156,7 +155,7 @@ def check_committed(
     from scipy.optimize import least_squares
 
     problem = tuning_problem()
-    committed = A4_VIBRATION_COMPLIANCE
+    committed = A4_COMPLIANCE
     nt = len(problem.target_hz)
     x = problem.x_of(committed)
     f, strain, sag, _ = problem.analyse(x)

@@ -63,7 +63,7 @@ import mujoco
 import numpy as np
 
 from bench.robot.a4 import a4_nominal
-from bench.robot.compliance import CompliantJoint, add_compliance
+from bench.robot.compliance import A4_COMPLIANCE, CompliantJoint, add_compliance
 from bench.robot.mjcf import build_spec
 from calib.kinematics.model import RobotModel
 from calib.units import DEG, INCH
@@ -103,24 +103,7 @@ EQUILIBRIUM_KEY = "equilibrium"
 #: with its defaults (stiffness [N/m] or [N m/rad], damping [N s/m] or
 #: [N m s/rad]), in the order of the tuner's design table. The parameter
 #: each joint changes is ``CompliantJoint.parameter`` (``c1_hinge_z`` -> ``alpha1``).
-A4_VIBRATION_COMPLIANCE: tuple[CompliantJoint, ...] = (
-    CompliantJoint(1, "slide", "x", 486200.0, 93.96),
-    CompliantJoint(1, "slide", "y", 15000000.0, 95.37),
-    CompliantJoint(1, "hinge", "x", 12770.0, 2.656),
-    CompliantJoint(1, "hinge", "y", 117500.0, 4.704),
-    CompliantJoint(1, "hinge", "z", 18260.0, 6.001),
-    CompliantJoint(2, "slide", "x", 69020.0, 15.12),
-    CompliantJoint(2, "slide", "y", 2500000.0, 70.57),
-    CompliantJoint(2, "slide", "z", 5000000.0, 348.5),
-    CompliantJoint(2, "hinge", "x", 1211.0, 0.7833),
-    CompliantJoint(2, "hinge", "z", 4241.0, 1.271),
-    CompliantJoint(3, "slide", "x", 3000000.0, 13.72),
-    CompliantJoint(3, "slide", "y", 61420.0, 17.5),
-    CompliantJoint(3, "slide", "z", 169600.0, 29.85),
-    CompliantJoint(3, "hinge", "x", 7960.0, 0.08711),
-    CompliantJoint(3, "hinge", "y", 4202.0, 0.05653),
-    CompliantJoint(4, "hinge", "z", 162.2, 0.02512),
-)
+A4_VIBRATION_COMPLIANCE: tuple[CompliantJoint, ...] = A4_COMPLIANCE
 
 
 # -- servos ---------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ import numpy as np
 from calib.kinematics.transforms import euler_zyx_from_matrix, rot_x, rot_y
 
 __all__ = [
+    "A4_COMPLIANCE",
     "A4_STATIC_COMPLIANCE",
     "CompliantJoint",
     "add_compliance",
@@ -114,24 +115,32 @@ class CompliantJoint:
         return f"{_PARAM[(self.kind, self.axis)]}{self.slot}"
 
 
-#: Static compliance of the A4 (plausible values, not measured). The pedestal's
-#: lateral give, drive windup (harmonic drives), bearing tilts of the two arms
-#: and the quill's bending:
-#: a 5 lb horizontal force at the end effector moves it by a few thousandths
-#: of an inch; gravity sags it by about a thousandth (varying with the posture).
-A4_STATIC_COMPLIANCE: tuple[CompliantJoint, ...] = (
-    CompliantJoint(1, "slide", "x", 2.0e5),  # pedestal and base mounting (a1, b1)
-    CompliantJoint(1, "slide", "y", 2.0e5),
-    CompliantJoint(1, "hinge", "z", 8.0e4),  # waist drive windup (theta01)
-    CompliantJoint(1, "hinge", "x", 4.0e6),  # base bearing tilt
-    CompliantJoint(1, "hinge", "y", 4.0e6),
-    CompliantJoint(2, "hinge", "z", 4.0e4),  # elbow drive windup (theta02)
-    CompliantJoint(2, "hinge", "x", 1.5e6),  # elbow bearing tilt
-    CompliantJoint(2, "hinge", "y", 1.5e6),
-    CompliantJoint(3, "hinge", "x", 3.0e5),  # quill bending
-    CompliantJoint(3, "hinge", "y", 3.0e5),
-    CompliantJoint(4, "hinge", "z", 1.5e4),  # wrist drive windup (theta04)
+#: The one compliant A4 of both labs (static: gravity sag, run IV's load; vibration:
+#: modes, FRFs): output of the offline tuner ``tools/tune_a4_stiffness.py``
+#: (docs/a4-model.md), stiffness [N/m] or [N m/rad], damping [N s/m] or [N m s/rad],
+#: in the order of the tuner's design table. The parameter each joint changes is
+#: ``CompliantJoint.parameter`` (``c1_hinge_z`` -> ``alpha1``).
+A4_COMPLIANCE: tuple[CompliantJoint, ...] = (
+    CompliantJoint(1, "slide", "x", 486200.0, 93.96),
+    CompliantJoint(1, "slide", "y", 15000000.0, 95.37),
+    CompliantJoint(1, "hinge", "x", 12770.0, 2.656),
+    CompliantJoint(1, "hinge", "y", 117500.0, 4.704),
+    CompliantJoint(1, "hinge", "z", 18260.0, 6.001),
+    CompliantJoint(2, "slide", "x", 69020.0, 15.12),
+    CompliantJoint(2, "slide", "y", 2500000.0, 70.57),
+    CompliantJoint(2, "slide", "z", 5000000.0, 348.5),
+    CompliantJoint(2, "hinge", "x", 1211.0, 0.7833),
+    CompliantJoint(2, "hinge", "z", 4241.0, 1.271),
+    CompliantJoint(3, "slide", "x", 3000000.0, 13.72),
+    CompliantJoint(3, "slide", "y", 61420.0, 17.5),
+    CompliantJoint(3, "slide", "z", 169600.0, 29.85),
+    CompliantJoint(3, "hinge", "x", 7960.0, 0.08711),
+    CompliantJoint(3, "hinge", "y", 4202.0, 0.05653),
+    CompliantJoint(4, "hinge", "z", 162.2, 0.02512),
 )
+
+#: The static lab's compliance: the same robot as the vibration lab's (one A4).
+A4_STATIC_COMPLIANCE: tuple[CompliantJoint, ...] = A4_COMPLIANCE
 
 
 def _axis_in_body(cj: CompliantJoint, body: mujoco.MjsBody) -> np.ndarray:

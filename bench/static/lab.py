@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from bench.robot.compliance import (
-    A4_STATIC_COMPLIANCE,
+    A4_COMPLIANCE,
     CompliantJoint,
     add_compliance,
     compliant_dofs,
@@ -169,7 +169,7 @@ class StaticLab:
     cma: CMA = field(default_factory=CMA)
     servo: Servo | None = field(default_factory=Servo)
     warmup: WarmUp | None = field(default_factory=WarmUp)
-    compliance: tuple[CompliantJoint, ...] = A4_STATIC_COMPLIANCE
+    compliance: tuple[CompliantJoint, ...] = A4_COMPLIANCE
     gravity: bool = True
 
     # -- the robot's state ---------------------------------------------------------
