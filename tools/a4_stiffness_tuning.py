@@ -25,12 +25,18 @@ from bench.dynamics import (
     elastic_elements,
     modal_posture,
 )
-from bench.robot.a4 import a4_nominal
+from bench.robot.a4 import a4_nominal, a4_posture_plan
 from bench.robot.compliance import CompliantJoint
 from bench.robot.mjcf import qpos_from_theta
+from bench.static.experiments import DEFAULT_LOAD
 from calib.kinematics.model import RobotModel
 
 __all__ = [
+    "MAX_DEFLECTION",
+    "MAX_MODE_HZ",
+    "MAX_SAG",
+    "N_STARTS",
+    "StaticTerms",
     "TuningProblem",
     "TuningResult",
     "modal_strain_damping",
@@ -39,6 +45,17 @@ __all__ = [
     "tune_to_table_3_1",
     "tuning_problem",
 ]
+
+#: Default limit of the gravity sag of a CRD ball at any static posture [m] (docs/a4-model.md).
+MAX_SAG = 7.5e-3
+#: Default limit of a CRD ball's displacement under run IV's 5 lbf at the modal posture [m].
+MAX_DEFLECTION = 2.0e-3
+#: Highest natural frequency allowed [Hz]: joint springs are explicit in MuJoCo's
+#: ``implicitfast``, stable below ``1 / (pi h)`` = 637 Hz at 0.5 ms (docs/facts.md).
+MAX_MODE_HZ = 450.0
+#: Default number of least-squares starts, and residual evaluations per start.
+N_STARTS = 1
+MAX_NFEV = 400
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +75,11 @@ class TuningResult:
         Strain-energy share of the quill's lateral joint in mode 11 and of its
         longitudinal joint in mode 12 [-].
     sag : float
-        Largest gravity sag of the model's sites (linear, servos holding) [m].
+        Largest gravity sag of the model's sites over the static postures
+        (linear, servo joints held, as in the static lab) [m].
+    deflection : float
+        Largest displacement of a model site under run IV's load at the modal
+        posture (linear, servo joints held) [m].
     cost : float
         Final least-squares cost (frequency errors in units of 1 %).
     success : bool
@@ -77,6 +98,7 @@ class TuningResult:
     target_hz: np.ndarray
     dominance: np.ndarray
     sag: float
+    deflection: float
     cost: float
     success: bool
     message: str
@@ -99,6 +121,36 @@ def round_significant(x: float, digits: int = 4) -> float:
     float
     """
     return float(f"{x:.{digits - 1}e}")
+
+
+@dataclass(frozen=True, eq=False)
+class StaticTerms:
+    """The linear statics of one posture with the servo joints held (the static lab's case).
+
+    With the compliant coordinates ``q_c`` free and the chain joints held,
+    ``(diag(k) + Kb) q_c = gravity + jac_load^T force`` (first order in
+    ``q_c``; :func:`bench.robot.statics.static_equilibrium` solves the same
+    balance to convergence).
+
+    Attributes
+    ----------
+    theta : array, shape (4,)
+        Posture [rad, rad, m, rad].
+    gravity : array, shape (n_design,)
+        Gravity's generalized force on the compliant coordinates [N] or [N m].
+    Kb : array, shape (n_design, n_design)
+        Symmetrized gravity stiffness of the compliant coordinates [N/m, N m/rad ...].
+    jac_load : array, shape (3, n_design)
+        Translational Jacobian of the load point (the ``ee`` body's origin).
+    jac_sites : array, shape (n_sites, 3, n_design)
+        Translational Jacobians of the model's sites.
+    """
+
+    theta: np.ndarray
+    gravity: np.ndarray
+    Kb: np.ndarray
+    jac_load: np.ndarray
+    jac_sites: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,6 +190,10 @@ class TuningProblem:
         :data:`~bench.dynamics.QUILL_LONGITUDINAL`.
     jac : list of array, shape (3, nv)
         Translational Jacobian of each model site [m per unit coordinate].
+    statics : tuple of StaticTerms
+        The static postures: the modal posture first, then the static plan.
+    load : array, shape (3,)
+        Run IV's force at the ``ee`` body's origin, world frame [N].
     """
 
     design: tuple[JointDesign, ...]
@@ -154,6 +210,8 @@ class TuningProblem:
     lat: int
     lon: int
     jac: list
+    statics: tuple[StaticTerms, ...]
+    load: np.ndarray
 
     def analyse(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """Modes and sag with the tuned joints at log-stiffness ``x``.
@@ -170,7 +228,7 @@ class TuningProblem:
         strain : array, shape (n_elements, nv)
             Strain-energy share of each element in each mode [-].
         sag : float
-            Largest linear gravity sag of the model's sites [m].
+            Largest linear gravity sag of a model site over :attr:`statics` [m].
         k : array, shape (n_elements,)
             Element stiffnesses [N/m, N m/rad].
         """
@@ -182,11 +240,31 @@ class TuningProblem:
         f = np.sqrt(np.abs(w2)) / (2 * np.pi)
         strain = k[:, None] * V[self.dof] ** 2
         strain /= strain.sum(axis=0, keepdims=True)
-        cdof = self.dof[self.comp]
-        dq = np.zeros(self.mj_model.nv)
-        dq[cdof] = np.linalg.solve(K[np.ix_(cdof, cdof)], self.gravity[cdof])
-        sag = float(max((np.linalg.norm(jp @ dq) for jp in self.jac), default=0.0))
-        return f, strain, sag, k
+        sag, _ = self.static_response(k[self.comp])
+        return f, strain, float(np.max(sag)), k
+
+    def static_response(self, k_comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gravity sag and run IV load deflection of the sites at every static posture.
+
+        Parameters
+        ----------
+        k_comp : array, shape (n_design,)
+            Stiffness of each design joint [N/m, N m/rad].
+
+        Returns
+        -------
+        sag : array, shape (n_postures,)
+            Largest gravity displacement of a site at each posture [m].
+        deflection : array, shape (n_postures, n_sites)
+            Displacement of each site by :attr:`load` at each posture [m].
+        """
+        sag, load = [], []
+        for t in self.statics:
+            A = np.diag(k_comp) + t.Kb
+            dq = np.linalg.solve(A, np.column_stack([t.gravity, t.jac_load.T @ self.load]))
+            sag.append(np.max(np.linalg.norm(t.jac_sites @ dq[:, 0], axis=1)))
+            load.append(np.linalg.norm(t.jac_sites @ dq[:, 1], axis=1))
+        return np.array(sag), np.array(load)
 
     def x_of(self, compliance: Sequence[CompliantJoint]) -> np.ndarray:
         """Log-stiffness of the tuned joints of ``compliance`` (same joints as the design).
@@ -214,8 +292,10 @@ def tuning_problem(
     servo: ServoSettings | None = None,
     theta: np.ndarray | None = None,
     target_hz: Sequence[float] = TABLE_3_1_HZ,
+    static_postures: np.ndarray | None = None,
+    load: np.ndarray | None = None,
 ) -> TuningProblem:
-    """Set up the eigenproblem of :func:`tune_to_table_3_1`.
+    """Set up the eigenproblem and the statics of :func:`tune_to_table_3_1`.
 
     Parameters
     ----------
@@ -229,6 +309,12 @@ def tuning_problem(
         Posture [rad, rad, m, rad]; default :func:`bench.dynamics.modal_posture`.
     target_hz : sequence of float
         Target frequencies [Hz]; default Table 3.1.
+    static_postures : array, shape (m, 4), optional
+        Postures of the static constraints besides ``theta`` (which comes
+        first); default the static plan :func:`bench.robot.a4.a4_posture_plan`.
+    load : array, shape (3,), optional
+        External force at the ``ee`` body's origin [N]; default run IV's
+        (:data:`bench.static.experiments.DEFAULT_LOAD`, 5 lbf along world x).
 
     Returns
     -------
@@ -262,8 +348,64 @@ def tuning_problem(
         sid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, s.name)
         mujoco.mj_jacSite(mj_model, d, jp, None, sid)
         jac.append(jp)
+    postures = a4_posture_plan() if static_postures is None else np.asarray(static_postures)
+    statics = tuple(
+        _static_terms(mj_model, model, th, dof[comp]) for th in np.vstack([theta, postures])
+    )
+    force = np.asarray(DEFAULT_LOAD.force if load is None else load, dtype=float)
     return TuningProblem(
-        design, target, mj_model, M, Kb, gravity, elements, dof, k_fixed, comp, tuned, lat, lon, jac
+        design,
+        target,
+        mj_model,
+        M,
+        Kb,
+        gravity,
+        elements,
+        dof,
+        k_fixed,
+        comp,
+        tuned,
+        lat,
+        lon,
+        jac,
+        statics,
+        force,
+    )
+
+
+def _static_terms(
+    mj_model: mujoco.MjModel, model: RobotModel, theta: np.ndarray, cdof: np.ndarray, eps=1e-6
+) -> StaticTerms:
+    """:class:`StaticTerms` of one posture (compliant coordinates undeflected)."""
+    d = mujoco.MjData(mj_model)
+    q = qpos_from_theta(mj_model, theta)
+    cols = []
+    for k in cdof:
+        pair = []
+        for h in (eps, -eps):
+            d.qpos[:] = q
+            d.qpos[k] += h  # hinge and slide joints: qpos and qvel share the layout
+            mujoco.mj_forward(mj_model, d)
+            pair.append(d.qfrc_bias[cdof].copy())
+        cols.append((pair[0] - pair[1]) / (2 * eps))
+    Kb = np.array(cols).T
+    d.qpos[:] = q
+    mujoco.mj_forward(mj_model, d)
+    ee = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, "ee")
+    jl = np.zeros((3, mj_model.nv))
+    mujoco.mj_jacBody(mj_model, d, jl, None, ee)
+    js = []
+    for s in model.sites:
+        jp = np.zeros((3, mj_model.nv))
+        sid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, s.name)
+        mujoco.mj_jacSite(mj_model, d, jp, None, sid)
+        js.append(jp[:, cdof])
+    return StaticTerms(
+        np.asarray(theta, float),
+        -d.qfrc_bias[cdof].copy(),
+        0.5 * (Kb + Kb.T),
+        jl[:, cdof],
+        np.array(js),
     )
 
 
@@ -319,7 +461,11 @@ def modal_strain_damping(problem: TuningProblem, k_comp: np.ndarray) -> np.ndarr
 
 
 def residual_function(
-    problem: TuningProblem, max_sag: float, min_next_hz: float, min_dominance: float
+    problem: TuningProblem,
+    max_sag: float,
+    min_next_hz: float,
+    min_dominance: float,
+    max_deflection: float = np.inf,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """The least-squares residuals of :func:`tune_to_table_3_1`, in units of 1 %.
 
@@ -328,28 +474,35 @@ def residual_function(
     problem : TuningProblem
         The eigenproblem.
     max_sag : float
-        Largest allowed gravity sag of a site [m].
+        Largest allowed gravity sag of a site at each static posture [m].
     min_next_hz : float
         Lowest allowed frequency of the first mode above the targets [Hz].
     min_dominance : float
         Smallest strain-energy share of the quill joints in their modes [-].
+    max_deflection : float
+        Largest allowed displacement of a site under run IV's load at the
+        modal posture [m] (default: no limit).
 
     Returns
     -------
     callable
         ``residual(x)`` of the tuned log-stiffnesses ``x`` (n_tuned,): an
-        array (n_targets + 4,) of the frequency errors ``log(f / target)``
-        and the four soft constraints, divided by 0.01.
+        array (n_targets + 4 + n_postures,) of the frequency errors
+        ``log(f / target)``, the three modal constraints, the deflection's
+        and each static posture's sag constraint, divided by 0.01.
     """
     nt = len(problem.target_hz)
 
     def residual(x):
-        f, strain, sag, _ = problem.analyse(x)
+        f, strain, _, k = problem.analyse(x)
+        sag, deflection = problem.static_response(k[problem.comp])
         dom = np.array([strain[problem.lat, nt - 2], strain[problem.lon, nt - 1]])
         constraints = [
             *np.maximum(0.0, min_dominance - dom),
             max(0.0, np.log(min_next_hz / f[nt])),
-            max(0.0, np.log(sag / max_sag)),
+            max(0.0, np.log(f[-1] / MAX_MODE_HZ)),
+            max(0.0, np.log(np.max(deflection[0]) / max_deflection)),
+            *np.maximum(0.0, np.log(sag / max_sag)),
         ]
         return np.concatenate([np.log(f[:nt] / problem.target_hz), constraints]) / 0.01
 
@@ -363,12 +516,13 @@ def tune_to_table_3_1(
     servo: ServoSettings | None = None,
     theta: np.ndarray | None = None,
     target_hz: Sequence[float] = TABLE_3_1_HZ,
-    max_sag: float = 1.0e-3,
+    max_sag: float = MAX_SAG,
+    max_deflection: float = MAX_DEFLECTION,
     min_next_hz: float = 100.0,
     min_dominance: float = 0.6,
     tolerance: float = 0.05,
     bound_factor: float = 10.0,
-    n_starts: int = 12,
+    n_starts: int = N_STARTS,
     rng: np.random.Generator | None = None,
 ) -> TuningResult:
     """Tune the compliant joints' stiffness so that the modes match Table 3.1.
@@ -383,10 +537,14 @@ def tune_to_table_3_1(
     - ``max(0, min_dominance - share)`` for the quill's lateral joint in the
       second-highest and its longitudinal joint in the highest target mode;
     - ``max(0, log(min_next_hz / f_next))`` for the next mode;
-    - ``max(0, log(sag / max_sag))`` for the gravity sag of the model's sites
-      (servos holding, linear).
+    - ``max(0, log(deflection / max_deflection))`` for the largest
+      displacement of a site under run IV's load (5 lbf along world x at the
+      CRD) at ``theta``;
+    - ``max(0, log(sag_p / max_sag))`` for the gravity sag of the model's
+      sites at ``theta`` and at each posture ``p`` of the static plan.
 
-    The modes are those of ``M`` (``mj_fullM``) and ``K`` (springs, servo
+    Sag and deflection are the linear statics with the chain joints held,
+    as in the static lab (:class:`StaticTerms`). The modes are those of ``M`` (``mj_fullM``) and ``K`` (springs, servo
     gains, gravity stiffness) at ``theta`` with the compliant joints
     undeflected (the sag changes them by < 0.1 %; :func:`tuning_problem`).
     Starts: the design stiffnesses, then ``n_starts - 1`` log-normal
@@ -410,7 +568,10 @@ def tune_to_table_3_1(
     target_hz : sequence of float
         Default Table 3.1 [Hz].
     max_sag : float
-        Largest allowed gravity sag of a site [m].
+        Largest allowed gravity sag of a site at any static posture [m].
+    max_deflection : float
+        Largest allowed displacement of a site under run IV's load at
+        ``theta`` [m].
     min_next_hz : float
         Lowest allowed frequency of the first mode above the targets [Hz].
     min_dominance : float
@@ -436,7 +597,7 @@ def tune_to_table_3_1(
     rng = np.random.default_rng(0) if rng is None else rng
     problem = tuning_problem(model, design=design, servo=servo, theta=theta, target_hz=target_hz)
     target, nt = problem.target_hz, len(problem.target_hz)
-    residual = residual_function(problem, max_sag, min_next_hz, min_dominance)
+    residual = residual_function(problem, max_sag, min_next_hz, min_dominance, max_deflection)
     tuned, comp, lat, lon = problem.tuned, problem.comp, problem.lat, problem.lon
 
     x_design = np.log(problem.k_fixed[tuned])
@@ -445,12 +606,13 @@ def tune_to_table_3_1(
     for i in range(n_starts):
         x0 = x_design if i == 0 else x_design + rng.normal(0.0, 0.7, len(tuned))
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
-        sol = least_squares(residual, x0, bounds=(lo, hi), method="trf", max_nfev=400)
+        sol = least_squares(residual, x0, bounds=(lo, hi), method="trf", max_nfev=MAX_NFEV)
         nfev += sol.nfev
         if best is None or sol.cost < best.cost:
             best = sol
     assert best is not None, "n_starts must be >= 1"
     f, strain, sag, k = problem.analyse(best.x)
+    deflection = float(np.max(problem.static_response(k[comp])[1][0]))
     k_comp = np.array([round_significant(k[e]) for e in comp])
     c_comp = modal_strain_damping(problem, k_comp)
     tuned_joints = tuple(
@@ -464,6 +626,9 @@ def tune_to_table_3_1(
         "quill dominance": bool(np.all(dominance >= min_dominance - 0.02)),
         f"next mode above {min_next_hz:g} Hz": bool(f[nt] >= 0.98 * min_next_hz),
         f"sag below {1e3 * max_sag:g} mm": bool(sag <= 1.05 * max_sag),
+        f"run IV deflection below {1e3 * max_deflection:g} mm": bool(
+            deflection <= 1.05 * max_deflection
+        ),
     }
     success = all(met.values())
     failed = [k for k, v in met.items() if not v]
@@ -476,6 +641,7 @@ def tune_to_table_3_1(
         target,
         dominance,
         float(sag),
+        deflection,
         float(best.cost),
         success,
         message,

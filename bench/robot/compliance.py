@@ -121,22 +121,22 @@ class CompliantJoint:
 #: in the order of the tuner's design table. The parameter each joint changes is
 #: ``CompliantJoint.parameter`` (``c1_hinge_z`` -> ``alpha1``).
 A4_COMPLIANCE: tuple[CompliantJoint, ...] = (
-    CompliantJoint(1, "slide", "x", 486200.0, 93.96),
-    CompliantJoint(1, "slide", "y", 15000000.0, 95.37),
-    CompliantJoint(1, "hinge", "x", 12770.0, 2.656),
-    CompliantJoint(1, "hinge", "y", 117500.0, 4.704),
-    CompliantJoint(1, "hinge", "z", 18260.0, 6.001),
-    CompliantJoint(2, "slide", "x", 69020.0, 15.12),
-    CompliantJoint(2, "slide", "y", 2500000.0, 70.57),
-    CompliantJoint(2, "slide", "z", 5000000.0, 348.5),
-    CompliantJoint(2, "hinge", "x", 1211.0, 0.7833),
-    CompliantJoint(2, "hinge", "z", 4241.0, 1.271),
-    CompliantJoint(3, "slide", "x", 3000000.0, 13.72),
-    CompliantJoint(3, "slide", "y", 61420.0, 17.5),
-    CompliantJoint(3, "slide", "z", 169600.0, 29.85),
-    CompliantJoint(3, "hinge", "x", 7960.0, 0.08711),
-    CompliantJoint(3, "hinge", "y", 4202.0, 0.05653),
-    CompliantJoint(4, "hinge", "z", 162.2, 0.02512),
+    CompliantJoint(1, "slide", "x", 343000.0, 196.5),
+    CompliantJoint(1, "slide", "y", 650400.0, 33.57),
+    CompliantJoint(1, "hinge", "x", 10850.0, 0.6694),
+    CompliantJoint(1, "hinge", "y", 19240.0, 12.14),
+    CompliantJoint(1, "hinge", "z", 320300.0, 3.596),
+    CompliantJoint(2, "slide", "x", 48660.0, 39.38),
+    CompliantJoint(2, "slide", "y", 1811000.0, 261.7),
+    CompliantJoint(2, "slide", "z", 13700000.0, 581.4),
+    CompliantJoint(2, "hinge", "x", 47230.0, 0.2142),
+    CompliantJoint(2, "hinge", "z", 14990.0, 1.494),
+    CompliantJoint(3, "slide", "x", 79900.0, 5.87),
+    CompliantJoint(3, "slide", "y", 28200.0, 7.62),
+    CompliantJoint(3, "slide", "z", 187000.0, 9.518),
+    CompliantJoint(3, "hinge", "x", 8919.0, 0.1055),
+    CompliantJoint(3, "hinge", "y", 9569.0, 0.5167),
+    CompliantJoint(4, "hinge", "z", 161.2, 0.02969),
 )
 
 #: The static lab's compliance: the same robot as the vibration lab's (one A4).
