@@ -58,19 +58,19 @@ class JointDesign:
 #: found for ``b2``). Starting stiffnesses are round engineering guesses.
 A4_VIBRATION_DESIGN: tuple[JointDesign, ...] = (
     JointDesign(
-        1, "slide", "x", "base mounting, along world x (its softer direction)", 0.02, True, 428500.0
+        1, "slide", "x", "base mounting, along world x (its softer direction)", 0.02, True, 343000.0
     ),
-    JointDesign(1, "slide", "y", "base mounting, along world y", 0.02, True, 1145000.0),
+    JointDesign(1, "slide", "y", "base mounting, along world y", 0.02, True, 650400.0),
     JointDesign(
-        1, "hinge", "x", "base tilt about world x (pedestal, base bearing)", 0.02, True, 14860.0
+        1, "hinge", "x", "base tilt about world x (pedestal, base bearing)", 0.02, True, 10850.0
     ),
-    JointDesign(1, "hinge", "y", "base tilt about world y", 0.02, True, 34900.0),
+    JointDesign(1, "hinge", "y", "base tilt about world y", 0.02, True, 19240.0),
     JointDesign(
-        1, "hinge", "z", "waist drive windup (harmonic drive; = theta01)", 0.03, True, 3042000.0
+        1, "hinge", "z", "waist drive windup (harmonic drive; = theta01)", 0.03, True, 320300.0
     ),
-    JointDesign(2, "slide", "x", "upper arm lateral bending at the elbow", 0.02, True, 47290.0),
-    JointDesign(2, "slide", "y", "upper arm axial / elbow bearing radial", 0.02, True, 1527000.0),
-    JointDesign(2, "slide", "z", "upper arm vertical bending at the elbow", 0.02, True, 45000000.0),
+    JointDesign(2, "slide", "x", "upper arm lateral bending at the elbow", 0.02, True, 48660.0),
+    JointDesign(2, "slide", "y", "upper arm axial / elbow bearing radial", 0.02, True, 1811000.0),
+    JointDesign(2, "slide", "z", "upper arm vertical bending at the elbow", 0.02, True, 13700000.0),
     JointDesign(
         2,
         "hinge",
@@ -78,23 +78,23 @@ A4_VIBRATION_DESIGN: tuple[JointDesign, ...] = (
         "elbow bearing tilt about the axis across the upper arm",
         0.02,
         True,
-        5717.0,
+        47230.0,
     ),
     JointDesign(
-        2, "hinge", "z", "elbow drive windup (harmonic drive; = theta02)", 0.03, True, 4085.0
+        2, "hinge", "z", "elbow drive windup (harmonic drive; = theta02)", 0.03, True, 14990.0
     ),
-    JointDesign(3, "slide", "x", "lower arm lateral bending at the quill", 0.02, True, 513200.0),
+    JointDesign(3, "slide", "x", "lower arm lateral bending at the quill", 0.02, True, 79900.0),
     JointDesign(
-        3, "slide", "y", "lower arm axial / quill bearing along the arm", 0.02, True, 25270.0
-    ),
-    JointDesign(
-        3, "slide", "z", "quill drive axial (screw and chain; = theta03)", 0.03, True, 165200.0
+        3, "slide", "y", "lower arm axial / quill bearing along the arm", 0.02, True, 28200.0
     ),
     JointDesign(
-        3, "hinge", "x", "quill longitudinal bending (tip along the lower arm)", 0.01, True, 8525.0
+        3, "slide", "z", "quill drive axial (screw and chain; = theta03)", 0.03, True, 187000.0
     ),
     JointDesign(
-        3, "hinge", "y", "quill lateral bending (tip across the lower arm)", 0.01, True, 4134.0
+        3, "hinge", "x", "quill longitudinal bending (tip along the lower arm)", 0.01, True, 8919.0
+    ),
+    JointDesign(
+        3, "hinge", "y", "quill lateral bending (tip across the lower arm)", 0.01, True, 9569.0
     ),
     JointDesign(
         4,
@@ -103,6 +103,6 @@ A4_VIBRATION_DESIGN: tuple[JointDesign, ...] = (
         "wrist drive windup (harmonic drive and chain; = theta04)",
         0.03,
         True,
-        168.3,
+        161.2,
     ),
 )

@@ -36,6 +36,7 @@ __all__ = [
     "MAX_MODE_HZ",
     "MAX_SAG",
     "N_STARTS",
+    "REGULARIZATION",
     "StaticTerms",
     "TuningProblem",
     "TuningResult",
@@ -56,6 +57,8 @@ MAX_MODE_HZ = 450.0
 #: Default number of least-squares starts, and residual evaluations per start.
 N_STARTS = 1
 MAX_NFEV = 400
+#: Pull of each tuned stiffness towards its design value (:func:`residual_function`).
+REGULARIZATION = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -466,6 +469,7 @@ def residual_function(
     min_next_hz: float,
     min_dominance: float,
     max_deflection: float = np.inf,
+    regularization: float = 0.0,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """The least-squares residuals of :func:`tune_to_table_3_1`, in units of 1 %.
 
@@ -482,6 +486,11 @@ def residual_function(
     max_deflection : float
         Largest allowed displacement of a site under run IV's load at the
         modal posture [m] (default: no limit).
+    regularization : float
+        Weight of ``log(k / k_design)`` of each tuned joint, in units of 1 %
+        of frequency per unit of log-stiffness: with 16 joints and 12 targets
+        the frequencies alone leave a family of solutions; the pull towards
+        the design table makes the optimum unique (default 0: none).
 
     Returns
     -------
@@ -489,9 +498,11 @@ def residual_function(
         ``residual(x)`` of the tuned log-stiffnesses ``x`` (n_tuned,): an
         array (n_targets + 4 + n_postures,) of the frequency errors
         ``log(f / target)``, the three modal constraints, the deflection's
-        and each static posture's sag constraint, divided by 0.01.
+        and each static posture's sag constraint, divided by 0.01, then the
+        regularization terms (n_tuned,).
     """
     nt = len(problem.target_hz)
+    x_design = np.log(problem.k_fixed[problem.tuned])
 
     def residual(x):
         f, strain, _, k = problem.analyse(x)
@@ -504,7 +515,8 @@ def residual_function(
             max(0.0, np.log(np.max(deflection[0]) / max_deflection)),
             *np.maximum(0.0, np.log(sag / max_sag)),
         ]
-        return np.concatenate([np.log(f[:nt] / problem.target_hz), constraints]) / 0.01
+        errors = np.concatenate([np.log(f[:nt] / problem.target_hz), constraints]) / 0.01
+        return np.concatenate([errors, regularization * (x - x_design)])
 
     return residual
 
@@ -597,7 +609,9 @@ def tune_to_table_3_1(
     rng = np.random.default_rng(0) if rng is None else rng
     problem = tuning_problem(model, design=design, servo=servo, theta=theta, target_hz=target_hz)
     target, nt = problem.target_hz, len(problem.target_hz)
-    residual = residual_function(problem, max_sag, min_next_hz, min_dominance, max_deflection)
+    residual = residual_function(
+        problem, max_sag, min_next_hz, min_dominance, max_deflection, REGULARIZATION
+    )
     tuned, comp, lat, lon = problem.tuned, problem.comp, problem.lat, problem.lon
 
     x_design = np.log(problem.k_fixed[tuned])

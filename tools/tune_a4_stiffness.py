@@ -45,6 +45,9 @@ from pathlib import Path
 import numpy as np
 from a4_stiffness_design import A4_VIBRATION_DESIGN, JointDesign
 from a4_stiffness_tuning import (
+    MAX_DEFLECTION,
+    MAX_SAG,
+    REGULARIZATION,
     TuningProblem,
     TuningResult,
     modal_strain_damping,
@@ -130,7 +133,8 @@ def replace_constants(source: str, compliance: Sequence[CompliantJoint]) -> str:
 def check_committed(
     *,
     tolerance: float = 0.05,
-    max_sag: float = 1.0e-3,
+    max_sag: float = MAX_SAG,
+    max_deflection: float = MAX_DEFLECTION,
     min_next_hz: float = 100.0,
     min_dominance: float = 0.6,
 ) -> dict[str, bool]:
@@ -144,7 +148,7 @@ def check_committed(
 
     Parameters
     ----------
-    tolerance, max_sag, min_next_hz, min_dominance
+    tolerance, max_sag, max_deflection, min_next_hz, min_dominance
         As in :func:`tune_to_table_3_1` (the defaults are its defaults).
 
     Returns
@@ -158,9 +162,12 @@ def check_committed(
     committed = A4_COMPLIANCE
     nt = len(problem.target_hz)
     x = problem.x_of(committed)
-    f, strain, sag, _ = problem.analyse(x)
+    f, strain, sag, k = problem.analyse(x)
+    deflection = float(np.max(problem.static_response(k[problem.comp])[1][0]))
     dominance = np.array([strain[problem.lat, nt - 2], strain[problem.lon, nt - 1]])
-    residual = residual_function(problem, max_sag, min_next_hz, min_dominance)
+    residual = residual_function(
+        problem, max_sag, min_next_hz, min_dominance, max_deflection, REGULARIZATION
+    )
     cost = 0.5 * float(np.sum(residual(x) ** 2))
     refined = least_squares(residual, x, method="trf", max_nfev=50)
     k_comp = np.array([c.stiffness for c in committed])
@@ -174,6 +181,9 @@ def check_committed(
         "quill dominance": bool(np.all(dominance >= min_dominance - 0.02)),
         f"next mode above {min_next_hz:g} Hz": bool(f[nt] >= 0.98 * min_next_hz),
         f"sag below {1e3 * max_sag:g} mm": bool(sag <= 1.05 * max_sag),
+        f"run IV deflection below {1e3 * max_deflection:g} mm": bool(
+            deflection <= 1.05 * max_deflection
+        ),
         "fixed joints at their design stiffness": fixed_ok,
         "a stationary point of the cost": bool(refined.cost > cost - 1e-3 * max(cost, 1.0)),
         "dampers from the modal strain energy": c_comp == [c.damping for c in committed],

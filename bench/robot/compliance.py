@@ -121,22 +121,22 @@ class CompliantJoint:
 #: in the order of the tuner's design table. The parameter each joint changes is
 #: ``CompliantJoint.parameter`` (``c1_hinge_z`` -> ``alpha1``).
 A4_COMPLIANCE: tuple[CompliantJoint, ...] = (
-    CompliantJoint(1, "slide", "x", 343000.0, 196.5),
-    CompliantJoint(1, "slide", "y", 650400.0, 33.57),
-    CompliantJoint(1, "hinge", "x", 10850.0, 0.6694),
-    CompliantJoint(1, "hinge", "y", 19240.0, 12.14),
-    CompliantJoint(1, "hinge", "z", 320300.0, 3.596),
-    CompliantJoint(2, "slide", "x", 48660.0, 39.38),
-    CompliantJoint(2, "slide", "y", 1811000.0, 261.7),
-    CompliantJoint(2, "slide", "z", 13700000.0, 581.4),
-    CompliantJoint(2, "hinge", "x", 47230.0, 0.2142),
-    CompliantJoint(2, "hinge", "z", 14990.0, 1.494),
-    CompliantJoint(3, "slide", "x", 79900.0, 5.87),
-    CompliantJoint(3, "slide", "y", 28200.0, 7.62),
-    CompliantJoint(3, "slide", "z", 187000.0, 9.518),
-    CompliantJoint(3, "hinge", "x", 8919.0, 0.1055),
-    CompliantJoint(3, "hinge", "y", 9569.0, 0.5167),
-    CompliantJoint(4, "hinge", "z", 161.2, 0.02969),
+    CompliantJoint(1, "slide", "x", 349800.0, 195.4),
+    CompliantJoint(1, "slide", "y", 651500.0, 33.63),
+    CompliantJoint(1, "hinge", "x", 10830.0, 0.668),
+    CompliantJoint(1, "hinge", "y", 19260.0, 12.15),
+    CompliantJoint(1, "hinge", "z", 312300.0, 3.541),
+    CompliantJoint(2, "slide", "x", 48690.0, 39.36),
+    CompliantJoint(2, "slide", "y", 1784000.0, 257.0),
+    CompliantJoint(2, "slide", "z", 12790000.0, 579.7),
+    CompliantJoint(2, "hinge", "x", 53490.0, 0.227),
+    CompliantJoint(2, "hinge", "z", 14870.0, 1.547),
+    CompliantJoint(3, "slide", "x", 77890.0, 5.722),
+    CompliantJoint(3, "slide", "y", 28210.0, 7.641),
+    CompliantJoint(3, "slide", "z", 186800.0, 9.512),
+    CompliantJoint(3, "hinge", "x", 8928.0, 0.1061),
+    CompliantJoint(3, "hinge", "y", 9426.0, 0.5045),
+    CompliantJoint(4, "hinge", "z", 161.2, 0.02939),
 )
 
 #: The static lab's compliance: the same robot as the vibration lab's (one A4).
