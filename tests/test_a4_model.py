@@ -1,4 +1,4 @@
-"""The one committed A4 (docs/a4-model.md): Table 3.1 and run IV's deflection, one model for both labs."""
+"""The one committed A4 (docs/a4-model.md): Table 3.1, run IV's deflection, both labs alike."""
 
 from __future__ import annotations
 
@@ -67,8 +67,10 @@ def test_run_iv_deflection_of_the_committed_model(static_lab):
     """5 lbf at the CRD: the figures docs/a4-model.md states, solved by the static lab itself."""
     modal = _deflection(static_lab, modal_posture()[None])[0]
     plan = _deflection(static_lab, a4_posture_plan()).max(axis=1)
-    print(f"\nrun IV deflection: modal posture {modal / INCH} in; plan {plan.min() / INCH:.4f}"
-          f" .. {plan.max() / INCH:.4f} in, median {np.median(plan) / INCH:.4f} in")
+    print(
+        f"\nrun IV deflection: modal posture {modal / INCH} in; plan {plan.min() / INCH:.4f}"
+        f" .. {plan.max() / INCH:.4f} in, median {np.median(plan) / INCH:.4f} in"
+    )
     # the numbers of the document, to its 4 decimals (0.00005 in)
     assert modal.max() / INCH == pytest.approx(_doc_number("modal posture, largest ball"), abs=1e-4)
     assert np.median(plan) / INCH == pytest.approx(_doc_number("plan, median"), abs=1e-4)
@@ -79,7 +81,7 @@ def test_run_iv_deflection_of_the_committed_model(static_lab):
 
 
 def test_tuner_statics_agree_with_the_lab_solver(static_lab):
-    """The tuner's linear statics (independent of the lab's Newton solve) give the same deflection."""
+    """The tuner's linear statics (not the lab's Newton solve) give the same deflection and sag."""
     sys.path.insert(0, str(ROOT / "tools"))
     from a4_stiffness_tuning import tuning_problem
 
@@ -121,7 +123,7 @@ def _compliant_joints(m: mujoco.MjModel) -> dict[str, tuple]:
 
 
 def test_static_and_vibration_labs_compile_the_same_robot(static_lab):
-    """`calbench static` and `calbench vibration`: same compliant joints, masses, inertias, armatures."""
+    """`calbench static` and `calbench vibration`: same compliant joints, masses, armatures."""
     truth = static_lab.truth
     static_m = static_lab.mujoco_model(truth)
     vib_m = build_rig(truth, modal_posture()).model
@@ -139,4 +141,7 @@ def test_static_and_vibration_labs_compile_the_same_robot(static_lab):
     for i in range(1, 5):
         js = mujoco.mj_name2id(static_m, mujoco.mjtObj.mjOBJ_JOINT, f"joint{i}")
         jv = mujoco.mj_name2id(vib_m, mujoco.mjtObj.mjOBJ_JOINT, f"joint{i}")
-        assert static_m.dof_armature[static_m.jnt_dofadr[js]] == vib_m.dof_armature[vib_m.jnt_dofadr[jv]]
+        assert (
+            static_m.dof_armature[static_m.jnt_dofadr[js]]
+            == vib_m.dof_armature[vib_m.jnt_dofadr[jv]]
+        )

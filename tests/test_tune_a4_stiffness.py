@@ -33,11 +33,14 @@ def test_committed_constants_meet_the_tuners_objective():
     assert checks and all(checks.values()), checks
     # the same numbers by hand, from the eigenproblem the tuner solves
     problem = tuner.tuning_problem()
-    f, strain, sag, _ = problem.analyse(problem.x_of(A4_VIBRATION_COMPLIANCE))
+    f, strain, sag, k = problem.analyse(problem.x_of(A4_VIBRATION_COMPLIANCE))
     assert np.all(np.abs(f[:12] / TABLE - 1) < 0.05)
-    assert f[12] > 98.0
+    assert f[12] > 98.0 and f[-1] < 1.02 * tuner.MAX_MODE_HZ
     assert strain[problem.lat, 10] > 0.58 and strain[problem.lon, 11] > 0.58
-    assert 0.9e-3 < sag < 1.05e-3  # the sag constraint is active at the optimum
+    # the statics of the static lab's case (chain joints held): sag over the plan, run IV
+    sags, deflection = problem.static_response(k[problem.comp])
+    assert len(sags) == 37 and sag == np.max(sags) < 1.05 * tuner.MAX_SAG
+    assert 0.0 < np.max(deflection[0]) < 1.05 * tuner.MAX_DEFLECTION
 
 
 def test_check_fails_for_constants_off_the_optimum(monkeypatch):
@@ -46,13 +49,13 @@ def test_check_fails_for_constants_off_the_optimum(monkeypatch):
     off = list(committed)
     c = off[4]  # c1_hinge_z, the waist windup (tuned)
     off[4] = type(c)(c.slot, c.kind, c.axis, 1.02 * c.stiffness, c.damping)
-    monkeypatch.setattr(tuner, "A4_VIBRATION_COMPLIANCE", tuple(off))
+    monkeypatch.setattr(tuner, "A4_COMPLIANCE", tuple(off))
     checks = tuner.check_committed()
     assert not checks["a stationary point of the cost"]
     assert not checks["dampers from the modal strain energy"]
     damp = list(committed)
     damp[0] = type(c)(damp[0].slot, damp[0].kind, damp[0].axis, damp[0].stiffness, 90.0)
-    monkeypatch.setattr(tuner, "A4_VIBRATION_COMPLIANCE", tuple(damp))
+    monkeypatch.setattr(tuner, "A4_COMPLIANCE", tuple(damp))
     checks = tuner.check_committed()
     assert checks["a stationary point of the cost"]
     assert not checks["dampers from the modal strain energy"]
@@ -67,7 +70,7 @@ def test_printed_block_is_the_committed_source():
     c = changed[-1]
     changed[-1] = type(c)(c.slot, c.kind, c.axis, 170.0, c.damping)
     new = tuner.replace_constants(source, changed)
-    assert new != source and 'CompliantJoint(4, "hinge", "z", 170.0, 0.02512),' in new
+    assert new != source and f'CompliantJoint(4, "hinge", "z", 170.0, {c.damping!r}),' in new
     assert new.count("CompliantJoint(") == source.count("CompliantJoint(")
 
 
@@ -82,7 +85,8 @@ def test_tuning_reproduces_the_committed_constants():
         assert got.damping == pytest.approx(committed.damping, rel=1e-2)
     assert np.all(np.abs(result.freq_hz[:12] / TABLE - 1) < 0.05)
     assert np.all(result.dominance > 0.58)
-    assert result.sag < 1.05e-3
+    assert result.sag < 1.05 * tuner.MAX_SAG
+    assert result.deflection < 1.05 * tuner.MAX_DEFLECTION
     # what the script prints is what spec.py holds, digit for digit
     assert tuner.format_constants(result.compliance) == tuner.format_constants(
         A4_VIBRATION_COMPLIANCE
@@ -98,7 +102,7 @@ def test_script_check_runs_from_the_command_line():
         timeout=120,
     )
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "FAIL" not in out.stdout and out.stdout.count("ok ") == 7
+    assert "FAIL" not in out.stdout and out.stdout.count("ok ") == 8
 
 
 def test_write_restores_the_committed_constants(tmp_path, monkeypatch, capsys):

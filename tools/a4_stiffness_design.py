@@ -1,8 +1,8 @@
 """Design table of the compliant A4's joints: role, design damping ratio, tuning start.
 
 Input of the offline tuner (``tools/tune_a4_stiffness.py``); its output is
-``A4_VIBRATION_COMPLIANCE`` in ``bench/dynamics/spec.py``, in the order of
-:data:`A4_VIBRATION_DESIGN`.
+``A4_COMPLIANCE`` in ``bench/robot/compliance.py`` (the one A4 of both labs),
+in the order of :data:`A4_VIBRATION_DESIGN`.
 """
 
 from __future__ import annotations
@@ -50,27 +50,27 @@ class JointDesign:
 
 
 #: The sixteen compliant joints (MuJoCo allows 6 dofs per body: 5 + the chain
-#: joint in ``link1..link3``). Which ones are tuned into Table 3.1's band was
-#: chosen so that no two strongly inertia-coupled coordinates are both soft
-#: (e.g. the elbow translation along the upper arm, ``b2``, moves the lower
-#: arm like the elbow windup does at an elbow angle of 90 deg); the stiff ones
-#: are still coordinates (their parameter vibration is small, as the thesis
-#: found for ``b2``). Starting stiffnesses are round engineering guesses.
+#: joint in ``link1..link3``), all tuned. The design stiffnesses are the result
+#: of a continuation (docs/a4-model.md): from the former vibration-only optimum
+#: the limit on the gravity sag over the static plan was tightened step by step,
+#: then the run IV deflection and the highest mode were added as constraints;
+#: the tuner's weak pull towards these values makes its optimum unique and
+#: reproducible in one least-squares run.
 A4_VIBRATION_DESIGN: tuple[JointDesign, ...] = (
     JointDesign(
-        1, "slide", "x", "base mounting, along world x (its softer direction)", 0.02, True, 343000.0
+        1, "slide", "x", "base mounting, along world x (its softer direction)", 0.02, True, 349800.0
     ),
-    JointDesign(1, "slide", "y", "base mounting, along world y", 0.02, True, 650400.0),
+    JointDesign(1, "slide", "y", "base mounting, along world y", 0.02, True, 651500.0),
     JointDesign(
-        1, "hinge", "x", "base tilt about world x (pedestal, base bearing)", 0.02, True, 10850.0
+        1, "hinge", "x", "base tilt about world x (pedestal, base bearing)", 0.02, True, 10830.0
     ),
-    JointDesign(1, "hinge", "y", "base tilt about world y", 0.02, True, 19240.0),
+    JointDesign(1, "hinge", "y", "base tilt about world y", 0.02, True, 19260.0),
     JointDesign(
-        1, "hinge", "z", "waist drive windup (harmonic drive; = theta01)", 0.03, True, 320300.0
+        1, "hinge", "z", "waist drive windup (harmonic drive; = theta01)", 0.03, True, 312300.0
     ),
-    JointDesign(2, "slide", "x", "upper arm lateral bending at the elbow", 0.02, True, 48660.0),
-    JointDesign(2, "slide", "y", "upper arm axial / elbow bearing radial", 0.02, True, 1811000.0),
-    JointDesign(2, "slide", "z", "upper arm vertical bending at the elbow", 0.02, True, 13700000.0),
+    JointDesign(2, "slide", "x", "upper arm lateral bending at the elbow", 0.02, True, 48690.0),
+    JointDesign(2, "slide", "y", "upper arm axial / elbow bearing radial", 0.02, True, 1784000.0),
+    JointDesign(2, "slide", "z", "upper arm vertical bending at the elbow", 0.02, True, 12790000.0),
     JointDesign(
         2,
         "hinge",
@@ -78,23 +78,23 @@ A4_VIBRATION_DESIGN: tuple[JointDesign, ...] = (
         "elbow bearing tilt about the axis across the upper arm",
         0.02,
         True,
-        47230.0,
+        53490.0,
     ),
     JointDesign(
-        2, "hinge", "z", "elbow drive windup (harmonic drive; = theta02)", 0.03, True, 14990.0
+        2, "hinge", "z", "elbow drive windup (harmonic drive; = theta02)", 0.03, True, 14870.0
     ),
-    JointDesign(3, "slide", "x", "lower arm lateral bending at the quill", 0.02, True, 79900.0),
+    JointDesign(3, "slide", "x", "lower arm lateral bending at the quill", 0.02, True, 77890.0),
     JointDesign(
-        3, "slide", "y", "lower arm axial / quill bearing along the arm", 0.02, True, 28200.0
-    ),
-    JointDesign(
-        3, "slide", "z", "quill drive axial (screw and chain; = theta03)", 0.03, True, 187000.0
+        3, "slide", "y", "lower arm axial / quill bearing along the arm", 0.02, True, 28210.0
     ),
     JointDesign(
-        3, "hinge", "x", "quill longitudinal bending (tip along the lower arm)", 0.01, True, 8919.0
+        3, "slide", "z", "quill drive axial (screw and chain; = theta03)", 0.03, True, 186800.0
     ),
     JointDesign(
-        3, "hinge", "y", "quill lateral bending (tip across the lower arm)", 0.01, True, 9569.0
+        3, "hinge", "x", "quill longitudinal bending (tip along the lower arm)", 0.01, True, 8928.0
+    ),
+    JointDesign(
+        3, "hinge", "y", "quill lateral bending (tip across the lower arm)", 0.01, True, 9426.0
     ),
     JointDesign(
         4,

@@ -6,6 +6,7 @@ describes the method and writes the committed constants).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -57,6 +58,8 @@ MAX_MODE_HZ = 450.0
 #: Default number of least-squares starts, and residual evaluations per start.
 N_STARTS = 1
 MAX_NFEV = 400
+#: Relative tolerances of the least squares (cost and step).
+FTOL = 1e-6
 #: Pull of each tuned stiffness towards its design value (:func:`residual_function`).
 REGULARIZATION = 1.0
 
@@ -261,13 +264,24 @@ class TuningProblem:
         deflection : array, shape (n_postures, n_sites)
             Displacement of each site by :attr:`load` at each posture [m].
         """
-        sag, load = [], []
-        for t in self.statics:
-            A = np.diag(k_comp) + t.Kb
-            dq = np.linalg.solve(A, np.column_stack([t.gravity, t.jac_load.T @ self.load]))
-            sag.append(np.max(np.linalg.norm(t.jac_sites @ dq[:, 0], axis=1)))
-            load.append(np.linalg.norm(t.jac_sites @ dq[:, 1], axis=1))
-        return np.array(sag), np.array(load)
+        Kb, gravity, jac_load, jac_sites = self._stacked
+        A = Kb + np.diag(k_comp)  # (P, n, n): every posture in one batched solve
+        rhs = np.stack([gravity, np.einsum("pcn,c->pn", jac_load, self.load)], axis=2)
+        dq = np.linalg.solve(A, rhs)  # (P, n, 2)
+        u = np.einsum("pscn,pnk->pksc", jac_sites, dq)  # (P, 2, sites, 3)
+        dist = np.linalg.norm(u, axis=3)
+        return dist[:, 0].max(axis=1), dist[:, 1]
+
+    @functools.cached_property
+    def _stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:attr:`statics` stacked over the postures (Kb, gravity, load and site Jacobians)."""
+        st = self.statics
+        return (
+            np.array([t.Kb for t in st]),
+            np.array([t.gravity for t in st]),
+            np.array([t.jac_load for t in st]),
+            np.array([t.jac_sites for t in st]),
+        )
 
     def x_of(self, compliance: Sequence[CompliantJoint]) -> np.ndarray:
         """Log-stiffness of the tuned joints of ``compliance`` (same joints as the design).
@@ -556,8 +570,9 @@ def tune_to_table_3_1(
       sites at ``theta`` and at each posture ``p`` of the static plan.
 
     Sag and deflection are the linear statics with the chain joints held,
-    as in the static lab (:class:`StaticTerms`). The modes are those of ``M`` (``mj_fullM``) and ``K`` (springs, servo
-    gains, gravity stiffness) at ``theta`` with the compliant joints
+    as in the static lab (:class:`StaticTerms`). The modes are those of
+    ``M`` (``mj_fullM``) and ``K`` (springs, servo gains, gravity stiffness)
+    at ``theta`` with the compliant joints
     undeflected (the sag changes them by < 0.1 %; :func:`tuning_problem`).
     Starts: the design stiffnesses, then ``n_starts - 1`` log-normal
     perturbations (sigma 0.7) drawn from ``rng``; the lowest cost wins (the
@@ -620,7 +635,9 @@ def tune_to_table_3_1(
     for i in range(n_starts):
         x0 = x_design if i == 0 else x_design + rng.normal(0.0, 0.7, len(tuned))
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
-        sol = least_squares(residual, x0, bounds=(lo, hi), method="trf", max_nfev=MAX_NFEV)
+        sol = least_squares(
+            residual, x0, bounds=(lo, hi), method="trf", max_nfev=MAX_NFEV, ftol=FTOL, xtol=FTOL
+        )
         nfev += sol.nfev
         if best is None or sol.cost < best.cost:
             best = sol

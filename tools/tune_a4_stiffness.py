@@ -1,37 +1,44 @@
-"""Offline tuner: the compliant A4's joint stiffnesses that give thesis Table 3.1's modes.
+"""Offline tuner: the one A4's joint stiffnesses that give Table 3.1's modes and plausible statics.
 
-Not part of the product: the vibration lab uses the committed output, the
-tuple ``A4_VIBRATION_COMPLIANCE`` in ``bench/dynamics/spec.py``. This script
-recomputes it from the design table ``A4_VIBRATION_DESIGN`` of
-``tools/a4_stiffness_design.py`` (the mathematics: ``tools/a4_stiffness_tuning.py``).
+Not part of the product: both labs use the committed output, the tuple
+``A4_COMPLIANCE`` in ``bench/robot/compliance.py`` (the static lab's
+``A4_STATIC_COMPLIANCE`` and the vibration lab's ``A4_VIBRATION_COMPLIANCE``
+are that tuple). This script recomputes it from the design table
+``A4_VIBRATION_DESIGN`` of ``tools/a4_stiffness_design.py`` (the
+mathematics: ``tools/a4_stiffness_tuning.py``; the reasoning and the
+figures: docs/a4-model.md).
 
 Usage (from the repository root, with the project's venv)::
 
     python tools/tune_a4_stiffness.py            # tune, print the constants and the report
     python tools/tune_a4_stiffness.py --check    # do the committed constants meet the objective?
-    python tools/tune_a4_stiffness.py --write    # tune, rewrite the tuple in bench/dynamics/spec.py
+    python tools/tune_a4_stiffness.py --write    # tune, rewrite bench/robot/compliance.py's tuple
 
 How to update the constants: change the design table (or the targets and
 settings of ``tune_to_table_3_1``, or ``bench/robot/models/a4.xml``'s masses),
-run with ``--write``, review the diff of ``bench/dynamics/spec.py``, then run
-``tests/test_tune_a4_stiffness.py`` and ``tests/test_dynamics.py`` (the modal tests pin
-the resulting frequencies, dominances and sag). The exit status is 0 only when every target
-is met.
+run with ``--write``, review the diff of ``bench/robot/compliance.py``, then run
+``tests/test_tune_a4_stiffness.py``, ``tests/test_a4_model.py`` and
+``tests/test_dynamics.py`` (they pin the resulting frequencies, dominances,
+sag and run IV deflection; docs/a4-model.md states the deflection). The exit
+status is 0 only when every target is met.
 
 The method
 ----------
-Masses are those of ``a4.xml``; twelve of the sixteen compliant joints have
-their stiffness tuned (least squares on log-stiffness) so that, at
-:func:`bench.dynamics.modal_posture` with the servos on, the first twelve natural
-frequencies are Table 3.1's (9 ... 88 Hz; within 4 %), the two highest are
+Masses are those of ``a4.xml``; all sixteen compliant joints have their
+stiffness tuned (least squares on log-stiffness, a weak pull towards the
+design table making the optimum unique) so that, at
+:func:`bench.dynamics.modal_posture` with the servos on, the first twelve
+natural frequencies are Table 3.1's (9 ... 88 Hz), the two highest are
 dominated by the quill's lateral and longitudinal bending (thesis 3.3.4.3:
 "the 71 Hertz mode ... lateral (with respect to the lower arm) first-mode
 vibration of the vertical link, and the 90 Hertz mode ... longitudinal"),
-the next mode is above 100 Hz (it is a motor mode, 150 Hz) and the gravity
-sag of the CRD balls stays below 1 mm. The other four joints are stiff
-(modes at 220-420 Hz) but remain coordinates. Each mode's damping is the
-strain-weighted mean of its joints' design ratios (1-3 %), servo damping
-included. The committed tuple is the output with the defaults (4 digits).
+the next mode is above 100 Hz (a motor mode, 150 Hz) and none above 450 Hz;
+and so that the statics of the static lab (chain joints held) stay within
+limits: the gravity sag of the CRD balls at every posture of the static
+plan, and their displacement under run IV's 5 lbf at the modal posture. Each
+mode's damping is the strain-weighted mean of its joints' design ratios
+(1-3 %), servo damping included. The committed tuple is the output with the
+defaults (4 digits).
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ import numpy as np
 from a4_stiffness_design import A4_VIBRATION_DESIGN, JointDesign
 from a4_stiffness_tuning import (
     MAX_DEFLECTION,
+    MAX_MODE_HZ,
     MAX_SAG,
     REGULARIZATION,
     TuningProblem,
@@ -62,6 +70,9 @@ from calib.io import atomic_write_text
 
 __all__ = [
     "A4_VIBRATION_DESIGN",
+    "MAX_DEFLECTION",
+    "MAX_MODE_HZ",
+    "MAX_SAG",
     "SPEC_PATH",
     "JointDesign",
     "TuningProblem",
@@ -225,7 +236,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "# frequencies [Hz]: "
         + " ".join(f"{x:.2f}" for x in result.freq_hz[: len(result.target_hz) + 1])
         + "\n"
-        f"# quill dominance {np.round(result.dominance, 3)}, sag {1e3 * result.sag:.3f} mm"
+        f"# quill dominance {np.round(result.dominance, 3)}, sag {1e3 * result.sag:.3f} mm, "
+        f"run IV deflection {1e3 * result.deflection:.3f} mm"
     )
     if args.write:
         text = SPEC_PATH.read_text(encoding="utf-8")

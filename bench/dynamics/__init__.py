@@ -2,10 +2,13 @@
 
 - :mod:`bench.dynamics.spec`: the compliant, servo-held MjSpec/model
   (:func:`dynamic_spec`, :func:`dynamic_model`), :class:`ServoSettings`, the
-  committed stiffnesses :data:`A4_VIBRATION_COMPLIANCE` (output of the offline
-  tuner ``tools/tune_a4_stiffness.py``) and Table 3.1;
+  compliance :data:`A4_VIBRATION_COMPLIANCE` (the one A4's
+  :data:`bench.robot.compliance.A4_COMPLIANCE`, output of the offline tuner
+  ``tools/tune_a4_stiffness.py``) and Table 3.1;
 - :mod:`bench.dynamics.equilibrium`: the static equilibrium with the servos
   holding (:func:`hold_equilibrium`);
+- :mod:`bench.dynamics.elastic`: the elastic elements (springs, servos,
+  tendons: :func:`elastic_elements`);
 - :mod:`bench.dynamics.linear`: :func:`linearize` (``mjd_transitionFD``),
   the continuous :func:`mck`, the exact FRF :func:`exact_frf`;
 - :mod:`bench.dynamics.modes`: natural frequencies, damping and shapes (:func:`modes`).
@@ -13,6 +16,7 @@
 
 from __future__ import annotations
 
+from .elastic import ElasticElement, elastic_elements
 from .equilibrium import (
     HINGE_SLIDE,
     Equilibrium,
@@ -20,10 +24,8 @@ from .equilibrium import (
     servo_actuators,
 )
 from .linear import (
-    ElasticElement,
     LinearModel,
     bias_jacobians,
-    elastic_elements,
     exact_frf,
     frequency_states,
     linearize,

@@ -13,7 +13,7 @@ The model (:func:`dynamic_spec`)
 --------------------------------
 - Kinematics of any calib parameter set (:func:`bench.robot.mjcf.build_spec`),
   masses and armatures of ``bench/robot/models/a4.xml`` (not changed here), the
-  compliant joints of :data:`A4_VIBRATION_COMPLIANCE`, gravity on.
+  compliant joints of :data:`A4_VIBRATION_COMPLIANCE` (the static lab's too), gravity on.
 - Servos (:class:`ServoSettings`): a PD position servo on each chain joint
   (``servo<i>``, a MuJoCo ``general`` actuator with affine bias, the same as
   a ``position`` actuator with ``kp`` and ``kv``). The gains follow from a
@@ -35,23 +35,25 @@ The model (:func:`dynamic_spec`)
 
 The committed stiffnesses
 -------------------------
-:data:`A4_VIBRATION_COMPLIANCE` is the output (4 digits) of the offline
-tuner ``tools/tune_a4_stiffness.py``: twelve of the sixteen compliant joints
-have their stiffness tuned so that, at :func:`modal_posture` with the servos
-on, the first twelve natural frequencies are Table 3.1's (9 ... 88 Hz; within
-4 %), the two highest are dominated by the quill's lateral and longitudinal
-bending (thesis 3.3.4.3), the next mode is above 100 Hz and the gravity sag
-of the CRD balls stays below 1 mm; each mode's damping is the strain-weighted
-mean of its joints' design ratios (1-3 %). The script's docstring says how to
-update the constants.
+:data:`A4_VIBRATION_COMPLIANCE` is :data:`bench.robot.compliance.A4_COMPLIANCE`,
+the one A4 that the static lab uses too (docs/a4-model.md): the output
+(4 digits) of the offline tuner ``tools/tune_a4_stiffness.py``, which tunes
+all sixteen compliant joints so that, at :func:`modal_posture` with the
+servos on, the first twelve natural frequencies are Table 3.1's (9 ... 88 Hz;
+within 1 %), the two highest are dominated by the quill's lateral and
+longitudinal bending (thesis 3.3.4.3), the next mode is above 100 Hz, and,
+with the chain joints held as in the static lab, the gravity sag of the CRD
+balls stays below 7.5 mm over the static plan and run IV's 5 lbf moves them
+by less than 2 mm at the modal posture (0.028 in); each mode's damping is the
+strain-weighted mean of its joints' design ratios (1-3 %). The script's
+docstring says how to update the constants.
 
-The resulting robot is soft compared with :data:`bench.robot.compliance.A4_STATIC_COMPLIANCE`
-(gravity sags the CRD by about 0.9 mm, 5 lbf at ball1 moves it by 1.3-1.5 mm):
-Table 3.1's low frequencies with ``a4.xml``'s masses require it
-(``k = m omega^2``; the sag of a vertical mode is ``g / omega^2`` whatever
-the mass). The thesis reports the A4's drives as harmonic gears "either
-directly or through a linkage or chain coupling", which makes soft wrist and
-quill drives plausible.
+Table 3.1's low frequencies with ``a4.xml``'s masses require a soft robot
+(``k = m omega^2``; the sag of a gravity-loaded mode is ``g / omega^2``
+whatever the mass): the sag (0.1-0.25 in over the plan) is the figure that is
+off, docs/a4-model.md says by how much. The thesis reports the A4's drives
+as harmonic gears "either directly or through a linkage or chain coupling",
+which makes soft wrist and quill drives plausible.
 """
 
 from __future__ import annotations

@@ -121,22 +121,22 @@ class CompliantJoint:
 #: in the order of the tuner's design table. The parameter each joint changes is
 #: ``CompliantJoint.parameter`` (``c1_hinge_z`` -> ``alpha1``).
 A4_COMPLIANCE: tuple[CompliantJoint, ...] = (
-    CompliantJoint(1, "slide", "x", 349800.0, 195.4),
-    CompliantJoint(1, "slide", "y", 651500.0, 33.63),
-    CompliantJoint(1, "hinge", "x", 10830.0, 0.668),
-    CompliantJoint(1, "hinge", "y", 19260.0, 12.15),
-    CompliantJoint(1, "hinge", "z", 312300.0, 3.541),
-    CompliantJoint(2, "slide", "x", 48690.0, 39.36),
-    CompliantJoint(2, "slide", "y", 1784000.0, 257.0),
-    CompliantJoint(2, "slide", "z", 12790000.0, 579.7),
-    CompliantJoint(2, "hinge", "x", 53490.0, 0.227),
-    CompliantJoint(2, "hinge", "z", 14870.0, 1.547),
-    CompliantJoint(3, "slide", "x", 77890.0, 5.722),
-    CompliantJoint(3, "slide", "y", 28210.0, 7.641),
+    CompliantJoint(1, "slide", "x", 352100.0, 195.6),
+    CompliantJoint(1, "slide", "y", 652400.0, 33.68),
+    CompliantJoint(1, "hinge", "x", 10810.0, 0.6668),
+    CompliantJoint(1, "hinge", "y", 19270.0, 12.14),
+    CompliantJoint(1, "hinge", "z", 304900.0, 3.49),
+    CompliantJoint(2, "slide", "x", 48710.0, 39.34),
+    CompliantJoint(2, "slide", "y", 1714000.0, 248.6),
+    CompliantJoint(2, "slide", "z", 12130000.0, 561.3),
+    CompliantJoint(2, "hinge", "x", 55320.0, 0.2348),
+    CompliantJoint(2, "hinge", "z", 14940.0, 1.535),
+    CompliantJoint(3, "slide", "x", 77200.0, 5.672),
+    CompliantJoint(3, "slide", "y", 28210.0, 7.649),
     CompliantJoint(3, "slide", "z", 186800.0, 9.512),
-    CompliantJoint(3, "hinge", "x", 8928.0, 0.1061),
-    CompliantJoint(3, "hinge", "y", 9426.0, 0.5045),
-    CompliantJoint(4, "hinge", "z", 161.2, 0.02939),
+    CompliantJoint(3, "hinge", "x", 8934.0, 0.106),
+    CompliantJoint(3, "hinge", "y", 9392.0, 0.5014),
+    CompliantJoint(4, "hinge", "z", 161.3, 0.02937),
 )
 
 #: The static lab's compliance: the same robot as the vibration lab's (one A4).

@@ -20,8 +20,9 @@ passed in for every draw:
   effector when fully warm); zeroing re-references the encoders;
 - compliance (:mod:`bench.robot.compliance`): stiff joints that deflect under
   gravity and an external load, solved as a static equilibrium
-  (:mod:`bench.robot.statics`); a 5 lb horizontal force at the end effector moves
-  it by a few thousandths of an inch.
+  (:mod:`bench.robot.statics`); the one A4 of both labs
+  (:data:`~bench.robot.compliance.A4_COMPLIANCE`, docs/a4-model.md): a 5 lb
+  horizontal force at the end effector moves it by 0.03-0.07 in.
 
 The robot's controller commands postures with its own (nominal) model, as a
 real controller does; the recorded readings are the counts it commanded.
