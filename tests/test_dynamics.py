@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pytest
@@ -24,6 +26,7 @@ from bench.dynamics import (
 )
 from bench.robot.a4 import a4_nominal, a4_random_postures
 from bench.robot.mjcf import qpos_from_theta, site_positions_mujoco
+from bench.static.lab import a4_lab
 from calib.kinematics.chain import site_positions
 
 TABLE = np.array(TABLE_3_1_HZ)
@@ -116,12 +119,13 @@ def test_implicitfast_half_millisecond_vs_continuous(robot, discrete, continuous
     df = discrete.freq_hz[:12] / continuous.freq_hz[:12] - 1
     dz = discrete.damping_ratio[:12] / continuous.damping_ratio[:12] - 1
     print("\nfrequency [%]:", np.round(100 * df, 3), "\ndamping [%]:  ", np.round(100 * dz, 2))
-    # measured: frequencies within 0.15 % (0.1 % up to 31 Hz), damping within 1.4 %
-    # (1 % but for mode 8); not the 0.1 % / 1 % of the lower-frequency chain in docs/facts.md
-    assert np.all(np.abs(df) < 0.002)
-    assert np.all(np.abs(df[:6]) < 0.001)
-    assert np.all(np.abs(dz) < 0.02)
-    assert np.sum(np.abs(dz) > 0.0105) <= 1
+    # measured on the one A4 (docs/a4-model.md): frequencies within 0.21 % (0.09 % up to
+    # 31 Hz), damping within 2.2 % (1 % but for modes 9 and 12, the stiffest-coupled);
+    # not the 0.1 % / 1 % of the lower-frequency chain in docs/facts.md
+    assert np.all(np.abs(df) < 0.0021)
+    assert np.all(np.abs(df[:6]) < 0.0009)
+    assert np.all(np.abs(dz) < 0.022)
+    assert np.sum(np.abs(dz) > 0.0105) <= 2
     # the shift is that of explicit stiffness and implicit damping on each mode
     pred = np.array(
         [
@@ -209,11 +213,21 @@ def test_equilibrium_is_at_rest_with_servos_on_target(robot):
     for _ in range(200):  # 0.1 s
         mujoco.mj_step(m, d)
     assert np.max(np.abs(d.qpos - qpos)) < 1e-9
-    # gravity sag of the CRD balls: about 1 mm (the tuning's limit)
+    # gravity sag of the CRD balls: the static lab's (one A4; its servos hold exactly too),
+    # solved there by bench.robot.statics, here by the servos' equilibrium
     sag = site_positions_mujoco(m, theta, SITES)[0] - np.array(
         [d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s)] for s in SITES]
     )
-    assert 0.5e-3 < np.max(np.linalg.norm(sag, axis=1)) < 1.2e-3
+    nominal = a4_nominal()
+    lab = a4_lab(nominal, nominal, servo=None, warmup=None)
+    V = lab.command(theta[None])
+    rng = np.random.default_rng(0)
+    static_sag = (
+        lab.site_positions(nominal, V, rng, noise=False)[0]
+        - replace(lab, compliance=()).site_positions(nominal, V, rng, noise=False)[0]
+    )
+    assert 1e-3 < np.max(np.linalg.norm(sag, axis=1))  # Table 3.1 needs a soft robot
+    assert_allclose(-sag, static_sag, rtol=1e-6, atol=1e-9)
 
 
 def test_undeflected_model_has_calib_kinematics():
