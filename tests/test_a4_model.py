@@ -90,14 +90,16 @@ def test_tuner_statics_agree_with_the_lab_solver(static_lab):
     sag, linear = problem.static_response(k)
     theta = np.vstack([modal_posture(), a4_posture_plan()[:6]])
     lab = _deflection(static_lab_nominal(static_lab), theta)
-    # second-order terms (the load's own change with the deflection): < 2 %
-    np.testing.assert_allclose(linear, lab, rtol=0.02)
+    # what is left is second order in the deflection (the load's and gravity's change with
+    # it): measured 0.11 % for the load and 0.008 % for the sag; without the gravity
+    # stiffness in the tuner's statics they would be 0.20 % and 0.06 %
+    np.testing.assert_allclose(linear, lab, rtol=1.5e-3)
     rng = np.random.default_rng(0)
     lab_n = static_lab_nominal(static_lab)
     V = lab_n.command(theta)
     sagged = lab_n.site_positions(lab_n.truth, V, rng, noise=False)
     rigid = replace(lab_n, compliance=()).site_positions(lab_n.truth, V, rng, noise=False)
-    np.testing.assert_allclose(sag, np.linalg.norm(sagged - rigid, axis=2).max(axis=1), rtol=0.03)
+    np.testing.assert_allclose(sag, np.linalg.norm(sagged - rigid, axis=2).max(axis=1), rtol=3e-4)
 
 
 def static_lab_nominal(lab):

@@ -576,9 +576,10 @@ def tune_to_table_3_1(
     undeflected (the sag changes them by < 0.1 %; :func:`tuning_problem`).
     Starts: the design stiffnesses, then ``n_starts - 1`` log-normal
     perturbations (sigma 0.7) drawn from ``rng``; the lowest cost wins (the
-    defaults reach the same optimum from 12 or 60 starts). With the defaults
-    the sag and dominance constraints are active and the largest frequency
-    error is 4 %. Damping: each of the target modes gets the strain-weighted
+    default is one start: the design table holds the continuation's result,
+    docs/a4-model.md). With the defaults the highest-mode limit is active, the
+    sag (6.3 mm) and run IV deflection (0.72 mm) are inside their limits and the
+    largest frequency error is 0.5 %. Damping: each of the target modes gets the strain-weighted
     mean of its joints' design damping ratios (modal strain energy method),
     the servos' damping included (:func:`modal_strain_damping`).
 
