@@ -12,6 +12,7 @@ import csv
 import os
 import re
 from collections.abc import Callable
+from dataclasses import replace
 from decimal import Decimal, InvalidOperation
 from functools import partial
 
@@ -23,6 +24,7 @@ from calib.static.measurements import MeasurementSet
 from calib.units import format_value, to_si
 
 from .atomic import atomic_write_text
+from .load_columns import LOAD_COLUMNS, load_cells, read_load_columns
 from .plausibility import measurement_problem
 from .text import read_text
 
@@ -30,6 +32,7 @@ __all__ = ["measurements_to_csv", "read_measurements", "write_measurements"]
 
 _Path = str | os.PathLike
 _POS, _ATT = ("x", "y", "z"), ("phi1", "phi2", "phi3")
+_LOADS = tuple(c for names in LOAD_COLUMNS.values() for c in names)
 
 
 def _v_names(n: int) -> list[str]:
@@ -38,7 +41,10 @@ def _v_names(n: int) -> list[str]:
 
 def _expected_columns(n: int) -> str:
     cols = ", ".join(["posture", "site", *_v_names(n), *_POS])
-    return f"expected columns {cols} (optional: phi1, phi2, phi3, weight)"
+    return (
+        f"expected columns {cols} (optional: phi1, phi2, phi3, weight; "
+        "gx, gy, gz; fx, fy, fz; fpx, fpy, fpz)"
+    )
 
 
 def _csv_rows(text: str, path: str) -> list[tuple[int, list[str]]]:
@@ -75,7 +81,8 @@ def _columns(header: list[str], n: int, err: Callable) -> dict[str, int]:
     if found != _v_names(n):  # a swapped header over unswapped cells would pass unnoticed
         want, found_s = ", ".join(_v_names(n)), ", ".join(found)
         raise err(f"reading columns must appear in joint order {want}; found {found_s}")
-    unknown = [c for c in header if c not in {"posture", "site", *found, *_POS, *_ATT, "weight"}]
+    known = {"posture", "site", *found, *_POS, *_ATT, "weight", *_LOADS}
+    unknown = [c for c in header if c not in known]
     missing = [c for c in ("posture", "site", *_POS) if c not in cols]
     for what, names in (("unknown", unknown), ("missing", missing)):
         if names:
@@ -138,10 +145,11 @@ def read_measurements(
     ----------
     path : str or path-like
         CSV with columns ``posture, site, V1..Vn, x, y, z`` and optionally
-        ``phi1, phi2, phi3`` and ``weight``; x, y, z in ``model.length_unit``,
-        phi in ``model.angle_unit``, V in reading units. A file with ``q_<joint>``
-        columns and no ``site`` column is the one-row-per-posture table of
-        :mod:`calib.io.measurements_table`.
+        ``phi1, phi2, phi3``, ``weight`` and the load columns ``gx gy gz``,
+        ``fx fy fz``, ``fpx fpy fpz`` (:mod:`calib.io.load_columns`); x, y, z
+        in ``model.length_unit``, phi in ``model.angle_unit``, V in reading
+        units. A file with ``q_<joint>`` columns and no ``site`` column is
+        the one-row-per-posture table of :mod:`calib.io.measurements_table`.
     model : RobotModel
         Gives the joint count, the units and the valid site names.
     check_plausible : bool, optional
@@ -182,6 +190,15 @@ def read_measurements(
     cols = _columns(header, n, partial(CalibInputError, path=src, line=hline))
     if len(rows) == 1:
         raise CalibInputError("no data rows after the header", path=src, line=hline)
+    data = _read_points(rows, header, cols, model, src, check_plausible)
+    if any(c in cols for c in _LOADS):  # the declared static load (docs/compliance.md)
+        return replace(data, **read_load_columns(rows[1:], cols, hline, model, src, _number))
+    return data
+
+
+def _read_points(rows, header, cols, model: RobotModel, src: str, check_plausible: bool):
+    """The calibration points of the per-point CSV (no load columns)."""
+    n, hline = model.n_joints, rows[0][0]
     fast = _fast_set(rows, header, cols, model, src)
     if fast is not None:
         V, pos, att, w = fast.readings, fast.position, fast.attitude, fast.weight
@@ -315,7 +332,8 @@ def measurements_to_csv(
     -------
     str
         Header ``posture,site,V1..Vn,x,y,z`` plus ``phi1..3`` if any attitude
-        is present and ``weight`` if any weight differs from 1; one row per
+        is present, ``weight`` if any weight differs from 1 and the load
+        columns the data declare (:mod:`calib.io.load_columns`); one row per
         point in the order of ``data``, empty cells for absent values.
     """
     n = model.n_joints
@@ -334,7 +352,8 @@ def measurements_to_csv(
 
     with_att, with_w = bool(data.has_attitude.any()), bool(np.any(data.weight != 1.0))
     header = ["posture", "site", *_v_names(n), *_POS, *(_ATT if with_att else ())]
-    lines = [",".join([*header, *(["weight"] if with_w else [])])]
+    load_header, load_rows = load_cells(data, model, fmt)
+    lines = [",".join([*header, *(["weight"] if with_w else []), *load_header])]
     has_pos, has_att = data.has_position, data.has_attitude
     attitude, weight = np.asarray(data.attitude), np.asarray(data.weight)  # set by __post_init__
     lf, af = model.length_factor, model.angle_factor
@@ -346,7 +365,7 @@ def measurements_to_csv(
             cells += [fmt(v, af) if has_att[i] else "" for v in attitude[i]]
         if with_w:
             cells.append(fmt(weight[i]))
-        lines.append(",".join(cells))
+        lines.append(",".join(cells + load_rows[i]))
     return "\n".join(lines) + "\n"
 
 

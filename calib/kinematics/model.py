@@ -10,29 +10,27 @@ Frames: slot ``i <= n`` is the frame of link ``i`` (after ``S_i J_i``); slot
 ``n + 1`` is the end-effector frame (after ``S(n+1)``). A site is a point
 fixed in one slot's frame.
 
-Parameter numbers follow Table 2.1: shape parameters ``6 (i - 1) + 1 .. 6 i``
-for slot ``i`` (1..42 for up to seven slots), ``theta0_j`` ``42 + j``
-(43..48), ``k_j`` ``48 + j`` (49..54). Coordinates of sites marked
-``estimate`` are numbered from 55 on, three per site in file order
-(``<site>.x``, ``<site>.y``, ``<site>.z``). Polynomial transducer terms
-``k<j>_<p>`` (coefficient of ``V_j ** p``, ``p >= 2``) are numbered
-``100 + 6 (p - 2) + j``. All values are SI inside (m, rad).
-
-Chains of 7 to 12 joints (docs/design.md, "Parameter numbering") keep every
-number above for slots 1..7 and joints 1..6 and number the rest from 1000:
-shape of slot ``i >= 8`` ``1000 + 6 (i - 8) + 1 ..`` (1001..1036), ``theta0_j``
-``1100 + j`` and ``k_j`` ``1200 + j`` for ``j >= 7``, ``k<j>_<p>``
-``1300 + 12 (p - 2) + j``. A parameter's number depends on its name only, never
-on ``n``; names are the primary key.
+Parameter names and numbers (Table 2.1 and its extensions: more joints,
+compliance terms) are :mod:`calib.kinematics.numbering`. Optional static
+tables (body masses, compliance terms: docs/compliance.md) are
+:mod:`calib.kinematics.static_terms`. All values are SI inside (m, rad, kg).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from enum import Enum
 
 import numpy as np
 
+from calib.kinematics.numbering import (
+    MAX_SITE_PARAMETERS,
+    SHAPE_NAMES,
+    Parameter,
+    Quantity,
+    build_parameters,
+    parameter_number,
+)
+from calib.kinematics.static_terms import BodyMass, ComplianceTerm
 from calib.units import ANGLE_UNITS, LENGTH_UNITS
 
 __all__ = [
@@ -40,7 +38,9 @@ __all__ = [
     "LENGTH_UNITS",
     "MAX_JOINTS",
     "SHAPE_NAMES",
+    "BodyMass",
     "ChainNames",
+    "ComplianceTerm",
     "Parameter",
     "Quantity",
     "RobotModel",
@@ -49,51 +49,6 @@ __all__ = [
 ]
 
 MAX_JOINTS = 12
-SHAPE_NAMES = ("a", "b", "c", "alpha", "beta", "gamma")
-
-MAX_SITE_PARAMETERS = 45  # numbers 55..99, before the polynomial terms at 101
-
-
-class Quantity(Enum):
-    """Physical quantity of a parameter, which fixes its display unit."""
-
-    LENGTH = "length"
-    ANGLE = "angle"
-    #: joint variable per transducer unit (``k``): angle or length per reading
-    SLOPE_ANGLE = "angle/reading"
-    SLOPE_LENGTH = "length/reading"
-
-
-@dataclass(frozen=True)
-class Parameter:
-    """One scalar model parameter.
-
-    Attributes
-    ----------
-    name : str
-        Thesis-style name, e.g. ``"a1"``, ``"theta02"``, ``"k3"``, ``"ball1.x"``.
-    number : int
-        Thesis number (Table 2.1) or the extension numbers in the module doc.
-    kind : str
-        ``"shape"``, ``"theta0"``, ``"k"``, ``"poly"`` or ``"site"``.
-    index : int
-        Position in :meth:`RobotModel.vector`.
-    quantity : Quantity
-        Physical quantity, which fixes the unit.
-    slot : int
-        Shape slot (1-based) for shape parameters, joint (1-based) for
-        transducer parameters, site link slot for site coordinates.
-    component : int
-        Which of the six shape values, the polynomial power, or the site axis.
-    """
-
-    name: str
-    number: int
-    kind: str
-    index: int
-    quantity: Quantity
-    slot: int
-    component: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,38 +82,6 @@ class Site:
         if xyz.shape != (3,) or not np.all(np.isfinite(xyz)):
             raise ValueError(f"site {self.name!r}: xyz must be three finite numbers")
         object.__setattr__(self, "xyz", xyz)
-
-
-def parameter_number(kind: str, index: int, power: int = 0) -> int:
-    """Number of a shape, ``theta0``, ``k`` or polynomial parameter (module doc).
-
-    Table 2.1 numbers for slots 1..7 and joints 1..6; the documented extension
-    from 1000 on for slots 8..13 and joints 7..12.
-
-    Parameters
-    ----------
-    kind : str
-        ``"shape"`` (``index = 6 (slot - 1) + component``, 0-based), ``"theta0"``,
-        ``"k"`` or ``"poly"`` (``index`` the 1-based joint).
-    index : int
-        As described for ``kind``.
-    power : int, optional
-        Power of ``V`` of a polynomial term (2, 3, ...).
-
-    Returns
-    -------
-    int
-    """
-    if kind == "shape":
-        return index + 1 if index < 42 else 1000 + index - 42 + 1
-    small = index <= 6
-    if kind == "theta0":
-        return 42 + index if small else 1100 + index
-    if kind == "k":
-        return 48 + index if small else 1200 + index
-    if kind == "poly":
-        return 100 + 6 * (power - 2) + index if small else 1300 + 12 * (power - 2) + index
-    raise ValueError(f"kind: expected shape, theta0, k or poly, got {kind!r}")
 
 
 def _check_name(name: str, what: str) -> None:
@@ -262,6 +185,13 @@ class RobotModel:
         Units of the model file; used for display and files only.
     chain : ChainNames or None
         Link and joint names of the robot file the model came from, if any.
+    masses : tuple of BodyMass
+        Optional mass table (at most one per slot): what gravity loads the
+        compliance terms with (docs/compliance.md).
+    compliance : tuple of ComplianceTerm
+        Optional compliance terms ``C_q`` (parameters ``C_<q>``, numbered
+        ``10000 + number(q)``); empty by default, and then the parameters
+        are exactly those of a rigid model.
     """
 
     name: str
@@ -274,6 +204,8 @@ class RobotModel:
     length_unit: str = "m"
     angle_unit: str = "rad"
     chain: ChainNames | None = None
+    masses: tuple[BodyMass, ...] = ()
+    compliance: tuple[ComplianceTerm, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.joints)
@@ -303,7 +235,15 @@ class RobotModel:
         object.__setattr__(self, "sites", tuple(self.sites))
         if self.chain is not None and len(self.chain.joints) != n:
             raise ValueError(f"chain: names {len(self.chain.joints)} joints, the model has {n}")
-        object.__setattr__(self, "_parameters", _build_parameters(self))
+        object.__setattr__(self, "masses", tuple(self.masses))
+        object.__setattr__(self, "compliance", tuple(self.compliance))
+        slots = [b.slot for b in self.masses]
+        if len(set(slots)) != len(slots) or not all(1 <= s <= n + 1 for s in slots):
+            raise ValueError(f"masses: expected at most one per slot 1..{n + 1}, got slots {slots}")
+        targets = [c.parameter for c in self.compliance]
+        if len(set(targets)) != len(targets):
+            raise ValueError("compliance: each parameter may have one compliance term")
+        object.__setattr__(self, "_parameters", build_parameters(self))
 
     # -- structure ---------------------------------------------------------
     @property
@@ -387,6 +327,7 @@ class RobotModel:
                 self.k,
                 np.concatenate(est) if est else np.zeros(0),
                 self.poly.T.ravel(),
+                np.array([c.value for c in self.compliance], dtype=float),
             ]
         )
 
@@ -418,8 +359,15 @@ class RobotModel:
                 i += 3
             else:
                 sites.append(s)
-        poly = v[i:].reshape(self.poly.shape[1], n).T
-        return replace(self, shape=shape, theta0=theta0, k=k, poly=poly, sites=tuple(sites))
+        n_c = len(self.compliance)
+        poly = v[i : len(v) - n_c].reshape(self.poly.shape[1], n).T
+        terms = tuple(
+            replace(c, value=float(x))
+            for c, x in zip(self.compliance, v[len(v) - n_c :], strict=True)
+        )
+        return replace(
+            self, shape=shape, theta0=theta0, k=k, poly=poly, sites=tuple(sites), compliance=terms
+        )
 
     # -- units --------------------------------------------------------------
     @property
@@ -439,13 +387,16 @@ class RobotModel:
         -------
         array, shape (n_params,)
             ``length_factor`` [m per file unit] or ``angle_factor`` [rad per
-            file unit] by the parameter's quantity.
+            file unit] by the parameter's quantity (compliance terms: per
+            newton or newton metre, which stay SI).
         """
         f = {
             Quantity.LENGTH: self.length_factor,
             Quantity.ANGLE: self.angle_factor,
             Quantity.SLOPE_LENGTH: self.length_factor,
             Quantity.SLOPE_ANGLE: self.angle_factor,
+            Quantity.COMPLIANCE_LENGTH: self.length_factor,
+            Quantity.COMPLIANCE_ANGLE: self.angle_factor,
         }
         return np.array([f[p.quantity] for p in self.parameters])
 
@@ -462,6 +413,8 @@ class RobotModel:
             Quantity.ANGLE: self.angle_unit,
             Quantity.SLOPE_LENGTH: f"{self.length_unit}/reading",
             Quantity.SLOPE_ANGLE: f"{self.angle_unit}/reading",
+            Quantity.COMPLIANCE_LENGTH: f"{self.length_unit}/N",
+            Quantity.COMPLIANCE_ANGLE: f"{self.angle_unit}/(N m)",
         }
         return tuple(lab[p.quantity] for p in self.parameters)
 
@@ -500,35 +453,3 @@ class RobotModel:
         if self.poly.shape[1] and np.any(self.poly):
             raise ValueError("readings_for: only defined for a linear transducer model")
         return (np.asarray(theta, dtype=float) - self.theta0) / self.k
-
-
-def _build_parameters(model: RobotModel) -> tuple[Parameter, ...]:
-    n = model.n_joints
-    out: list[Parameter] = []
-
-    def add(name, number, kind, quantity, slot, component):
-        out.append(Parameter(name, number, kind, len(out), quantity, slot, component))
-
-    for slot in range(1, n + 2):
-        for c, base in enumerate(SHAPE_NAMES):
-            q = Quantity.LENGTH if c < 3 else Quantity.ANGLE
-            number = parameter_number("shape", 6 * (slot - 1) + c)
-            add(f"{base}{slot}", number, "shape", q, slot, c)
-    for j in range(1, n + 1):
-        q = Quantity.ANGLE if model.joints[j - 1] == "R" else Quantity.LENGTH
-        add(f"theta0{j}", parameter_number("theta0", j), "theta0", q, j, 0)
-    for j in range(1, n + 1):
-        q = Quantity.SLOPE_ANGLE if model.joints[j - 1] == "R" else Quantity.SLOPE_LENGTH
-        add(f"k{j}", parameter_number("k", j), "k", q, j, 1)
-    number = 55
-    for s in model.sites:
-        if s.estimate:
-            for c, axis in enumerate("xyz"):
-                add(f"{s.name}.{axis}", number, "site", Quantity.LENGTH, s.link, c)
-                number += 1
-    for d in range(model.poly.shape[1]):
-        power = d + 2
-        for j in range(1, n + 1):
-            q = Quantity.SLOPE_ANGLE if model.joints[j - 1] == "R" else Quantity.SLOPE_LENGTH
-            add(f"k{j}_{power}", parameter_number("poly", j, power), "poly", q, j, power)
-    return tuple(out)

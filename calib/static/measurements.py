@@ -5,6 +5,11 @@ carries the transducer readings of its posture, the measured position of the
 site and/or the measured attitude of the site's link frame (ZYX Euler angles,
 eq. 2.3), and a weight. Values are SI inside; files are read and written by
 :mod:`calib.io`.
+
+Optionally the data declare the static load of each posture (docs/compliance.md):
+the gravitational acceleration and an external force on the end effector, which
+load the compliance terms of the model. Undeclared, they are absent (``None``)
+and a model without compliance terms never looks at them.
 """
 
 from __future__ import annotations
@@ -40,6 +45,14 @@ class MeasurementSet:
         File the data came from (for messages).
     lines : array of int, shape (N,)
         Line of each point in ``source`` (1 is the header), or 0.
+    gravity : array, shape (N, 3), optional
+        Gravitational acceleration in the world frame [m/s^2] during the
+        point's posture; None: not declared (no gravity load).
+    force : array, shape (N, 3), optional
+        External force on the end effector in the world frame [N]; None: none.
+    force_point : array, shape (N, 3), optional
+        Where the force acts, in the end-effector frame (slot ``n + 1``) [m];
+        None: its origin.
     """
 
     posture: tuple[str, ...]
@@ -51,6 +64,9 @@ class MeasurementSet:
     weight: np.ndarray = None  # type: ignore[assignment]
     source: str = "<memory>"
     lines: np.ndarray = None  # type: ignore[assignment]
+    gravity: np.ndarray | None = None
+    force: np.ndarray | None = None
+    force_point: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         N = len(self.posture)
@@ -78,6 +94,10 @@ class MeasurementSet:
         if np.any(np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)):
             raise ValueError("every point needs a position or an attitude")
         _check_postures(self.posture, self.site, V)
+        for name in ("gravity", "force", "force_point"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _load_rows(name, value, self.posture))
         object.__setattr__(self, "posture", tuple(str(p) for p in self.posture))
         object.__setattr__(self, "site", tuple(str(s) for s in self.site))
         object.__setattr__(self, "readings", V)
@@ -143,6 +163,10 @@ class MeasurementSet:
             attitude=self.attitude[idx],
             weight=self.weight[idx],
             lines=self.lines[idx],
+            **{
+                name: None if getattr(self, name) is None else getattr(self, name)[idx]
+                for name in ("gravity", "force", "force_point")
+            },
         )
 
     def reweighted(
@@ -175,6 +199,31 @@ class MeasurementSet:
                 w[sel] *= factor
         return replace(self, weight=w)
 
+    @property
+    def has_load(self) -> bool:
+        """True when the data declare gravity or an external force."""
+        return self.gravity is not None or self.force is not None
+
+    def posture_loads(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gravity, external force and its point per posture (order of :meth:`postures`).
+
+        Returns
+        -------
+        gravity : array, shape (Q, 3)
+            [m/s^2] in the world frame; zeros where not declared.
+        force : array, shape (Q, 3)
+            [N] in the world frame; zeros where not declared.
+        force_point : array, shape (Q, 3)
+            [m] in the end-effector frame; zeros (its origin) where not declared.
+        """
+        _labels, index, _readings = self.postures()
+        first = np.unique(index, return_index=True)[1]
+        out = []
+        for name in ("gravity", "force", "force_point"):
+            value = getattr(self, name)
+            out.append(np.zeros((len(first), 3)) if value is None else value[first].copy())
+        return out[0], out[1], out[2]
+
     def point_label(self, i: int) -> str:
         """``"posture P, site S (file:line)"`` for messages.
 
@@ -189,6 +238,19 @@ class MeasurementSet:
         """
         where = f" ({self.source}:{self.lines[i]})" if self.lines[i] else ""
         return f"posture {self.posture[i]}, site {self.site[i]}{where}"
+
+
+def _load_rows(name: str, value, posture: tuple[str, ...]) -> np.ndarray:
+    """A declared load column: (N, 3) finite, the same on every point of a posture."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (len(posture), 3) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: expected three finite numbers per point")
+    first: dict[str, int] = {}
+    for i, p in enumerate(posture):
+        j = first.setdefault(str(p), i)
+        if j != i and not np.array_equal(arr[i], arr[j]):
+            raise ValueError(f"point {i}: posture {p} has a {name} that differs from point {j}")
+    return arr
 
 
 def _check_postures(posture, site, V: np.ndarray) -> None:

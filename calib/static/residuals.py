@@ -9,7 +9,9 @@ Everything is SI: position rows in metres, attitude rows in radians (Euler
 angles) or dimensionless (matrix elements), parameters in m, rad and
 reading-unit slopes. :class:`Problem` maps the estimated subset into the
 full model. The analytic derivatives come from
-:mod:`calib.kinematics.jacobian` (parameter twists).
+:mod:`calib.kinematics.jacobian` (parameter twists); a model with compliance
+terms evaluates the deflected chain of :mod:`calib.kinematics.compliance`
+under the loads the data declare (docs/compliance.md).
 
 The thesis' sums of squares mix inches and radians (Table 2.2) with equal
 weight per file length unit and per radian; that is the default attitude
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.kinematics.chain import ChainFrames, chain_frames
+from calib.kinematics.compliance import compliant_chain
 from calib.kinematics.jacobian import parameter_twists, point_jacobian
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import (
@@ -131,6 +134,13 @@ class Problem:
         object.__setattr__(self, "_posture_index", index)
         object.__setattr__(self, "_posture_readings", readings)
         object.__setattr__(self, "_link", link)
+        hook = None  # a rigid model: the plain chain, unchanged
+        if self.model.compliance:
+            try:
+                hook = compliant_chain(self.model, readings, *self.data.posture_loads())
+            except ValueError as e:
+                raise ValueError(f"{self.data.source}: {e}") from None
+        object.__setattr__(self, "_compliance", hook)
         pos = self.data.has_position & self.use_position
         att = self.data.has_attitude & self.use_attitude
         object.__setattr__(self, "_pos_points", np.flatnonzero(pos))
@@ -232,7 +242,14 @@ class Problem:
 
     # -- evaluation ---------------------------------------------------------
     def _frames(self, model: RobotModel) -> ChainFrames:
+        if self._compliance is not None:  # type: ignore[attr-defined]
+            return self._compliance.frames(model, self._posture_readings)  # type: ignore[attr-defined]
         return chain_frames(model, self._posture_readings)  # type: ignore[attr-defined]
+
+    def _twists(self, model: RobotModel, frames: ChainFrames) -> tuple[np.ndarray, np.ndarray]:
+        if self._compliance is not None:  # type: ignore[attr-defined]
+            return self._compliance.twists(model, frames)  # type: ignore[attr-defined]
+        return parameter_twists(model, frames)
 
     def _attitude_frames(self, frames: ChainFrames) -> np.ndarray:
         ap = self._att_points  # type: ignore[attr-defined]
@@ -337,7 +354,7 @@ class Problem:
         model = self.model.with_vector(self.full_vector(x))
         frames = self._frames(model)
         est = np.asarray(self.estimate, dtype=int)
-        twists = parameter_twists(model, frames)
+        twists = self._twists(model, frames)
         q = self._posture_index  # type: ignore[attr-defined]
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
         p_world, dp = point_jacobian(
@@ -382,6 +399,10 @@ class Problem:
         for j, p in enumerate(params):
             # the step moves a joint by about cbrt(eps) rad or m, as for theta0
             typical = max(abs(x[j]), 1.0)
+            if p.kind == "compliance":  # a deflection of about cbrt(eps) rad or m
+                col = list(self._compliance.terms).index(p.index)  # type: ignore[attr-defined]
+                tmax = np.max(np.abs(self._compliance.tau[:, col]))  # type: ignore[attr-defined]
+                typical = max(abs(x[j]), 1.0 / tmax) if tmax > 0 else typical
             if p.kind in ("k", "poly"):
                 power = 1 if p.kind == "k" else p.component
                 vmax = np.max(np.abs(self.data.readings[:, p.slot - 1])) ** power
