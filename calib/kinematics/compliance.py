@@ -39,7 +39,7 @@ from calib.kinematics.jacobian import parameter_twists
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import rot_y, rot_z, shape_transform
 
-__all__ = ["CompliantChain", "compliant_chain", "generalized_forces"]
+__all__ = ["CompliantChain", "compliant_chain", "generalized_forces", "loaded_frames"]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -270,3 +270,34 @@ def compliant_chain(
     terms, targets = _targets(model)
     tau = generalized_forces(model, readings, gravity, force, force_point)
     return CompliantChain(tau, terms, targets)
+
+
+def loaded_frames(
+    model: RobotModel,
+    readings: np.ndarray,
+    gravity: np.ndarray,
+    force: np.ndarray,
+    force_point: np.ndarray,
+) -> ChainFrames:
+    """Frames of ``model`` under a declared load: deflected by its compliance terms.
+
+    For predictions with a calibrated model (held-out postures): ``tau`` comes
+    from the geometry of ``model`` itself. Without compliance terms this is
+    :func:`calib.kinematics.chain.chain_frames`.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The model that predicts.
+    readings : array, shape (Q, n)
+        Transducer readings per posture.
+    gravity, force, force_point : array, shape (Q, 3)
+        As for :func:`generalized_forces`.
+
+    Returns
+    -------
+    ChainFrames
+        [m, rad].
+    """
+    hook = compliant_chain(model, readings, gravity, force, force_point)
+    return chain_frames(model, readings) if hook is None else hook.frames(model, readings)

@@ -26,6 +26,7 @@ import numpy as np
 
 from calib.errors import CalibInputError
 from calib.kinematics.chain import chain_frames
+from calib.kinematics.compliance import loaded_frames
 from calib.kinematics.model import RobotModel
 from calib.static.identify import CalibrationResult
 from calib.static.measurements import MeasurementSet
@@ -84,7 +85,10 @@ def position_errors(model: RobotModel, data: MeasurementSet) -> np.ndarray:
     """
     keep = data.has_position
     _labels, index, readings = data.postures()
-    T = chain_frames(model, readings).T_world_slot
+    if model.compliance:  # deflected under the load the data declare (docs/compliance.md)
+        T = loaded_frames(model, readings, *data.posture_loads()).T_world_slot
+    else:
+        T = chain_frames(model, readings).T_world_slot
     link = np.array([model.site(s).link for s in data.site])
     xyz = np.array([model.site(s).xyz for s in data.site])
     Tp = T[link, index]

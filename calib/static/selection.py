@@ -155,7 +155,9 @@ def preference_order(model: RobotModel) -> list[int]:
     in the thesis' run II), then joint zero offsets and slopes (a controller
     takes them directly, and ``alpha_i`` trades with ``theta0_i`` on every
     revolute axis), then the other lengths, then angles, each by thesis
-    number, then site coordinates.
+    number, then site coordinates, then compliance terms (a compliance that
+    the data cannot tell from geometry, under a constant load say, is fixed
+    and the geometry kept: docs/compliance.md).
 
     Parameters
     ----------
@@ -172,7 +174,7 @@ def preference_order(model: RobotModel) -> list[int]:
         if p.kind == "shape":
             group = 0 if (p.slot == 1 and p.component < 3) else (4 if p.component < 3 else 5)
         else:
-            group = {"theta0": 1, "k": 2, "poly": 3, "site": 6}[p.kind]
+            group = {"theta0": 1, "k": 2, "poly": 3, "site": 6, "compliance": 7}[p.kind]
         return (group, p.number)
 
     ranked = sorted(model.parameters, key=key)
