@@ -17,7 +17,11 @@
   changes between runs, the correction experiment;
 - ``timing.json``: the run's timings (the one file that differs between two
   runs with the same seed; every other file is byte-identical);
-- ``calibrated-run-I.xml``: the calibrated robot as MJCF.
+- ``calibrated-run-I.xml``: the calibrated robot as MJCF;
+- ``run-IV/compliance/``: run IV identified with the windup compliance terms
+  (docs/compliance.md): ``model.toml`` (nominal, with the A4's mass table and
+  the terms), ``data.csv`` and ``holdout.csv`` with the declared load, and
+  ``result.json``; its figures are in ``summary.json`` under the run.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 from bench.report.figures import plot_estimates, plot_residual_histograms, plot_warmup
 from bench.robot.a4 import a4_nominal, a4_random_postures
 from bench.robot.mjcf import write_mjcf
+from bench.static.compliance_fit import declare_load, identify_compliance
 from bench.static.correction import correction_experiment
 from bench.static.experiments import (
     CalibrationRun,
@@ -217,6 +222,23 @@ def _truth_record(run: CalibrationRun, lab: StaticLab, config: StaticCampaignCon
     }
 
 
+def _write_compliance(folder: Path, fit, run: CalibrationRun, lab: StaticLab) -> None:
+    """``calbench calibrate`` inputs and result of a run's compliance fit."""
+    folder.mkdir(exist_ok=True)
+    model = fit.result.initial_model
+    write_model(model, folder / "model.toml")
+    for d, name in ((run.data, "data.csv"), (run.holdout, "holdout.csv")):
+        loaded = declare_load(d, lab, run.spec.load)
+        write_measurements(loaded, model, folder / name, float_format="%.8g")
+    held = declare_load(run.holdout, lab, run.spec.load)
+    record = result_record(
+        fit.result,
+        holdout=holdout_check(model, fit.result.model, held),
+        inputs={"model": "model.toml", "data": "data.csv", "holdout": "holdout.csv"},
+    )
+    write_json(record, folder / "result.json")
+
+
 def run_static_campaign(
     config: StaticCampaignConfig,
     out_dir: str | Path,
@@ -299,7 +321,12 @@ def run_static_campaign(
             inputs={"model": "model.toml", "data": "data.csv", "holdout": "holdout.csv"},
         )
         write_json(record, folder / "result.json")
-        runs[spec.name] = StaticRun(run, res, expected, cases, v, record)
+        t0 = time.perf_counter()
+        fit = identify_compliance(lab, run, res, noise, one.pooled_std)
+        timing["identification_s"] += time.perf_counter() - t0
+        if fit is not None:
+            _write_compliance(folder / "compliance", fit, run, lab)
+        runs[spec.name] = StaticRun(run, res, expected, cases, v, record, fit)
 
     say("comparisons, figures, correction")
     t0 = time.perf_counter()

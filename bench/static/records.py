@@ -135,6 +135,8 @@ class StaticRun:
     record : dict
         The ``calbench-result/1`` record of ``result`` written to ``result.json``
         (with the held-out check).
+    compliance : ComplianceFit, optional
+        A loaded run identified with compliance terms (docs/compliance.md).
     """
 
     run: CalibrationRun
@@ -143,6 +145,7 @@ class StaticRun:
     cases: Mapping[str, CalibrationResult]
     validation: Validation
     record: Mapping[str, Any]
+    compliance: Any = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -379,7 +382,7 @@ def _run_json(r: StaticRun, L: float) -> dict[str, Any]:
             }
             for sel, c in r.cases.items()
         },
-    }
+    } | ({} if r.compliance is None else {"compliance": r.compliance.to_json(L)})
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from bench.static.compliance_text import compliance_lines
+
 __all__ = ["RunFigures", "run_figures", "significant_changes", "summary_markdown"]
 
 
@@ -118,6 +120,7 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
             f"{r['noise_floor_in']:.5f} | {r['chi2']:.1f} / {r['dof']} | {r['p_value']:.3g} | "
             f"{_flag(r)} |"
         )
+    lines += compliance_lines(s["runs"])
     lines += ["", "## Changes between runs", ""]
     for key, ch in s["changes"].items():
         sig = ch["significant"]
