@@ -297,7 +297,8 @@ class _ModelReader:
         """The optional ``[[mass]]`` tables: one body per slot, mass [kg], com [m]."""
         if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
             raise self.fail(f"expected [[mass]] tables, got {_describe(value)}", (), "mass")
-        out, seen = [], {}
+        out: list[BodyMass] = []
+        seen: dict[int, int] = {}
         for i, t in enumerate(value):
             sec = ("mass", i + 1)
             self.keys(t, sec, _MASS_KEYS, _MASS_KEYS)
@@ -446,10 +447,10 @@ def model_to_toml(model: RobotModel) -> str:
         out.append(f"com = [{', '.join(format_value(v, lf) for v in b.com)}]")
     if model.compliance:
         out += ["", "[compliance]             # angle unit per N m, length unit per N"]
-        for c in model.compliance:
-            p = model.parameter(c.parameter)
+        for term in model.compliance:
+            p = model.parameter(term.parameter)
             f = af if p.quantity is Quantity.ANGLE else lf
-            out.append(f"{_toml_key(c.parameter)} = {format_value(c.value, f)}")
+            out.append(f"{_toml_key(term.parameter)} = {format_value(term.value, f)}")
     return "\n".join(out) + "\n"
 
 

@@ -163,10 +163,9 @@ class MeasurementSet:
             attitude=self.attitude[idx],
             weight=self.weight[idx],
             lines=self.lines[idx],
-            **{
-                name: None if getattr(self, name) is None else getattr(self, name)[idx]
-                for name in ("gravity", "force", "force_point")
-            },
+            gravity=None if self.gravity is None else self.gravity[idx],
+            force=None if self.force is None else self.force[idx],
+            force_point=None if self.force_point is None else self.force_point[idx],
         )
 
     def reweighted(

@@ -1,0 +1,133 @@
+"""Run IV with the windup compliances identified (docs/compliance.md), closed loop.
+
+The truth of each term is ``1 / k`` of the lab's compliant joint for its
+parameter (imported from the lab, never copied). Tolerances come from the
+fit's covariance: estimates within Z standard errors of the truth; the
+held-out error against exact positions compared with what the covariance
+predicts for it (a chi-square mixture, Satterthwaite's degrees of freedom).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from bench.robot.a4 import a4_nominal
+from bench.robot.compliance import CompliantJoint
+from bench.static.campaign import StaticCampaignConfig, declared_noise, make_lab
+from bench.static.compliance_fit import declare_load, identify_compliance, windup_parameters
+from bench.static.experiments import collect_run, robot_repeatability, thesis_runs
+from bench.static.lab import StaticLab
+from bench.static.synthetic import perturb
+from calib.static.identify import CalibrationResult, identify
+from calib.static.measurements import MeasurementSet
+from calib.static.noise import NoiseModel
+from calib.static.residuals import Problem
+
+#: |z| a correct estimate exceeds with probability 6e-5
+Z = 4.0
+#: false-alarm rate of the held-out check
+ALPHA = 1e-3
+
+
+def _holdout_check(result: CalibrationResult, held_exact: MeasurementSet) -> tuple[float, float]:
+    """(held-out SSQ / its expectation, the 1 - ALPHA bound of that ratio) from the covariance.
+
+    Under a correct model the held-out error against exact positions is the estimates' error
+    propagated: e ~ N(0, A), A = X_h Cov X_h^T, so e'e / tr A is a chi-square mixture with about
+    k = tr(A)^2 / tr(A^2) degrees of freedom.
+    """
+    pr = Problem(result.model, held_exact, tuple(result.estimated), use_attitude=False)
+    e, X = pr.residuals_and_jacobian(pr.initial())
+    A = X @ result.covariance @ X.T
+    k = np.trace(A) ** 2 / np.sum(A * A)
+    return float(e @ e / np.trace(A)), float(stats.chi2.ppf(1 - ALPHA, k) / k)
+
+
+def _windup_lab(seed: int) -> StaticLab:
+    """The A4 with its three drives' windup and the CMA: no servo jitter to hide it."""
+    nominal = a4_nominal()
+    truth = perturb(nominal, np.random.default_rng(seed))
+    windup = (
+        CompliantJoint(1, "hinge", "z", 8e4),
+        CompliantJoint(2, "hinge", "z", 4e4),
+        CompliantJoint(4, "hinge", "z", 1.5e4),
+    )
+    return StaticLab(truth, nominal, servo=None, warmup=None, compliance=windup)
+
+
+def test_run_iv_with_windup_identified_returns_to_the_noise_and_recovers_the_stiffness():
+    lab = _windup_lab(31)
+    rng = np.random.default_rng(32)
+    spec = {s.name: s for s in thesis_runs()}["IV"]
+    run = collect_run(lab, spec, rng)
+    noise = NoiseModel(position=lab.cma.noise)
+    rigid = identify(lab.controller, run.data, noise=noise)
+    fit = identify_compliance(lab, run, rigid, noise, lab.cma.noise)
+    assert fit is not None and fit.parameters == ("C_alpha1", "C_alpha2", "C_alpha4")
+    assert rigid.converged and fit.result.converged
+    # the rigid fit is flagged, by the noise check and against the fit with compliance
+    assert rigid.noise_check.p_value < ALPHA
+    assert fit.nested.flagged and fit.nested.dof == 3
+    assert fit.result.noise_check.p_value > ALPHA
+    # held-out error against the exact positions: what the covariance predicts, not more
+    held = declare_load(run.holdout_exact, lab, spec.load)
+    ratio, bound = _holdout_check(fit.result, held)
+    assert ratio < bound
+    assert _holdout_check(rigid, run.holdout_exact)[0] > bound  # the same check fails the rigid fit
+    assert fit.validation.holdout_rms_after < 0.5 * _rigid_holdout(rigid, run)
+    # each stiffness: the estimate of C = 1 / k within Z standard errors of the lab's truth
+    terms = fit.terms()
+    assert set(terms) == set(fit.parameters)
+    for name, t in terms.items():
+        cj = next(c for c in lab.compliance if f"C_{c.parameter}" == name)
+        assert t["truth"] == 1.0 / cj.stiffness
+        assert abs(t["z"]) < Z, (name, t)
+    # the two drives whose windup the load shows are determined to better than 25 %
+    assert terms["C_alpha1"]["std"] < 0.25 * terms["C_alpha1"]["truth"]
+    assert terms["C_alpha2"]["std"] < 0.25 * terms["C_alpha2"]["truth"]
+
+
+def _rigid_holdout(rigid: CalibrationResult, run) -> float:
+    from calib.static.results import position_errors
+
+    return float(np.sqrt(np.mean(position_errors(rigid.model, run.holdout_exact) ** 2)))
+
+
+def test_runs_without_load_get_no_compliance_fit():
+    lab = _windup_lab(33)
+    spec = {s.name: s for s in thesis_runs()}["II"]
+    run = collect_run(lab, spec, np.random.default_rng(34), n_holdout=2)
+    noise = NoiseModel(position=lab.cma.noise)
+    assert identify_compliance(lab, run, None, noise, lab.cma.noise) is None  # type: ignore[arg-type]
+    assert windup_parameters(StaticLab(lab.truth, lab.controller, compliance=())) == ()
+
+
+@pytest.mark.slow
+def test_full_lab_run_iv_over_seeds_recovers_the_windup_within_its_standard_errors():
+    # the full lab: servo jitter (declared), backlash, warm-up, every compliant joint, gravity.
+    # The windup is a joint offset of the size of the servo jitter, so the noise check of the
+    # rigid fit rarely flags it; the compliance fit must still be honest: held-out error what
+    # its covariance predicts, z of the terms standard normal (rms over seeds)
+    config = StaticCampaignConfig()
+    lab = make_lab(config, np.random.default_rng(config.seed))
+    noise = declared_noise(lab)
+    sigma = robot_repeatability(lab, np.random.default_rng(1), approach="one-way").pooled_std
+    spec = {s.name: s for s in thesis_runs()}["IV"]
+    z, ratios, rigid_ratios = [], [], []
+    for seed in range(8):
+        run = collect_run(lab, spec, np.random.default_rng(100 + seed))
+        rigid = identify(lab.controller, run.data, noise=noise)
+        fit = identify_compliance(lab, run, rigid, noise, sigma)
+        assert fit is not None and fit.result.converged
+        z += [t["z"] for t in fit.terms().values()]
+        ratio, bound = _holdout_check(fit.result, declare_load(run.holdout_exact, lab, spec.load))
+        assert ratio < bound
+        ratios.append(fit.validation.holdout_rms_after / fit.validation.noise_floor)
+        rigid_ratios.append(_rigid_holdout(rigid, run) / fit.validation.noise_floor)
+    n = len(z)
+    rms = float(np.sqrt(np.mean(np.square(z))))
+    lo, hi = (np.sqrt(stats.chi2.ppf(q, n) / n) for q in (ALPHA / 2, 1 - ALPHA / 2))
+    assert lo < rms < hi, (rms, lo, hi)
+    assert np.median(ratios) < 0.6 * np.median(rigid_ratios)
