@@ -91,7 +91,7 @@ def test_compliance_terms_are_numbered_by_name_and_selectable_like_any_parameter
 
 
 def test_a_compliance_term_needs_a_shape_or_theta0_parameter():
-    with pytest.raises(ValueError, match="'k2'.*shape or theta0"):
+    with pytest.raises(ValueError, match=r"'k2'.*shape or theta0"):
         _compliant(a4_nominal(), {"k2": 0.0})
     with pytest.raises(ValueError, match="one compliance term"):
         replace(a4_nominal(), compliance=(ComplianceTerm("a1"), ComplianceTerm("a1")))
@@ -270,7 +270,7 @@ def test_measurement_file_round_trips_the_declared_load_and_names_bad_lines(tmp_
         assert np.array_equal(getattr(r, f), getattr(data, f)), f
     lines = path.read_text().splitlines()
     assert lines[0].endswith(",gx,gy,gz,fx,fy,fz,fpx,fpy,fpz")
-    bad = lines[:2] + [lines[2].replace(",22.24,", ",22.25,")] + lines[3:]
+    bad = [*lines[:2], lines[2].replace(",22.24,", ",22.25,"), *lines[3:]]
     path.write_text("\n".join(bad) + "\n")
     with pytest.raises(
         CalibInputError, match=r"d\.csv:3: posture '0': fx, fy, fz differ from line 2"
