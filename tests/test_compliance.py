@@ -296,3 +296,18 @@ def test_a4_mass_table_is_what_mujoco_compiles_for_the_lab():
     assert set(compliance_truth(A4_STATIC_COMPLIANCE)) == {
         f"C_{cj.parameter}" for cj in A4_STATIC_COMPLIANCE
     }
+
+
+def test_posture_table_round_trips_the_declared_load(tmp_path):
+    from calib.io import read_measurement_table, write_measurement_table
+
+    m = a4_nominal()
+    V = np.round(m.readings_for(a4_posture_plan()[:3]))
+    force = np.array([[22.24, 0, 0], [0, 1.5, 0], [0, 0, 0.0]])
+    data = _loaded(m, V, force, point=(0.01, 0, 0))
+    path = tmp_path / "t.csv"
+    write_measurement_table(data, m, path)
+    assert path.read_text().splitlines()[0].endswith(",fpx,fpy,fpz")
+    for r in (read_measurement_table(path, m), read_measurements(path, m)):
+        for f in ("gravity", "force", "force_point", "readings", "position"):
+            assert np.array_equal(getattr(r, f), getattr(data, f)), f

@@ -9,7 +9,9 @@ cell filled, the same on every row of a posture:
   in the model's length unit (default its origin).
 
 They fill :attr:`MeasurementSet.gravity`, ``force`` and ``force_point``, the
-static load of each posture that a model's compliance terms respond to.
+static load of each posture that a model's compliance terms respond to. The
+per-point CSV (:mod:`calib.io.measurements_csv`) and the one-row-per-posture
+table (:mod:`calib.io.measurements_table`) both carry them.
 """
 
 from __future__ import annotations
@@ -96,7 +98,8 @@ def read_load_columns(
                 raise err(
                     f"columns {', '.join(names)}: beyond {_BOUND[field]:g} (SI): not plausible"
                 )
-            posture = cells[cols["posture"]]
+            # a table (one row per posture) may label its rows by number only
+            posture = cells[cols["posture"]] if "posture" in cols else str(i + 1)
             line0, v0 = first.setdefault(posture, (no, values[i]))
             if not np.array_equal(values[i], v0):
                 raise err(

@@ -14,7 +14,9 @@ One row per posture, instead of one row per calibration point:
   ``R = Rz(yaw) Ry(pitch) Rx(roll)``, i.e. calib's ZYX Euler angles
   ``phi1 = yaw, phi2 = pitch, phi3 = roll``, in the model's angle unit) or a
   unit quaternion ``<site>.qw, <site>.qx, <site>.qy, <site>.qz``;
-- optionally ``posture`` (a label; default the row number, 1 first).
+- optionally ``posture`` (a label; default the row number, 1 first);
+- optionally the declared load of the posture, ``gx gy gz``, ``fx fy fz``,
+  ``fpx fpy fpz`` (:mod:`calib.io.load_columns`, docs/compliance.md).
 
 When the model has a single site, its prefix may be left out (``x, y, z,
 qw, qx, qy, qz``). Positions are in the model's length unit. The result is
@@ -43,6 +45,7 @@ from calib.static.measurements import MeasurementSet
 from calib.units import format_value
 
 from .atomic import atomic_write_text
+from .load_columns import LOAD_COLUMNS, load_cells, read_load_columns
 from .measurements_csv import _csv_cell, _csv_rows, _number
 from .text import read_text
 
@@ -124,8 +127,9 @@ def _layout(header: list[str], model: RobotModel, err: Callable) -> tuple[dict, 
     single = site_names[0] if len(site_names) == 1 else None
     quantities = (*_POS, *_RPY, *_QUAT)
     sites: dict[str, dict[str, int]] = {}
+    loads = {c for names in LOAD_COLUMNS.values() for c in names}
     for c in header:
-        if c == "posture" or c.startswith("q_"):
+        if c == "posture" or c.startswith("q_") or c in loads:
             continue
         site, dot, qty = c.rpartition(".")
         if not dot and single is not None and c in quantities:
@@ -267,6 +271,13 @@ def table_from_rows(
             n_points += 1
         if n_points == 0:
             raise err("no site measured in this posture (every marker cell is empty)")
+    cols = {c: i for i, c in enumerate(header)}
+    row_of = {no: r for r, (no, _cells) in enumerate(rows[1:])}
+    point_row = [row_of[no] for no in lines]
+    loads = {  # the declared load of each row, on each of its points (docs/compliance.md)
+        field: values[point_row]
+        for field, values in read_load_columns(rows[1:], cols, hline, model, src, _number).items()
+    }
     return MeasurementSet(
         tuple(post),
         tuple(site),
@@ -276,6 +287,7 @@ def table_from_rows(
         np.ones(len(post)),
         src,
         np.array(lines),
+        **loads,
     )
 
 
@@ -328,7 +340,8 @@ def measurement_table_to_csv(data: MeasurementSet, model: RobotModel, attitude: 
     -------
     str
         Header ``posture, q_<joint>..., <site>.x, .y, .z`` (plus the attitude
-        columns of sites with a measured attitude), one row per posture in
+        columns of sites with a measured attitude and the load columns the
+        data declare, :mod:`calib.io.load_columns`), one row per posture in
         order of appearance; numbers read back bit-identically.
     """
     if attitude not in ("rpy", "quaternion"):
@@ -343,7 +356,9 @@ def measurement_table_to_csv(data: MeasurementSet, model: RobotModel, attitude: 
         header += [f"{s}.{q}" for q in _POS]
         header += [f"{s}.{q}" for q in att_cols] if s in with_att else []
     lf, af = model.length_factor, model.angle_factor
-    out = [",".join(_csv_cell(h) for h in header)]
+    load_header, load_rows = load_cells(data, model, format_value)
+    out = [",".join(_csv_cell(h) for h in [*header, *load_header])]
+    first = np.unique(index, return_index=True)[1]
     for q, label in enumerate(labels):
         cells = [_csv_cell(label), *(format_value(v) for v in readings[q])]
         points = {data.site[i]: i for i in np.flatnonzero(index == q)}
@@ -362,7 +377,7 @@ def measurement_table_to_csv(data: MeasurementSet, model: RobotModel, attitude: 
                         format_value(v)
                         for v in _matrix_quat(matrix_from_euler_zyx(data.attitude[i]))
                     ]
-        out.append(",".join(cells))
+        out.append(",".join(cells + load_rows[first[q]]))
     return "\n".join(out) + "\n"
 
 
