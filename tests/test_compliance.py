@@ -311,3 +311,16 @@ def test_posture_table_round_trips_the_declared_load(tmp_path):
     for r in (read_measurement_table(path, m), read_measurements(path, m)):
         for f in ("gravity", "force", "force_point", "readings", "position"):
             assert np.array_equal(getattr(r, f), getattr(data, f)), f
+
+
+def test_a_subset_keeps_the_declared_load_of_its_points():
+    # the outlier screen refits on a subset: the load must go with its points
+    m = a4_nominal()
+    V = m.readings_for(a4_posture_plan()[:3])
+    force = np.array([[1.0, 2, 3], [4, 5, 6], [7, 8, 9.0]])
+    data = _loaded(m, V, force, point=(0.01, 0.02, 0.03))
+    keep = np.array([False, True, True] * 3)
+    sub = data.subset(keep)
+    for f in ("gravity", "force", "force_point"):
+        assert np.array_equal(getattr(sub, f), getattr(data, f)[keep]), f
+    assert np.array_equal(sub.posture_loads()[1], force)
