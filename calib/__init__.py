@@ -20,6 +20,9 @@ from typing import TYPE_CHECKING, Any
 #: public name -> module that defines it
 _EXPORTS: dict[str, str] = {
     "BaseSelection": "calib.static.base",
+    "BodyMass": "calib.kinematics.static_terms",
+    "ComplianceTerm": "calib.kinematics.static_terms",
+    "generalized_forces": "calib.kinematics.compliance",
     "CalibInputError": "calib.errors",
     "CalibrationResult": "calib.static.identify",
     "ChainNames": "calib.kinematics.model",
@@ -72,9 +75,11 @@ _EXPORTS: dict[str, str] = {
 __all__ = [
     "THESIS_CASES",
     "BaseSelection",
+    "BodyMass",
     "CalibInputError",
     "CalibrationResult",
     "ChainNames",
+    "ComplianceTerm",
     "FRFEstimate",
     "IdentifiabilityReport",
     "IterationLog",
@@ -94,6 +99,7 @@ __all__ = [
     "estimate_frf_realizations",
     "extract_modes",
     "fit_pose",
+    "generalized_forces",
     "holdout_check",
     "identify",
     "inverse_kinematics",
@@ -149,9 +155,11 @@ if TYPE_CHECKING:  # the same names for type checkers and IDEs, never imported a
     from calib.io.dh import read_dh
     from calib.io.urdf import read_urdf, write_urdf
     from calib.kinematics.chain import chain_frames, site_positions, slot_poses
+    from calib.kinematics.compliance import generalized_forces
     from calib.kinematics.inverse import inverse_kinematics
     from calib.kinematics.jacobian import site_jacobian
     from calib.kinematics.model import ChainNames, Parameter, Quantity, RobotModel, Site
+    from calib.kinematics.static_terms import BodyMass, ComplianceTerm
     from calib.modal import ModalModel, extract_modes, mac
     from calib.static.base import BaseSelection, select_base
     from calib.static.identifiability import IdentifiabilityReport, RedundantGroup, analyze
