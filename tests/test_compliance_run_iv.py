@@ -14,7 +14,7 @@ import pytest
 from scipy import stats
 
 from bench.robot.a4 import a4_nominal
-from bench.robot.compliance import CompliantJoint
+from bench.robot.compliance import A4_STATIC_COMPLIANCE
 from bench.static.campaign import StaticCampaignConfig, declared_noise, make_lab
 from bench.static.compliance_fit import declare_load, identify_compliance, windup_parameters
 from bench.static.experiments import collect_run, robot_repeatability, thesis_runs
@@ -46,14 +46,10 @@ def _holdout_check(result: CalibrationResult, held_exact: MeasurementSet) -> tup
 
 
 def _windup_lab(seed: int) -> StaticLab:
-    """The A4 with its three drives' windup and the CMA: no servo jitter to hide it."""
+    """The A4 with its drives' windup (the lab's own joints) and the CMA: no servo jitter."""
     nominal = a4_nominal()
     truth = perturb(nominal, np.random.default_rng(seed))
-    windup = (
-        CompliantJoint(1, "hinge", "z", 8e4),
-        CompliantJoint(2, "hinge", "z", 4e4),
-        CompliantJoint(4, "hinge", "z", 1.5e4),
-    )
+    windup = tuple(cj for cj in A4_STATIC_COMPLIANCE if cj.kind == "hinge" and cj.axis == "z")
     return StaticLab(truth, nominal, servo=None, warmup=None, compliance=windup)
 
 
