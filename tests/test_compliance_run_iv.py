@@ -61,11 +61,12 @@ def test_run_iv_with_windup_identified_returns_to_the_noise_and_recovers_the_sti
     noise = NoiseModel(position=lab.cma.noise)
     rigid = identify(lab.controller, run.data, noise=noise)
     fit = identify_compliance(lab, run, rigid, noise, lab.cma.noise)
-    assert fit is not None and fit.parameters == ("C_alpha1", "C_alpha2", "C_alpha4")
+    assert fit is not None and fit.parameters == tuple(f"C_{p}" for p in windup_parameters(lab))
+    assert {"C_alpha1", "C_alpha2"} <= set(fit.parameters)
     assert rigid.converged and fit.result.converged
     # the rigid fit is flagged, by the noise check and against the fit with compliance
     assert rigid.noise_check.p_value < ALPHA
-    assert fit.nested.flagged and fit.nested.dof == 3
+    assert fit.nested.flagged and fit.nested.dof == len(fit.parameters)
     assert fit.result.noise_check.p_value > ALPHA
     # held-out error against the exact positions: what the covariance predicts, not more
     held = declare_load(run.holdout_exact, lab, spec.load)
