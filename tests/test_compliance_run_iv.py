@@ -128,3 +128,36 @@ def test_full_lab_run_iv_over_seeds_recovers_the_windup_within_its_standard_erro
     lo, hi = (np.sqrt(stats.chi2.ppf(q, n) / n) for q in (ALPHA / 2, 1 - ALPHA / 2))
     assert lo < rms < hi, (rms, lo, hi)
     assert np.median(ratios) < 0.6 * np.median(rigid_ratios)
+
+
+def test_summary_lines_state_the_numbers_of_the_record():
+    from bench.static.compliance_text import compliance_lines
+
+    term = {"estimate": 2e-5, "std": 5e-6, "truth": 2.5e-5, "z": -1.0}
+    term |= {"stiffness": 5e4, "stiffness_truth": 4e4}
+    entry = {
+        "parameters": ["C_alpha1"],
+        "holdout_rms_after_in": 0.0012,
+        "predicted_holdout_in": 0.0011,
+        "noise_floor_in": 0.001,
+        "chi2": 290.5,
+        "dof": 297,
+        "p_value": 0.6,
+        "nested": {"delta_chi2": 40.0, "dof": 1, "p_value": 2.5e-10, "flagged": True},
+        "terms": {"C_alpha1": term},
+    }
+    runs = {"III": {}, "IV": {"holdout_rms_after_in": 0.003, "noise_floor_in": 0.001}}
+    runs["IV"]["compliance"] = entry
+    text = "\n".join(compliance_lines(runs))
+    for piece in (
+        "Run IV with the compliance terms C_alpha1 identified",
+        "0.00120 in (its covariance predicts 0.00110 in), 1.20x the noise floor (3.00x",
+        "chi2 290.5 / 297, p 0.6.",
+        "delta chi2 40.0 / 1, p 2.5e-10 (flagged at 0.001)",
+        "- C_alpha1: stiffness 5e+04 N m/rad (lab truth 4e+04); C = 2e-05 +/- 5e-06 rad/(N m), "
+        "1.0 standard errors from the truth",
+    ):
+        assert piece in text, piece
+    entry["nested"]["flagged"] = False
+    assert "(not flagged at 0.001)" in "\n".join(compliance_lines(runs))
+    assert compliance_lines({"I": {}}) == []

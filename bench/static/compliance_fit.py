@@ -34,6 +34,7 @@ from bench.static.validate import Validation, validate
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel
+from calib.static.residuals import Problem
 
 __all__ = [
     "ComplianceFit",
@@ -41,6 +42,7 @@ __all__ = [
     "declare_load",
     "identify_compliance",
     "nested_check",
+    "predicted_holdout_rms",
     "windup_parameters",
 ]
 
@@ -136,6 +138,30 @@ def nested_check(
     return NestedCheck(d, int(dof), p, bool(p < alpha))
 
 
+def predicted_holdout_rms(result: CalibrationResult, held_exact: MeasurementSet) -> float:
+    """RMS held-out error against exact positions that the fit's covariance predicts [m].
+
+    The estimates' error propagated to the held-out sites, ``A = X_h Cov X_h^T``:
+    ``sqrt(tr A / n_points)``. Unlike the noise floor (an average over the
+    calibration postures) it is the expectation at the held-out postures themselves.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        The fit.
+    held_exact : MeasurementSet
+        Exact held-out positions (with their declared load).
+
+    Returns
+    -------
+    float
+    """
+    pr = Problem(result.model, held_exact, tuple(result.estimated), use_attitude=False)
+    _, X = pr.residuals_and_jacobian(pr.initial())
+    A = np.einsum("ij,jk,ik->i", X, result.covariance, X)
+    return float(np.sqrt(A.sum() / (len(A) // 3)))
+
+
 @dataclass(frozen=True, eq=False)
 class ComplianceFit:
     """A run identified with compliance terms, checked against the lab's truth.
@@ -152,6 +178,8 @@ class ComplianceFit:
         ``1 / k`` of the lab's joints [rad/(N m)].
     nested : NestedCheck
         The rigid fit of the same data against this one.
+    predicted_holdout : float
+        :func:`predicted_holdout_rms` of ``result`` [m].
     """
 
     parameters: tuple[str, ...]
@@ -160,6 +188,7 @@ class ComplianceFit:
     validation: Validation
     truth: dict[str, float]
     nested: NestedCheck
+    predicted_holdout: float
 
     def terms(self) -> dict[str, dict[str, float]]:
         """Estimate, standard error, truth and z of each identifiable term [SI].
@@ -204,6 +233,7 @@ class ComplianceFit:
         return {
             "parameters": list(self.parameters),
             "holdout_rms_after_in": v.holdout_rms_after / L,
+            "predicted_holdout_in": self.predicted_holdout / L,
             "noise_floor_in": v.noise_floor / L,
             "max_abs_z_vs_expected": v.max_abs_z,
             "chi2": nc.chi2,
@@ -262,4 +292,5 @@ def identify_compliance(
     v = validate(res, expected, nominal=model, holdout_exact=held, declared_sigma=declared_sigma)
     truth = compliance_truth(cj for cj in lab.compliance if cj.parameter in params)
     names = tuple(f"C_{p}" for p in params)
-    return ComplianceFit(names, res, expected, v, truth, nested_check(rigid, res))
+    predicted = predicted_holdout_rms(res, held)
+    return ComplianceFit(names, res, expected, v, truth, nested_check(rigid, res), predicted)

@@ -47,7 +47,8 @@ def compliance_lines(runs: Mapping[str, Mapping[str, Any]]) -> list[str]:
             "",
             f"Run {name} with the compliance terms {', '.join(c['parameters'])} identified "
             f"(docs/compliance.md): held-out error against the exact positions "
-            f"{c['holdout_rms_after_in']:.5f} in, {ratio:.2f}x the noise floor "
+            f"{c['holdout_rms_after_in']:.5f} in (its covariance predicts "
+            f"{c['predicted_holdout_in']:.5f} in), {ratio:.2f}x the noise floor "
             f"({rigid:.2f}x without them); chi2 {c['chi2']:.1f} / {c['dof']}, "
             f"p {c['p_value']:.3g}. The fit without them against this one: "
             f"delta chi2 {nested['delta_chi2']:.1f} / {nested['dof']}, p {nested['p_value']:.3g} "
