@@ -253,6 +253,10 @@ def test_model_file_round_trips_the_mass_table_and_the_terms_bit_for_bit(tmp_pat
         ),
         (text.replace("alpha1 =", "k1 ="), r"m\.toml:\d+: \[compliance\]: expected the name"),
         (text.replace("mass = 0.35", "mass = -1"), r"m\.toml:\d+: \[\[mass\]\] table 5, mass"),
+        (
+            text.replace("[compliance]", "[compliance]\nalpha2 = 1e9"),
+            r"m\.toml:\d+: \[compliance\], alpha2: expected at most 1",
+        ),
     ):
         path.write_text(bad)
         with pytest.raises(CalibInputError, match=match):

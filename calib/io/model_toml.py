@@ -335,7 +335,12 @@ class _ModelReader:
                 msg = f"expected the name of a shape or theta0 parameter, got {key!r}"
                 raise self.fail(msg, sec, key, prefix=False)
             f = model.angle_factor if p.quantity is Quantity.ANGLE else model.length_factor
-            out.append(ComplianceTerm(key, self.number(value, f, sec, key)))
+            c = self.number(value, f, sec, key)
+            if abs(c) > 1.0:  # 1 rad/(N m) or 1 m/N: no structure is that soft
+                raise self.fail(
+                    f"expected at most 1 rad/(N m) or 1 m/N in SI, got {value}", sec, key
+                )
+            out.append(ComplianceTerm(key, c))
         return tuple(out)
 
     def sites(self, doc: Any, n: int, lf: float) -> tuple[Site, ...]:
