@@ -18,7 +18,7 @@
 - ``timing.json``: the run's timings (the one file that differs between two
   runs with the same seed; every other file is byte-identical);
 - ``calibrated-run-I.xml``: the calibrated robot as MJCF;
-- ``run-IV/compliance/``: run IV identified with the windup compliance terms
+- ``run-IV-compliance/``: run IV identified with the windup compliance terms
   (docs/compliance.md): ``model.toml`` (nominal, with the A4's mass table and
   the terms), ``data.csv`` and ``holdout.csv`` with the declared load, and
   ``result.json``; its figures are in ``summary.json`` under the run.
@@ -325,7 +325,7 @@ def run_static_campaign(
         fit = identify_compliance(lab, run, res, noise, one.pooled_std)
         timing["identification_s"] += time.perf_counter() - t0
         if fit is not None:
-            _write_compliance(folder / "compliance", fit, run, lab)
+            _write_compliance(out / f"run-{spec.name}-compliance", fit, run, lab)
         runs[spec.name] = StaticRun(run, res, expected, cases, v, record, fit)
 
     say("comparisons, figures, correction")
