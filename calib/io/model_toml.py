@@ -28,16 +28,14 @@ from calib.kinematics.model import (
     LENGTH_UNITS,
     MAX_JOINTS,
     SHAPE_NAMES,
-    BodyMass,
     ChainNames,
-    ComplianceTerm,
-    Quantity,
     RobotModel,
     Site,
 )
 from calib.units import format_value, to_si
 
 from .atomic import atomic_write_text
+from .model_tables import read_compliance, read_masses, static_table_lines
 from .plausibility import model_problem
 from .text import read_text
 
@@ -46,7 +44,6 @@ __all__ = ["MODEL_FORMAT", "model_to_toml", "read_model", "write_model"]
 MODEL_FORMAT = "calbench-model/1"
 _TOP_REQUIRED = ("joints", "length_unit", "angle_unit", "shape", "transducer")
 _TOP_KEYS = ("format", "name", *_TOP_REQUIRED, "sites", "chain", "mass", "compliance")
-_MASS_KEYS = ("slot", "mass", "com")
 _CHAIN_KEYS = ("base", "tip", "joints", "links", "axes", "lower", "upper")
 _TRANSDUCER_KEYS = ("theta0", "k", "poly")
 _SITE_KEYS = ("link", "xyz", "estimate")
@@ -206,13 +203,13 @@ class _ModelReader:
         theta0, k, poly = self.transducers(doc, joints, lf, af)
         sites = self.sites(doc.get("sites", {}), len(joints), lf)
         chain = self.chain(doc["chain"], joints, lf, af) if "chain" in doc else None
-        masses = self.masses(doc["mass"], len(joints), lf) if "mass" in doc else ()
+        masses = read_masses(self, doc["mass"], len(joints), lf) if "mass" in doc else ()
         try:
             model = RobotModel(name, joints, shape, theta0, k, poly, sites, lu, au, chain, masses)
         except ValueError as exc:
             raise CalibInputError(str(exc), path=self.path) from exc
         if "compliance" in doc:
-            model = replace(model, compliance=self.compliance(doc["compliance"], model))
+            model = replace(model, compliance=read_compliance(self, doc["compliance"], model))
         if bad := model_problem(model):  # finite but absurd: refused here, not deep in a solve
             raise self.fail(bad.message, bad.where, bad.key)
         return model
@@ -292,56 +289,6 @@ class _ModelReader:
             )
         except ValueError as exc:
             raise self.fail(str(exc), sec) from exc
-
-    def masses(self, value: Any, n: int, lf: float) -> tuple[BodyMass, ...]:
-        """The optional ``[[mass]]`` tables: one body per slot, mass [kg], com [m]."""
-        if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
-            raise self.fail(f"expected [[mass]] tables, got {_describe(value)}", (), "mass")
-        out: list[BodyMass] = []
-        seen: dict[int, int] = {}
-        for i, t in enumerate(value):
-            sec = ("mass", i + 1)
-            self.keys(t, sec, _MASS_KEYS, _MASS_KEYS)
-            slot = t["slot"]
-            if not isinstance(slot, int) or isinstance(slot, bool) or not 1 <= slot <= n + 1:
-                raise self.fail(f"expected a slot 1..{n + 1}, got {_describe(slot)}", sec, "slot")
-            if slot in seen:
-                raise self.fail(f"slot {slot} already has a mass (table {seen[slot]})", sec, "slot")
-            seen[slot] = i + 1
-            mass = self.number(t["mass"], 1.0, sec, "mass")
-            if not 0 <= mass <= 1e6:
-                raise self.fail(f"expected a mass in 0..1e6 kg, got {t['mass']}", sec, "mass")
-            com = t["com"]
-            if not isinstance(com, list) or len(com) != 3:
-                raise self.fail(
-                    f"expected three numbers [x, y, z], got {_describe(com)}", sec, "com"
-                )
-            xyz = [self.number(v, lf, sec, f"com[{j}]") for j, v in enumerate(com)]
-            out.append(BodyMass(slot, mass, np.array(xyz)))
-        return tuple(out)
-
-    def compliance(self, t: Any, model: RobotModel) -> tuple[ComplianceTerm, ...]:
-        """The optional ``[compliance]`` table: ``C`` per shape or theta0 parameter name."""
-        sec = ("compliance",)
-        if not isinstance(t, dict):
-            raise self.fail(f"expected a [compliance] table, got {_describe(t)}", (), "compliance")
-        out = []
-        for key, value in t.items():
-            try:
-                p = model.parameter(key)
-            except KeyError:
-                p = None
-            if p is None or p.kind not in ("shape", "theta0"):
-                msg = f"expected the name of a shape or theta0 parameter, got {key!r}"
-                raise self.fail(msg, sec, key, prefix=False)
-            f = model.angle_factor if p.quantity is Quantity.ANGLE else model.length_factor
-            c = self.number(value, f, sec, key)
-            if abs(c) > 1.0:  # 1 rad/(N m) or 1 m/N: no structure is that soft
-                raise self.fail(
-                    f"expected at most 1 rad/(N m) or 1 m/N in SI, got {value}", sec, key
-                )
-            out.append(ComplianceTerm(key, c))
-        return tuple(out)
 
     def sites(self, doc: Any, n: int, lf: float) -> tuple[Site, ...]:
         if not isinstance(doc, dict) or not all(isinstance(t, dict) for t in doc.values()):
@@ -447,15 +394,7 @@ def model_to_toml(model: RobotModel) -> str:
         out.append(f"estimate = {'true' if s.estimate else 'false'}")
     if model.chain is not None:
         out += ["", *_chain_lines(model)]
-    for b in model.masses:
-        out += ["", "[[mass]]", f"slot = {b.slot}", f"mass = {format_value(b.mass)}"]
-        out.append(f"com = [{', '.join(format_value(v, lf) for v in b.com)}]")
-    if model.compliance:
-        out += ["", "[compliance]             # angle unit per N m, length unit per N"]
-        for term in model.compliance:
-            p = model.parameter(term.parameter)
-            f = af if p.quantity is Quantity.ANGLE else lf
-            out.append(f"{_toml_key(term.parameter)} = {format_value(term.value, f)}")
+    out += static_table_lines(model)
     return "\n".join(out) + "\n"
 
 
