@@ -224,6 +224,10 @@ def test_a_constant_load_leaves_a_compliance_indistinguishable_from_its_offset()
         else:  # reported: fixed, in one redundancy group with a1 (one direction unseen)
             assert "C_a1" in sel.fixed
             assert len(groups) == 1 and "a1" in groups[0]
+    # no load declared: the term has no effect at all, and says so
+    sel = select_base(m, replace(data, force=None, gravity=None, force_point=None))
+    assert "C_a1" in sel.fixed
+    assert [g.no_effect for g in sel.groups if g.names == ("C_a1",)] == [True]
 
 
 def test_gravity_declared_without_a_mass_table_is_refused():
