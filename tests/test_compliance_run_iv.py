@@ -16,6 +16,7 @@ from scipy import stats
 from bench.robot.a4 import a4_nominal
 from bench.robot.compliance import A4_STATIC_COMPLIANCE
 from bench.static.campaign import StaticCampaignConfig, declared_noise, make_lab
+from bench.static.compliance_figure import plot_compliance_fit
 from bench.static.compliance_fit import declare_load, identify_compliance, windup_parameters
 from bench.static.experiments import collect_run, robot_repeatability, thesis_runs
 from bench.static.lab import StaticLab
@@ -53,7 +54,7 @@ def _windup_lab(seed: int) -> StaticLab:
     return StaticLab(truth, nominal, servo=None, warmup=None, compliance=windup)
 
 
-def test_run_iv_with_windup_identified_returns_to_the_noise_and_recovers_the_stiffness():
+def test_run_iv_with_windup_identified_returns_to_the_noise_and_recovers_the_stiffness(tmp_path):
     lab = _windup_lab(31)
     rng = np.random.default_rng(32)
     spec = {s.name: s for s in thesis_runs()}["IV"]
@@ -84,6 +85,8 @@ def test_run_iv_with_windup_identified_returns_to_the_noise_and_recovers_the_sti
     # the two drives whose windup the load shows are determined to better than 25 %
     assert terms["C_alpha1"]["std"] < 0.25 * terms["C_alpha1"]["truth"]
     assert terms["C_alpha2"]["std"] < 0.25 * terms["C_alpha2"]["truth"]
+    png = plot_compliance_fit(fit, rigid, run, lab, tmp_path / "compliance.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def _rigid_holdout(rigid: CalibrationResult, run) -> float:

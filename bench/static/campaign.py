@@ -21,7 +21,8 @@
 - ``run-IV-compliance/``: run IV identified with the windup compliance terms
   (docs/compliance.md): ``model.toml`` (nominal, with the A4's mass table and
   the terms), ``data.csv`` and ``holdout.csv`` with the declared load, and
-  ``result.json``; its figures are in ``summary.json`` under the run.
+  ``result.json``; its figures are in ``summary.json`` under the run, and
+  ``compliance-run-IV.png`` plots its held-out error and its windup.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import numpy as np
 from bench.report.figures import plot_estimates, plot_residual_histograms, plot_warmup
 from bench.robot.a4 import a4_nominal, a4_random_postures
 from bench.robot.mjcf import write_mjcf
+from bench.static.compliance_figure import plot_compliance_fit
 from bench.static.compliance_fit import declare_load, identify_compliance
 from bench.static.correction import correction_experiment
 from bench.static.experiments import (
@@ -326,6 +328,7 @@ def run_static_campaign(
         timing["identification_s"] += time.perf_counter() - t0
         if fit is not None:
             _write_compliance(out / f"run-{spec.name}-compliance", fit, run, lab)
+            plot_compliance_fit(fit, res, run, lab, out / f"compliance-run-{spec.name}.png")
         runs[spec.name] = StaticRun(run, res, expected, cases, v, record, fit)
 
     say("comparisons, figures, correction")
