@@ -16,12 +16,13 @@ frame; ``dp/dq = omega_q x p + v_q`` is the parameter's twist
 are declared per posture by the measurement data.
 
 First-order model (docs/compliance.md): ``tau`` is computed once, from the
-model the fit starts from (the nominal geometry, undeflected), and held
-fixed, so the prediction is the rigid chain at the per-posture parameters
-``p + C tau`` and is linear in ``C`` inside the kinematics. The neglected
-change of ``tau`` with the geometry error and with the deflection itself is
-``|dp| / L`` of ``C tau``: for the A4's 0.3 in of nominal error over 27 in,
-and deflections of a few thousandths of an inch, some 1e-5 in.
+model the fit starts from (the nominal geometry; undeflected when its ``C``
+are zero, else at the chain its ``C`` deflect), and held fixed, so the
+prediction is the rigid chain at the per-posture parameters ``p + C tau``
+and is linear in ``C``. The neglected change of ``tau`` with the geometry
+error is ``|dp| / L`` of ``C tau`` (the A4's 0.3 in of nominal error over a
+27 in reach: about 1 %), with the deflection itself ``|C tau|`` of it
+(second order); docs/compliance.md gives the sizes.
 
 Derivatives are exact for this model: a parameter's column is its twist at
 the deflected frames, and ``d/dC_q`` is ``tau_q`` times the column of ``q``.
@@ -39,7 +40,16 @@ from calib.kinematics.jacobian import parameter_twists
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import rot_y, rot_z, shape_transform
 
-__all__ = ["CompliantChain", "compliant_chain", "generalized_forces", "loaded_frames"]
+__all__ = [
+    "DEFLECTED_ITERATIONS",
+    "CompliantChain",
+    "compliant_chain",
+    "generalized_forces",
+    "loaded_frames",
+]
+
+#: fixed-point steps of tau at the deflected chain when the model's C are not all zero
+DEFLECTED_ITERATIONS = 3
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -64,13 +74,16 @@ def generalized_forces(
     gravity: np.ndarray,
     force: np.ndarray,
     force_point: np.ndarray,
+    *,
+    frames: ChainFrames | None = None,
+    twists: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Generalized force ``tau_q`` on each compliance term's parameter (virtual work).
 
     Parameters
     ----------
     model : RobotModel
-        Geometry (undeflected), mass table and compliance terms.
+        Geometry, mass table and compliance terms.
     readings : array, shape (Q, n)
         Transducer readings per posture.
     gravity : array, shape (Q, 3)
@@ -79,6 +92,9 @@ def generalized_forces(
         External force in the world frame [N] (zeros: none).
     force_point : array, shape (Q, 3)
         Where the force acts, in the end-effector frame (slot ``n + 1``) [m].
+    frames, twists : optional
+        The chain's frames and parameter twists to evaluate at (a deflected
+        chain, :class:`CompliantChain`); default the rigid chain of ``model``.
 
     Returns
     -------
@@ -88,8 +104,8 @@ def generalized_forces(
     """
     terms, targets = _targets(model)
     V = np.atleast_2d(np.asarray(readings, dtype=float))
-    frames = chain_frames(model, V)
-    twist, first = parameter_twists(model, frames)
+    frames = chain_frames(model, V) if frames is None else frames
+    twist, first = parameter_twists(model, frames) if twists is None else twists
     omega, v = twist[:3][:, :, targets], twist[3:][:, :, targets]  # (3, Q, T)
     tau = np.zeros((len(V), len(terms)))
 
@@ -243,7 +259,8 @@ def compliant_chain(
     ----------
     model : RobotModel
         The model the fit starts from: ``tau`` is computed from its geometry
-        (module doc, first-order model).
+        (module doc, first-order model), at the chain its own ``C`` deflect
+        when they are not zero.
     readings : array, shape (Q, n)
         Transducer readings per posture.
     gravity, force, force_point : array, shape (Q, 3)
@@ -269,6 +286,22 @@ def compliant_chain(
         )
     terms, targets = _targets(model)
     tau = generalized_forces(model, readings, gravity, force, force_point)
+    if np.any(model.vector()[terms]):
+        # the model's own compliance deflects the chain: tau where the chain then is, by
+        # fixed-point iteration (each step multiplies the error by about |C dtau/dq|, the
+        # deflection itself); a fit that starts from C = 0 keeps the first-order tau
+        for _ in range(DEFLECTED_ITERATIONS):
+            hook = CompliantChain(tau, terms, targets)
+            frames = hook.frames(model, readings)
+            tau = generalized_forces(
+                model,
+                readings,
+                gravity,
+                force,
+                force_point,
+                frames=frames,
+                twists=hook.twists(model, frames),
+            )
     return CompliantChain(tau, terms, targets)
 
 
