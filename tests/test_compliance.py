@@ -332,3 +332,42 @@ def test_a_subset_keeps_the_declared_load_of_its_points():
     for f in ("gravity", "force", "force_point"):
         assert np.array_equal(getattr(sub, f), getattr(data, f)[keep]), f
     assert np.array_equal(sub.posture_loads()[1], force)
+
+
+def test_tau_of_a_compliant_model_is_taken_where_its_compliance_puts_the_chain():
+    # with C = 1 / k of the lab, tau is iterated to the deflected chain: it is its own fixed
+    # point, and closer to the lab's spring forces k q at MuJoCo's equilibrium than the
+    # first-order tau of the undeflected chain
+    from bench.robot.statics import static_equilibrium
+    from calib.kinematics.compliance import compliant_chain
+
+    nominal = a4_nominal()
+    rng = np.random.default_rng(5)
+    truth = perturb(nominal, rng)
+    lab = StaticLab(truth, nominal, servo=None, warmup=None)
+    mj = lab.mujoco_model(truth)
+    d = mujoco.MjData(mj)
+    dofs, adr = compliant_dofs(mj, lab.compliance), joint_qpos_addresses(mj, 4)
+    ee = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "ee")
+    theta = a4_random_postures(rng, 6)
+    force = np.array([22.24, 0.0, 0.0])
+    k = np.array([cj.stiffness for cj in lab.compliance])
+    m = _compliant(truth, {name[2:]: c for name, c in compliance_truth(lab.compliance).items()})
+    V = truth.readings_for(theta)
+    N = len(V)
+    loads = (np.tile(mj.opt.gravity, (N, 1)), np.tile(force, (N, 1)), np.zeros((N, 3)))
+    first = generalized_forces(m, V, *loads)
+    hook = compliant_chain(m, V, *loads)
+    assert hook is not None
+    frames = hook.frames(m, V)
+    again = generalized_forces(m, V, *loads, frames=frames, twists=hook.twists(m, frames))
+    assert np.max(np.abs(again - hook.tau)) <= 1e-6 * np.max(np.abs(hook.tau))
+    err_first, err_iter = [], []
+    for q, th in enumerate(theta):
+        qpos = mj.qpos0.copy()
+        qpos[adr] = th
+        eq = static_equilibrium(mj, d, qpos, dofs, force=force, point_body=(np.zeros(3), ee))
+        ref = k * eq.deflection
+        err_first.append(np.max(np.abs(first[q] - ref)))
+        err_iter.append(np.max(np.abs(hook.tau[q] - ref)))
+    assert max(err_iter) < max(err_first)
