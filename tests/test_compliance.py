@@ -361,7 +361,7 @@ def test_tau_of_a_compliant_model_is_taken_where_its_compliance_puts_the_chain()
     assert hook is not None
     frames = hook.frames(m, V)
     again = generalized_forces(m, V, *loads, frames=frames, twists=hook.twists(m, frames))
-    assert np.max(np.abs(again - hook.tau)) <= 1e-6 * np.max(np.abs(hook.tau))
+    assert np.max(np.abs(again - hook.tau)) <= 1e-12 * np.max(np.abs(hook.tau))
     err_first, err_iter = [], []
     for q, th in enumerate(theta):
         qpos = mj.qpos0.copy()

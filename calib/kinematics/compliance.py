@@ -48,8 +48,9 @@ __all__ = [
     "loaded_frames",
 ]
 
-#: fixed-point steps of tau at the deflected chain when the model's C are not all zero
-DEFLECTED_ITERATIONS = 3
+#: most fixed-point steps of tau at the deflected chain when the model's C are not all zero
+#: (each divides the change by about 1 / |C dtau/dq|, 1e2 or more for a robot)
+DEFLECTED_ITERATIONS = 20
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -293,15 +294,20 @@ def compliant_chain(
         for _ in range(DEFLECTED_ITERATIONS):
             hook = CompliantChain(tau, terms, targets)
             frames = hook.frames(model, readings)
-            tau = generalized_forces(
-                model,
-                readings,
-                gravity,
-                force,
-                force_point,
-                frames=frames,
-                twists=hook.twists(model, frames),
+            previous, tau = (
+                tau,
+                generalized_forces(
+                    model,
+                    readings,
+                    gravity,
+                    force,
+                    force_point,
+                    frames=frames,
+                    twists=hook.twists(model, frames),
+                ),
             )
+            if np.max(np.abs(tau - previous), initial=0.0) <= 1e-13 * np.max(np.abs(tau)):
+                break
     return CompliantChain(tau, terms, targets)
 
 
