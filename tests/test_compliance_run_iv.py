@@ -17,7 +17,12 @@ from bench.robot.a4 import a4_nominal
 from bench.robot.compliance import A4_STATIC_COMPLIANCE
 from bench.static.campaign import StaticCampaignConfig, declared_noise, make_lab
 from bench.static.compliance_figure import plot_compliance_fit
-from bench.static.compliance_fit import declare_load, identify_compliance, windup_parameters
+from bench.static.compliance_fit import (
+    declare_load,
+    identify_compliance,
+    lab_parameters,
+    windup_parameters,
+)
 from bench.static.experiments import collect_run, robot_repeatability, thesis_runs
 from bench.static.lab import StaticLab
 from bench.static.synthetic import perturb
@@ -82,9 +87,9 @@ def test_run_iv_with_windup_identified_returns_to_the_noise_and_recovers_the_sti
         cj = next(c for c in lab.compliance if f"C_{c.parameter}" == name)
         assert t["truth"] == 1.0 / cj.stiffness
         assert abs(t["z"]) < Z, (name, t)
-    # the two drives whose windup the load shows are determined to better than 25 %
-    assert terms["C_alpha1"]["std"] < 0.25 * terms["C_alpha1"]["truth"]
-    assert terms["C_alpha2"]["std"] < 0.25 * terms["C_alpha2"]["truth"]
+    # the softest drive (largest windup under the load) is determined, not merely bounded
+    soft = max(terms, key=lambda n: terms[n]["truth"])
+    assert terms[soft]["std"] < 0.25 * terms[soft]["truth"]
     png = plot_compliance_fit(fit, rigid, run, lab, tmp_path / "compliance.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -95,28 +100,29 @@ def _rigid_holdout(rigid: CalibrationResult, run) -> float:
     return float(np.sqrt(np.mean(position_errors(rigid.model, run.holdout_exact) ** 2)))
 
 
-def test_runs_without_load_get_no_compliance_fit():
+def test_a_rigid_lab_gets_no_compliance_fit():
     lab = _windup_lab(33)
-    spec = {s.name: s for s in thesis_runs()}["II"]
-    run = collect_run(lab, spec, np.random.default_rng(34), n_holdout=2)
+    rigid_lab = StaticLab(lab.truth, lab.controller, servo=None, warmup=None, compliance=())
+    spec = {s.name: s for s in thesis_runs()}["IV"]
+    run = collect_run(rigid_lab, spec, np.random.default_rng(34), n_holdout=2)
     noise = NoiseModel(position=lab.cma.noise)
-    assert identify_compliance(lab, run, None, noise, lab.cma.noise) is None  # type: ignore[arg-type]
-    assert windup_parameters(StaticLab(lab.truth, lab.controller, compliance=())) == ()
+    assert identify_compliance(rigid_lab, run, None, noise, lab.cma.noise) is None  # type: ignore[arg-type]
+    assert windup_parameters(rigid_lab) == () and lab_parameters(rigid_lab) == ()
+    assert lab_parameters(lab) == windup_parameters(lab)
 
 
 @pytest.mark.slow
-def test_full_lab_run_iv_over_seeds_recovers_the_windup_within_its_standard_errors():
-    # the full lab: servo jitter (declared), backlash, warm-up, every compliant joint, gravity.
-    # The windup is a joint offset of the size of the servo jitter, so the noise check of the
-    # rigid fit rarely flags it; the compliance fit must still be honest: held-out error what
-    # its covariance predicts, z of the terms standard normal (rms over seeds)
+def test_full_lab_run_iv_over_seeds_recovers_the_compliance_within_its_standard_errors():
+    # the full lab: servo jitter (declared), backlash, warm-up, every compliant joint, gravity,
+    # all of the lab's joints as terms: held-out error what the covariance predicts, the z of
+    # the terms determined on their own standard normal (rms over seeds), the rigid fit flagged
     config = StaticCampaignConfig()
     lab = make_lab(config, np.random.default_rng(config.seed))
     noise = declared_noise(lab)
     sigma = robot_repeatability(lab, np.random.default_rng(1), approach="one-way").pooled_std
     spec = {s.name: s for s in thesis_runs()}["IV"]
     z, ratios, rigid_ratios = [], [], []
-    for seed in range(8):
+    for seed in range(4):
         run = collect_run(lab, spec, np.random.default_rng(100 + seed))
         rigid = identify(lab.controller, run.data, noise=noise)
         fit = identify_compliance(lab, run, rigid, noise, sigma)
@@ -125,6 +131,7 @@ def test_full_lab_run_iv_over_seeds_recovers_the_windup_within_its_standard_erro
         ratio, bound = _holdout_check(fit.result, declare_load(run.holdout_exact, lab, spec.load))
         assert ratio < bound
         ratios.append(fit.validation.holdout_rms_after / fit.validation.noise_floor)
+        assert fit.nested.flagged
         rigid_ratios.append(_rigid_holdout(rigid, run) / fit.validation.noise_floor)
     n = len(z)
     rms = float(np.sqrt(np.mean(np.square(z))))

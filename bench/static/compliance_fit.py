@@ -1,20 +1,22 @@
-"""Run IV with the windup compliances identified (docs/compliance.md).
+"""Runs I-IV with the lab's compliance identified as parameters (docs/compliance.md).
 
-Under run IV's 5 lb horizontal force the three drives wind up by ``tau / k``,
-a joint offset that changes from posture to posture: no constant kinematic
-parameter absorbs it, so the rigid fit's held-out error stays at about three
-times the noise floor. Identifying the compliance terms ``C_alpha1``,
-``C_alpha2``, ``C_alpha4`` (the lab's windup joints, docs/design.md "The
-virtual lab") with the geometry, from the same data with the load declared,
-removes it:
+The lab's compliant joints deflect under gravity (every run) and under run
+IV's 5 lb horizontal force by ``tau / k``, an amount that changes from
+posture to posture: no constant kinematic parameter absorbs it, so the rigid
+fit's held-out error stays well above the noise floor. Identifying the
+compliance terms ``C_q`` of the lab's joints (the drives' windup ``alpha_i``,
+the tilts ``beta_i gamma_i``, the slides ``a_i b_i c_i``) with the geometry,
+from the same data with the load declared, removes it:
 
 - :func:`declare_load` adds the run's gravity and force to its measurements
   (what a lab notebook says was applied);
 - :func:`identify_compliance` fits the nominal model with the A4's mass table
-  (read from its MJCF by MuJoCo) and the compliance terms, validates it as the
-  rigid fit is validated (expected estimate, held-out error, noise check), and
-  tests the rigid fit against it: the chi-square difference of the two nested
-  fits (:class:`NestedCheck`).
+  (read from its MJCF by MuJoCo) and the compliance terms (automatic base set:
+  what the data cannot separate is fixed and grouped), refits once so that
+  ``tau`` is taken at the fitted chain, validates it as the rigid fit is
+  validated (expected estimate, held-out error, noise check), and tests the
+  rigid fit against it: the chi-square difference of the two nested fits
+  (:class:`NestedCheck`).
 
 The truth of ``C_q`` is ``1 / k`` of the lab's compliant joint for ``q``.
 """
@@ -31,6 +33,7 @@ from bench.robot.masses import a4_mass_table, compliance_truth, with_compliance
 from bench.static.experiments import CalibrationRun
 from bench.static.lab import Load, StaticLab
 from bench.static.validate import Validation, validate
+from calib.static.base import select_base
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel
@@ -42,9 +45,25 @@ __all__ = [
     "declare_load",
     "identify_compliance",
     "nested_check",
+    "lab_parameters",
     "predicted_holdout_rms",
     "windup_parameters",
 ]
+
+
+def lab_parameters(lab: StaticLab) -> tuple[str, ...]:
+    """The parameters the lab's compliant joints change, in the lab's order.
+
+    Parameters
+    ----------
+    lab : StaticLab
+
+    Returns
+    -------
+    tuple of str
+        E.g. ``("a1", "b1", "gamma1", ...)``; empty for a rigid lab.
+    """
+    return tuple(dict.fromkeys(cj.parameter for cj in lab.compliance))
 
 
 def windup_parameters(lab: StaticLab) -> tuple[str, ...]:
@@ -180,6 +199,11 @@ class ComplianceFit:
         The rigid fit of the same data against this one.
     predicted_holdout : float
         :func:`predicted_holdout_rms` of ``result`` [m].
+    groups : dict of str to tuple of str
+        For each estimated term that trades with other parameters (a
+        redundancy group of the automatic base set), the group: its estimate
+        is a combination, compared with the expected estimate, not with its
+        own truth.
     """
 
     parameters: tuple[str, ...]
@@ -189,21 +213,28 @@ class ComplianceFit:
     truth: dict[str, float]
     nested: NestedCheck
     predicted_holdout: float
+    groups: dict[str, tuple[str, ...]]
 
     def terms(self) -> dict[str, dict[str, float]]:
-        """Estimate, standard error, truth and z of each identifiable term [SI].
+        """Estimate, standard error, truth and z of each identifiable term on its own [SI].
+
+        Terms in a redundancy group (:attr:`groups`) are left out: their
+        estimates are combinations, checked against the expected estimate
+        (``validation.z``).
 
         Returns
         -------
         dict of str to dict
             ``estimate``, ``std``, ``truth``, ``z = (estimate - truth) / std``,
-            ``stiffness`` and ``stiffness_truth`` (``1 / C``) [N m/rad].
+            ``stiffness`` and ``stiffness_truth`` (``1 / C``) [N m/rad or N/m].
         """
         res = self.result
         out = {}
         for col, idx in enumerate(res.estimated):
             p = res.model.parameters[idx]
             if p.kind != "compliance" or not res.identifiability.identifiable[col]:
+                continue
+            if p.name in self.groups:
                 continue
             c, s, t = float(res.model.vector()[idx]), float(res.std[col]), self.truth[p.name]
             out[p.name] = {
@@ -247,6 +278,7 @@ class ComplianceFit:
                 "flagged": self.nested.flagged,
             },
             "terms": self.terms(),
+            "combinations": {k: list(v) for k, v in self.groups.items()},
         }
 
 
@@ -257,6 +289,7 @@ def identify_compliance(
     noise: NoiseModel,
     declared_sigma: float,
     parameters: tuple[str, ...] | None = None,
+    refits: int = 1,
 ) -> ComplianceFit | None:
     """Identify a loaded run with compliance terms and check it (module doc).
 
@@ -273,24 +306,43 @@ def identify_compliance(
     declared_sigma : float
         Noise per coordinate of the noise floor [m] (as for the rigid run).
     parameters : tuple of str, optional
-        Parameters given compliance terms; default :func:`windup_parameters`.
+        Parameters given compliance terms; default :func:`lab_parameters`
+        (every compliant joint of the lab).
+    refits : int
+        Fits repeated from the previous solution, so that ``tau`` is taken
+        at the fitted geometry and where its compliance puts the chain
+        (docs/compliance.md: the first-order model's error shrinks from
+        ``|dp| / L`` to second order).
 
     Returns
     -------
     ComplianceFit or None
-        None when the run has no load or the lab no windup joint.
+        None for a rigid lab.
     """
-    params = windup_parameters(lab) if parameters is None else parameters
-    if run.spec.load is None or not params:
+    params = lab_parameters(lab) if parameters is None else parameters
+    if not params:
         return None
     model = with_compliance(lab.controller, params, a4_mass_table())
     data, exact, held = (
         declare_load(d, lab, run.spec.load) for d in (run.data, run.data_exact, run.holdout_exact)
     )
-    res = identify(model, data, noise=noise)
-    expected = identify(model, exact, params=res.estimated, noise=noise)
+    selection = select_base(model, data, noise=noise)
+    res = identify(model, data, params=selection, noise=noise)
+    for _ in range(refits):  # tau again, where the fitted chain is (its geometry, its deflection)
+        res = identify(res.model, data, params=res.estimated, noise=noise)
+    start = res.initial_model
+    expected = identify(start, exact, params=res.estimated, noise=noise)
     v = validate(res, expected, nominal=model, holdout_exact=held, declared_sigma=declared_sigma)
     truth = compliance_truth(cj for cj in lab.compliance if cj.parameter in params)
     names = tuple(f"C_{p}" for p in params)
     predicted = predicted_holdout_rms(res, held)
-    return ComplianceFit(names, res, expected, v, truth, nested_check(rigid, res), predicted)
+    estimated = {res.model.parameters[i].name for i in res.estimated}
+    groups = {
+        n: g.names
+        for g in selection.groups
+        if len(g.names) > 1
+        for n in g.names
+        if n.startswith("C_") and n in estimated
+    }
+    nested = nested_check(rigid, res)
+    return ComplianceFit(names, res, expected, v, truth, nested, predicted, groups)

@@ -56,4 +56,10 @@ def compliance_lines(runs: Mapping[str, Mapping[str, Any]]) -> list[str]:
             "",
         ]
         out += [_term(n, t) for n, t in c["terms"].items()]
+        combined = sorted(c.get("combinations", {}))
+        if combined:
+            out.append(
+                f"- {', '.join(combined)}: in redundancy groups (estimates are combinations, "
+                "checked against the expected estimate)"
+            )
     return out
