@@ -44,8 +44,8 @@ __all__ = [
     "NestedCheck",
     "declare_load",
     "identify_compliance",
-    "nested_check",
     "lab_parameters",
+    "nested_check",
     "predicted_holdout_rms",
     "windup_parameters",
 ]
