@@ -18,11 +18,11 @@
 - ``timing.json``: the run's timings (the one file that differs between two
   runs with the same seed; every other file is byte-identical);
 - ``calibrated-run-I.xml``: the calibrated robot as MJCF;
-- ``run-IV-compliance/``: run IV identified with the windup compliance terms
+- ``run-<N>-compliance/``: the run identified with the lab's compliance terms
   (docs/compliance.md): ``model.toml`` (nominal, with the A4's mass table and
   the terms), ``data.csv`` and ``holdout.csv`` with the declared load, and
   ``result.json``; its figures are in ``summary.json`` under the run, and
-  ``compliance-run-IV.png`` plots its held-out error and its windup.
+  ``compliance-run-<N>.png`` plots its held-out error and its deflections.
 """
 
 from __future__ import annotations
