@@ -94,8 +94,8 @@ def plot_compliance_fit(
             label=f"{name} lab truth",
         )
         bx.plot(tau[:, col], 1e3 * t["truth"] * tau[:, col], ".", color=line.get_color(), ms=3)
-    bx.set_xlabel("generalized force tau at the calibration postures [N m]")
-    bx.set_ylabel("deflection C tau [mrad]")
-    bx.set_title("windup: estimate (2 standard errors) and truth")
+    bx.set_xlabel("generalized force tau at the calibration postures [N m; N for slides]")
+    bx.set_ylabel("deflection C tau [mrad; mm for slides]")
+    bx.set_title("deflections: estimate (2 standard errors) and truth")
     bx.legend(fontsize=7)
     return save_figure(fig, path)
