@@ -1,5 +1,9 @@
 """The robot model file: ``calbench-model/1`` TOML, read and written in the model's units.
 
+Optional tables (docs/compliance.md): ``[[mass]]`` (``slot``, ``mass`` [kg],
+``com`` [length unit, slot frame]) and ``[compliance]`` (one key per deflected
+parameter, ``C`` in angle unit per N m or length unit per N).
+
 Numbers are converted exactly (:mod:`calib.units`), so ``read_model(write_model(m))``
 is bit-identical. Bad input raises :class:`CalibInputError` with file and line.
 Writes are atomic (:mod:`calib.io.atomic`).
@@ -11,6 +15,7 @@ import json
 import os
 import re
 import tomllib
+from dataclasses import replace
 from decimal import Decimal
 from pathlib import Path
 from typing import Any
@@ -30,6 +35,7 @@ from calib.kinematics.model import (
 from calib.units import format_value, to_si
 
 from .atomic import atomic_write_text
+from .model_tables import read_compliance, read_masses, static_table_lines
 from .plausibility import model_problem
 from .text import read_text
 
@@ -37,7 +43,7 @@ __all__ = ["MODEL_FORMAT", "model_to_toml", "read_model", "write_model"]
 
 MODEL_FORMAT = "calbench-model/1"
 _TOP_REQUIRED = ("joints", "length_unit", "angle_unit", "shape", "transducer")
-_TOP_KEYS = ("format", "name", *_TOP_REQUIRED, "sites", "chain")
+_TOP_KEYS = ("format", "name", *_TOP_REQUIRED, "sites", "chain", "mass", "compliance")
 _CHAIN_KEYS = ("base", "tip", "joints", "links", "axes", "lower", "upper")
 _TRANSDUCER_KEYS = ("theta0", "k", "poly")
 _SITE_KEYS = ("link", "xyz", "estimate")
@@ -57,7 +63,7 @@ class _Lines:
     def __init__(self, text: str) -> None:
         self.headers: dict[tuple, int] = {}
         self.keys: dict[tuple, int] = {}
-        counts = {"shape": 0, "transducer": 0}
+        counts = {"shape": 0, "transducer": 0, "mass": 0}
         section: tuple = ()
         for no, line in enumerate(text.split("\n"), 1):
             if line.lstrip().startswith("["):
@@ -117,8 +123,8 @@ def _label(section: tuple) -> str:
         return ""
     if section[0] == "sites":
         return f"[sites.{_toml_key(section[1])}]"
-    if section == ("chain",):
-        return "[chain]"
+    if section in (("chain",), ("compliance",)):
+        return f"[{section[0]}]"
     return f"[[{section[0]}]] table {section[1]}"
 
 
@@ -197,10 +203,13 @@ class _ModelReader:
         theta0, k, poly = self.transducers(doc, joints, lf, af)
         sites = self.sites(doc.get("sites", {}), len(joints), lf)
         chain = self.chain(doc["chain"], joints, lf, af) if "chain" in doc else None
+        masses = read_masses(self, doc["mass"], len(joints), lf) if "mass" in doc else ()
         try:
-            model = RobotModel(name, joints, shape, theta0, k, poly, sites, lu, au, chain)
+            model = RobotModel(name, joints, shape, theta0, k, poly, sites, lu, au, chain, masses)
         except ValueError as exc:
             raise CalibInputError(str(exc), path=self.path) from exc
+        if "compliance" in doc:
+            model = replace(model, compliance=read_compliance(self, doc["compliance"], model))
         if bad := model_problem(model):  # finite but absurd: refused here, not deep in a solve
             raise self.fail(bad.message, bad.where, bad.key)
         return model
@@ -385,6 +394,7 @@ def model_to_toml(model: RobotModel) -> str:
         out.append(f"estimate = {'true' if s.estimate else 'false'}")
     if model.chain is not None:
         out += ["", *_chain_lines(model)]
+    out += static_table_lines(model)
     return "\n".join(out) + "\n"
 
 

@@ -1,0 +1,173 @@
+"""Run IV with the windup compliances identified (docs/compliance.md), closed loop.
+
+The truth of each term is ``1 / k`` of the lab's compliant joint for its
+parameter (imported from the lab, never copied). Tolerances come from the
+fit's covariance: estimates within Z standard errors of the truth; the
+held-out error against exact positions compared with what the covariance
+predicts for it (a chi-square mixture, Satterthwaite's degrees of freedom).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from bench.robot.a4 import a4_nominal
+from bench.robot.compliance import A4_STATIC_COMPLIANCE
+from bench.static.campaign import StaticCampaignConfig, declared_noise, make_lab
+from bench.static.compliance_figure import plot_compliance_fit
+from bench.static.compliance_fit import (
+    declare_load,
+    identify_compliance,
+    lab_parameters,
+    windup_parameters,
+)
+from bench.static.experiments import collect_run, robot_repeatability, thesis_runs
+from bench.static.lab import StaticLab
+from bench.static.synthetic import perturb
+from calib.static.identify import CalibrationResult, identify
+from calib.static.measurements import MeasurementSet
+from calib.static.noise import NoiseModel
+from calib.static.residuals import Problem
+
+#: |z| a correct estimate exceeds with probability 6e-5
+Z = 4.0
+#: false-alarm rate of the held-out check
+ALPHA = 1e-3
+
+
+def _holdout_check(result: CalibrationResult, held_exact: MeasurementSet) -> tuple[float, float]:
+    """(held-out SSQ / its expectation, the 1 - ALPHA bound of that ratio) from the covariance.
+
+    Under a correct model the held-out error against exact positions is the estimates' error
+    propagated: e ~ N(0, A), A = X_h Cov X_h^T, so e'e / tr A is a chi-square mixture with about
+    k = tr(A)^2 / tr(A^2) degrees of freedom.
+    """
+    pr = Problem(result.model, held_exact, tuple(result.estimated), use_attitude=False)
+    e, X = pr.residuals_and_jacobian(pr.initial())
+    A = X @ result.covariance @ X.T
+    k = np.trace(A) ** 2 / np.sum(A * A)
+    return float(e @ e / np.trace(A)), float(stats.chi2.ppf(1 - ALPHA, k) / k)
+
+
+def _windup_lab(seed: int) -> StaticLab:
+    """The A4 with its drives' windup (the lab's own joints) and the CMA: no servo jitter."""
+    nominal = a4_nominal()
+    truth = perturb(nominal, np.random.default_rng(seed))
+    windup = tuple(cj for cj in A4_STATIC_COMPLIANCE if cj.kind == "hinge" and cj.axis == "z")
+    return StaticLab(truth, nominal, servo=None, warmup=None, compliance=windup)
+
+
+def test_run_iv_with_windup_identified_returns_to_the_noise_and_recovers_the_stiffness(tmp_path):
+    lab = _windup_lab(31)
+    rng = np.random.default_rng(32)
+    spec = {s.name: s for s in thesis_runs()}["IV"]
+    run = collect_run(lab, spec, rng)
+    noise = NoiseModel(position=lab.cma.noise)
+    rigid = identify(lab.controller, run.data, noise=noise)
+    fit = identify_compliance(lab, run, rigid, noise, lab.cma.noise)
+    assert fit is not None and fit.parameters == tuple(f"C_{p}" for p in windup_parameters(lab))
+    assert {"C_alpha1", "C_alpha2"} <= set(fit.parameters)
+    assert rigid.converged and fit.result.converged
+    # the rigid fit is flagged, by the noise check and against the fit with compliance
+    assert rigid.noise_check.p_value < ALPHA
+    assert fit.nested.flagged and fit.nested.dof == len(fit.parameters)
+    assert fit.result.noise_check.p_value > ALPHA
+    # held-out error against the exact positions: what the covariance predicts, not more
+    held = declare_load(run.holdout_exact, lab, spec.load)
+    ratio, bound = _holdout_check(fit.result, held)
+    assert ratio < bound
+    assert _holdout_check(rigid, run.holdout_exact)[0] > bound  # the same check fails the rigid fit
+    assert fit.validation.holdout_rms_after < 0.5 * _rigid_holdout(rigid, run)
+    # each stiffness: the estimate of C = 1 / k within Z standard errors of the lab's truth
+    terms = fit.terms()
+    assert set(terms) == set(fit.parameters)
+    for name, t in terms.items():
+        cj = next(c for c in lab.compliance if f"C_{c.parameter}" == name)
+        assert t["truth"] == 1.0 / cj.stiffness
+        assert abs(t["z"]) < Z, (name, t)
+    # the softest drive (largest windup under the load) is determined, not merely bounded
+    soft = max(terms, key=lambda n: terms[n]["truth"])
+    assert terms[soft]["std"] < 0.25 * terms[soft]["truth"]
+    png = plot_compliance_fit(fit, rigid, run, lab, tmp_path / "compliance.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _rigid_holdout(rigid: CalibrationResult, run) -> float:
+    from calib.static.results import position_errors
+
+    return float(np.sqrt(np.mean(position_errors(rigid.model, run.holdout_exact) ** 2)))
+
+
+def test_a_rigid_lab_gets_no_compliance_fit():
+    lab = _windup_lab(33)
+    rigid_lab = StaticLab(lab.truth, lab.controller, servo=None, warmup=None, compliance=())
+    spec = {s.name: s for s in thesis_runs()}["IV"]
+    run = collect_run(rigid_lab, spec, np.random.default_rng(34), n_holdout=2)
+    noise = NoiseModel(position=lab.cma.noise)
+    assert identify_compliance(rigid_lab, run, None, noise, lab.cma.noise) is None  # type: ignore[arg-type]
+    assert windup_parameters(rigid_lab) == () and lab_parameters(rigid_lab) == ()
+    assert lab_parameters(lab) == windup_parameters(lab)
+
+
+@pytest.mark.slow
+def test_full_lab_run_iv_over_seeds_recovers_the_compliance_within_its_standard_errors():
+    # the full lab: servo jitter (declared), backlash, warm-up, every compliant joint, gravity,
+    # all of the lab's joints as terms: held-out error what the covariance predicts, the z of
+    # the terms determined on their own standard normal (rms over seeds), the rigid fit flagged
+    config = StaticCampaignConfig()
+    lab = make_lab(config, np.random.default_rng(config.seed))
+    noise = declared_noise(lab)
+    sigma = robot_repeatability(lab, np.random.default_rng(1), approach="one-way").pooled_std
+    spec = {s.name: s for s in thesis_runs()}["IV"]
+    z, ratios, rigid_ratios = [], [], []
+    for seed in range(4):
+        run = collect_run(lab, spec, np.random.default_rng(100 + seed))
+        rigid = identify(lab.controller, run.data, noise=noise)
+        fit = identify_compliance(lab, run, rigid, noise, sigma)
+        assert fit is not None and fit.result.converged
+        z += [t["z"] for t in fit.terms().values()]
+        ratio, bound = _holdout_check(fit.result, declare_load(run.holdout_exact, lab, spec.load))
+        assert ratio < bound
+        ratios.append(fit.validation.holdout_rms_after / fit.validation.noise_floor)
+        assert fit.nested.flagged
+        rigid_ratios.append(_rigid_holdout(rigid, run) / fit.validation.noise_floor)
+    n = len(z)
+    rms = float(np.sqrt(np.mean(np.square(z))))
+    lo, hi = (np.sqrt(stats.chi2.ppf(q, n) / n) for q in (ALPHA / 2, 1 - ALPHA / 2))
+    assert lo < rms < hi, (rms, lo, hi)
+    assert np.median(ratios) < 0.6 * np.median(rigid_ratios)
+
+
+def test_summary_lines_state_the_numbers_of_the_record():
+    from bench.static.compliance_text import compliance_lines
+
+    term = {"estimate": 2e-5, "std": 5e-6, "truth": 2.5e-5, "z": -1.0}
+    term |= {"stiffness": 5e4, "stiffness_truth": 4e4}
+    entry = {
+        "parameters": ["C_alpha1"],
+        "holdout_rms_after_in": 0.0012,
+        "predicted_holdout_in": 0.0011,
+        "noise_floor_in": 0.001,
+        "chi2": 290.5,
+        "dof": 297,
+        "p_value": 0.6,
+        "nested": {"delta_chi2": 40.0, "dof": 1, "p_value": 2.5e-10, "flagged": True},
+        "terms": {"C_alpha1": term},
+    }
+    runs = {"III": {}, "IV": {"holdout_rms_after_in": 0.003, "noise_floor_in": 0.001}}
+    runs["IV"]["compliance"] = entry
+    text = "\n".join(compliance_lines(runs))
+    for piece in (
+        "Run IV with the compliance terms C_alpha1 identified",
+        "0.00120 in (its covariance predicts 0.00110 in), 1.20x the noise floor (3.00x",
+        "chi2 290.5 / 297, p 0.6.",
+        "delta chi2 40.0 / 1, p 2.5e-10 (flagged at 0.001)",
+        "- C_alpha1: stiffness 5e+04 N m/rad (lab truth 4e+04); C = 2e-05 +/- 5e-06 rad/(N m), "
+        "1.0 standard errors from the truth",
+    ):
+        assert piece in text, piece
+    entry["nested"]["flagged"] = False
+    assert "(not flagged at 0.001)" in "\n".join(compliance_lines(runs))
+    assert compliance_lines({"I": {}}) == []
