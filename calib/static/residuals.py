@@ -100,6 +100,8 @@ def _same_layout(a: RobotModel, b: RobotModel) -> bool:
     """Whether two models give the same residual layout (joints, site names and links)."""
     if a is b:
         return True
+    if a.compliance or b.compliance:  # the loads' tau depend on the model's values
+        return False
     return a.joints == b.joints and [(s.name, s.link) for s in a.sites] == [
         (s.name, s.link) for s in b.sites
     ]
