@@ -141,7 +141,11 @@ def plot_residual_histograms(result: CalibrationResult, path: str | Path) -> Pat
 
 
 def plot_estimates(
-    results: Mapping[str, Mapping[str, CalibrationResult]], name: str, path: str | Path, unit: str
+    results: Mapping[str, Mapping[str, CalibrationResult]],
+    name: str,
+    path: str | Path,
+    unit: str,
+    truth: Mapping[str, float] | None = None,
 ) -> Path:
     """Final estimate of one parameter across runs and cases (thesis Figures 2.8-2.9).
 
@@ -156,11 +160,14 @@ def plot_estimates(
         PNG file to write.
     unit : str
         Axis label of the parameter's file unit (the model's ``unit_factors``).
+    truth : mapping of str to float, optional
+        Each run's true value of the parameter in the file unit (a run missing
+        from it, or ``truth=None``: no truth marker for that run).
 
     Returns
     -------
     Path
-        ``path`` (:func:`plot_estimate_record` of the estimates, without truth).
+        ``path`` (:func:`plot_estimate_record` of the estimates and truths).
     """
     runs: dict[str, dict[str, Any]] = {}
     for run, by_sel in results.items():
@@ -173,8 +180,10 @@ def plot_estimates(
                 cases[sel] = {
                     "estimate": float(res.model.vector()[p.index] / f),
                     "std": std if np.isfinite(std) else None,
+                    "converged": bool(res.converged),
                 }
-        runs[run] = {"truth": None, "cases": cases}
+        t = None if truth is None else truth.get(run)
+        runs[run] = {"truth": None if t is None else float(t), "cases": cases}
     return plot_estimate_record({"unit": unit, "runs": runs}, name, path)
 
 

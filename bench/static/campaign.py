@@ -11,6 +11,8 @@
 - ``preliminary.json`` and ``warmup.png``: the three preliminary runs;
 - ``table-2.2.txt``: the convergence table of run I, case 5 (thesis Table 2.2);
 - ``residuals.png``: its residual histograms (Figures 2.10-2.11);
+- ``residuals-fits.png``: run I's position residuals of case 5, of case 5 with
+  the axis tilts and of the automatic base set (docs/residuals.md);
 - ``estimates-a1.png``, ``estimates-b2.png``: final estimates across runs and
   cases with two-standard-error bars (Figures 2.8-2.9);
 - ``summary.json`` and ``summary.md``: validation against truth per run,
@@ -42,6 +44,8 @@ from bench.static.experiments import (
     warmup_drift,
 )
 from bench.static.lab import StaticLab, a4_lab
+from bench.static.residual_figure import plot_residual_comparison
+from bench.static.residual_shape import residual_fits, residual_shape
 from bench.static.records import (
     Comparison,
     Preliminary,
@@ -304,11 +308,16 @@ def run_static_campaign(
     say("comparisons, figures, correction")
     t0 = time.perf_counter()
     thesis_case = identify(nominal, runs["I"].run.data, params="case:5")
+    fits = residual_fits(nominal, runs["I"].run.data, runs["I"].result.estimated, thesis_case)
     timing["identification_s"] += time.perf_counter() - t0
     plot_residual_histograms(thesis_case, out / "residuals.png")
+    plot_residual_comparison(fits, out / "residuals-fits.png")
     by_case = {name: r.cases for name, r in runs.items()}
-    plot_estimates(by_case, "a1", out / "estimates-a1.png", "in")
-    plot_estimates(by_case, "b2", out / "estimates-b2.png", "in")
+    for pname in ("a1", "b2"):
+        # each run's effective truth (truth.json), in the file unit as the estimates
+        truth = {name: parameter_values(r.run.effective_truth)[pname] for name, r in runs.items()}
+        unit = nominal.length_unit
+        plot_estimates(by_case, pname, out / f"estimates-{pname}.png", unit, truth=truth)
     comparisons = tuple(
         Comparison(
             a,
@@ -333,6 +342,7 @@ def run_static_campaign(
         comparisons,
         corr,
         timing | {"total_s": time.perf_counter() - t_start},
+        {name: residual_shape(f) for name, f in fits.items()},
     )
     atomic_write_text(out / "table-2.2.txt", result.table_2_2())
     result.write_summary(out)

@@ -28,6 +28,7 @@ import numpy as np
 from bench.static.correction import CorrectionResult
 from bench.static.experiments import CalibrationRun, Repeatability, WarmupDrift
 from bench.static.lab import StaticLab
+from bench.static.residual_shape import ResidualShape
 from bench.static.validate import RunChange, Validation
 from calib.io import atomic_write_text, read_model, write_json
 from calib.kinematics.model import RobotModel
@@ -253,6 +254,10 @@ class StaticCampaignResult:
         The run I model driving the robot to requested targets.
     timing : dict of str to float
         ``mujoco_s``, ``identification_s``, ``total_s`` [s].
+    residuals : dict of str to ResidualShape
+        Run I's final position residuals without declared noise, per fit
+        (``"case 5"``, ``"case 5 + axis tilts"``, ``"automatic base set"``):
+        the figures of Figures 2.10-2.11 (docs/residuals.md).
     """
 
     config: Any
@@ -264,6 +269,7 @@ class StaticCampaignResult:
     comparisons: tuple[Comparison, ...]
     correction: CorrectionResult
     timing: Mapping[str, float] = field(default_factory=dict)
+    residuals: Mapping[str, ResidualShape] = field(default_factory=dict)
 
     @property
     def truth(self) -> RobotModel:
@@ -303,7 +309,8 @@ class StaticCampaignResult:
         dict
             ``config``, ``preliminary``, ``runs`` (per run: sigma_r [in], rank,
             validation figures [in], chi-square check, per-case figures),
-            ``changes``, ``correction`` [in]. The timings are not in it (they
+            ``changes``, ``correction`` [in], ``residuals`` (run I's final
+            position residuals per fit, :class:`ResidualShape` [in]). The timings are not in it (they
             differ from run to run): the campaign writes them to ``timing.json``.
         """
         L = self.nominal.length_factor
@@ -323,6 +330,7 @@ class StaticCampaignResult:
                 "cma_noise_3d_in": corr.cma_noise / L,
                 "servo_jitter": None if lab.servo is None else list(map(float, lab.servo.jitter)),
             },
+            "residuals": {name: r.to_json() for name, r in self.residuals.items()},
         }
 
     def markdown(self) -> str:

@@ -13,7 +13,21 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["RunFigures", "run_figures", "significant_changes", "summary_markdown"]
+__all__ = [
+    "HELDOUT_EXACT",
+    "HELDOUT_READINGS",
+    "RunFigures",
+    "run_figures",
+    "significant_changes",
+    "summary_markdown",
+]
+
+#: the RMS position error of a model over held-out postures against their exact
+#: (noise-free) positions: only a lab knows it (``holdout_rms_*_in`` of summary.json)
+HELDOUT_EXACT = "held-out error vs exact"
+#: the same against the measured held-out positions, their noise included (what
+#: ``calbench calibrate --holdout`` and result.json's ``holdout`` report)
+HELDOUT_READINGS = "held-out residual vs readings"
 
 
 @dataclass(frozen=True)
@@ -26,7 +40,7 @@ class RunFigures:
     sigma_r_in : float
         Position residual sigma [in].
     holdout_rms_before_in, holdout_rms_after_in : float
-        Held-out RMS error with the nominal and the identified model [in].
+        :data:`HELDOUT_EXACT` with the nominal and the identified model [in].
     noise_floor_in : float
         Expected held-out RMS of a complete model [in].
     chi2, dof, p_value : float, int, float
@@ -100,7 +114,7 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         "",
         "## Runs (automatic base set, declared noise)",
         "",
-        "| run | sigma_r [in] | max abs z vs expected | held-out RMS before -> after [in] "
+        f"| run | sigma_r [in] | max abs z vs expected | {HELDOUT_EXACT}, before -> after [in] "
         "| noise floor [in] | chi2 / dof | p | flagged |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
@@ -130,6 +144,7 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         bad = [n for n in key.split("->") if n in unconverged]
         if bad:
             lines[-1] += f" (run {', '.join(bad)} did not converge)"
+    lines += _residual_lines(s.get("residuals", {}))
     cr = s["correction"]
     lines += [
         "",
@@ -144,6 +159,27 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _residual_lines(res: Mapping[str, Any]) -> list[str]:
+    """The section on run I's final position residuals (empty without them)."""
+    if not res:
+        return []
+    lines = [
+        "",
+        "## Final position residuals of run I (Figures 2.10-2.11, docs/residuals.md)",
+        "",
+        "| fit | sigma_r [in] | within 2 sigma | modes | rms r1 / r2 / r3 [in] | r3 / r1,r2 |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, r in res.items():
+        g = r["group_rms"]
+        lines.append(
+            f"| {name} | {r['sigma_r']:.5f} | {100 * r['within_2_sigma']:.1f} % | {r['modes']} | "
+            f"{g[0]:.4f} / {g[1]:.4f} / {g[2]:.4f} | {r['z_over_xy']:.1f} |"
+        )
+    lines += ["", "(thesis, run I case 5: sigma_r 0.03071 in, unimodal, >= 95 % within 2 sigma)"]
+    return lines
 
 
 def _flag(r: Mapping[str, Any]) -> str:
