@@ -341,7 +341,8 @@ def test_run_command_resumed_prints_the_readme_lines(quick_run, capsys, monkeypa
     lines = capsys.readouterr().out.splitlines()
     s = json.loads((out / "summary.json").read_text())
     assert re.fullmatch(
-        rf"static: held-out RMS {FLOAT} -> {FLOAT} in \(run I\); changes: I->II .*", lines[0]
+        rf"static: held-out error vs exact {FLOAT} -> {FLOAT} in \(run I\); changes: I->II .*",
+        lines[0],
     )
     assert "I->II a1, b1, c1" in lines[0]
     assert lines[1].startswith("modes identified: ") and "(thesis: 9, 12, 15," in lines[1]

@@ -10,6 +10,7 @@ of the held-out error); each check says how.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -437,3 +438,109 @@ def test_readme_static_figures_are_the_default_campaigns_output(tmp_path):
     assert len(readme) >= 12
     missing = [line for line in readme if line not in printed]
     assert missing == []
+
+
+# -- one meaning per label; truth markers; the residuals of Figures 2.10-2.11 -----------------
+
+
+@pytest.fixture(scope="module")
+def captured(tmp_path_factory):
+    """A geometry campaign whose estimate-figure records are kept (what was drawn)."""
+    from bench.report import figures
+
+    drawn: dict[str, dict] = {}
+    real = figures.plot_estimate_record
+
+    def keep(record, name, path):
+        drawn[name] = json.loads(json.dumps(record))
+        return real(record, name, path)
+
+    out = tmp_path_factory.mktemp("captured")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(figures, "plot_estimate_record", keep)
+        result = run_static_campaign(StaticCampaignConfig(cases=(5,), scenario="geometry"), out)
+    return out, result, drawn
+
+
+def test_estimate_figures_mark_each_runs_truth_and_no_bar_without_a_std(captured):
+    out, result, drawn = captured
+    assert set(drawn) == {"a1", "b2"}
+    for name, rec in drawn.items():
+        assert rec["unit"] == "in"
+        for run in RUNS:
+            truth = _json(out / f"run-{run}" / "truth.json")["parameters"][name]
+            assert rec["runs"][run]["truth"] == truth  # the run's effective truth, file unit
+            r = result.runs[run]
+            for sel, c in rec["runs"][run]["cases"].items():
+                fit = r.cases[sel]
+                col = fit.estimated_names.index(name)
+                identifiable = bool(fit.identifiability.identifiable[col])
+                assert (c["std"] is not None) == (identifiable and np.isfinite(fit.std[col]))
+                assert c["converged"] == fit.converged
+
+
+def test_heldout_labels_go_with_their_numbers(captured, tmp_path, capsys):
+    from bench.cli.main import main
+    from bench.labels import HELDOUT_EXACT, HELDOUT_READINGS
+    from calib.static.results import position_errors
+
+    out, result, _ = captured
+    run = result.runs["I"]
+    L = result.nominal.length_factor
+
+    def rms(model, data):
+        return float(np.sqrt(np.mean(position_errors(model, data) ** 2))) / L
+
+    exact, readings = (
+        rms(run.result.model, run.run.holdout_exact),
+        rms(run.result.model, run.run.holdout),
+    )
+    assert abs(exact - readings) > 1e-4  # two quantities, far apart at the printed digits
+    # summary.md: the "vs exact" column holds the error against the exact positions
+    md = (out / "summary.md").read_text().splitlines()
+    header = next(line for line in md if line.startswith("| run |"))
+    cols = [c.strip() for c in header.strip("|").split("|")]
+    col = cols.index(f"{HELDOUT_EXACT}, before -> after [in]")
+    row = next(line for line in md if line.startswith("| I |"))
+    after = float([c.strip() for c in row.strip("|").split("|")][col].split("->")[1])
+    assert after == pytest.approx(exact, abs=5e-6) and after != pytest.approx(readings, abs=5e-6)
+    assert HELDOUT_READINGS not in "\n".join(md)
+    # result.json and `calbench calibrate --holdout`: against the readings
+    rec = _json(out / "run-I" / "result.json")["holdout"]
+    assert rec["rms_after"] == pytest.approx(readings * L, rel=1e-12)
+    folder = out / "run-I"
+    argv = ["calibrate", str(folder / "model.toml"), str(folder / "data.csv"), "--holdout"]
+    argv += [str(folder / "holdout.csv"), "--out", str(tmp_path / "r.json")]
+    argv += ["--sigma-position", str(result.noise.position)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    m = re.search(rf"{HELDOUT_READINGS} \(\d+ points from .*\): RMS (\S+) -> (\S+) in", printed)
+    assert m, printed
+    assert HELDOUT_EXACT not in printed
+    own = _json(tmp_path / "r.json")["holdout"]
+    assert float(m[2]) == pytest.approx(own["rms_after"] / L, rel=1e-5)
+    assert float(m[2]) == pytest.approx(readings, rel=0.05)  # the same fit up to data.csv's digits
+    assert abs(float(m[2]) - exact) > 1e-4
+
+
+def test_campaign_measures_run_I_residuals_of_three_fits(full, captured):
+    from bench.static.residual_shape import residual_shape
+
+    _, result, _ = captured
+    s = result.summary()["residuals"]
+    assert list(s) == ["case 5", "case 5 + axis tilts", "automatic base set"]
+    assert s["case 5"] == residual_shape(result.thesis_case).to_json()
+    md = result.markdown()
+    for name, r in s.items():
+        assert f"| {name} | {r['sigma_r']:.5f} | {100 * r['within_2_sigma']:.1f} % | " in md
+    # the full lab (seed 20261212): case 5 lobed by the unestimated tilts, the others not
+    _, out, summary = full
+    f = summary["residuals"]
+    p, n = 0.9545, f["case 5"]["n"]
+    low = p - 3 * np.sqrt(p * (1 - p) / n)
+    assert f["case 5"]["modes"] >= 2 and f["case 5"]["within_2_sigma"] < low
+    assert f["case 5"]["z_over_xy"] > 3
+    for name in ("case 5 + axis tilts", "automatic base set"):
+        assert f[name]["modes"] == 1 and f[name]["z_over_xy"] < 1.5
+    assert f["automatic base set"]["within_2_sigma"] >= low
+    assert (out / "residuals-fits.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -205,8 +205,10 @@ def cmd_calibrate(args) -> int:
         print(xtx_table(result))
     if check is not None:
         L = model.length_factor
+        from bench.labels import HELDOUT_READINGS
+
         print(
-            f"\nheld-out ({check.n_points} points from {args.holdout}): RMS position error "
+            f"\n{HELDOUT_READINGS} ({check.n_points} points from {args.holdout}): RMS "
             f"{check.rms_before / L:.6g} -> {check.rms_after / L:.6g} {model.length_unit}"
         )
     record = result_record(

@@ -170,9 +170,11 @@ def cmd_run(args) -> int:
         check_outputs({}, {"--history": history})
     with created_folder(out):
         r = run_all(out, seed=seed, resume=args.resume, history=history, progress=say(args.quiet))
+    from bench.labels import HELDOUT_EXACT
+
     run_i = r.static.run_figures()["I"]
     print(
-        f"static: held-out RMS {run_i.holdout_rms_before_in:.4f} -> "
+        f"static: {HELDOUT_EXACT} {run_i.holdout_rms_before_in:.4f} -> "
         f"{run_i.holdout_rms_after_in:.5f} in (run I); changes: "
         + "; ".join(
             f"{k} {', '.join(v) or 'none'}" for k, v in r.static.significant_changes().items()

@@ -48,6 +48,7 @@ from bench.lab.perturb import Spreads, TrueRobot, perturb_robot
 from bench.lab.truth import Marker, TruthSimulator, registered_urdf
 from bench.lab.urdf_chain import UrdfChain, read_chain
 from bench.lab.validation import LabValidation, validate_lab
+from bench.labels import HELDOUT_EXACT
 from calib.errors import CalibInputError
 from calib.io import write_json, write_measurement_table, write_measurements, write_model
 from calib.io.atomic import atomic_write_text
@@ -124,7 +125,7 @@ class LabExport:
         nearest = (
             f"; nearest file, {len(self.notes)} gain(s) not representable" if self.notes else ""
         )
-        return f"exported calibrated.urdf: held-out RMS {rms} by MuJoCo's URDF compiler{nearest}"
+        return f"exported calibrated.urdf: {HELDOUT_EXACT} {rms} by MuJoCo's URDF compiler{nearest}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,7 +179,7 @@ class LabResult:
         v, mm = self.validation, 1e3
         return (
             f"lab: {self.nominal.name}, {self.instrument.name}, {self.config.postures} postures: "
-            f"held-out RMS {v.holdout_rms_before * mm:.4g} -> {v.holdout_rms_after * mm:.3g} mm "
+            f"{HELDOUT_EXACT} {v.holdout_rms_before * mm:.4g} -> {v.holdout_rms_after * mm:.3g} mm "
             f"(expected {v.holdout_rms_expected * mm:.3g} mm from the covariance, tolerance "
             f"{v.holdout_tolerance * mm:.3g} mm); chi2 {v.chi2:.1f} / {v.dof} (p {v.p_value:.3f}); "
             f"max |z| vs exact-data fit {v.max_abs_z:.2f}; "

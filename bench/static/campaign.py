@@ -44,14 +44,14 @@ from bench.static.experiments import (
     warmup_drift,
 )
 from bench.static.lab import StaticLab, a4_lab
-from bench.static.residual_figure import plot_residual_comparison
-from bench.static.residual_shape import residual_fits, residual_shape
 from bench.static.records import (
     Comparison,
     Preliminary,
     StaticCampaignResult,
     StaticRun,
 )
+from bench.static.residual_figure import plot_residual_comparison
+from bench.static.residual_shape import residual_fits, residual_shape
 from bench.static.summary import summary_markdown
 from bench.static.synthetic import PerturbationSizes, perturb
 from bench.static.validate import compare_runs, validate

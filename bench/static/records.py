@@ -310,8 +310,9 @@ class StaticCampaignResult:
             ``config``, ``preliminary``, ``runs`` (per run: sigma_r [in], rank,
             validation figures [in], chi-square check, per-case figures),
             ``changes``, ``correction`` [in], ``residuals`` (run I's final
-            position residuals per fit, :class:`ResidualShape` [in]). The timings are not in it (they
-            differ from run to run): the campaign writes them to ``timing.json``.
+            position residuals per fit, :class:`ResidualShape` [in]). The timings
+            are not in it (they differ from run to run): the campaign writes them
+            to ``timing.json``.
         """
         L = self.nominal.length_factor
         corr, lab = self.correction, self.lab

@@ -45,15 +45,30 @@ def plot_residual_comparison(fits: Mapping[str, CalibrationResult], path: str | 
         z = res.problem.rows.kind[pos] == "r3"
         unit, s = res.model.length_unit, shape.sigma_r
         edges = np.linspace(-4 * s, 4 * s, 41)
-        ax.hist(np.clip(r, edges[0], edges[-1]), bins=edges, density=True, alpha=0.55,
-                label=f"r1 r2 r3 ({shape.n})")
+        ax.hist(
+            np.clip(r, edges[0], edges[-1]),
+            bins=edges,
+            density=True,
+            alpha=0.55,
+            label=f"r1 r2 r3 ({shape.n})",
+        )
         # r3 alone, scaled to its share of the pooled density
         w = np.full(int(z.sum()), 1.0 / (len(r) * (edges[1] - edges[0])))
-        ax.hist(np.clip(r[z], edges[0], edges[-1]), bins=edges, weights=w, histtype="step",
-                color="C3", label="of which r3")
+        ax.hist(
+            np.clip(r[z], edges[0], edges[-1]),
+            bins=edges,
+            weights=w,
+            histtype="step",
+            color="C3",
+            label="of which r3",
+        )
         x = np.linspace(-4 * s, 4 * s, 200)
-        ax.plot(x, np.exp(-0.5 * (x / s) ** 2) / (s * np.sqrt(2 * np.pi)), "k-",
-                label=f"Gaussian, sigma_r {s:.3g} {unit}")
+        ax.plot(
+            x,
+            np.exp(-0.5 * (x / s) ** 2) / (s * np.sqrt(2 * np.pi)),
+            "k-",
+            label=f"Gaussian, sigma_r {s:.3g} {unit}",
+        )
         ax.axvline(-2 * s, color="k", ls=":", lw=0.8)
         ax.axvline(2 * s, color="k", ls=":", lw=0.8)
         gx, gy, gz = shape.group_rms

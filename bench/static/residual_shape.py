@@ -143,7 +143,7 @@ def residual_shape(result: CalibrationResult) -> ResidualShape:
     sigma = float(np.sqrt(np.mean(r**2)))
     groups = tuple(float(np.sqrt(np.mean(r[kind == k] ** 2))) for k in ("r1", "r2", "r3"))
     return ResidualShape(
-        int(len(r)),
+        len(r),
         sigma,
         float(np.mean(np.abs(r) <= 2 * sigma)),
         density_modes(r),

@@ -227,7 +227,7 @@ class SimulationReport:
                 f"    {run.label} [{run.jacobian}]: {run.status}, {run.iterations} iterations "
                 f"(SSQ within 1 % after {run.iterations_1pct}), "
                 f"{run.evaluations} evaluations, {run.seconds * 1e3:.1f} ms; sigma_r "
-                f"{run.sigma_r:.3g} m, sigma_phi {run.sigma_phi:.3g} rad; held-out RMS "
+                f"{run.sigma_r:.3g} m, sigma_phi {run.sigma_phi:.3g} rad; held-out error vs exact "
                 f"{run.holdout_rms:.3g} m; finite {run.finite}{z}"
             )
         lines += [

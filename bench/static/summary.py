@@ -13,21 +13,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = [
-    "HELDOUT_EXACT",
-    "HELDOUT_READINGS",
-    "RunFigures",
-    "run_figures",
-    "significant_changes",
-    "summary_markdown",
-]
+from bench.labels import HELDOUT_EXACT
 
-#: the RMS position error of a model over held-out postures against their exact
-#: (noise-free) positions: only a lab knows it (``holdout_rms_*_in`` of summary.json)
-HELDOUT_EXACT = "held-out error vs exact"
-#: the same against the measured held-out positions, their noise included (what
-#: ``calbench calibrate --holdout`` and result.json's ``holdout`` report)
-HELDOUT_READINGS = "held-out residual vs readings"
+__all__ = ["RunFigures", "run_figures", "significant_changes", "summary_markdown"]
 
 
 @dataclass(frozen=True)
@@ -40,7 +28,7 @@ class RunFigures:
     sigma_r_in : float
         Position residual sigma [in].
     holdout_rms_before_in, holdout_rms_after_in : float
-        :data:`HELDOUT_EXACT` with the nominal and the identified model [in].
+        :data:`bench.labels.HELDOUT_EXACT` with the nominal and the identified model [in].
     noise_floor_in : float
         Expected held-out RMS of a complete model [in].
     chi2, dof, p_value : float, int, float
