@@ -507,7 +507,7 @@ def test_heldout_labels_go_with_their_numbers(captured, tmp_path, capsys):
     assert HELDOUT_READINGS not in "\n".join(md)
     # result.json and `calbench calibrate --holdout`: against the readings
     rec = _json(out / "run-I" / "result.json")["holdout"]
-    assert rec["rms_after"] == pytest.approx(readings * L, rel=1e-12)
+    assert rec["rms_after"] == pytest.approx(readings, rel=1e-12)  # file unit, in
     folder = out / "run-I"
     argv = ["calibrate", str(folder / "model.toml"), str(folder / "data.csv"), "--holdout"]
     argv += [str(folder / "holdout.csv"), "--out", str(tmp_path / "r.json")]
@@ -518,7 +518,7 @@ def test_heldout_labels_go_with_their_numbers(captured, tmp_path, capsys):
     assert m, printed
     assert HELDOUT_EXACT not in printed
     own = _json(tmp_path / "r.json")["holdout"]
-    assert float(m[2]) == pytest.approx(own["rms_after"] / L, rel=1e-5)
+    assert float(m[2]) == pytest.approx(own["rms_after"], rel=1e-5)
     assert float(m[2]) == pytest.approx(readings, rel=0.05)  # the same fit up to data.csv's digits
     assert abs(float(m[2]) - exact) > 1e-4
 
