@@ -18,8 +18,14 @@ import pytest
 
 from bench.robot.a4 import a4_nominal
 from bench.static.plans import thesis_plan
-from bench.static.residual_diagnosis import VARIANTS, diagnose, diagnosis_table
-from bench.static.residual_shape import AXIS_TILTS, density_modes, residual_shape
+from bench.static.residual_diagnosis import (
+    VARIANTS,
+    diagnose,
+    diagnosis_table,
+    survey_line,
+    truth_survey,
+)
+from bench.static.residual_shape import AXIS_TILTS, ResidualShape, density_modes, residual_shape
 from bench.static.synthetic import measure_sites, perturb, readings_for_postures
 from calib.kinematics.chain import site_positions
 from calib.static.identify import identify
@@ -61,6 +67,21 @@ def test_shape_figures_are_those_of_the_measured_minus_predicted_positions():
     assert shape.within_2_sigma == np.mean(np.abs(d) <= 2 * sigma)
     x, y, z = shape.group_rms
     assert shape.z_over_xy == pytest.approx(z / np.sqrt((x * x + y * y) / 2))
+
+
+def test_share_of_gaussian_groups_against_sampled_groups():
+    # equivalent groups: the Gaussian 95.45 %; unequal ones: a sample of such groups
+    assert ResidualShape(3, 1.0, 0.0, 1, (1.0, 1.0, 1.0)).gaussian_within_2_sigma == (
+        pytest.approx(0.9545, abs=1e-4)
+    )
+    rng = np.random.default_rng(3)
+    g = (3.5, 3.0, 1.1)
+    m = 200_000
+    r = np.concatenate([s * rng.standard_normal(m) for s in g])
+    sigma = np.sqrt(np.mean(np.square(g)))
+    shape = ResidualShape(3 * m, sigma, 0.0, 1, g)
+    share = np.mean(np.abs(r) <= 2 * np.sqrt(np.mean(r**2)))
+    assert shape.gaussian_within_2_sigma == pytest.approx(share, abs=4 * np.sqrt(0.06 / (3 * m)))
 
 
 def test_a_whitened_fit_has_no_shape_in_inches():
@@ -132,3 +153,10 @@ def test_docs_table_is_a_fresh_diagnosis():
         int(np.floor(100 * min(within))),
         int(np.ceil(100 * max(within))),
     )
+
+
+@pytest.mark.slow
+def test_docs_survey_over_ten_truths_is_a_fresh_one():
+    text = DOC.read_text()
+    for label, shapes in truth_survey(range(20261212, 20261222)).items():
+        assert survey_line(label, shapes) in text

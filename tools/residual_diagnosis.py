@@ -16,11 +16,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench.static.residual_diagnosis import diagnose, diagnosis_table
+from bench.static.residual_diagnosis import diagnose, diagnosis_table, survey_line, truth_survey
 from bench.static.residual_figure import plot_residual_comparison
 from bench.static.residual_shape import AXIS_TILTS
 from calib.static.identify import identify
 from calib.static.selection import thesis_case
+
+#: the truths of the survey: the default seed and the nine after it
+SURVEY_SEEDS = range(20261212, 20261222)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
         "case 5, isotropic what-if": what_if,
     }
     path = plot_residual_comparison(fits, Path(args.out) / "before-after.png")
+    print()
+    for label, shapes in truth_survey(SURVEY_SEEDS).items():
+        print(survey_line(label, shapes))
     print(f"wrote {path}", file=sys.stderr)
     return 0
 

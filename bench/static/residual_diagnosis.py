@@ -30,7 +30,15 @@ from calib.static.measurements import MeasurementSet
 from calib.static.selection import thesis_case
 from calib.units import INCH
 
-__all__ = ["THESIS_SIGMA_R_IN", "VARIANTS", "DiagnosisRow", "diagnose", "diagnosis_table"]
+__all__ = [
+    "THESIS_SIGMA_R_IN",
+    "VARIANTS",
+    "DiagnosisRow",
+    "diagnose",
+    "diagnosis_table",
+    "survey_line",
+    "truth_survey",
+]
 
 #: thesis Table 2.2, run I case 5: position residual deviation [in]
 THESIS_SIGMA_R_IN = 0.03071
@@ -160,14 +168,51 @@ def diagnosis_table(rows: tuple[DiagnosisRow, ...]) -> str:
         Header, separator and one line per row, newline-terminated.
     """
     out = [
-        "| run I, case 5 | sigma_r [in] | within 2 sigma | modes | rms r1 / r2 / r3 [in] |",
-        "| --- | --- | --- | --- | --- |",
+        "| run I, case 5 | sigma_r [in] | within 2 sigma | Gaussian groups | modes "
+        "| rms r1 / r2 / r3 [in] |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
         s = r.shape
         g = s.group_rms
         out.append(
-            f"| {r.label} | {s.sigma_r:.5f} | {100 * s.within_2_sigma:.1f} % | {s.modes} | "
+            f"| {r.label} | {s.sigma_r:.5f} | {100 * s.within_2_sigma:.1f} % | "
+            f"{100 * s.gaussian_within_2_sigma:.1f} % | {s.modes} | "
             f"{g[0]:.4f} / {g[1]:.4f} / {g[2]:.4f} |"
         )
     return "\n".join(out) + "\n"
+
+
+def truth_survey(seeds: range) -> dict[str, tuple[ResidualShape, ...]]:
+    """The lab as it is and with the true axis tilts nominal, over several truths.
+
+    Parameters
+    ----------
+    seeds : range
+        Seeds of the lab's truth (:func:`diagnose`).
+
+    Returns
+    -------
+    dict of str to tuple of ResidualShape
+        Per variant label, one case-5 shape per seed.
+    """
+    labels = (VARIANTS[0][0], VARIANTS[7][0])
+    shapes: dict[str, list[ResidualShape]] = {k: [] for k in labels}
+    for seed in seeds:
+        for row in diagnose(seed, labels):
+            shapes[row.label].append(row.shape)
+    return {k: tuple(v) for k, v in shapes.items()}
+
+
+def survey_line(label: str, shapes: tuple[ResidualShape, ...]) -> str:
+    """One Markdown bullet of docs/residuals.md: medians and ranges over the truths."""
+    w = np.array([s.within_2_sigma for s in shapes]) * 100
+    modes = [s.modes for s in shapes]
+    lobed = sum(m > 1 for m in modes)
+    zr = np.median([s.z_over_xy for s in shapes])
+    g = np.median([s.gaussian_within_2_sigma for s in shapes]) * 100
+    return (
+        f"- {label}: {np.median(w):.1f} % within 2 sigma (median; {w.min():.1f}-{w.max():.1f} %; "
+        f"Gaussian groups {g:.1f} %), more than one mode in {lobed} of {len(shapes)}, "
+        f"r3 / r1,r2 {zr:.1f} (median)"
+    )

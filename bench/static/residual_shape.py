@@ -14,7 +14,8 @@ have "commonly equivalent" standard deviations, which is why they are pooled.
   raises the density by about 1 % of a Gaussian sample's peak, so a counted
   mode is a lobe of several residuals (for 324 Gaussian residuals, 98 % of
   samples give one mode);
-- the RMS of each group ``r1 r2 r3`` (the world x, y, z coordinates).
+- the RMS of each group ``r1 r2 r3`` (the world x, y, z coordinates), and the
+  share within ``2 sigma_r`` that Gaussian groups of those RMS would give.
 """
 
 from __future__ import annotations
@@ -105,6 +106,17 @@ class ResidualShape:
         x, y, z = self.group_rms
         return float(z / np.sqrt((x**2 + y**2) / 2))
 
+    @property
+    def gaussian_within_2_sigma(self) -> float:
+        """Share within ``2 sigma_r`` if each group were Gaussian with its RMS (equal sizes).
+
+        ``mean_g erf(2 sigma_r / (sqrt(2) s_g))``: 0.954 for equivalent groups,
+        less when they differ (pooling a narrow group with wide ones).
+        """
+        from math import erf, sqrt
+
+        return float(np.mean([erf(2 * self.sigma_r / (sqrt(2) * g)) for g in self.group_rms]))
+
     def to_json(self) -> dict:
         """The figures as a JSON-ready dict (lengths in the file unit)."""
         return {
@@ -114,6 +126,7 @@ class ResidualShape:
             "modes": self.modes,
             "group_rms": list(self.group_rms),
             "z_over_xy": self.z_over_xy,
+            "gaussian_within_2_sigma": self.gaussian_within_2_sigma,
         }
 
 

@@ -157,13 +157,15 @@ def _residual_lines(res: Mapping[str, Any]) -> list[str]:
         "",
         "## Final position residuals of run I (Figures 2.10-2.11, docs/residuals.md)",
         "",
-        "| fit | sigma_r [in] | within 2 sigma | modes | rms r1 / r2 / r3 [in] | r3 / r1,r2 |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| fit | sigma_r [in] | within 2 sigma | Gaussian groups | modes | rms r1 / r2 / r3 [in] "
+        "| r3 / r1,r2 |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, r in res.items():
         g = r["group_rms"]
         lines.append(
-            f"| {name} | {r['sigma_r']:.5f} | {100 * r['within_2_sigma']:.1f} % | {r['modes']} | "
+            f"| {name} | {r['sigma_r']:.5f} | {100 * r['within_2_sigma']:.1f} % | "
+            f"{100 * r['gaussian_within_2_sigma']:.1f} % | {r['modes']} | "
             f"{g[0]:.4f} / {g[1]:.4f} / {g[2]:.4f} | {r['z_over_xy']:.1f} |"
         )
     lines += ["", "(thesis, run I case 5: sigma_r 0.03071 in, unimodal, >= 95 % within 2 sigma)"]
