@@ -176,10 +176,13 @@ def plot_estimates(
             if name in res.estimated_names:
                 p = res.model.parameter(name)
                 f = res.model.unit_factors()[p.index]
-                std = float(res.std[res.estimated_names.index(name)] / f)
+                col = res.estimated_names.index(name)
+                std = float(res.std[col] / f)
+                # no bar where the parameter is not identifiable (no standard error)
+                shown = bool(res.identifiability.identifiable[col]) and np.isfinite(std)
                 cases[sel] = {
                     "estimate": float(res.model.vector()[p.index] / f),
-                    "std": std if np.isfinite(std) else None,
+                    "std": std if shown else None,
                     "converged": bool(res.converged),
                 }
         t = None if truth is None else truth.get(run)
