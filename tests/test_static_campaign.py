@@ -544,3 +544,26 @@ def test_campaign_measures_run_I_residuals_of_three_fits(full, captured):
         assert f[name]["modes"] == 1 and f[name]["z_over_xy"] < 1.5
     assert f["automatic base set"]["within_2_sigma"] >= low
     assert (out / "residuals-fits.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_estimate_figure_has_no_bar_for_an_unidentifiable_estimate(tmp_path, monkeypatch):
+    # c2 and c3 shift along parallel vertical axes: estimated together, neither is identifiable
+    from bench.report import figures
+    from bench.static.plans import thesis_plan
+    from bench.static.synthetic import measure_sites, readings_for_postures
+
+    rng = np.random.default_rng(4)
+    nominal = a4_nominal()
+    truth = perturb(nominal, rng)
+    data = measure_sites(truth, readings_for_postures(truth, thesis_plan()), rng, noise=1e-3 * IN)
+    fit = identify(nominal, data, params="a1,b1,c1,c2,c3,b2,theta01,theta02,theta03,theta04")
+    col = fit.estimated_names.index("c2")
+    assert not fit.identifiability.identifiable[col]
+    drawn = {}
+    monkeypatch.setattr(figures, "plot_estimate_record", lambda rec, n, p: drawn.setdefault(n, rec))
+    truth_c2 = truth.vector()[nominal.parameter("c2").index] / IN
+    for name in ("c2", "b2"):
+        figures.plot_estimates({"I": {"sel": fit}}, name, tmp_path / "e.png", "in", {"I": truth_c2})
+    assert drawn["c2"]["runs"]["I"]["cases"]["sel"]["std"] is None
+    assert drawn["c2"]["runs"]["I"]["truth"] == truth_c2
+    assert drawn["b2"]["runs"]["I"]["cases"]["sel"]["std"] > 0
