@@ -24,7 +24,12 @@ from bench.static.campaign import StaticCampaignConfig, make_lab
 from bench.static.experiments import collect_run, thesis_runs
 from bench.static.lab import StaticLab
 from bench.static.plans import thesis_plan
-from bench.static.residual_shape import AXIS_TILTS, ResidualShape, residual_shape
+from bench.static.residual_shape import (
+    AXIS_TILTS,
+    THESIS_SIGMA_R_IN,
+    ResidualShape,
+    residual_shape,
+)
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.selection import thesis_case
@@ -39,9 +44,6 @@ __all__ = [
     "survey_line",
     "truth_survey",
 ]
-
-#: thesis Table 2.2, run I case 5: position residual deviation [in]
-THESIS_SIGMA_R_IN = 0.03071
 
 
 @dataclass(frozen=True, eq=False)

@@ -32,6 +32,7 @@ from calib.static.selection import thesis_case
 __all__ = [
     "AXIS_TILTS",
     "MODE_FLOOR",
+    "THESIS_SIGMA_R_IN",
     "ResidualShape",
     "density_modes",
     "residual_fits",
@@ -41,6 +42,9 @@ __all__ = [
 #: the tilts of the A4's vertical axes that Table 2.1's case 5 leaves at their nominal
 #: values: the base (joint 1) against the CMA's z axis, and joint 2 against joint 1
 AXIS_TILTS = ("beta1", "gamma1", "beta2", "gamma2")
+
+#: thesis Table 2.2, run I case 5: position residual deviation sigma_r [in]
+THESIS_SIGMA_R_IN = 0.03071
 
 #: a local maximum of the density counts as a mode from this fraction of the highest
 MODE_FLOOR = 0.05

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from bench.labels import HELDOUT_EXACT
+from bench.static.residual_shape import THESIS_SIGMA_R_IN
 
 __all__ = ["RunFigures", "run_figures", "significant_changes", "summary_markdown"]
 
@@ -168,7 +169,10 @@ def _residual_lines(res: Mapping[str, Any]) -> list[str]:
             f"{100 * r['gaussian_within_2_sigma']:.1f} % | {r['modes']} | "
             f"{g[0]:.4f} / {g[1]:.4f} / {g[2]:.4f} | {r['z_over_xy']:.1f} |"
         )
-    lines += ["", "(thesis, run I case 5: sigma_r 0.03071 in, unimodal, >= 95 % within 2 sigma)"]
+    lines += [
+        "",
+        f"(thesis, run I case 5: sigma_r {THESIS_SIGMA_R_IN} in, unimodal, >= 95 % within 2 sigma)",
+    ]
     return lines
 
 
