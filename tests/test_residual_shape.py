@@ -39,7 +39,9 @@ P_GAUSS = 0.9545
 #: "within 2 sigma" of a Gaussian sample of 324 residuals stays above this (3 standard errors)
 WITHIN_LOW = P_GAUSS - 3 * np.sqrt(P_GAUSS * (1 - P_GAUSS) / N_RES)
 
-LAB_AS_IS, NO_SERVO, NO_CMA, TILTS_NOMINAL = (VARIANTS[i][0] for i in (0, 2, 5, 7))
+LAB_AS_IS, NO_SERVO, NO_CMA, RIGID, TILTS_NOMINAL, NOISE_ONLY = (
+    VARIANTS[i][0] for i in (0, 2, 5, 6, 7, 8)
+)
 
 
 def _kinematic_fit(noise_in: float = 0.001):
@@ -115,15 +117,19 @@ def _doc_rows() -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def diagnosis():
-    return {r.label: r for r in diagnose(labels=(LAB_AS_IS, NO_SERVO, NO_CMA, TILTS_NOMINAL))}
+    labels = (LAB_AS_IS, NO_SERVO, NO_CMA, RIGID, TILTS_NOMINAL, NOISE_ONLY)
+    return {r.label: r for r in diagnose(labels=labels)}
 
 
-def test_the_lobes_are_the_unestimated_axis_tilts_not_an_instrument(diagnosis):
-    lobed = [diagnosis[k].shape for k in (LAB_AS_IS, NO_SERVO, NO_CMA)]
-    for s in lobed:
-        # the lab's Figure 2.10: lobes, below the thesis' share, r3 many times r1 and r2
-        assert s.modes >= 2 and s.within_2_sigma < WITHIN_LOW and s.z_over_xy > 3
-    ok = diagnosis[TILTS_NOMINAL].shape
+def test_the_lobes_are_tilt_like_height_errors_not_an_instrument(diagnosis):
+    # the lab's Figure 2.10: lobes, below the thesis' share, r3 many times r1 and r2 --
+    # with the instruments switched off, and with either source of the tilt-like height
+    # error (the true axis tilts, the sag of the compliant joints) left alone
+    assert diagnosis[LAB_AS_IS].shape.within_2_sigma < WITHIN_LOW
+    for k in (LAB_AS_IS, NO_SERVO, NO_CMA, RIGID, TILTS_NOMINAL):
+        s = diagnosis[k].shape
+        assert s.modes >= 2 and s.z_over_xy > 3, k
+    ok = diagnosis[NOISE_ONLY].shape  # neither: the lab's noise
     assert ok.modes == 1 and ok.within_2_sigma >= WITHIN_LOW and ok.z_over_xy < 1.5
     # the same tilts estimated instead: the lobes go as well
     fit = diagnosis[LAB_AS_IS].fit
@@ -147,7 +153,7 @@ def test_docs_table_is_a_fresh_diagnosis():
     table = diagnosis_table(rows)
     assert table in DOC.read_text()
     # the text's range for the instrument and physics rows
-    within = [r.shape.within_2_sigma for r in rows[:7]]
+    within = [r.shape.within_2_sigma for r in rows[:6]]
     m = re.search(r"the (\d+)-(\d+) % within 2 sigma", " ".join(DOC.read_text().split()))
     assert m and (int(m[1]), int(m[2])) == (
         int(np.floor(100 * min(within))),

@@ -102,6 +102,11 @@ VARIANTS: tuple[
         None,
     ),
     (f"true {' '.join(AXIS_TILTS)} nominal", _tilts_nominal, None),
+    (
+        f"true {' '.join(AXIS_TILTS)} nominal; no warm-up, compliance or gravity",
+        lambda lab: replace(_tilts_nominal(lab), warmup=None, compliance=(), gravity=False),
+        None,
+    ),
     (f"+ {THESIS_SIGMA_R_IN} in isotropic error per coordinate (what-if)", None, _isotropic),
 )
 
@@ -186,7 +191,7 @@ def diagnosis_table(rows: tuple[DiagnosisRow, ...]) -> str:
 
 
 def truth_survey(seeds: range) -> dict[str, tuple[ResidualShape, ...]]:
-    """The lab as it is and with the true axis tilts nominal, over several truths.
+    """The lab as it is and without axis tilts, compliance and gravity, over several truths.
 
     Parameters
     ----------
@@ -198,7 +203,7 @@ def truth_survey(seeds: range) -> dict[str, tuple[ResidualShape, ...]]:
     dict of str to tuple of ResidualShape
         Per variant label, one case-5 shape per seed.
     """
-    labels = (VARIANTS[0][0], VARIANTS[7][0])
+    labels = (VARIANTS[0][0], VARIANTS[8][0])
     shapes: dict[str, list[ResidualShape]] = {k: [] for k in labels}
     for seed in seeds:
         for row in diagnose(seed, labels):
