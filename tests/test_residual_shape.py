@@ -4,8 +4,9 @@ docs/residuals.md. The figures are checked against an independent computation
 (measured minus predicted site positions of the fitted model), the mode count
 against samples of known shape, and the diagnosis against the lab: the lobes
 are tilt-like height errors case 5 cannot absorb (the true axis tilts, the
-sag of the compliant joints), not an instrument. Tolerances on "within 2 sigma" are three binomial standard errors
-about the Gaussian 95.45 % for the 324 residuals of a run.
+sag of the compliant joints), not an instrument. Tolerances on "within 2
+sigma" are three binomial standard errors about the Gaussian 95.45 % for the
+324 residuals of a run.
 """
 
 from __future__ import annotations
