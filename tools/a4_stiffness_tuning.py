@@ -6,6 +6,7 @@ describes the method and writes the committed constants).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ __all__ = [
     "MAX_MODE_HZ",
     "MAX_SAG",
     "N_STARTS",
+    "REGULARIZATION",
     "StaticTerms",
     "TuningProblem",
     "TuningResult",
@@ -56,6 +58,10 @@ MAX_MODE_HZ = 450.0
 #: Default number of least-squares starts, and residual evaluations per start.
 N_STARTS = 1
 MAX_NFEV = 400
+#: Relative tolerances of the least squares (cost and step).
+FTOL = 1e-6
+#: Pull of each tuned stiffness towards its design value (:func:`residual_function`).
+REGULARIZATION = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -258,13 +264,24 @@ class TuningProblem:
         deflection : array, shape (n_postures, n_sites)
             Displacement of each site by :attr:`load` at each posture [m].
         """
-        sag, load = [], []
-        for t in self.statics:
-            A = np.diag(k_comp) + t.Kb
-            dq = np.linalg.solve(A, np.column_stack([t.gravity, t.jac_load.T @ self.load]))
-            sag.append(np.max(np.linalg.norm(t.jac_sites @ dq[:, 0], axis=1)))
-            load.append(np.linalg.norm(t.jac_sites @ dq[:, 1], axis=1))
-        return np.array(sag), np.array(load)
+        Kb, gravity, jac_load, jac_sites = self._stacked
+        A = Kb + np.diag(k_comp)  # (P, n, n): every posture in one batched solve
+        rhs = np.stack([gravity, np.einsum("pcn,c->pn", jac_load, self.load)], axis=2)
+        dq = np.linalg.solve(A, rhs)  # (P, n, 2)
+        u = np.einsum("pscn,pnk->pksc", jac_sites, dq)  # (P, 2, sites, 3)
+        dist = np.linalg.norm(u, axis=3)
+        return dist[:, 0].max(axis=1), dist[:, 1]
+
+    @functools.cached_property
+    def _stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:attr:`statics` stacked over the postures (Kb, gravity, load and site Jacobians)."""
+        st = self.statics
+        return (
+            np.array([t.Kb for t in st]),
+            np.array([t.gravity for t in st]),
+            np.array([t.jac_load for t in st]),
+            np.array([t.jac_sites for t in st]),
+        )
 
     def x_of(self, compliance: Sequence[CompliantJoint]) -> np.ndarray:
         """Log-stiffness of the tuned joints of ``compliance`` (same joints as the design).
@@ -466,6 +483,7 @@ def residual_function(
     min_next_hz: float,
     min_dominance: float,
     max_deflection: float = np.inf,
+    regularization: float = 0.0,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """The least-squares residuals of :func:`tune_to_table_3_1`, in units of 1 %.
 
@@ -482,6 +500,11 @@ def residual_function(
     max_deflection : float
         Largest allowed displacement of a site under run IV's load at the
         modal posture [m] (default: no limit).
+    regularization : float
+        Weight of ``log(k / k_design)`` of each tuned joint, in units of 1 %
+        of frequency per unit of log-stiffness: with 16 joints and 12 targets
+        the frequencies alone leave a family of solutions; the pull towards
+        the design table makes the optimum unique (default 0: none).
 
     Returns
     -------
@@ -489,9 +512,11 @@ def residual_function(
         ``residual(x)`` of the tuned log-stiffnesses ``x`` (n_tuned,): an
         array (n_targets + 4 + n_postures,) of the frequency errors
         ``log(f / target)``, the three modal constraints, the deflection's
-        and each static posture's sag constraint, divided by 0.01.
+        and each static posture's sag constraint, divided by 0.01, then the
+        regularization terms (n_tuned,).
     """
     nt = len(problem.target_hz)
+    x_design = np.log(problem.k_fixed[problem.tuned])
 
     def residual(x):
         f, strain, _, k = problem.analyse(x)
@@ -504,7 +529,8 @@ def residual_function(
             max(0.0, np.log(np.max(deflection[0]) / max_deflection)),
             *np.maximum(0.0, np.log(sag / max_sag)),
         ]
-        return np.concatenate([np.log(f[:nt] / problem.target_hz), constraints]) / 0.01
+        errors = np.concatenate([np.log(f[:nt] / problem.target_hz), constraints]) / 0.01
+        return np.concatenate([errors, regularization * (x - x_design)])
 
     return residual
 
@@ -544,14 +570,16 @@ def tune_to_table_3_1(
       sites at ``theta`` and at each posture ``p`` of the static plan.
 
     Sag and deflection are the linear statics with the chain joints held,
-    as in the static lab (:class:`StaticTerms`). The modes are those of ``M`` (``mj_fullM``) and ``K`` (springs, servo
-    gains, gravity stiffness) at ``theta`` with the compliant joints
+    as in the static lab (:class:`StaticTerms`). The modes are those of
+    ``M`` (``mj_fullM``) and ``K`` (springs, servo gains, gravity stiffness)
+    at ``theta`` with the compliant joints
     undeflected (the sag changes them by < 0.1 %; :func:`tuning_problem`).
     Starts: the design stiffnesses, then ``n_starts - 1`` log-normal
     perturbations (sigma 0.7) drawn from ``rng``; the lowest cost wins (the
-    defaults reach the same optimum from 12 or 60 starts). With the defaults
-    the sag and dominance constraints are active and the largest frequency
-    error is 4 %. Damping: each of the target modes gets the strain-weighted
+    default is one start: the design table holds the continuation's result,
+    docs/a4-model.md). With the defaults the highest-mode limit is active, the
+    sag (6.3 mm) and run IV deflection (0.72 mm) are inside their limits and the
+    largest frequency error is 0.5 %. Damping: each of the target modes gets the strain-weighted
     mean of its joints' design damping ratios (modal strain energy method),
     the servos' damping included (:func:`modal_strain_damping`).
 
@@ -597,7 +625,9 @@ def tune_to_table_3_1(
     rng = np.random.default_rng(0) if rng is None else rng
     problem = tuning_problem(model, design=design, servo=servo, theta=theta, target_hz=target_hz)
     target, nt = problem.target_hz, len(problem.target_hz)
-    residual = residual_function(problem, max_sag, min_next_hz, min_dominance, max_deflection)
+    residual = residual_function(
+        problem, max_sag, min_next_hz, min_dominance, max_deflection, REGULARIZATION
+    )
     tuned, comp, lat, lon = problem.tuned, problem.comp, problem.lat, problem.lon
 
     x_design = np.log(problem.k_fixed[tuned])
@@ -606,7 +636,9 @@ def tune_to_table_3_1(
     for i in range(n_starts):
         x0 = x_design if i == 0 else x_design + rng.normal(0.0, 0.7, len(tuned))
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
-        sol = least_squares(residual, x0, bounds=(lo, hi), method="trf", max_nfev=MAX_NFEV)
+        sol = least_squares(
+            residual, x0, bounds=(lo, hi), method="trf", max_nfev=MAX_NFEV, ftol=FTOL, xtol=FTOL
+        )
         nfev += sol.nfev
         if best is None or sol.cost < best.cost:
             best = sol

@@ -121,22 +121,22 @@ class CompliantJoint:
 #: in the order of the tuner's design table. The parameter each joint changes is
 #: ``CompliantJoint.parameter`` (``c1_hinge_z`` -> ``alpha1``).
 A4_COMPLIANCE: tuple[CompliantJoint, ...] = (
-    CompliantJoint(1, "slide", "x", 343000.0, 196.5),
-    CompliantJoint(1, "slide", "y", 650400.0, 33.57),
-    CompliantJoint(1, "hinge", "x", 10850.0, 0.6694),
-    CompliantJoint(1, "hinge", "y", 19240.0, 12.14),
-    CompliantJoint(1, "hinge", "z", 320300.0, 3.596),
-    CompliantJoint(2, "slide", "x", 48660.0, 39.38),
-    CompliantJoint(2, "slide", "y", 1811000.0, 261.7),
-    CompliantJoint(2, "slide", "z", 13700000.0, 581.4),
-    CompliantJoint(2, "hinge", "x", 47230.0, 0.2142),
-    CompliantJoint(2, "hinge", "z", 14990.0, 1.494),
-    CompliantJoint(3, "slide", "x", 79900.0, 5.87),
-    CompliantJoint(3, "slide", "y", 28200.0, 7.62),
-    CompliantJoint(3, "slide", "z", 187000.0, 9.518),
-    CompliantJoint(3, "hinge", "x", 8919.0, 0.1055),
-    CompliantJoint(3, "hinge", "y", 9569.0, 0.5167),
-    CompliantJoint(4, "hinge", "z", 161.2, 0.02969),
+    CompliantJoint(1, "slide", "x", 352100.0, 195.6),
+    CompliantJoint(1, "slide", "y", 652400.0, 33.68),
+    CompliantJoint(1, "hinge", "x", 10810.0, 0.6668),
+    CompliantJoint(1, "hinge", "y", 19270.0, 12.14),
+    CompliantJoint(1, "hinge", "z", 304900.0, 3.49),
+    CompliantJoint(2, "slide", "x", 48710.0, 39.34),
+    CompliantJoint(2, "slide", "y", 1714000.0, 248.6),
+    CompliantJoint(2, "slide", "z", 12130000.0, 561.3),
+    CompliantJoint(2, "hinge", "x", 55320.0, 0.2348),
+    CompliantJoint(2, "hinge", "z", 14940.0, 1.535),
+    CompliantJoint(3, "slide", "x", 77200.0, 5.672),
+    CompliantJoint(3, "slide", "y", 28210.0, 7.649),
+    CompliantJoint(3, "slide", "z", 186800.0, 9.512),
+    CompliantJoint(3, "hinge", "x", 8934.0, 0.106),
+    CompliantJoint(3, "hinge", "y", 9392.0, 0.5014),
+    CompliantJoint(4, "hinge", "z", 161.3, 0.02937),
 )
 
 #: The static lab's compliance: the same robot as the vibration lab's (one A4).
