@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 
 from bench.dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings
+from bench.report.complete import complete_json
+from bench.report.figure_3_13 import figure_3_13, figure_3_13_case
 from bench.report.run_report import spectra_figure, write_report, write_tables
 from bench.report.run_summary import (
     THESIS,
@@ -47,6 +49,7 @@ from bench.report.run_summary import (
     static_json,
 )
 from bench.report.run_text import HOLDOUT_RATIO_LIMIT
+from bench.robot.a4 import a4_posture_plan
 from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 from bench.static.records import StaticCampaign, load_static_campaign
 from bench.vibration.campaign import write_modal_outputs
@@ -65,6 +68,7 @@ from calib.kinematics.model import RobotModel
 from calib.version import code_version
 
 __all__ = [
+    "COMPLETE",
     "REDUNDANT",
     "SELECTION",
     "HistoryEntry",
@@ -75,6 +79,13 @@ __all__ = [
 SELECTION = ("a2", "b2", "c2")
 K_SOFT = 7.0e4  # N/m
 REDUNDANT = ("a2", "b2", "c2", "theta01")
+#: every parameter the compliant A4 vibrates: one per compliant joint, and the chain
+#: joints' give under their servos (theta0<i>); docs/decomposition.md
+COMPLETE = tuple(
+    dict.fromkeys(
+        [c.parameter for c in A4_VIBRATION_COMPLIANCE] + [f"theta0{i}" for i in range(1, 5)]
+    )
+)
 
 
 @dataclass(frozen=True)
@@ -268,7 +279,7 @@ def run_all(
     static = _static_stage(out, seed, resume, say)
     truth, final = static.truth, static.final_model
     rng = np.random.default_rng(seed + 1)
-    names = tuple(dict.fromkeys(SELECTION + REDUNDANT))
+    names = tuple(dict.fromkeys(SELECTION + REDUNDANT + COMPLETE))
     common = dict(names=names, folder=out / "vibration", resume=resume, seed=seed)
     data = vibration_session(
         truth,
@@ -302,6 +313,8 @@ def run_all(
         decompose_session(data, REDUNDANT),
         decompose_session(exact_data, SELECTION),
     )
+    complete = decompose_session(data, COMPLETE)
+    cases = _figure_3_13_cases(data)
     figures = {
         "fig311": spectra_figure(
             sel,
@@ -315,6 +328,10 @@ def run_all(
             "With theta01 added (cf. thesis Figure 3.13)",
             final,
         ),
+        **{
+            f"fig313_{key}": figure_3_13(case, out / f"figure-3.13-{key}.png", final)
+            for key, case in cases.items()
+        },
         "fig_x": spectra_figure(
             only,
             out / "spectra-selected-only.png",
@@ -337,9 +354,13 @@ def run_all(
         "report_limits": {"holdout_over_floor": HOLDOUT_RATIO_LIMIT},
         **static_json(static),
         "static_estimates": static_estimates(static, out),
-        "decomposition": decomposition_json(
-            sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
-        ),
+        "decomposition": {
+            **decomposition_json(
+                sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
+            ),
+            "figure_3_13": {key: case.to_json() for key, case in cases.items()},
+            "complete": complete_json(complete, data),
+        },
         "modal": modal.to_json(),
         "modal_checks": modal_checks(modal),
     }
@@ -363,6 +384,15 @@ def run_all(
         wall_time_s,
         summary,
     )
+
+
+def _figure_3_13_cases(data: list[PostureRecord]) -> dict:
+    """Figure 3.13 with the project's postures and with those of one elbow sign among them."""
+    one = [r for r in data if a4_posture_plan()[r.posture - 1][1] > 0]
+    cases = {"project": figure_3_13_case("project", data, SELECTION, REDUNDANT)}
+    if 0 < len(one) < len(data):
+        cases["one_elbow_sign"] = figure_3_13_case("one elbow sign", one, SELECTION, REDUNDANT)
+    return cases
 
 
 def _modal_stage(path: Path, truth, seed: int, exc: Excitation, resume: bool) -> ModalRecord:

@@ -163,6 +163,8 @@ def z_rms_range(lines: int, rows: int, params: int, alpha: float = Z_ALPHA) -> t
 def _with_z_range(agree: dict[str, dict], rows: int, params: int) -> dict[str, dict]:
     """Each parameter's ``z_rms_honest_range`` (None without a coherent line)."""
     for v in agree.values():
+        if "z_rms_honest_range" in v:  # from the std's own degrees of freedom (agreement)
+            continue
         lo, hi = z_rms_range(v["z_lines"], rows, params)
         v["z_rms_honest_range"] = [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None
     return agree

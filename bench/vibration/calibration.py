@@ -16,19 +16,48 @@ not any one posture's truth.
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import mujoco
 import numpy as np
 
-from bench.dynamics import LinearModel, exact_frf
+from bench.dynamics import LinearModel, frequency_states
 from bench.robot.compliance import parameter_of_joint
 from bench.vibration.shaker_test import Rig
 from calib.frf.forms import convert_frf
 from calib.kinematics.jacobian import site_jacobian
 from calib.kinematics.model import RobotModel, Site
 
-__all__ = ["parameter_truth", "posture_jacobian", "world_receptance"]
+__all__ = [
+    "parameter_truth",
+    "posture_jacobian",
+    "site_rotation",
+    "truth_parameter",
+    "world_receptance",
+]
+
+
+_CHAIN_JOINT = re.compile(r"^joint(\d+)$")
+
+
+def truth_parameter(joint: str) -> str | None:
+    """The parameter whose vibration a joint of the dynamic model's coordinate is.
+
+    Parameters
+    ----------
+    joint : str
+        MuJoCo joint name.
+
+    Returns
+    -------
+    str or None
+        ``alpha1`` for ``c1_hinge_z`` (:func:`bench.robot.compliance.parameter_of_joint`),
+        ``theta0<i>`` for the chain joint ``joint<i>``, None for any other
+        (the shaker's).
+    """
+    found = _CHAIN_JOINT.match(joint)
+    return f"theta0{found[1]}" if found else parameter_of_joint(joint)
 
 
 def parameter_truth(
@@ -37,8 +66,10 @@ def parameter_truth(
     """True parameter FRFs per unit load-cell force.
 
     Compliant joints are named ``c<slot>_<kind>_<axis>`` and change the
-    parameter of :attr:`bench.robot.compliance.CompliantJoint.parameter`; a
-    parameter no compliant joint changes has a true vibration of zero.
+    parameter of :attr:`bench.robot.compliance.CompliantJoint.parameter`; the
+    chain joint ``joint<i>``, held by its servo or brake, gives way too, and its
+    coordinate is a vibration of ``theta0<i>`` (the joint variable at a fixed
+    reading); a parameter no joint changes has a true vibration of zero.
 
     Parameters
     ----------
@@ -55,16 +86,12 @@ def parameter_truth(
         [SI unit of the parameter / N].
     """
     m = rig.model
-    n = lin.A.shape[0]
-    Hf = (
-        rig.force_sign
-        * exact_frf(lin, freq_hz, rig.shaker_index, [rig.force_row], method="direct")[0]
-    )
+    # one batched solve of (zI - A) x = B u for every line serves the force and the joints
+    X = frequency_states(lin, freq_hz, rig.shaker_index)  # (n_freq, n_states)
+    Hf = rig.force_sign * (X @ lin.C[rig.force_row] + lin.D[rig.force_row, rig.shaker_index])
     out = np.zeros((len(names), len(freq_hz)), complex)
-    zs = np.exp(2j * np.pi * np.asarray(freq_hz, float) * lin.dt)
-    X = np.array([np.linalg.solve(z * np.eye(n) - lin.A, lin.B[:, rig.shaker_index]) for z in zs])
     for j in range(m.njnt):
-        param = parameter_of_joint(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
+        param = truth_parameter(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
         if param in names:
             out[names.index(param)] += X[:, m.jnt_dofadr[j]] / Hf
     return out
@@ -94,11 +121,28 @@ def world_receptance(
     """
     rows = [outputs.index(f"{site}.{c}") for c in "xyz"]
     rec = convert_frf(H[rows], freq_hz, from_form="inertance", to_form="receptance")
+    return site_rotation(rig, site) @ rec
+
+
+def site_rotation(rig: Rig, site: str = "ee") -> np.ndarray:
+    """Rotation from an accelerometer site's frame to the world frame at the rig's equilibrium.
+
+    Parameters
+    ----------
+    rig : Rig
+    site : str
+        Site name.
+
+    Returns
+    -------
+    array, shape (3, 3)
+        ``site_xmat`` of the site [-].
+    """
     d = mujoco.MjData(rig.model)
     d.qpos[:] = rig.qpos
     mujoco.mj_kinematics(rig.model, d)
     sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, site)
-    return d.site_xmat[sid].reshape(3, 3) @ rec
+    return d.site_xmat[sid].reshape(3, 3).copy()
 
 
 def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...]) -> np.ndarray:

@@ -26,13 +26,20 @@ from typing import Any
 import numpy as np
 
 from bench.robot.a4 import a4_posture_plan
-from bench.vibration.calibration import parameter_truth, posture_jacobian, world_receptance
+from bench.vibration.calibration import (
+    parameter_truth,
+    posture_jacobian,
+    site_rotation,
+    world_receptance,
+)
 from bench.vibration.campaign import save_frf
 from bench.vibration.rig import EE_ACCELEROMETER, build_rig
 from bench.vibration.shaker_test import Excitation, ShakerRecording, linear_model, run_test
+from calib.frf.covariance import FRFNoiseCovariance, frf_noise_covariance
 from calib.history import ParameterSpectrum
 from calib.kinematics.model import Quantity, RobotModel
 from calib.vibration.decompose import Decomposition, decompose
+from calib.vibration.noise import z_rms_range
 from calib.vibration.postures import WeightedTruth, matrix_weighted_truth, stack_postures
 
 __all__ = [
@@ -103,6 +110,12 @@ class PostureRecord:
         True parameter vibrations per newton [SI unit / N].
     names : tuple of str
         Parameter columns of ``jacobian`` and rows of ``truth``.
+    noise : FRFNoiseCovariance or None
+        Complex covariance of the inertance's errors between the outputs, from
+        the periods and the realizations of the test (None when the file holds
+        no time series).
+    rotation : array, shape (3, 3) or None
+        Accelerometer site frame to world frame at the test's equilibrium.
     """
 
     posture: int
@@ -117,6 +130,8 @@ class PostureRecord:
     jacobian: np.ndarray | None = None
     truth: np.ndarray | None = None
     names: tuple[str, ...] = ()
+    noise: FRFNoiseCovariance | None = None
+    rotation: np.ndarray | None = None
 
     @classmethod
     def from_test(cls, posture: int, test: ShakerRecording) -> PostureRecord:
@@ -131,6 +146,13 @@ class PostureRecord:
             test.exact,
             int(test.frf.n_averages),
             int(test.skip_periods),
+            noise=frf_noise_covariance(
+                test.force,
+                test.accel,
+                period=test.period,
+                skip_periods=test.skip_periods,
+                lines=lines,
+            ),
         )
 
     @classmethod
@@ -138,6 +160,15 @@ class PostureRecord:
         """The site-frame part of a record from a saved FRF file (:func:`save_frf`)."""
         z = np.load(path)
         lines = z["lines"]
+        noise = None
+        if "force" in z and "accel" in z:
+            noise = frf_noise_covariance(
+                z["force"],
+                z["accel"],
+                period=int(z["period"]),
+                skip_periods=int(z["skip_periods"]),
+                lines=lines,
+            )
         return cls(
             int(posture),
             z["freq_hz"][lines],
@@ -147,6 +178,7 @@ class PostureRecord:
             z["exact"],
             int(z["n_averages"]),
             int(z["skip_periods"]),
+            noise=noise,
         )
 
     def rows(self, site: str = "ee") -> list[int]:
@@ -173,6 +205,34 @@ class PostureRecord:
             ratio = (1.0 - g2) / (2.0 * g2 * self.n_averages)
         ratio[(g2 == 0) & np.isfinite(self.coherence)] = np.inf
         return np.sqrt(ratio)
+
+    def world_noise(self, total: bool = True) -> tuple[np.ndarray, int]:
+        """Noise covariance of :attr:`receptance` (world x, y, z), shape (3, 3, n_lines) [(m/N)^2].
+
+        ``R C R^T / w^4`` with ``C`` the site-frame inertance covariance of the
+        accelerometer's rows and ``R`` :attr:`rotation`.
+
+        Parameters
+        ----------
+        total : bool
+            The scatter over realizations (noise and nonlinear distortion,
+            ``M - 1`` degrees of freedom) or, False, over periods (noise only,
+            ``M (P - 1)``).
+
+        Returns
+        -------
+        cov : complex array, shape (3, 3, n_lines)
+        dof : int
+            Complex degrees of freedom of the estimate.
+        """
+        if self.noise is None or self.rotation is None:
+            raise ValueError(f"posture {self.posture}: no noise covariance (no time series)")
+        rows = self.rows()
+        c = (self.noise.cov_total if total else self.noise.cov)[np.ix_(rows, rows)]
+        R = self.rotation
+        w4 = (2 * np.pi * self.freq_hz) ** 4
+        cov = np.einsum("ij,jkf,lk->ilf", R, c, R) / w4
+        return cov, self.noise.dof_total if total else self.noise.dof
 
     @property
     def coherence_share(self) -> float:
@@ -281,6 +341,8 @@ def measure_posture(
         jacobian=posture_jacobian(static_model, theta, names),
         truth=parameter_truth(rig, lin, f, names) if with_truth else None,
         names=tuple(names),
+        noise=rec.noise,
+        rotation=site_rotation(rig),
     )
 
 
@@ -390,7 +452,7 @@ class SessionDecomposition:
 
 
 def decompose_session(
-    records: Sequence[PostureRecord], names: tuple[str, ...]
+    records: Sequence[PostureRecord], names: tuple[str, ...], *, measured_noise: bool = True
 ) -> SessionDecomposition:
     """Stack the postures' world receptances and decompose them into ``names``.
 
@@ -401,6 +463,11 @@ def decompose_session(
         ``receptance`` and ``jacobian`` (and ``truth`` for the weighted truth).
     names : tuple of str
         A subset of the records' ``names``.
+    measured_noise : bool
+        Standard errors from the FRFs' own noise covariance (the scatter over
+        realizations, :meth:`PostureRecord.world_noise`), when every record
+        has one; False: from the residual scatter, which also counts the
+        posture-to-posture variation of the truth (docs/decomposition.md).
 
     Returns
     -------
@@ -410,7 +477,12 @@ def decompose_session(
     Js = [r.jacobian[:, cols] for r in records]
     Ws = [r.weights for r in records]
     X, Y, W = stack_postures(Js, [r.receptance for r in records], Ws)
-    dec = decompose(X, Y, weights=W, names=names)
+    noise = dof = None
+    if measured_noise and all(r.noise is not None and r.rotation is not None for r in records):
+        blocks = [r.world_noise() for r in records]
+        noise = np.stack([b[0] for b in blocks])
+        dof = np.array([b[1] for b in blocks], dtype=float)
+    dec = decompose(X, Y, weights=W, names=names, noise=noise, noise_dof=dof)
     truth = None
     if all(r.truth is not None for r in records):
         truth = matrix_weighted_truth(Js, [r.truth[cols] for r in records], Ws)
@@ -464,7 +536,10 @@ def agreement(session: SessionDecomposition, names: Sequence[str]) -> dict[str, 
     -------
     dict
         Per parameter: ``median_abs_db``, ``p95_abs_db``, ``median_abs_phase_deg``
-        (None without lines), ``lines``, ``z_rms``, ``z_lines``.
+        (None without lines), ``lines``, ``z_rms``, ``z_lines`` and
+        ``z_rms_honest_range`` (:func:`calib.vibration.noise.z_rms_range` of
+        the lines' :attr:`~calib.vibration.decompose.Decomposition.std_dof`;
+        None where it is undefined).
     """
     dec, truth = session.decomposition, session.truth
     out = {}
@@ -476,6 +551,7 @@ def agreement(session: SessionDecomposition, names: Sequence[str]) -> dict[str, 
         db = 20 * np.log10(np.abs(est[sig]) / np.abs(tru[sig]))
         ph = np.degrees(np.angle(est[sig] / tru[sig]))
         z = np.abs((est[ok] - tru[ok]) / std[ok])
+        lo, hi = z_rms_range(dec.std_dof[i][ok])
         out[n] = {
             "median_abs_db": float(np.median(np.abs(db))) if db.size else None,
             "p95_abs_db": float(np.percentile(np.abs(db), 95)) if db.size else None,
@@ -483,5 +559,6 @@ def agreement(session: SessionDecomposition, names: Sequence[str]) -> dict[str, 
             "lines": int(sig.sum()),
             "z_rms": float(np.sqrt(np.mean(z**2))) if z.size else None,
             "z_lines": int(z.size),
+            "z_rms_honest_range": [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None,
         }
     return out

@@ -52,6 +52,8 @@ from calib.static.identifiability import (
 from calib.static.linalg import column_norms
 from calib.static.residuals import Problem
 
+from .noise import noise_blocks, propagate, residual_expectation, solve_operator
+from .noise import noise_dof as _block_dof
 from .solver import (
     ScaledPinv,
     line_batches,
@@ -97,6 +99,8 @@ class CombinationSpectrum:
         Its standard error (same unit), exact because the combination is
         identifiable; NaN at lines where it is not (weights vanish there) or
         where there is no residual scatter to estimate it from.
+    std_dof : array, shape (n_freq,)
+        Degrees of freedom of ``std``, as :attr:`Decomposition.std_dof`.
     """
 
     names: tuple[str, ...]
@@ -105,6 +109,7 @@ class CombinationSpectrum:
     label: str
     spectrum: np.ndarray
     std: np.ndarray
+    std_dof: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +153,18 @@ class Decomposition:
         One per identifiable combination of each redundant group.
     unit_factors : array, shape (n_params,)
         SI value per file-unit value used for the combinations (ones by default).
+    std_residual : array, shape (n_params, n_freq)
+        The standard error from the residual scatter (what :attr:`std` is
+        without ``noise``); with ``noise`` it also counts what the model cannot
+        fit (e.g. the posture-to-posture variation of the truth).
+    std_dof : array, shape (n_params, n_freq)
+        Degrees of freedom of :attr:`std` (Welch-Satterthwaite with an
+        estimated ``noise``, inf with a known one, ``dof`` without ``noise``):
+        ``|z|^2`` is F(2, 2 std_dof) for a correct estimator.
+    noise_ratio : array, shape (n_freq,)
+        Weighted residual sum of squares over its expectation under ``noise``
+        alone: ~1 when the residual is noise, > 1 by what the model cannot fit;
+        NaN without ``noise``.
     """
 
     names: tuple[str, ...]
@@ -162,6 +179,9 @@ class Decomposition:
     identifiability: IdentifiabilityReport
     combinations: tuple[CombinationSpectrum, ...]
     unit_factors: np.ndarray
+    std_residual: np.ndarray
+    std_dof: np.ndarray
+    noise_ratio: np.ndarray
 
     @property
     def n_params(self) -> int:
@@ -287,6 +307,8 @@ def decompose(
     rtol: float = 1e-8,
     names: Sequence[str] | None = None,
     unit_factors: np.ndarray | None = None,
+    noise: np.ndarray | None = None,
+    noise_dof: float | np.ndarray | None = None,
 ) -> Decomposition:
     """Parameter spectra by linear least squares at every spectral line (eq. 3.3).
 
@@ -317,6 +339,16 @@ def decompose(
         redundant groups' combinations, which
         :class:`~calib.static.identifiability.RedundantGroup` writes on file-unit
         values, depend on it; all spectra are SI.
+    noise : array, optional
+        Noise covariance of the spectra rows [(m/N)^2]: variances, shape
+        (n_rows, n_freq), or Hermitian blocks of consecutive rows, shape
+        (n_blocks, k, k, n_freq) (:func:`calib.vibration.noise.noise_blocks`;
+        one 3x3 block per posture for the world x, y, z of an accelerometer).
+        With it the standard errors are ``sqrt(diag(P Sigma P^T))`` for the
+        estimate ``beta = P Y`` (docs/decomposition.md), not the residual scatter.
+    noise_dof : float or array of shape (n_blocks,), optional
+        Complex degrees of freedom of each block of an estimated ``noise``
+        (``M (P - 1)`` of a robust-method FRF); None: known exactly.
 
     Returns
     -------
@@ -354,6 +386,21 @@ def decompose(
     report = analyze(Xr, names_t, unit_factors=f, rtol=rtol)
     D = column_norms(Xr)
     A, groups = _combination_rows(report, f)
+    Sig = None if noise is None else noise_blocks(noise, n, F)
+    if Sig is not None:
+        nu = _block_dof(noise_dof, Sig.shape[0])
+        nvar, ndof = np.empty((m, F)), np.empty((m, F))
+        cnvar, cndof, expect = np.empty((len(A), F)), np.empty((len(A), F)), np.empty(F)
+        Wn = np.broadcast_to(W_full, (n, F))
+
+        def _noise_lines(sl: slice, P: np.ndarray) -> None:
+            """Sandwich variances of the lines ``sl`` from their solve operators."""
+            nvar[:, sl], ndof[:, sl] = propagate(P, Sig[..., sl], nu)
+            if len(A):
+                cnvar[:, sl], cndof[:, sl] = propagate(
+                    np.einsum("qm,fmn->fqn", A, P), Sig[..., sl], nu
+                )
+            expect[sl] = residual_expectation(X, P, Sig[..., sl], Wn[:, sl])
 
     if W is None or W.ndim == 1:  # one SVD for all lines
         sw = np.sqrt(w_rep)
@@ -367,6 +414,9 @@ def decompose(
         n_eff = np.full(F, int(np.count_nonzero(w_rep > 0)))
         cvar = np.broadcast_to(pinv.quad(A)[:, None], (len(A), F))
         cest = np.broadcast_to(pinv.estimable(A)[:, None], (len(A), F))
+        if Sig is not None:
+            P0 = solve_operator(U[None, :, :k], pinv.inv_s[None], pinv.Vt[None], sw[:, None], D)
+            _noise_lines(slice(0, F), np.broadcast_to(P0, (F, m, n)))
     else:
         sw_all = np.sqrt(W)
         beta = np.empty((m, F), complex)
@@ -387,6 +437,8 @@ def decompose(
             if len(A):
                 cvar[:, sl] = pinv.quad(A)
                 cest[:, sl] = pinv.estimable(A)
+            if Sig is not None:
+                _noise_lines(sl, solve_operator(U, inv_s, Vt, sw_all[:, sl], D))
         n_eff = np.count_nonzero(W > 0, axis=0)
 
     residual = np.asarray(spectra, dtype=complex) - X @ beta
@@ -397,13 +449,26 @@ def decompose(
     with np.errstate(divide="ignore", invalid="ignore"):
         s2 = np.where(dof > 0, ssq / np.maximum(dof, 1), np.nan)
         explained = np.where(ysq > 0, 1.0 - ssq / ysq, np.nan)
-    std = np.where(ident, np.sqrt(cdiag * s2[None, :]), np.nan)
+    std_res = np.where(ident, np.sqrt(cdiag * s2[None, :]), np.nan)
+    if Sig is None:
+        std, std_dof, ratio = (
+            std_res,
+            np.broadcast_to(dof.astype(float), (m, F)),
+            np.full(F, np.nan),
+        )
+    else:
+        std = np.where(ident, np.sqrt(nvar), np.nan)
+        std_dof = ndof
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(expect > 0, ssq / expect, np.nan)
 
     combos = []
     for q, (members, coeffs, coeffs_si, label) in enumerate(groups):
         spec = A[q] @ beta
-        cstd = np.where(cest[q], np.sqrt(cvar[q] * s2), np.nan)
-        combos.append(CombinationSpectrum(members, coeffs, coeffs_si, label, spec, cstd))
+        cv = cvar[q] * s2 if Sig is None else cnvar[q]
+        cdof = dof.astype(float) if Sig is None else cndof[q]
+        cstd = np.where(cest[q], np.sqrt(cv), np.nan)
+        combos.append(CombinationSpectrum(members, coeffs, coeffs_si, label, spec, cstd, cdof))
 
     return Decomposition(
         names=names_t,
@@ -418,6 +483,9 @@ def decompose(
         identifiability=report,
         combinations=tuple(combos),
         unit_factors=f,
+        std_residual=std_res,
+        std_dof=np.array(std_dof),
+        noise_ratio=ratio,
     )
 
 

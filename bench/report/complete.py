@@ -1,0 +1,119 @@
+"""The complete decomposition: every parameter the compliant A4 vibrates, against its truth.
+
+With every compliance of the model selected (:data:`bench.pipeline.COMPLETE`:
+one parameter per compliant joint and the chain joints' give, ``theta0<i>``)
+the end effector's vibration is, to first order, exactly the sum of the
+parameters' (docs/decomposition.md). The end-effector point's three world
+coordinates cannot separate all of them: the decomposition's identifiability
+report names the redundant groups, and their identifiable combinations are
+compared with the same combinations of the truth.
+
+Two comparisons per identifiable parameter or combination, over the lines
+of median coherence above 0.9, each with the rms |z| range of a correct
+estimator (:func:`calib.vibration.noise.z_rms_range`):
+
+- against the **expectation** of the estimator, the same decomposition of the
+  exact (noise-free) FRFs of the linearized rig: it tests the standard errors;
+- against the **matrix-weighted truth**: it also counts the bias of the
+  estimator, which uses the static model's Jacobian at the nominal posture
+  while the rig vibrates about its sagged equilibrium (and the accelerometer
+  feels the tilt of gravity), errors of 0.2-2 % per column amplified by the
+  posture-to-posture variation of the truth; ``bias_relative_median`` gives it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from bench.vibration.session import PostureRecord, SessionDecomposition, decompose_session
+from calib.frf.forms import convert_frf
+from calib.vibration.noise import z_rms_range
+
+__all__ = ["complete_json", "exact_records"]
+
+
+def exact_records(records: Sequence[PostureRecord]) -> list[PostureRecord]:
+    """The records with the exact inertance of the linearized rig as the measured one.
+
+    Parameters
+    ----------
+    records : sequence of PostureRecord
+        With ``rotation``.
+
+    Returns
+    -------
+    list of PostureRecord
+        ``receptance`` from ``exact`` (world frame), the rest unchanged.
+    """
+    out = []
+    for r in records:
+        rec = convert_frf(r.exact[r.rows()], r.freq_hz, from_form="inertance", to_form="receptance")
+        out.append(replace(r, receptance=r.rotation @ rec))
+    return out
+
+
+def _entry(est, expect, truth, std, dof, ok) -> dict[str, Any]:
+    z_e = np.abs(est - expect) / std
+    z_t = np.abs(est - truth) / std
+    good = ok & np.isfinite(z_e) & np.isfinite(z_t)
+    lo, hi = z_rms_range(dof[good])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bias = np.abs(expect - truth) / np.abs(truth)
+    return {
+        "z_rms_vs_expectation": float(np.sqrt(np.mean(z_e[good] ** 2))) if good.any() else None,
+        "z_rms_vs_truth": float(np.sqrt(np.mean(z_t[good] ** 2))) if good.any() else None,
+        "z_rms_honest_range": [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None,
+        "z_lines": int(good.sum()),
+        "bias_relative_median": float(np.nanmedian(bias[good])) if good.any() else None,
+    }
+
+
+def complete_json(
+    session: SessionDecomposition, records: Sequence[PostureRecord]
+) -> dict[str, Any]:
+    """The ``decomposition/complete`` entry of ``summary.json``.
+
+    Parameters
+    ----------
+    session : SessionDecomposition
+        The complete selection decomposed, with its matrix-weighted truth.
+    records : sequence of PostureRecord
+        The postures it was decomposed from (for the exact-data expectation).
+
+    Returns
+    -------
+    dict
+        ``parameters``, ``rank``, ``condition_number``, ``noise_ratio_median``
+        (residual over noise: the posture-to-posture variation of the truth),
+        ``identifiable`` (per parameter, :func:`_entry` figures), ``groups``
+        (names of each redundant group) and ``combinations`` (per label).
+    """
+    dec, truth = session.decomposition, session.truth
+    expect = decompose_session(exact_records(records), session.names).decomposition
+    ok = session.coherence > 0.9
+    ident = {
+        n: _entry(
+            dec.spectra[i], expect.spectra[i], truth.spectra[i], dec.std[i], dec.std_dof[i], ok
+        )
+        for i, n in enumerate(dec.names)
+        if dec.identifiable[i]
+    }
+    combos = {}
+    for c, ce in zip(dec.combinations, expect.combinations, strict=True):
+        row = np.zeros(dec.n_params)
+        row[[dec.index(n) for n in c.names]] = c.coefficients_si
+        combos[c.label] = _entry(c.spectrum, ce.spectrum, row @ truth.spectra, c.std, c.std_dof, ok)
+    rep = dec.identifiability
+    return {
+        "parameters": list(dec.names),
+        "rank": int(rep.rank),
+        "condition_number": float(rep.condition_number),
+        "noise_ratio_median": float(np.nanmedian(dec.noise_ratio)),
+        "identifiable": ident,
+        "groups": [list(g) for g in rep.redundant_groups],
+        "combinations": combos,
+    }
