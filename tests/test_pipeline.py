@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy import stats
 from test_report_text import check_claims, check_numbers, markdown_numbers, unquoted_numbers
 
 import bench.pipeline
@@ -189,38 +188,36 @@ def _weighted_singular_values(out, postures, names):
     return np.linalg.svd(Xw / np.linalg.norm(Xw, axis=0), compute_uv=False)
 
 
-def _z_rms_upper(n_lines: int, n_rows: int, n_params: int, alpha: float = 1e-3) -> float:
-    """One-sided ``1 - alpha`` upper bound of the rms of ``|z|`` over ``n_lines`` lines.
-
-    Per line ``|z|^2 = |e|^2 / std^2`` with circular complex normal errors and the
-    std from the line's residual scale with ``dof = n_rows - n_params``: ``|z|^2``
-    is F(2, 2 dof) (mean ``d / (d - 2)``, ``d = 2 dof``); the mean over ``n_lines``
-    independent lines is normal to a good approximation for 50 lines or more.
-    """
-    d1, d2 = 2, 2 * (n_rows - n_params)
-    mean = d2 / (d2 - 2)
-    var = 2 * d2**2 * (d1 + d2 - 2) / (d1 * (d2 - 2) ** 2 * (d2 - 4))
-    return float(np.sqrt(mean + stats.norm.ppf(1 - alpha) * np.sqrt(var / n_lines)))
-
-
 @pytest.mark.slow
-def test_with_compliance_only_in_the_selection_the_recovery_is_exact_up_to_noise(tmp_path):
+def test_decomposition_standard_errors_are_honest_and_the_bias_is_named(tmp_path):
     from bench.cli.main import main
 
     assert main(["run", "--out", str(tmp_path / "run"), "--seed", "11", "--quiet"]) == 0
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     d = s["decomposition"]
+
+    def within(v, field="z_rms"):
+        lo, hi = v["z_rms_honest_range"]
+        return lo < v[field] < hi
+
+    # compliance only in a2 b2 c2, joints on brakes: standard errors from the FRFs'
+    # noise; a2 and c2 within the range of a correct estimator (12 postures, about 180
+    # lines). b2 carries the brakes' give (theta01, theta02 are not in the selection)
     exact = d["selected_only"]["agreement_where_coherence_above_0.9"]
-    # 12 postures x 3 rows, 3 parameters: 33 degrees of freedom per line. The errors
-    # must not exceed their standard errors: |z| rms below the bound of an honest
-    # estimator (1.14 for ~180 lines). Not ~1 from below: a third of the end
-    # effector's vibration is outside a2 b2 c2 even here (explained ~68 %: the brakes
-    # and the links give too), which enlarges the residual scale and so the standard
-    # errors (seed 11: z rms 0.14, 0.29, 0.14), so only the upper bound is a claim
-    for name in ("a2", "b2", "c2"):
-        n = exact[name]["z_lines"]
-        assert n >= 50, name
-        assert exact[name]["z_rms"] < _z_rms_upper(n, 36, 3), (name, exact[name]["z_rms"])
+    for name in ("a2", "c2"):
+        assert exact[name]["z_lines"] >= 50 and within(exact[name]), (name, exact[name])
+    # every compliance selected: against the estimator's expectation (the decomposition
+    # of the exact FRFs) every identifiable parameter and combination is within its range;
+    # against the matrix-weighted truth the Jacobian's bias shows (docs/decomposition.md)
+    c = d["complete"]
+    entries = list(c["identifiable"].values()) + c["combinations"]
+    assert len(c["identifiable"]) >= 5 and c["groups"]
+    for v in entries:
+        assert v["z_lines"] >= 50 and within(v, "z_rms_vs_expectation"), v
+    assert max(v["z_rms_vs_truth"] for v in entries) > max(
+        v["z_rms_honest_range"][1] for v in entries
+    )
+    assert all(v["bias_relative_median"] < 0.1 for v in entries)
     biased = d["bias_where_compliance_is_elsewhere_too"]
     assert max(v["z_rms"] for v in biased.values()) > 2.0
 
@@ -249,26 +246,31 @@ def test_report_and_summary_md_quote_only_the_numbers_of_summary_json(quick_run)
 
 
 def test_rms_z_ranges_are_those_of_an_honest_estimator(quick_run):
-    # the range the report judges rms |z| against, computed here independently
+    # the range the report judges rms |z| against, checked here independently: per line
+    # |z|^2 is F(2, 2 nu) with nu the degrees of freedom of that line's standard error
+    # (from the FRFs' noise: two realizations give one per posture), so the range lies
+    # between the ranges of all lines at the smallest and at the largest nu; it is
+    # undefined (None) when a line has nu <= 2 (F(2, 4) or heavier has no variance)
+    from calib.vibration.noise import z_rms_range
+
     _, s = quick_run
     d = s["decomposition"]
     assert d["rows_per_line"] == 9  # three postures, three rows each
     for key in ("bias_where_compliance_is_elsewhere_too", "selected_only"):
         agree = d[key] if key.startswith("bias") else d[key]["agreement_where_coherence_above_0.9"]
         for v in agree.values():
-            lo, hi = v["z_rms_honest_range"]
-            n = v["z_lines"]
-            assert hi == pytest.approx(_z_rms_upper(n, 9, 3, d["z_alpha"]), rel=1e-12)
-            assert lo == pytest.approx(_z_rms_lower(n, 9, 3, d["z_alpha"]), rel=1e-12)
             assert v["z_rms"] is not None
-
-
-def _z_rms_lower(n_lines: int, n_rows: int, n_params: int, alpha: float) -> float:
-    """The lower twin of :func:`_z_rms_upper`."""
-    d1, d2 = 2, 2 * (n_rows - n_params)
-    mean = d2 / (d2 - 2)
-    var = 2 * d2**2 * (d1 + d2 - 2) / (d1 * (d2 - 2) ** 2 * (d2 - 4))
-    return float(np.sqrt(mean - stats.norm.ppf(1 - alpha) * np.sqrt(var / n_lines)))
+            nu_min, nu_max, n = v["z_dof_min"], v["z_dof_max"], v["z_lines"]
+            assert 1.0 <= nu_min <= nu_max <= 2 * 3  # one or two per posture, 3 postures
+            if nu_min <= 2:
+                assert v["z_rms_honest_range"] is None
+                continue
+            lo, hi = v["z_rms_honest_range"]
+            # (the range itself: Monte Carlo in tests/test_vibration_decomposition.py)
+            at_max = z_rms_range(np.full(n, nu_max), d["z_alpha"])[1]
+            at_min = z_rms_range(np.full(n, nu_min), d["z_alpha"])[1]
+            assert at_max * (1 - 1e-12) <= hi <= at_min * (1 + 1e-12)
+            assert lo < 1 < hi
 
 
 def test_every_file_of_the_run_has_the_usual_mode(quick_run):

@@ -202,3 +202,73 @@ def test_gear_friction_shows_as_nonlinear_distortion_not_noise():
         k = td.lines[td.frf.freq_hz[td.lines] >= 5]
         ratios.append(np.nanmedian(td.noise.var_distortion[:, k] / td.noise.var_noise[:, k]))
     assert ratios[0] < 0.5 < 2.0 < ratios[1]
+
+
+def test_parameter_truth_is_the_per_frequency_solve_batched(rig, lin):
+    """The batched frequency_states solve gives the per-line np.linalg.solve numbers."""
+    import mujoco
+
+    from bench.dynamics import exact_frf
+    from bench.robot.compliance import parameter_of_joint
+    from bench.vibration.calibration import parameter_truth
+
+    m = rig.model
+    f = np.linspace(2.0, 100.0, 197)
+    joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "" for j in range(m.njnt)]
+    names = tuple(dict.fromkeys(p for p in map(parameter_of_joint, joints) if p))
+    names = (*names, "theta01", "theta02", "theta03", "theta04", "a5")
+    got = parameter_truth(rig, lin, f, names)
+    # the former implementation: one np.linalg.solve per line
+    n = lin.A.shape[0]
+    Hf = rig.force_sign * exact_frf(lin, f, rig.shaker_index, [rig.force_row], method="direct")[0]
+    zs = np.exp(2j * np.pi * f * lin.dt)
+    X = np.array([np.linalg.solve(z * np.eye(n) - lin.A, lin.B[:, rig.shaker_index]) for z in zs])
+    want = np.zeros((len(names), len(f)), complex)
+    for j, name in enumerate(joints):
+        p = parameter_of_joint(name) or (f"theta0{name[5:]}" if name.startswith("joint") else "")
+        if p in names:
+            want[names.index(p)] += X[:, m.jnt_dofadr[j]] / Hf
+    assert np.all(want[:-1] != 0) and np.all(want[-1] == 0)  # a5: no joint changes it
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
+
+
+def test_measured_noise_standard_errors_of_a_session_are_honest():
+    """Four postures, compliance in a2 b2 c2 on brakes: the FRFs' noise gives the std.
+
+    The estimate's error about its expectation (the same decomposition of the exact
+    FRFs of the linearized rigs) is judged in units of the standard errors from the
+    FRFs' noise covariance (site frame to world, inertance to receptance, the 3 x 3
+    correlation of each posture's rows): rms |z| within the range of a correct
+    estimator. The residual's standard errors, which also hold the posture-to-posture
+    variation of the truth, overstate the error several times.
+    """
+    from bench.pipeline import _BRAKES, _selected_only_compliance
+    from bench.report.complete import exact_records
+    from bench.vibration.session import decompose_session, vibration_session
+    from calib.vibration.noise import z_rms_range
+
+    model = a4_nominal()
+    names = ("a2", "b2", "c2")
+    exc = replace(SHORT, n_realizations=4)
+    recs = vibration_session(
+        model,
+        model,
+        (5, 7, 17, 19),
+        exc,
+        np.random.default_rng(21),
+        names=names,
+        compliance=_selected_only_compliance(),
+        servo=_BRAKES,
+    )
+    s = decompose_session(recs, names)
+    e = decompose_session(exact_records(recs), names)
+    dec = s.decomposition
+    ok = np.isfinite(dec.std).all(axis=0)  # every line: the noise is honest at low coherence too
+    assert ok.sum() > 150 and np.median(dec.noise_ratio) > 4
+    for i in range(3):
+        err = np.abs(dec.spectra[i] - e.decomposition.spectra[i])[ok]
+        lo, hi = z_rms_range(dec.std_dof[i][ok])
+        z = np.sqrt(np.mean((err / dec.std[i][ok]) ** 2))
+        assert lo < z < hi, (names[i], z, lo, hi)
+        z_res = np.sqrt(np.mean((err / dec.std_residual[i][ok]) ** 2))
+        assert z_res < 0.7 * lo, (names[i], z_res)

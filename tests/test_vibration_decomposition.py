@@ -462,3 +462,144 @@ def test_clear_errors():
         stack_postures([X, X[:, :4]], [Y, Y])
     with pytest.raises(CalibInputError, match=r"truths\[0\]: expected shape"):
         matrix_weighted_truth([X], [delta[:3]])
+
+
+# -- standard errors from the measured noise ------------------------------------------------
+
+
+def block_noise_case(seed, *, n_post=12, m=4, n_freq=300, nu=6, spread=30.0):
+    """Postures with their own truths, correlated block noise and its estimate from nu draws.
+
+    Returns the per-posture Jacobians, the stacked spectra, the estimated and the true
+    block covariances, per-line weights and the matrix-weighted truth.
+    """
+    rng = np.random.default_rng(seed)
+    Xs = [rng.standard_normal((3, m)) * SCALES[:m] for _ in range(n_post)]
+    mean = complex_normal(rng, (m, n_freq))
+    truths = [mean + spread * complex_normal(rng, (m, n_freq)) for _ in range(n_post)]
+    # per posture and line a random Hermitian covariance with correlations ~0.8
+    L = complex_normal(rng, (n_post, 3, 3, n_freq)) + 2.0 * np.eye(3)[None, :, :, None]
+    L = L * rng.uniform(0.5, 2.0, (n_post, 1, 1, n_freq))
+    cov = np.einsum("pikf,pjkf->pijf", L, np.conj(L))
+    cov = cov + np.ones((1, 3, 3, 1)) * np.einsum("piif->pf", cov).real[:, None, None] / 3
+
+    def draw(shape):
+        e = complex_normal(rng, (n_post, 3, *shape, n_freq))
+        ch = np.moveaxis(np.linalg.cholesky(np.moveaxis(cov, 3, 1)), 1, 3)  # (p, 3, 3, f)
+        return np.einsum("pikf,pk...f->pi...f", ch, e)
+
+    noise = draw(())
+    Y = np.concatenate(
+        [Xp @ t + noise[p] for p, (Xp, t) in enumerate(zip(Xs, truths, strict=True))]
+    )
+    scatter = draw((nu,))
+    est = np.einsum("pikf,pjkf->pijf", scatter, np.conj(scatter)) / nu
+    w = rng.uniform(0.3, 1.0, (3 * n_post, n_freq))
+    mw = matrix_weighted_truth(Xs, truths, [w[3 * p : 3 * p + 3] for p in range(n_post)])
+    return np.concatenate(Xs), Y, est, cov, w, mw, truths
+
+
+def z_rms(dec, truth):
+    return np.sqrt(np.mean(np.abs(dec.z_scores(truth)) ** 2, axis=1))
+
+
+def test_measured_noise_gives_honest_standard_errors_about_the_matrix_weighted_truth():
+    """Item 4 of issue 11: the residual scatter holds the posture variation, the noise does not.
+
+    Every posture has its own truth (30x the noise in spread), the noise of each
+    posture's three rows is correlated (the shared force channel, a rotation) and
+    its covariance is estimated from nu = 6 complex draws, per line. With that
+    estimate the standard errors make |z| about the matrix-weighted truth F(2, 2 nu_eff)
+    per line, its rms within the range a correct estimator stays in; the residual's
+    standard errors overstate the error many times (what calbench run saw: 0.14-0.31).
+    """
+    from calib.vibration.noise import z_rms_range
+
+    X, Y, est, cov, w, mw, _ = block_noise_case(11)
+    dec = decompose(X, Y, weights=w, noise=est, noise_dof=6)
+    assert (dec.std_dof > 6).all() and (dec.std_dof <= 12 * 6 + 1e-9).all()
+    z = z_rms(dec, mw.spectra)
+    for j in range(4):
+        lo, hi = z_rms_range(dec.std_dof[j])
+        assert lo < z[j] < hi, (j, z[j], lo, hi)
+    # the residual holds the posture variation: ~spread^2 times the noise
+    assert np.median(dec.noise_ratio) > 100
+    z_res = np.sqrt(np.mean(np.abs((dec.spectra - mw.spectra) / dec.std_residual) ** 2, axis=1))
+    assert np.all(z_res < 0.2)
+    # known covariance: infinite degrees of freedom, |z|^2 ~ chi2(2) / 2
+    known = decompose(X, Y, weights=w, noise=cov)
+    assert np.isinf(known.std_dof).all()
+    for j, zj in enumerate(z_rms(known, mw.spectra)):
+        lo, hi = z_rms_range(known.std_dof[j])
+        assert lo < zj < hi, (j, zj)
+    # one truth for all postures: the residual is noise, and its expectation is right
+    rng = np.random.default_rng(12)
+    Xs = [X[3 * p : 3 * p + 3] for p in range(12)]
+    t = complex_normal(rng, (4, Y.shape[1]))
+    ch = np.moveaxis(np.linalg.cholesky(np.moveaxis(cov, 3, 1)), 1, 3)
+    e = np.einsum("pikf,pkf->pif", ch, complex_normal(rng, (12, 3, Y.shape[1])))
+    same = decompose(X, np.concatenate([Xp @ t + e[p] for p, Xp in enumerate(Xs)]), noise=cov)
+    # mean of (chi2 with 2 (36 - 4) dof) / (2 (36 - 4)) over 300 lines: 1 +- 0.01
+    assert abs(np.mean(same.noise_ratio) - 1) < 0.04
+    # variances of independent rows are the diagonal blocks of size 1
+    diag = np.concatenate([np.einsum("iif->if", c).real for c in cov])
+    a = decompose(X, Y, weights=w, noise=diag)
+    b = decompose(X, Y, weights=w, noise=diag.astype(complex)[:, None, None, :])
+    np.testing.assert_allclose(a.std, b.std, rtol=1e-12)
+    # ... which here ignore the correlations and are wrong
+    bad = z_rms(a, mw.spectra)
+    assert any(
+        not (z_rms_range(a.std_dof[j])[0] < bad[j] < z_rms_range(a.std_dof[j])[1]) for j in range(4)
+    )
+    with pytest.raises(CalibInputError, match="noise: expected shape"):
+        decompose(X, Y, noise=np.ones((5, 3, 3, Y.shape[1])))
+
+
+def test_measured_noise_on_one_svd_path_and_combinations():
+    """Weights per row (one SVD for all lines) and a redundant pair: the same sandwich."""
+    from calib.vibration.noise import z_rms_range
+
+    X, Y, est, cov, w, _, truths = block_noise_case(13, m=3)
+    Xr = np.column_stack([X, 2.0 * X[:, 0]])  # p4 = 2 p1: only p1 + 2 p4 is identifiable
+    per_row = decompose(X, Y, noise=cov)
+    per_line = decompose(X, Y, weights=np.ones_like(w), noise=cov)
+    np.testing.assert_allclose(per_row.std, per_line.std, rtol=1e-10)
+    np.testing.assert_allclose(per_row.noise_ratio, per_line.noise_ratio, rtol=1e-10)
+    dec = decompose(Xr, Y, noise=est, noise_dof=6)
+    (c,) = dec.combinations
+    np.testing.assert_allclose(c.spectrum, per_row.spectra[0], rtol=1e-9)
+    np.testing.assert_allclose(c.std, decompose(X, Y, noise=est, noise_dof=6).std[0], rtol=1e-9)
+    mwp = matrix_weighted_truth([X[3 * p : 3 * p + 3] for p in range(12)], truths)  # unweighted
+    z = np.abs(c.spectrum - mwp.spectra[0]) / c.std
+    assert np.all(c.std_dof > 6)
+    lo, hi = z_rms_range(c.std_dof)
+    assert lo < np.sqrt(np.mean(z**2)) < hi
+
+
+def test_z_rms_range_covers_what_it_claims():
+    """Monte Carlo: rms of |z| over lines of F(2, 2 nu) draws falls outside each end with alpha."""
+    from calib.vibration.noise import z_rms_range
+
+    rng = np.random.default_rng(14)
+    nu = np.r_[rng.uniform(3.0, 30.0, 150), np.full(50, np.inf)]
+    trials = 20000
+    chi_num = rng.chisquare(2, (trials, nu.size)) / 2
+    chi_den = np.where(
+        np.isinf(nu),
+        1.0,
+        rng.chisquare(2 * np.where(np.isinf(nu), 1, nu), (trials, nu.size))
+        / (2 * np.where(np.isinf(nu), 1, nu)),
+    )
+    rms = np.sqrt(np.mean(chi_num / chi_den, axis=1))
+    for alpha in (0.05, 0.01, 0.003):
+        lo, hi = z_rms_range(nu, alpha)
+        # binomial scatter of the share over 20000 trials: sqrt(alpha / 20000) ~ 0.0016
+        assert abs(np.mean(rms > hi) - alpha) < 0.35 * alpha + 0.002, alpha
+        assert abs(np.mean(rms < lo) - alpha) < 0.35 * alpha + 0.002, alpha
+    # known noise: the mean of L draws of chi2(2) / 2 is chi2(2 L) / (2 L), exactly
+    from scipy import stats
+
+    lo, hi = z_rms_range(np.full(180, np.inf), 1e-3)
+    assert lo**2 == pytest.approx(stats.chi2.ppf(1e-3, 360) / 360, rel=1e-10)
+    assert hi**2 == pytest.approx(stats.chi2.ppf(1 - 1e-3, 360) / 360, rel=1e-10)
+    assert np.isnan(z_rms_range(np.array([2.0, 10.0]))).all()

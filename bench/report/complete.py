@@ -33,7 +33,7 @@ from bench.vibration.session import PostureRecord, SessionDecomposition, decompo
 from calib.frf.forms import convert_frf
 from calib.vibration.noise import z_rms_range
 
-__all__ = ["complete_json", "exact_records"]
+__all__ = ["complete_json", "complete_text", "exact_records", "lookup_entry"]
 
 
 def exact_records(records: Sequence[PostureRecord]) -> list[PostureRecord]:
@@ -90,7 +90,8 @@ def complete_json(
         ``parameters``, ``rank``, ``condition_number``, ``noise_ratio_median``
         (residual over noise: the posture-to-posture variation of the truth),
         ``identifiable`` (per parameter, :func:`_entry` figures), ``groups``
-        (names of each redundant group) and ``combinations`` (per label).
+        (names of each redundant group) and ``combinations`` (a list, each with
+        its ``label``, SI coefficients).
     """
     dec, truth = session.decomposition, session.truth
     expect = decompose_session(exact_records(records), session.names).decomposition
@@ -102,11 +103,12 @@ def complete_json(
         for i, n in enumerate(dec.names)
         if dec.identifiable[i]
     }
-    combos = {}
+    combos = []
     for c, ce in zip(dec.combinations, expect.combinations, strict=True):
         row = np.zeros(dec.n_params)
         row[[dec.index(n) for n in c.names]] = c.coefficients_si
-        combos[c.label] = _entry(c.spectrum, ce.spectrum, row @ truth.spectra, c.std, c.std_dof, ok)
+        entry = _entry(c.spectrum, ce.spectrum, row @ truth.spectra, c.std, c.std_dof, ok)
+        combos.append({"label": c.label, **entry})
     rep = dec.identifiability
     return {
         "parameters": list(dec.names),
@@ -117,3 +119,108 @@ def complete_json(
         "groups": [list(g) for g in rep.redundant_groups],
         "combinations": combos,
     }
+
+
+def _verdicts(doc: Any, rows: list[tuple[str, str]], field: str) -> list[Any]:
+    """The names whose rms |z| in ``field`` is within, above, below its range, in words."""
+    from bench.report.run_text import z_verdict
+
+    groups: dict[str, list[str]] = {"within": [], "above": [], "below": []}
+    for name, key in rows:
+        v = lookup_entry(doc.record, key)
+        if v[field] is not None and v["z_rms_honest_range"] is not None:
+            groups[z_verdict(v[field], v["z_rms_honest_range"])].append(name)
+    words = {
+        "within": "consistent with their standard errors",
+        "above": "larger than their standard errors",
+        "below": "smaller than their standard errors",
+    }
+    parts: list[Any] = []
+    for g, names in groups.items():
+        if names:
+            parts.append(f"{'; ' if parts else ''}{words[g]} for {', '.join(names)}")
+    return parts or ["not testable (no coherent line)"]
+
+
+def lookup_entry(record: Any, key: str) -> Any:
+    """The value at a ``/``-separated path of the summary record."""
+    v = record
+    for part in key.split("/"):
+        v = v[int(part)] if isinstance(v, list) else v[part]
+    return v
+
+
+def complete_text(doc: Any, s: Any) -> None:
+    """The report's paragraph and table on the complete decomposition, from the numbers.
+
+    Parameters
+    ----------
+    doc : bench.report.document.Document
+    s : dict
+        The ``calbench-run/1`` record (``decomposition/complete``).
+    """
+    from bench.report.document import Missing
+
+    c = s["decomposition"].get("complete")
+    if c is None:
+        return
+    base = "decomposition/complete"
+    rows = [(n, f"{base}/identifiable/{n}") for n in c["identifiable"]]
+    rows += [(x["label"], f"{base}/combinations/{q}") for q, x in enumerate(c["combinations"])]
+    groups = "; ".join(", ".join(g) for g in c["groups"]) or "none"
+    doc.text(
+        "The complete decomposition: every parameter the compliant model vibrates (",
+        ", ".join(c["parameters"]),
+        "): rank ",
+        doc.num(f"{base}/rank", "d"),
+        ", condition number ",
+        doc.num(f"{base}/condition_number", ".3g"),
+        f" of the identifiable part. Not identifiable from the end effector's position: {groups}"
+        " (only the combinations in the table are). Standard errors from the FRFs' measured "
+        "noise (docs/decomposition.md); the residual is ",
+        doc.num(f"{base}/noise_ratio_median", ".3g"),
+        " times what that noise explains (median over the lines): the truth varies from "
+        "posture to posture. Against the estimator's expectation (the same decomposition of "
+        "the exact FRFs) the errors are ",
+        *_verdicts(doc, rows, "z_rms_vs_expectation"),
+        "; against the matrix-weighted truth they are ",
+        *_verdicts(doc, rows, "z_rms_vs_truth"),
+        " (the static model's Jacobian at the nominal posture is not the rig's at its "
+        "sagged equilibrium: the median relative bias is in the table).",
+    )
+
+    def cell(key: str, field: str, fmt: str) -> Any:
+        v = lookup_entry(s, key)[field]
+        return Missing("no coherent line") if v is None else doc.num(f"{key}/{field}", fmt)
+
+    table = []
+    for q, (name, key) in enumerate(rows):
+        label = name if q < len(c["identifiable"]) else doc.num(f"{key}/label", "s")
+        rng = lookup_entry(s, key)["z_rms_honest_range"]
+        table.append(
+            [
+                label,
+                cell(key, "z_rms_vs_expectation", ".2f"),
+                cell(key, "z_rms_vs_truth", ".2f"),
+                Missing("no coherent line")
+                if rng is None
+                else doc.num(f"{key}/z_rms_honest_range/0", ".2f"),
+                Missing("no coherent line")
+                if rng is None
+                else doc.num(f"{key}/z_rms_honest_range/1", ".2f"),
+                cell(key, "bias_relative_median", ".3g"),
+                doc.num(f"{key}/z_lines", "d"),
+            ]
+        )
+    doc.table(
+        [
+            "parameter or combination",
+            "rms |z| vs expectation",
+            "rms |z| vs truth",
+            "honest range from",
+            "to",
+            "median relative bias",
+            "lines",
+        ],
+        table,
+    )

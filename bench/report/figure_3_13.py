@@ -34,7 +34,15 @@ from bench.report.figures import new_figure, save_figure
 from bench.vibration.session import SessionDecomposition, decompose_session, spectrum_unit
 from calib.kinematics.model import RobotModel
 
-__all__ = ["Figure313Case", "column_share", "figure_3_13", "figure_3_13_case"]
+__all__ = [
+    "NEAR_REDUNDANT_SHARE",
+    "Figure313Case",
+    "column_share",
+    "figure_3_13",
+    "figure_3_13_case",
+    "figure_3_13_text",
+    "redundancy_verdict",
+]
 
 
 def column_share(X: np.ndarray, target: int, others: list[int]) -> float:
@@ -89,13 +97,14 @@ class Figure313Case:
         dict
             ``postures``, ``rank``, ``condition_number``, ``theta01_share_by_a2_b2``
             (:func:`column_share`), ``a2_magnitude_ratio_median``,
-            ``a2_std_ratio_median``.
+            ``a2_std_ratio_median`` (None where a2 is not identifiable with theta01).
         """
         d0, d1 = self.without.decomposition, self.with_theta01.decomposition
         i0, i1 = d0.index("a2"), d1.index("a2")
         with np.errstate(divide="ignore", invalid="ignore"):
             mag = np.abs(d1.spectra[i1]) / np.abs(d0.spectra[i0])
             std = d1.std[i1] / d0.std[i0]
+        std = std[np.isfinite(std)]  # none where a2 is not identifiable with theta01
         return {
             "label": self.label,
             "postures": list(self.postures),
@@ -103,7 +112,7 @@ class Figure313Case:
             "condition_number": float(d1.identifiability.condition_number),
             "theta01_share_by_a2_b2": column_share(self.jacobian, 3, [0, 1]),
             "a2_magnitude_ratio_median": float(np.nanmedian(mag)),
-            "a2_std_ratio_median": float(np.nanmedian(std)),
+            "a2_std_ratio_median": float(np.median(std)) if std.size else None,
         }
 
 
@@ -171,3 +180,77 @@ def figure_3_13(case: Figure313Case, path: str | Path, model: RobotModel) -> Pat
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("frequency [Hz]")
     return save_figure(fig, path)
+
+
+def redundancy_verdict(rank: int, n_params: int, share: float) -> str:
+    """What the numbers say about theta01 and a2, b2: redundant, nearly so, or correlated.
+
+    Parameters
+    ----------
+    rank : int
+        Rank of the selection ``a2 b2 c2 theta01``.
+    n_params : int
+        Its size (4).
+    share : float
+        :func:`column_share` of the theta01 column by a2, b2.
+
+    Returns
+    -------
+    str
+        ``"exactly redundant"`` (rank deficient), ``"nearly redundant"`` (share
+        at least :data:`NEAR_REDUNDANT_SHARE`) or ``"correlated, not redundant"``.
+    """
+    if rank < n_params:
+        return "exactly redundant"
+    if share >= NEAR_REDUNDANT_SHARE:
+        return "nearly redundant"
+    return "correlated, not redundant"
+
+
+#: a theta01 column explained at least this much by a2, b2 is called nearly redundant
+#: (its standard error then grows by 1 / sqrt(1 - share) >= 10)
+NEAR_REDUNDANT_SHARE = 0.99
+
+
+def figure_3_13_text(doc: Any, s: Any, figures: Any) -> None:
+    """The report's Figure 3.13 paragraphs, one per posture set, from the summary's numbers.
+
+    Parameters
+    ----------
+    doc : bench.report.document.Document
+    s : dict
+        The ``calbench-run/1`` record.
+    figures : dict of str to Path
+        ``fig313_<key>`` for each case of ``decomposition/figure_3_13``.
+    """
+    cases = s["decomposition"].get("figure_3_13", {})
+    for key, c in cases.items():
+        k = f"decomposition/figure_3_13/{key}"
+        verdict = redundancy_verdict(c["rank"], 4, c["theta01_share_by_a2_b2"])
+        postures: list[Any] = []
+        for i in range(len(c["postures"])):
+            postures += [", "] if i else []
+            postures.append(doc.num(f"{k}/postures/{i}", "d"))
+        doc.text(
+            f"Figure 3.13 with the {c['label']} postures (",
+            *postures,
+            "): with theta01 added to a2, b2, c2 the selection has rank ",
+            doc.num(f"{k}/rank", "d"),
+            ", condition number ",
+            doc.num(f"{k}/condition_number", ".3g"),
+            "; a2 and b2 explain a share R-squared = ",
+            doc.num(f"{k}/theta01_share_by_a2_b2", ".4f"),
+            f" of the theta01 column: {verdict}. The median |a2| changes by a factor ",
+            doc.num(f"{k}/a2_magnitude_ratio_median", ".3g"),
+            *(
+                [" (a2 alone is not identifiable: the minimum-norm share)"]
+                if c["a2_std_ratio_median"] is None
+                else [
+                    " and its standard error by a factor ",
+                    doc.num(f"{k}/a2_std_ratio_median", ".3g"),
+                ]
+            ),
+            " (the thesis saw |a2| grow about a thousandfold).",
+        )
+        if f"fig313_{key}" in figures:
+            doc.figure(figures[f"fig313_{key}"], f"Figure 3.13, {c['label']} postures")

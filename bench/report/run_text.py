@@ -14,7 +14,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from bench.report.complete import complete_text
 from bench.report.document import Cell, Document, Missing, Number, Part
+from bench.report.figure_3_13 import figure_3_13_text
 
 __all__ = ["HOLDOUT_RATIO_LIMIT", "STATIC_FIGURES", "run_document", "z_verdict"]
 
@@ -370,9 +372,14 @@ def _decomposition(doc: Document, s: Mapping[str, Any], figures: Mapping[str, Pa
         "rms |z|: the rms over the coherent lines of |estimate - truth| / standard error; "
         "its range is where an honest estimator's rms |z| stays but with probability ",
         doc.num("decomposition/z_alpha", ".3g"),
-        " on either side (|z| squared is F-distributed with the ",
+        " on either side. The standard errors come from the FRFs' own noise (the scatter "
+        "over the realizations of each test, its correlation between the accelerometer's "
+        "axes included), not from the residual, which also holds the posture-to-posture "
+        "variation of the truth; |z| squared is then F-distributed with the "
+        "Welch-Satterthwaite degrees of freedom of each line's standard error "
+        "(docs/decomposition.md; ",
         doc.num("decomposition/rows_per_line", "d"),
-        f" stacked rows of each line, less its parameters {sel}).",
+        f" stacked rows per line, parameters {sel}).",
     )
     key = f"decomposition/selected_only/{_AGREE}"
     sx = dd["selected_only"]
@@ -408,6 +415,8 @@ def _decomposition(doc: Document, s: Mapping[str, Any], figures: Mapping[str, Pa
         " (the thesis saw about a thousandfold growth).",
     )
     doc.figure(figures["fig313"], "Spectra with theta01 added (Figure 3.13)")
+    figure_3_13_text(doc, s, figures)  # both posture sets (bench/report/figure_3_13.py)
+    complete_text(doc, s)  # every compliance selected (bench/report/complete.py)
 
 
 def run_document(

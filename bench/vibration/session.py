@@ -539,7 +539,8 @@ def agreement(session: SessionDecomposition, names: Sequence[str]) -> dict[str, 
         (None without lines), ``lines``, ``z_rms``, ``z_lines`` and
         ``z_rms_honest_range`` (:func:`calib.vibration.noise.z_rms_range` of
         the lines' :attr:`~calib.vibration.decompose.Decomposition.std_dof`;
-        None where it is undefined).
+        None where it is undefined: a line with 2 degrees of freedom or fewer),
+        ``z_dof_min`` and ``z_dof_max`` (the extremes of those, inf with known noise).
     """
     dec, truth = session.decomposition, session.truth
     out = {}
@@ -560,5 +561,7 @@ def agreement(session: SessionDecomposition, names: Sequence[str]) -> dict[str, 
             "z_rms": float(np.sqrt(np.mean(z**2))) if z.size else None,
             "z_lines": int(z.size),
             "z_rms_honest_range": [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None,
+            "z_dof_min": float(np.min(dec.std_dof[i][ok])) if z.size else None,
+            "z_dof_max": float(np.max(dec.std_dof[i][ok])) if z.size else None,
         }
     return out

@@ -149,7 +149,11 @@ def run_wear_scenario(
             names=NAMES,
             compliance=_compliance(month, sc),
         )
-        session = decompose_session(records, NAMES)
+        # residual-scatter standard errors: three realizations give the measured-noise ones
+        # only 2 degrees of freedom per posture, too few for change thresholds that take the
+        # std as known; the residual's (which also holds the posture-to-posture variation
+        # of the truth, docs/decomposition.md) are conservative
+        session = decompose_session(records, NAMES, measured_noise=False)
         store.record_session(
             model,
             taken_at=datetime(2027, 1 + month, 1, tzinfo=UTC),

@@ -186,9 +186,10 @@ def z_rms_range(dof: np.ndarray, alpha: float = 1e-3) -> tuple[float, float]:
     ``z = (estimate - expectation) / std`` for circular complex normal errors
     is F(2, 2 nu) (``chi2(2) / 2`` for ``nu = inf``): mean ``d / (d - 2)``,
     variance ``d^3 / ((d - 2)^2 (d - 4))``, ``d = 2 nu``. The lines are
-    independent, so the mean over them is close to normal with the mean and
-    the variance over ``L`` lines of those; the range is its one-sided
-    ``alpha`` quantiles on either side.
+    independent; the mean of ``|z|^2`` over them is taken as gamma-distributed
+    with that mean and variance (exact for known noise, where it is
+    ``chi2(2 L) / (2 L)``; a normal approximation would miss the skew of
+    the F tails), and the range is its one-sided ``alpha`` quantiles on either side.
 
     Parameters
     ----------
@@ -203,7 +204,7 @@ def z_rms_range(dof: np.ndarray, alpha: float = 1e-3) -> tuple[float, float]:
         Lower and upper limit of the rms of ``|z|``; NaN without lines or
         with a line of ``nu <= 2`` (infinite variance).
     """
-    from scipy.special import ndtri  # light: scipy.stats is not needed
+    from scipy.special import gammaincinv  # light: scipy.stats is not needed
 
     nu = np.asarray(dof, dtype=float).ravel()
     if nu.size == 0 or np.any(~(nu > 2)):
@@ -212,5 +213,7 @@ def z_rms_range(dof: np.ndarray, alpha: float = 1e-3) -> tuple[float, float]:
     with np.errstate(divide="ignore", invalid="ignore"):
         mean = np.where(np.isinf(d), 1.0, d / (d - 2))
         var = np.where(np.isinf(d), 1.0, d**3 / ((d - 2) ** 2 * (d - 4)))
-    m, half = float(mean.mean()), float(ndtri(1 - alpha) * np.sqrt(var.sum()) / nu.size)
-    return float(np.sqrt(max(m - half, 0.0))), float(np.sqrt(m + half))
+    m, v = float(mean.mean()), float(var.sum()) / nu.size**2
+    shape, scale = m * m / v, v / m
+    lo, hi = gammaincinv(shape, alpha) * scale, gammaincinv(shape, 1 - alpha) * scale
+    return float(np.sqrt(lo)), float(np.sqrt(hi))
