@@ -312,7 +312,7 @@ def test_run_command_keeps_the_history_store_inside_out(quick_run, capsys, monke
     )
     assert main(["run", "--out", str(out), "--seed", "3", "--resume", "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[3].startswith(f"history: session 1 of 1 in {out / 'history.sqlite'};")
+    assert lines[4].startswith(f"history: session 1 of 1 in {out / 'history.sqlite'};")
     assert (out / "history.sqlite").is_file()
     assert sorted(p.name for p in out.parent.iterdir()) == before
     assert main(["run", "--help"]) == 0
@@ -353,9 +353,16 @@ def test_run_command_resumed_prints_the_readme_lines(quick_run, capsys, monkeypa
         r"\(compliance everywhere\), \d+ % when the compliance is exactly there",
         lines[2],
     )
+    # Figure 3.13's figures as summary.json has them (postures 5, 17, 29: one elbow sign)
+    (c,) = s["decomposition"]["figure_3_13"].values()
+    assert lines[3] == (
+        f"Figure 3.13, theta01 with a2 b2 c2: project postures condition number "
+        f"{c['condition_number']:.3g}, a2 b2 explain R^2 {c['theta01_share_by_a2_b2']:.4f} "
+        "of the theta01 column (exactly redundant)"
+    )
     # the session of the fixture and this one: two in the store
-    assert lines[3].startswith(f"history: session 2 of 2 in {history}; flags: ")
-    assert re.fullmatch(rf"wrote {out}/report.html and summary.json \(\d+ s\)", lines[4])
+    assert lines[4].startswith(f"history: session 2 of 2 in {history}; flags: ")
+    assert re.fullmatch(rf"wrote {out}/report.html and summary.json \(\d+ s\)", lines[5])
     assert s["modal"]["format"] == MODAL_FORMAT and "error_percent" in s["modal"]["matches"][0]
     assert json.loads((out / "modal.json").read_text()) == s["modal"]
 

@@ -603,3 +603,48 @@ def test_z_rms_range_covers_what_it_claims():
     assert lo**2 == pytest.approx(stats.chi2.ppf(1e-3, 360) / 360, rel=1e-10)
     assert hi**2 == pytest.approx(stats.chi2.ppf(1 - 1e-3, 360) / 360, rel=1e-10)
     assert np.isnan(z_rms_range(np.array([2.0, 10.0]))).all()
+
+
+def test_frf_noise_covariance_between_outputs():
+    """Diagonal = the robust method's variances; the cross terms match a Monte Carlo.
+
+    Two outputs of one system share the force channel, whose noise makes their FRF
+    errors correlated; each output has its own sensor noise too. Over 300 repeated
+    tests the scatter of the estimated FRFs (covariance between the outputs, line by
+    line) must equal the mean of the estimated covariances, within the Monte Carlo
+    error (1 / sqrt(300) ~ 6 % of each line's, less over 10 lines).
+    """
+    from calib.frf.covariance import frf_noise_covariance
+    from calib.frf.robust import estimate_frf_realizations
+
+    rng = np.random.default_rng(15)
+    N, M, P, lines = 64, 3, 3, np.arange(1, 11)
+    h = np.array([1.0 + 0.5j, -0.3 + 2.0j])[:, None] / (1 + 0.1j * lines)[None]
+    Hs, covs, totals = [], [], []
+    for _ in range(300):
+        X = np.zeros((M, N // 2 + 1), complex)
+        X[:, lines] = np.exp(2j * np.pi * rng.uniform(size=(M, lines.size)))
+        f_true = np.fft.irfft(X, n=N)
+        Yt = np.zeros((M, 2, N // 2 + 1), complex)
+        Yt[:, :, lines] = h[None] * X[:, None, lines]
+        y_true = np.fft.irfft(Yt, n=N)
+        f = np.tile(f_true, P) + 0.02 * rng.standard_normal((M, N * P))
+        y = np.tile(y_true, P) + 0.02 * rng.standard_normal((M, 2, N * P))
+        frf, nd = estimate_frf_realizations(f, y, 1.0, period=N, lines=lines)
+        c = frf_noise_covariance(f, y, period=N, skip_periods=0, lines=lines)
+        np.testing.assert_allclose(np.einsum("ool->ol", c.cov).real, nd.var_noise[:, lines])
+        np.testing.assert_allclose(np.einsum("ool->ol", c.cov_total).real, nd.var_total[:, lines])
+        assert c.dof == M * (P - 1) and c.dof_total == M - 1
+        Hs.append(frf.H[:, lines])
+        covs.append(c.cov)
+        totals.append(c.cov_total)
+    Hs = np.array(Hs)
+    dH = Hs - Hs.mean(axis=0)
+    mc = np.einsum("rol,rql->oql", dH, np.conj(dH)) / (len(Hs) - 1)
+    for est in (np.mean(covs, axis=0), np.mean(totals, axis=0)):
+        scale = np.sqrt(np.einsum("ool->ol", mc).real)
+        norm = scale[:, None] * scale[None, :]
+        assert np.max(np.abs(est - mc) / norm) < 0.25
+        assert np.mean(np.abs(est - mc) / norm) < 0.08
+    # the force noise correlates the outputs: the cross term is far from zero
+    assert np.median(np.abs(mc[0, 1]) / np.sqrt(mc[0, 0].real * mc[1, 1].real)) > 0.3

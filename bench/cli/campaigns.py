@@ -159,6 +159,7 @@ def cmd_run(args) -> int:
         Exit status (0).
     """
     from bench.pipeline import run_all
+    from bench.report.figure_3_13 import figure_3_13_line
 
     seed = 20261212 if args.seed is None else args.seed
     out = Path(args.out or f"reports/run-{seed}")
@@ -191,6 +192,7 @@ def cmd_run(args) -> int:
         f"{100 * r.selected_only_explained_median:.0f} % when the compliance is "
         "exactly there"
     )
+    print(figure_3_13_line(r.record["decomposition"].get("figure_3_13", {})))
     h = r.history
     if h:
         print(

@@ -8,8 +8,9 @@ coordinates cannot separate all of them: the decomposition's identifiability
 report names the redundant groups, and their identifiable combinations are
 compared with the same combinations of the truth.
 
-Two comparisons per identifiable parameter or combination, over the lines
-of median coherence above 0.9, each with the rms |z| range of a correct
+Two comparisons per identifiable parameter or combination, over all lines
+(choosing lines by their measured coherence would choose small errors too),
+each with the rms |z| range of a correct
 estimator (:func:`calib.vibration.noise.z_rms_range`):
 
 - against the **expectation** of the estimator, the same decomposition of the
@@ -95,7 +96,9 @@ def complete_json(
     """
     dec, truth = session.decomposition, session.truth
     expect = decompose_session(exact_records(records), session.names).decomposition
-    ok = session.coherence > 0.9
+    # every line, not only the coherent ones: the coherence is computed from the same
+    # noisy data, and lines picked for a high coherence have picked small errors too
+    ok = np.ones(session.freq_hz.shape, bool)
     ident = {
         n: _entry(
             dec.spectra[i], expect.spectra[i], truth.spectra[i], dec.std[i], dec.std_dof[i], ok

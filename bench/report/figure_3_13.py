@@ -40,6 +40,7 @@ __all__ = [
     "column_share",
     "figure_3_13",
     "figure_3_13_case",
+    "figure_3_13_line",
     "figure_3_13_text",
     "redundancy_verdict",
 ]
@@ -254,3 +255,26 @@ def figure_3_13_text(doc: Any, s: Any, figures: Any) -> None:
         )
         if f"fig313_{key}" in figures:
             doc.figure(figures[f"fig313_{key}"], f"Figure 3.13, {c['label']} postures")
+
+
+def figure_3_13_line(cases: dict) -> str:
+    """The line ``calbench run`` prints about Figure 3.13, from ``decomposition/figure_3_13``.
+
+    Parameters
+    ----------
+    cases : dict
+        Per posture set, :meth:`Figure313Case.to_json`.
+
+    Returns
+    -------
+    str
+        ``"Figure 3.13, theta01 with a2 b2 c2: project postures condition number 3.67,
+        a2 b2 explain R^2 0.7425 of the theta01 column (correlated, not redundant); ..."``.
+    """
+    parts = [
+        f"{c['label']} postures condition number {c['condition_number']:.3g}, a2 b2 explain "
+        f"R^2 {c['theta01_share_by_a2_b2']:.4f} of the theta01 column "
+        f"({redundancy_verdict(c['rank'], 4, c['theta01_share_by_a2_b2'])})"
+        for c in cases.values()
+    ]
+    return "Figure 3.13, theta01 with a2 b2 c2: " + ("; ".join(parts) or "not computed")

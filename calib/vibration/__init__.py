@@ -3,6 +3,9 @@
 - :mod:`calib.vibration.decompose`: :func:`~calib.vibration.decompose.decompose`
   (eq. 3.3 at every spectral line), :class:`~calib.vibration.decompose.Decomposition`;
 - :mod:`calib.vibration.postures`: several postures stacked, the expected estimate;
+- :mod:`calib.vibration.noise`: standard errors from the measured noise covariance of
+  the spectra (the sandwich), their degrees of freedom, the honest rms |z| range;
+- :mod:`calib.vibration.jacobian`: the static problem's Jacobian of measured positions;
 - :mod:`calib.vibration.solver`: input checks and the column-scaled pseudo-inverse.
 
 The submodules are imported by name (``from calib.vibration.decompose import

@@ -50,18 +50,21 @@ from calib.static.identifiability import (
     format_combination,
 )
 from calib.static.linalg import column_norms
-from calib.static.residuals import Problem
 
+from .jacobian import measured_site_jacobian
 from .noise import noise_blocks, propagate, residual_expectation, solve_operator
 from .noise import noise_dof as _block_dof
 from .solver import (
     ScaledPinv,
+    clean_spectra,
     line_batches,
     line_weights,
+    parameter_names,
     per_line_svd,
     rank_rtol,
     real_matrix,
     spectra_matrix,
+    unit_factor_array,
 )
 
 __all__ = [
@@ -257,45 +260,6 @@ class Decomposition:
         return (self.spectra - t) / self.std
 
 
-# ---------------------------------------------------------------- validation
-
-
-def _clean_spectra(Y: np.ndarray, W: np.ndarray, name: str) -> np.ndarray:
-    """Zero the non-finite entries of ``Y``; they are allowed only at zero weight."""
-    bad = ~np.isfinite(Y)
-    if not bad.any():
-        return Y
-    if np.any(bad & (W > 0)):
-        i, f = np.argwhere(bad & (W > 0))[0]
-        raise CalibInputError(
-            f"{name}: NaN or inf at row {i}, line {f} with nonzero weight (receptance from "
-            "inertance is NaN at 0 Hz: drop that line or give it zero weight)"
-        )
-    return np.where(bad, 0.0, Y)
-
-
-def _names(names, m: int) -> tuple[str, ...]:
-    if names is None:
-        return tuple(f"p{j + 1}" for j in range(m))
-    out = tuple(str(n) for n in names)
-    if len(out) != m:
-        raise CalibInputError(f"names: expected one per Jacobian column ({m}), got {len(out)}")
-    if len(set(out)) != m:
-        raise CalibInputError("names: expected distinct parameter names")
-    return out
-
-
-def _unit_factors(unit_factors, m: int) -> np.ndarray:
-    if unit_factors is None:
-        return np.ones(m)
-    f = np.asarray(unit_factors, dtype=float)
-    if f.shape != (m,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise CalibInputError(
-            f"unit_factors: expected {m} finite values > 0 (SI value per file-unit value)"
-        )
-    return f
-
-
 # ---------------------------------------------------------------- decomposition
 
 
@@ -375,10 +339,10 @@ def decompose(
     F = Y.shape[1]
     W = line_weights(weights, n, F)
     rtol = rank_rtol(rtol)
-    names_t = _names(names, m)
-    f = _unit_factors(unit_factors, m)
+    names_t = parameter_names(names, m)
+    f = unit_factor_array(unit_factors, m)
     W_full = np.ones((n, 1)) if W is None else (W[:, None] if W.ndim == 1 else W)
-    Y = _clean_spectra(Y, np.broadcast_to(W_full, Y.shape), "spectra")
+    Y = clean_spectra(Y, np.broadcast_to(W_full, Y.shape), "spectra")
 
     # identifiability before the solve
     w_rep = np.ones(n) if W is None else (W if W.ndim == 1 else W.mean(axis=1))
@@ -505,58 +469,3 @@ def _combination_rows(report: IdentifiabilityReport, f: np.ndarray):
             info.append((g.names, c.copy(), c_si, format_combination(c, g.names)))
     A = np.array(rows) if rows else np.zeros((0, len(report.names)))
     return A, info
-
-
-# ---------------------------------------------------------------- model interface
-
-
-def measured_site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np.ndarray:
-    """Unweighted Jacobian of a calibration problem's measured site positions, SI.
-
-    The position rows of :meth:`Problem.jacobian` (eq. 2.11), which is SI:
-    the rows of :func:`calib.kinematics.jacobian.site_jacobian` for the points
-    of the problem with a measured position, stacked.
-
-    Parameters
-    ----------
-    result_or_problem : Problem or CalibrationResult
-        The calibration problem (its measured positions, point by point), or a
-        result, whose problem is used.
-    x : array, shape (n_estimated,), optional
-        Values [SI] of the estimated parameters at which to linearize; default
-        the problem's initial values, or the result's estimates (the thesis
-        uses the Jacobian of the final static iteration).
-
-    Returns
-    -------
-    array, shape (3 n_position_points, n_estimated)
-        ``d position / d parameter`` [m/m, m/rad, m per reading unit for ``k``],
-        rows ``x, y, z`` (world frame) of each point with a measured position,
-        in the order of ``problem.data``; attitude rows are left out.
-    """
-    if isinstance(result_or_problem, Problem):
-        problem = result_or_problem
-        default = problem.initial()
-    else:
-        found = getattr(result_or_problem, "problem", None)
-        model = getattr(result_or_problem, "model", None)
-        if not isinstance(found, Problem) or model is None:
-            raise CalibInputError(
-                "measured_site_jacobian: expected a calib Problem or CalibrationResult, got "
-                f"{type(result_or_problem).__name__}"
-            )
-        problem = found
-        default = model.vector()[list(problem.estimate)]
-    xv = default if x is None else np.asarray(x, dtype=float)
-    if xv.shape != (len(problem.estimate),):
-        raise CalibInputError(
-            f"x: expected {len(problem.estimate)} estimated parameter values [SI], "
-            f"got shape {xv.shape}"
-        )
-    pos = problem.rows.is_position
-    if not pos.any():
-        raise CalibInputError(
-            "measured_site_jacobian: the problem has no position rows (use_position=False or "
-            "no measured positions)"
-        )
-    return problem.jacobian(xv)[pos]

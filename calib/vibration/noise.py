@@ -80,6 +80,7 @@ def noise_dof(dof: object, n_blocks: int) -> np.ndarray:
     dof : None, float or array_like of shape (n_blocks,)
         ``M (P - 1)`` for the period scatter of a robust-method FRF.
     n_blocks : int
+        Blocks of the noise covariance.
 
     Returns
     -------
@@ -105,6 +106,7 @@ def solve_operator(
     inv_s : array, shape (F, k)
         Inverse kept singular values (0 where dropped).
     Vt : array, shape (F, k, m)
+        Right singular vectors.
     sw : array, shape (n, F)
         Square roots of the weights.
     D : array, shape (m,)
@@ -162,6 +164,7 @@ def residual_expectation(
     P : array, shape (F, m, n)
         :func:`solve_operator`.
     blocks : complex array, shape (n_blocks, k, k, F)
+        :func:`noise_blocks`.
     w : array, shape (n, F)
         Weights.
 

@@ -20,12 +20,15 @@ from calib.static.identifiability import PROJECTOR_TOL
 __all__ = [
     "BATCH_ELEMENTS",
     "ScaledPinv",
+    "clean_spectra",
     "line_batches",
     "line_weights",
+    "parameter_names",
     "per_line_svd",
     "rank_rtol",
     "real_matrix",
     "spectra_matrix",
+    "unit_factor_array",
 ]
 
 BATCH_ELEMENTS = 2_000_000
@@ -293,3 +296,94 @@ def per_line_svd(
     keep = (s > rtol * smax) & (smax > 0)
     inv_s = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
     return U, inv_s, Vt
+
+
+def clean_spectra(Y: np.ndarray, W: np.ndarray, name: str) -> np.ndarray:
+    """``Y`` with its non-finite entries zeroed; they are allowed only at zero weight.
+
+    Parameters
+    ----------
+    Y : complex array, shape (n_rows, n_freq)
+        Spectra [m/N].
+    W : array, shape (n_rows, n_freq)
+        Weights (broadcast).
+    name : str
+        Argument name, the start of the error message.
+
+    Returns
+    -------
+    complex array, shape (n_rows, n_freq)
+
+    Raises
+    ------
+    CalibInputError
+        ``"<name>: NaN or inf at row i, line f with nonzero weight ..."``.
+    """
+    bad = ~np.isfinite(Y)
+    if not bad.any():
+        return Y
+    if np.any(bad & (W > 0)):
+        i, f = np.argwhere(bad & (W > 0))[0]
+        raise CalibInputError(
+            f"{name}: NaN or inf at row {i}, line {f} with nonzero weight (receptance from "
+            "inertance is NaN at 0 Hz: drop that line or give it zero weight)"
+        )
+    return np.where(bad, 0.0, Y)
+
+
+def parameter_names(names: object, m: int) -> tuple[str, ...]:
+    """Distinct parameter names, one per Jacobian column (default ``p1 .. pm``).
+
+    Parameters
+    ----------
+    names : sequence of str or None
+        Given names (None: the defaults).
+    m : int
+        Jacobian columns.
+
+    Returns
+    -------
+    tuple of str, length m
+
+    Raises
+    ------
+    CalibInputError
+        ``"names: expected one per Jacobian column ..."`` or ``"... distinct ..."``.
+    """
+    if names is None:
+        return tuple(f"p{j + 1}" for j in range(m))
+    out = tuple(str(n) for n in names)  # type: ignore[attr-defined]
+    if len(out) != m:
+        raise CalibInputError(f"names: expected one per Jacobian column ({m}), got {len(out)}")
+    if len(set(out)) != m:
+        raise CalibInputError("names: expected distinct parameter names")
+    return out
+
+
+def unit_factor_array(unit_factors: object, m: int) -> np.ndarray:
+    """SI value per file-unit value of each parameter (ones by default), finite and > 0.
+
+    Parameters
+    ----------
+    unit_factors : array_like of shape (m,), or None
+        Given factors (None: ones).
+    m : int
+        Parameters.
+
+    Returns
+    -------
+    array, shape (m,)
+
+    Raises
+    ------
+    CalibInputError
+        ``"unit_factors: expected m finite values > 0 ..."``.
+    """
+    if unit_factors is None:
+        return np.ones(m)
+    f = np.asarray(unit_factors, dtype=float)
+    if f.shape != (m,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise CalibInputError(
+            f"unit_factors: expected {m} finite values > 0 (SI value per file-unit value)"
+        )
+    return f
