@@ -168,8 +168,8 @@ def figure_3_13(case: Figure313Case, path: str | Path, model: RobotModel) -> Pat
     axes = fig.subplots(4, 1, sharex=True)
     for ax, n in zip(axes, ("a2", "b2", "c2", "theta01"), strict=True):
         if n in d0.names:
-            ax.semilogy(f, np.abs(d0.spectrum(n)), lw=0.9, label="a2 b2 c2")
-        ax.semilogy(f, np.abs(d1.spectrum(n)), lw=0.9, label="with theta01")
+            ax.semilogy(f, np.abs(d0.spectrum(n)), "C0", lw=0.9, label="a2 b2 c2")
+        ax.semilogy(f, np.abs(d1.spectrum(n)), "C1", lw=0.9, label="with theta01")
         ax.set_ylabel(f"|{n}| [{spectrum_unit(model, n)}]")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_title(
