@@ -322,12 +322,6 @@ def run_all(
             "Parameter vibration spectra (cf. thesis Figure 3.11)",
             final,
         ),
-        "fig313": spectra_figure(
-            red,
-            out / "spectra-with-theta01.png",
-            "With theta01 added (cf. thesis Figure 3.13)",
-            final,
-        ),
         **{
             f"fig313_{key}": figure_3_13(case, out / f"figure-3.13-{key}.png", final)
             for key, case in cases.items()

@@ -148,7 +148,7 @@ def write_report(out: str | Path, s: Mapping[str, Any], figures: Mapping[str, Pa
     s : dict
         The ``calbench-run/1`` summary (:func:`bench.report.run_text.run_document`).
     figures : dict of str to Path
-        ``fig311``, ``fig313``, ``fig_x``: the spectra figures.
+        ``fig311``, ``fig_x``, ``fig313_<set>``: the spectra figures.
     first : bench.vibration.session.PostureRecord
         The posture whose FRFs are shown.
 

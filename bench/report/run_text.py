@@ -402,19 +402,6 @@ def _decomposition(doc: Document, s: Mapping[str, Any], figures: Mapping[str, Pa
     )
     _agreement_table(doc, key, dd["bias_where_compliance_is_elsewhere_too"])
     doc.figure(figures["fig311"], f"{sel} spectra against the matrix-weighted truth (Figure 3.11)")
-    rc = dd["redundant_case"]
-    full = rc["rank"] == len(rc["parameters"])
-    doc.text(
-        f"With theta01 added ({', '.join(rc['parameters'])}): rank ",
-        doc.num("decomposition/redundant_case/rank", "d"),
-        (" (full)" if full else " (rank-deficient: a combination is not identifiable)"),
-        ", condition number ",
-        doc.num("decomposition/redundant_case/condition_number", ".3g"),
-        "; |a2| changes by a median factor ",
-        doc.num("decomposition/redundant_case/a2_magnitude_ratio_median", ".3g"),
-        " (the thesis saw about a thousandfold growth).",
-    )
-    doc.figure(figures["fig313"], "Spectra with theta01 added (Figure 3.13)")
     figure_3_13_text(doc, s, figures)  # both posture sets (bench/report/figure_3_13.py)
     complete_text(doc, s)  # every compliance selected (bench/report/complete.py)
 
@@ -431,7 +418,8 @@ def run_document(
     s : dict
         The ``calbench-run/1`` summary record (what ``summary.json`` holds).
     figures : dict of str to Path
-        ``fig311``, ``fig313``, ``fig_x``: the spectra figures.
+        ``fig311``, ``fig_x``: the spectra figures; ``fig313_<set>``: Figure 3.13 per
+        posture set (:mod:`bench.report.figure_3_13`).
     frf_png : Path
         The FRF figure of the first vibration posture.
     posture : int
