@@ -129,10 +129,13 @@ class Decomposition:
         coordinates: only their :attr:`combinations` mean anything.
     std : array, shape (n_params, n_freq)
         Standard error of each complex estimate, ``sqrt(E|beta_hat - beta|^2)``
-        [same unit]: ``sqrt(diag((X^T W X)^+)) s_f`` with the per-line residual
-        scale :attr:`scale`. For circular complex noise the real and the
-        imaginary part each have ``std / sqrt(2)``. NaN for parameters that are
-        not identifiable (at that line) and where ``dof == 0``.
+        [same unit]: with ``noise`` given, ``sqrt(diag(P Sigma P^T))`` for the
+        estimate ``beta = P Y`` (:mod:`calib.vibration.noise`); without it
+        ``sqrt(diag((X^T W X)^+)) s_f`` with the per-line residual scale
+        :attr:`scale` (:attr:`std_residual`). For circular complex noise the
+        real and the imaginary part each have ``std / sqrt(2)``. NaN for
+        parameters that are not identifiable (at that line) and, without
+        ``noise``, where ``dof == 0``.
     residual : complex array, shape (n_rows, n_freq)
         ``spectra_in - X @ spectra`` [m/N], unweighted; NaN where the input was
         not finite (allowed only at zero weight).
@@ -329,9 +332,16 @@ def decompose(
     one SVD serves all lines; with weights per line the lines are solved in
     batches of stacked SVDs.
 
-    Standard errors come from the scatter of the residuals at each line,
-    ``s_f^2 = sum_i w_if |r_if|^2 / (n_f - rank_f)`` with ``n_f`` the rows of
-    nonzero weight, and ``std = sqrt(diag((X^T W X)^+)) s_f``.
+    Without ``noise``, standard errors come from the scatter of the residuals
+    at each line, ``s_f^2 = sum_i w_if |r_if|^2 / (n_f - rank_f)`` with ``n_f``
+    the rows of nonzero weight, and ``std = sqrt(diag((X^T W X)^+)) s_f``. That
+    scatter holds whatever the model cannot fit; stacked postures whose true
+    parameter vibrations differ put that difference in it, and the standard
+    errors then overstate the error about the matrix-weighted truth
+    (docs/decomposition.md). With ``noise`` (the measured spectra's own noise
+    covariance) they are the sandwich ``sqrt(diag(P Sigma P^T))``, with the
+    Welch-Satterthwaite degrees of freedom of an estimated ``Sigma`` in
+    :attr:`Decomposition.std_dof`.
     """
     X = real_matrix(jacobian, "jacobian")
     n, m = X.shape
