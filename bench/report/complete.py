@@ -142,7 +142,7 @@ def _verdicts(doc: Any, rows: list[tuple[str, str]], field: str) -> list[Any]:
     for g, names in groups.items():
         if names:
             parts.append(f"{'; ' if parts else ''}{words[g]} for {', '.join(names)}")
-    return parts or ["not testable (no coherent line)"]
+    return parts or ["not testable (no range: standard errors of too few degrees of freedom)"]
 
 
 def lookup_entry(record: Any, key: str) -> Any:
@@ -194,23 +194,20 @@ def complete_text(doc: Any, s: Any) -> None:
 
     def cell(key: str, field: str, fmt: str) -> Any:
         v = lookup_entry(s, key)[field]
-        return Missing("no coherent line") if v is None else doc.num(f"{key}/{field}", fmt)
+        return Missing("no line") if v is None else doc.num(f"{key}/{field}", fmt)
 
     table = []
     for q, (name, key) in enumerate(rows):
         label = name if q < len(c["identifiable"]) else doc.num(f"{key}/label", "s")
         rng = lookup_entry(s, key)["z_rms_honest_range"]
+        few = Missing("a line's standard error has two degrees of freedom or fewer")
         table.append(
             [
                 label,
                 cell(key, "z_rms_vs_expectation", ".2f"),
                 cell(key, "z_rms_vs_truth", ".2f"),
-                Missing("no coherent line")
-                if rng is None
-                else doc.num(f"{key}/z_rms_honest_range/0", ".2f"),
-                Missing("no coherent line")
-                if rng is None
-                else doc.num(f"{key}/z_rms_honest_range/1", ".2f"),
+                few if rng is None else doc.num(f"{key}/z_rms_honest_range/0", ".2f"),
+                few if rng is None else doc.num(f"{key}/z_rms_honest_range/1", ".2f"),
                 cell(key, "bias_relative_median", ".3g"),
                 doc.num(f"{key}/z_lines", "d"),
             ]
