@@ -14,7 +14,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from bench.report.complete import complete_text
 from bench.report.document import Cell, Document, Missing, Number, Part
+from bench.report.figure_3_13 import figure_3_13_text
 
 __all__ = ["HOLDOUT_RATIO_LIMIT", "STATIC_FIGURES", "run_document", "z_verdict"]
 
@@ -370,9 +372,14 @@ def _decomposition(doc: Document, s: Mapping[str, Any], figures: Mapping[str, Pa
         "rms |z|: the rms over the coherent lines of |estimate - truth| / standard error; "
         "its range is where an honest estimator's rms |z| stays but with probability ",
         doc.num("decomposition/z_alpha", ".3g"),
-        " on either side (|z| squared is F-distributed with the ",
+        " on either side. The standard errors come from the FRFs' own noise (the scatter "
+        "over the realizations of each test, its correlation between the accelerometer's "
+        "axes included), not from the residual, which also holds the posture-to-posture "
+        "variation of the truth; |z| squared is then F-distributed with the "
+        "Welch-Satterthwaite degrees of freedom of each line's standard error "
+        "(docs/decomposition.md; ",
         doc.num("decomposition/rows_per_line", "d"),
-        f" stacked rows of each line, less its parameters {sel}).",
+        f" stacked rows per line, parameters {sel}).",
     )
     key = f"decomposition/selected_only/{_AGREE}"
     sx = dd["selected_only"]
@@ -395,19 +402,8 @@ def _decomposition(doc: Document, s: Mapping[str, Any], figures: Mapping[str, Pa
     )
     _agreement_table(doc, key, dd["bias_where_compliance_is_elsewhere_too"])
     doc.figure(figures["fig311"], f"{sel} spectra against the matrix-weighted truth (Figure 3.11)")
-    rc = dd["redundant_case"]
-    full = rc["rank"] == len(rc["parameters"])
-    doc.text(
-        f"With theta01 added ({', '.join(rc['parameters'])}): rank ",
-        doc.num("decomposition/redundant_case/rank", "d"),
-        (" (full)" if full else " (rank-deficient: a combination is not identifiable)"),
-        ", condition number ",
-        doc.num("decomposition/redundant_case/condition_number", ".3g"),
-        "; |a2| changes by a median factor ",
-        doc.num("decomposition/redundant_case/a2_magnitude_ratio_median", ".3g"),
-        " (the thesis saw about a thousandfold growth).",
-    )
-    doc.figure(figures["fig313"], "Spectra with theta01 added (Figure 3.13)")
+    figure_3_13_text(doc, s, figures)  # both posture sets (bench/report/figure_3_13.py)
+    complete_text(doc, s)  # every compliance selected (bench/report/complete.py)
 
 
 def run_document(
@@ -422,7 +418,8 @@ def run_document(
     s : dict
         The ``calbench-run/1`` summary record (what ``summary.json`` holds).
     figures : dict of str to Path
-        ``fig311``, ``fig313``, ``fig_x``: the spectra figures.
+        ``fig311``, ``fig_x``: the spectra figures; ``fig313_<set>``: Figure 3.13 per
+        posture set (:mod:`bench.report.figure_3_13`).
     frf_png : Path
         The FRF figure of the first vibration posture.
     posture : int

@@ -50,16 +50,21 @@ from calib.static.identifiability import (
     format_combination,
 )
 from calib.static.linalg import column_norms
-from calib.static.residuals import Problem
 
+from .jacobian import measured_site_jacobian
+from .noise import noise_blocks, propagate, residual_expectation, solve_operator
+from .noise import noise_dof as _block_dof
 from .solver import (
     ScaledPinv,
+    clean_spectra,
     line_batches,
     line_weights,
+    parameter_names,
     per_line_svd,
     rank_rtol,
     real_matrix,
     spectra_matrix,
+    unit_factor_array,
 )
 
 __all__ = [
@@ -97,6 +102,8 @@ class CombinationSpectrum:
         Its standard error (same unit), exact because the combination is
         identifiable; NaN at lines where it is not (weights vanish there) or
         where there is no residual scatter to estimate it from.
+    std_dof : array, shape (n_freq,)
+        Degrees of freedom of ``std``, as :attr:`Decomposition.std_dof`.
     """
 
     names: tuple[str, ...]
@@ -105,6 +112,7 @@ class CombinationSpectrum:
     label: str
     spectrum: np.ndarray
     std: np.ndarray
+    std_dof: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,10 +129,13 @@ class Decomposition:
         coordinates: only their :attr:`combinations` mean anything.
     std : array, shape (n_params, n_freq)
         Standard error of each complex estimate, ``sqrt(E|beta_hat - beta|^2)``
-        [same unit]: ``sqrt(diag((X^T W X)^+)) s_f`` with the per-line residual
-        scale :attr:`scale`. For circular complex noise the real and the
-        imaginary part each have ``std / sqrt(2)``. NaN for parameters that are
-        not identifiable (at that line) and where ``dof == 0``.
+        [same unit]: with ``noise`` given, ``sqrt(diag(P Sigma P^T))`` for the
+        estimate ``beta = P Y`` (:mod:`calib.vibration.noise`); without it
+        ``sqrt(diag((X^T W X)^+)) s_f`` with the per-line residual scale
+        :attr:`scale` (:attr:`std_residual`). For circular complex noise the
+        real and the imaginary part each have ``std / sqrt(2)``. NaN for
+        parameters that are not identifiable (at that line) and, without
+        ``noise``, where ``dof == 0``.
     residual : complex array, shape (n_rows, n_freq)
         ``spectra_in - X @ spectra`` [m/N], unweighted; NaN where the input was
         not finite (allowed only at zero weight).
@@ -148,6 +159,18 @@ class Decomposition:
         One per identifiable combination of each redundant group.
     unit_factors : array, shape (n_params,)
         SI value per file-unit value used for the combinations (ones by default).
+    std_residual : array, shape (n_params, n_freq)
+        The standard error from the residual scatter (what :attr:`std` is
+        without ``noise``); with ``noise`` it also counts what the model cannot
+        fit (e.g. the posture-to-posture variation of the truth).
+    std_dof : array, shape (n_params, n_freq)
+        Degrees of freedom of :attr:`std` (Welch-Satterthwaite with an
+        estimated ``noise``, inf with a known one, ``dof`` without ``noise``):
+        ``|z|^2`` is F(2, 2 std_dof) for a correct estimator.
+    noise_ratio : array, shape (n_freq,)
+        Weighted residual sum of squares over its expectation under ``noise``
+        alone: ~1 when the residual is noise, > 1 by what the model cannot fit;
+        NaN without ``noise``.
     """
 
     names: tuple[str, ...]
@@ -162,6 +185,9 @@ class Decomposition:
     identifiability: IdentifiabilityReport
     combinations: tuple[CombinationSpectrum, ...]
     unit_factors: np.ndarray
+    std_residual: np.ndarray
+    std_dof: np.ndarray
+    noise_ratio: np.ndarray
 
     @property
     def n_params(self) -> int:
@@ -237,45 +263,6 @@ class Decomposition:
         return (self.spectra - t) / self.std
 
 
-# ---------------------------------------------------------------- validation
-
-
-def _clean_spectra(Y: np.ndarray, W: np.ndarray, name: str) -> np.ndarray:
-    """Zero the non-finite entries of ``Y``; they are allowed only at zero weight."""
-    bad = ~np.isfinite(Y)
-    if not bad.any():
-        return Y
-    if np.any(bad & (W > 0)):
-        i, f = np.argwhere(bad & (W > 0))[0]
-        raise CalibInputError(
-            f"{name}: NaN or inf at row {i}, line {f} with nonzero weight (receptance from "
-            "inertance is NaN at 0 Hz: drop that line or give it zero weight)"
-        )
-    return np.where(bad, 0.0, Y)
-
-
-def _names(names, m: int) -> tuple[str, ...]:
-    if names is None:
-        return tuple(f"p{j + 1}" for j in range(m))
-    out = tuple(str(n) for n in names)
-    if len(out) != m:
-        raise CalibInputError(f"names: expected one per Jacobian column ({m}), got {len(out)}")
-    if len(set(out)) != m:
-        raise CalibInputError("names: expected distinct parameter names")
-    return out
-
-
-def _unit_factors(unit_factors, m: int) -> np.ndarray:
-    if unit_factors is None:
-        return np.ones(m)
-    f = np.asarray(unit_factors, dtype=float)
-    if f.shape != (m,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise CalibInputError(
-            f"unit_factors: expected {m} finite values > 0 (SI value per file-unit value)"
-        )
-    return f
-
-
 # ---------------------------------------------------------------- decomposition
 
 
@@ -287,6 +274,8 @@ def decompose(
     rtol: float = 1e-8,
     names: Sequence[str] | None = None,
     unit_factors: np.ndarray | None = None,
+    noise: np.ndarray | None = None,
+    noise_dof: float | np.ndarray | None = None,
 ) -> Decomposition:
     """Parameter spectra by linear least squares at every spectral line (eq. 3.3).
 
@@ -317,6 +306,16 @@ def decompose(
         redundant groups' combinations, which
         :class:`~calib.static.identifiability.RedundantGroup` writes on file-unit
         values, depend on it; all spectra are SI.
+    noise : array, optional
+        Noise covariance of the spectra rows [(m/N)^2]: variances, shape
+        (n_rows, n_freq), or Hermitian blocks of consecutive rows, shape
+        (n_blocks, k, k, n_freq) (:func:`calib.vibration.noise.noise_blocks`;
+        one 3x3 block per posture for the world x, y, z of an accelerometer).
+        With it the standard errors are ``sqrt(diag(P Sigma P^T))`` for the
+        estimate ``beta = P Y`` (docs/decomposition.md), not the residual scatter.
+    noise_dof : float or array of shape (n_blocks,), optional
+        Complex degrees of freedom of each block of an estimated ``noise``
+        (``M (P - 1)`` of a robust-method FRF); None: known exactly.
 
     Returns
     -------
@@ -333,9 +332,16 @@ def decompose(
     one SVD serves all lines; with weights per line the lines are solved in
     batches of stacked SVDs.
 
-    Standard errors come from the scatter of the residuals at each line,
-    ``s_f^2 = sum_i w_if |r_if|^2 / (n_f - rank_f)`` with ``n_f`` the rows of
-    nonzero weight, and ``std = sqrt(diag((X^T W X)^+)) s_f``.
+    Without ``noise``, standard errors come from the scatter of the residuals
+    at each line, ``s_f^2 = sum_i w_if |r_if|^2 / (n_f - rank_f)`` with ``n_f``
+    the rows of nonzero weight, and ``std = sqrt(diag((X^T W X)^+)) s_f``. That
+    scatter holds whatever the model cannot fit; stacked postures whose true
+    parameter vibrations differ put that difference in it, and the standard
+    errors then overstate the error about the matrix-weighted truth
+    (docs/decomposition.md). With ``noise`` (the measured spectra's own noise
+    covariance) they are the sandwich ``sqrt(diag(P Sigma P^T))``, with the
+    Welch-Satterthwaite degrees of freedom of an estimated ``Sigma`` in
+    :attr:`Decomposition.std_dof`.
     """
     X = real_matrix(jacobian, "jacobian")
     n, m = X.shape
@@ -343,10 +349,10 @@ def decompose(
     F = Y.shape[1]
     W = line_weights(weights, n, F)
     rtol = rank_rtol(rtol)
-    names_t = _names(names, m)
-    f = _unit_factors(unit_factors, m)
+    names_t = parameter_names(names, m)
+    f = unit_factor_array(unit_factors, m)
     W_full = np.ones((n, 1)) if W is None else (W[:, None] if W.ndim == 1 else W)
-    Y = _clean_spectra(Y, np.broadcast_to(W_full, Y.shape), "spectra")
+    Y = clean_spectra(Y, np.broadcast_to(W_full, Y.shape), "spectra")
 
     # identifiability before the solve
     w_rep = np.ones(n) if W is None else (W if W.ndim == 1 else W.mean(axis=1))
@@ -354,6 +360,21 @@ def decompose(
     report = analyze(Xr, names_t, unit_factors=f, rtol=rtol)
     D = column_norms(Xr)
     A, groups = _combination_rows(report, f)
+    Sig = None if noise is None else noise_blocks(noise, n, F)
+    if Sig is not None:
+        nu = _block_dof(noise_dof, Sig.shape[0])
+        nvar, ndof = np.empty((m, F)), np.empty((m, F))
+        cnvar, cndof, expect = np.empty((len(A), F)), np.empty((len(A), F)), np.empty(F)
+        Wn = np.broadcast_to(W_full, (n, F))
+
+        def _noise_lines(sl: slice, P: np.ndarray) -> None:
+            """Sandwich variances of the lines ``sl`` from their solve operators."""
+            nvar[:, sl], ndof[:, sl] = propagate(P, Sig[..., sl], nu)
+            if len(A):
+                cnvar[:, sl], cndof[:, sl] = propagate(
+                    np.einsum("qm,fmn->fqn", A, P), Sig[..., sl], nu
+                )
+            expect[sl] = residual_expectation(X, P, Sig[..., sl], Wn[:, sl])
 
     if W is None or W.ndim == 1:  # one SVD for all lines
         sw = np.sqrt(w_rep)
@@ -367,6 +388,9 @@ def decompose(
         n_eff = np.full(F, int(np.count_nonzero(w_rep > 0)))
         cvar = np.broadcast_to(pinv.quad(A)[:, None], (len(A), F))
         cest = np.broadcast_to(pinv.estimable(A)[:, None], (len(A), F))
+        if Sig is not None:
+            P0 = solve_operator(U[None, :, :k], pinv.inv_s[None], pinv.Vt[None], sw[:, None], D)
+            _noise_lines(slice(0, F), np.broadcast_to(P0, (F, m, n)))
     else:
         sw_all = np.sqrt(W)
         beta = np.empty((m, F), complex)
@@ -387,6 +411,8 @@ def decompose(
             if len(A):
                 cvar[:, sl] = pinv.quad(A)
                 cest[:, sl] = pinv.estimable(A)
+            if Sig is not None:
+                _noise_lines(sl, solve_operator(U, inv_s, Vt, sw_all[:, sl], D))
         n_eff = np.count_nonzero(W > 0, axis=0)
 
     residual = np.asarray(spectra, dtype=complex) - X @ beta
@@ -397,13 +423,26 @@ def decompose(
     with np.errstate(divide="ignore", invalid="ignore"):
         s2 = np.where(dof > 0, ssq / np.maximum(dof, 1), np.nan)
         explained = np.where(ysq > 0, 1.0 - ssq / ysq, np.nan)
-    std = np.where(ident, np.sqrt(cdiag * s2[None, :]), np.nan)
+    std_res = np.where(ident, np.sqrt(cdiag * s2[None, :]), np.nan)
+    if Sig is None:
+        std, std_dof, ratio = (
+            std_res,
+            np.broadcast_to(dof.astype(float), (m, F)),
+            np.full(F, np.nan),
+        )
+    else:
+        std = np.where(ident, np.sqrt(nvar), np.nan)
+        std_dof = ndof
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(expect > 0, ssq / expect, np.nan)
 
     combos = []
     for q, (members, coeffs, coeffs_si, label) in enumerate(groups):
         spec = A[q] @ beta
-        cstd = np.where(cest[q], np.sqrt(cvar[q] * s2), np.nan)
-        combos.append(CombinationSpectrum(members, coeffs, coeffs_si, label, spec, cstd))
+        cv = cvar[q] * s2 if Sig is None else cnvar[q]
+        cdof = dof.astype(float) if Sig is None else cndof[q]
+        cstd = np.where(cest[q], np.sqrt(cv), np.nan)
+        combos.append(CombinationSpectrum(members, coeffs, coeffs_si, label, spec, cstd, cdof))
 
     return Decomposition(
         names=names_t,
@@ -418,6 +457,9 @@ def decompose(
         identifiability=report,
         combinations=tuple(combos),
         unit_factors=f,
+        std_residual=std_res,
+        std_dof=np.array(std_dof),
+        noise_ratio=ratio,
     )
 
 
@@ -437,58 +479,3 @@ def _combination_rows(report: IdentifiabilityReport, f: np.ndarray):
             info.append((g.names, c.copy(), c_si, format_combination(c, g.names)))
     A = np.array(rows) if rows else np.zeros((0, len(report.names)))
     return A, info
-
-
-# ---------------------------------------------------------------- model interface
-
-
-def measured_site_jacobian(result_or_problem, x: np.ndarray | None = None) -> np.ndarray:
-    """Unweighted Jacobian of a calibration problem's measured site positions, SI.
-
-    The position rows of :meth:`Problem.jacobian` (eq. 2.11), which is SI:
-    the rows of :func:`calib.kinematics.jacobian.site_jacobian` for the points
-    of the problem with a measured position, stacked.
-
-    Parameters
-    ----------
-    result_or_problem : Problem or CalibrationResult
-        The calibration problem (its measured positions, point by point), or a
-        result, whose problem is used.
-    x : array, shape (n_estimated,), optional
-        Values [SI] of the estimated parameters at which to linearize; default
-        the problem's initial values, or the result's estimates (the thesis
-        uses the Jacobian of the final static iteration).
-
-    Returns
-    -------
-    array, shape (3 n_position_points, n_estimated)
-        ``d position / d parameter`` [m/m, m/rad, m per reading unit for ``k``],
-        rows ``x, y, z`` (world frame) of each point with a measured position,
-        in the order of ``problem.data``; attitude rows are left out.
-    """
-    if isinstance(result_or_problem, Problem):
-        problem = result_or_problem
-        default = problem.initial()
-    else:
-        found = getattr(result_or_problem, "problem", None)
-        model = getattr(result_or_problem, "model", None)
-        if not isinstance(found, Problem) or model is None:
-            raise CalibInputError(
-                "measured_site_jacobian: expected a calib Problem or CalibrationResult, got "
-                f"{type(result_or_problem).__name__}"
-            )
-        problem = found
-        default = model.vector()[list(problem.estimate)]
-    xv = default if x is None else np.asarray(x, dtype=float)
-    if xv.shape != (len(problem.estimate),):
-        raise CalibInputError(
-            f"x: expected {len(problem.estimate)} estimated parameter values [SI], "
-            f"got shape {xv.shape}"
-        )
-    pos = problem.rows.is_position
-    if not pos.any():
-        raise CalibInputError(
-            "measured_site_jacobian: the problem has no position rows (use_position=False or "
-            "no measured positions)"
-        )
-    return problem.jacobian(xv)[pos]

@@ -1,0 +1,226 @@
+"""The complete decomposition: every parameter the compliant A4 vibrates, against its truth.
+
+With every compliance of the model selected (:data:`bench.pipeline.COMPLETE`:
+one parameter per compliant joint and the chain joints' give, ``theta0<i>``)
+the end effector's vibration is, to first order, exactly the sum of the
+parameters' (docs/decomposition.md). The end-effector point's three world
+coordinates cannot separate all of them: the decomposition's identifiability
+report names the redundant groups, and their identifiable combinations are
+compared with the same combinations of the truth.
+
+Two comparisons per identifiable parameter or combination, over all lines
+(choosing lines by their measured coherence would choose small errors too),
+each with the rms |z| range of a correct
+estimator (:func:`calib.vibration.noise.z_rms_range`):
+
+- against the **expectation** of the estimator, the same decomposition of the
+  exact (noise-free) FRFs of the linearized rig: it tests the standard errors;
+- against the **matrix-weighted truth**: it also counts the bias of the
+  estimator, which uses the static model's Jacobian at the nominal posture
+  while the rig vibrates about its sagged equilibrium (and the accelerometer
+  feels the tilt of gravity), errors of 0.2-2 % per column amplified by the
+  posture-to-posture variation of the truth; ``bias_relative_median`` gives it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from bench.vibration.session import PostureRecord, SessionDecomposition, decompose_session
+from calib.frf.forms import convert_frf
+from calib.vibration.noise import z_rms_range
+
+__all__ = ["complete_json", "complete_text", "exact_records", "lookup_entry"]
+
+
+def exact_records(records: Sequence[PostureRecord]) -> list[PostureRecord]:
+    """The records with the exact inertance of the linearized rig as the measured one.
+
+    Parameters
+    ----------
+    records : sequence of PostureRecord
+        With ``rotation``.
+
+    Returns
+    -------
+    list of PostureRecord
+        ``receptance`` from ``exact`` (world frame), the rest unchanged.
+    """
+    out = []
+    for r in records:
+        rec = convert_frf(r.exact[r.rows()], r.freq_hz, from_form="inertance", to_form="receptance")
+        out.append(replace(r, receptance=r.rotation @ rec))
+    return out
+
+
+def _entry(est, expect, truth, std, dof, ok) -> dict[str, Any]:
+    z_e = np.abs(est - expect) / std
+    z_t = np.abs(est - truth) / std
+    good = ok & np.isfinite(z_e) & np.isfinite(z_t)
+    lo, hi = z_rms_range(dof[good])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bias = np.abs(expect - truth) / np.abs(truth)
+    return {
+        "z_rms_vs_expectation": float(np.sqrt(np.mean(z_e[good] ** 2))) if good.any() else None,
+        "z_rms_vs_truth": float(np.sqrt(np.mean(z_t[good] ** 2))) if good.any() else None,
+        "z_rms_honest_range": [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None,
+        "z_lines": int(good.sum()),
+        "bias_relative_median": float(np.nanmedian(bias[good])) if good.any() else None,
+    }
+
+
+def complete_json(
+    session: SessionDecomposition, records: Sequence[PostureRecord]
+) -> dict[str, Any]:
+    """The ``decomposition/complete`` entry of ``summary.json``.
+
+    Parameters
+    ----------
+    session : SessionDecomposition
+        The complete selection decomposed, with its matrix-weighted truth.
+    records : sequence of PostureRecord
+        The postures it was decomposed from (for the exact-data expectation).
+
+    Returns
+    -------
+    dict
+        ``parameters``, ``rank``, ``condition_number``, ``noise_ratio_median``
+        (residual over noise: the posture-to-posture variation of the truth),
+        ``identifiable`` (per parameter, :func:`_entry` figures), ``groups``
+        (names of each redundant group) and ``combinations`` (a list, each with
+        its ``label``, SI coefficients).
+    """
+    dec, truth = session.decomposition, session.truth
+    expect = decompose_session(exact_records(records), session.names).decomposition
+    # every line, not only the coherent ones: the coherence is computed from the same
+    # noisy data, and lines picked for a high coherence have picked small errors too
+    ok = np.ones(session.freq_hz.shape, bool)
+    ident = {
+        n: _entry(
+            dec.spectra[i], expect.spectra[i], truth.spectra[i], dec.std[i], dec.std_dof[i], ok
+        )
+        for i, n in enumerate(dec.names)
+        if dec.identifiable[i]
+    }
+    combos = []
+    for c, ce in zip(dec.combinations, expect.combinations, strict=True):
+        row = np.zeros(dec.n_params)
+        row[[dec.index(n) for n in c.names]] = c.coefficients_si
+        entry = _entry(c.spectrum, ce.spectrum, row @ truth.spectra, c.std, c.std_dof, ok)
+        combos.append({"label": c.label, **entry})
+    rep = dec.identifiability
+    return {
+        "parameters": list(dec.names),
+        "rank": int(rep.rank),
+        "condition_number": float(rep.condition_number),
+        "noise_ratio_median": float(np.nanmedian(dec.noise_ratio)),
+        "identifiable": ident,
+        "groups": [list(g) for g in rep.redundant_groups],
+        "combinations": combos,
+    }
+
+
+def _verdicts(doc: Any, rows: list[tuple[str, str]], field: str) -> list[Any]:
+    """The names whose rms |z| in ``field`` is within, above, below its range, in words."""
+    from bench.report.run_text import z_verdict
+
+    groups: dict[str, list[str]] = {"within": [], "above": [], "below": []}
+    for name, key in rows:
+        v = lookup_entry(doc.record, key)
+        if v[field] is not None and v["z_rms_honest_range"] is not None:
+            groups[z_verdict(v[field], v["z_rms_honest_range"])].append(name)
+    words = {
+        "within": "consistent with their standard errors",
+        "above": "larger than their standard errors",
+        "below": "smaller than their standard errors",
+    }
+    parts: list[Any] = []
+    for g, names in groups.items():
+        if names:
+            parts.append(f"{'; ' if parts else ''}{words[g]} for {', '.join(names)}")
+    return parts or ["not testable (no range: standard errors of too few degrees of freedom)"]
+
+
+def lookup_entry(record: Any, key: str) -> Any:
+    """The value at a ``/``-separated path of the summary record."""
+    v = record
+    for part in key.split("/"):
+        v = v[int(part)] if isinstance(v, list) else v[part]
+    return v
+
+
+def complete_text(doc: Any, s: Any) -> None:
+    """The report's paragraph and table on the complete decomposition, from the numbers.
+
+    Parameters
+    ----------
+    doc : bench.report.document.Document
+    s : dict
+        The ``calbench-run/1`` record (``decomposition/complete``).
+    """
+    from bench.report.document import Missing
+
+    c = s["decomposition"].get("complete")
+    if c is None:
+        return
+    base = "decomposition/complete"
+    rows = [(n, f"{base}/identifiable/{n}") for n in c["identifiable"]]
+    rows += [(x["label"], f"{base}/combinations/{q}") for q, x in enumerate(c["combinations"])]
+    groups = "; ".join(", ".join(g) for g in c["groups"]) or "none"
+    doc.text(
+        "The complete decomposition: every parameter the compliant model vibrates (",
+        ", ".join(c["parameters"]),
+        "): rank ",
+        doc.num(f"{base}/rank", "d"),
+        ", condition number ",
+        doc.num(f"{base}/condition_number", ".3g"),
+        f" of the identifiable part. Not identifiable from the end effector's position: {groups}"
+        " (only the combinations in the table are). Standard errors from the FRFs' measured "
+        "noise (docs/decomposition.md); the residual is ",
+        doc.num(f"{base}/noise_ratio_median", ".3g"),
+        " times what that noise explains (median over the lines): the truth varies from "
+        "posture to posture. Against the estimator's expectation (the same decomposition of "
+        "the exact FRFs) the errors are ",
+        *_verdicts(doc, rows, "z_rms_vs_expectation"),
+        "; against the matrix-weighted truth they are ",
+        *_verdicts(doc, rows, "z_rms_vs_truth"),
+        " (the static model's Jacobian at the nominal posture is not the rig's at its "
+        "sagged equilibrium: the median relative bias is in the table).",
+    )
+
+    def cell(key: str, field: str, fmt: str) -> Any:
+        v = lookup_entry(s, key)[field]
+        return Missing("no line") if v is None else doc.num(f"{key}/{field}", fmt)
+
+    table = []
+    for q, (name, key) in enumerate(rows):
+        label = name if q < len(c["identifiable"]) else doc.num(f"{key}/label", "s")
+        rng = lookup_entry(s, key)["z_rms_honest_range"]
+        few = Missing("a line's standard error has two degrees of freedom or fewer")
+        table.append(
+            [
+                label,
+                cell(key, "z_rms_vs_expectation", ".2f"),
+                cell(key, "z_rms_vs_truth", ".2f"),
+                few if rng is None else doc.num(f"{key}/z_rms_honest_range/0", ".2f"),
+                few if rng is None else doc.num(f"{key}/z_rms_honest_range/1", ".2f"),
+                cell(key, "bias_relative_median", ".3g"),
+                doc.num(f"{key}/z_lines", "d"),
+            ]
+        )
+    doc.table(
+        [
+            "parameter or combination",
+            "rms |z| vs expectation",
+            "rms |z| vs truth",
+            "honest range from",
+            "to",
+            "median relative bias",
+            "lines",
+        ],
+        table,
+    )
