@@ -511,7 +511,10 @@ def test_run_writes_the_static_campaign_folder(tmp_path):
     s = load(out / "summary.json")
     assert s["config"]["seed"] == 5
     assert s["runs"]["I"]["holdout_rms_before_in"] > 0.1
-    assert s["runs"]["I"]["holdout_rms_after_in"] < s["runs"]["I"]["holdout_rms_before_in"] / 50
+    # the rigid fit keeps the one A4's gravity sag (docs/a4-model.md); the compliance fit not
+    before = s["runs"]["I"]["holdout_rms_before_in"]
+    assert s["runs"]["I"]["holdout_rms_after_in"] < before / 10
+    assert s["runs"]["I"]["compliance"]["holdout_rms_after_in"] < before / 50
     assert (out / "residuals.png").read_bytes()[:8] == PNG_SIGNATURE
 
 

@@ -20,7 +20,7 @@ import pytest
 from scipy import stats
 
 from bench.robot.a4 import a4_nominal
-from bench.robot.compliance import CompliantJoint
+from bench.robot.compliance import A4_COMPLIANCE, CompliantJoint
 from bench.robot.mjcf import site_positions_mujoco
 from bench.static.campaign import StaticCampaignConfig, make_lab, run_static_campaign
 from bench.static.experiments import DEFAULT_CMA_SHIFT, DEFAULT_LOAD, collect_run, thesis_runs
@@ -284,8 +284,11 @@ def test_full_campaign_cma_shift_changes_only_the_base_position(full):
 def test_full_campaign_warmup_moves_theta01_by_the_expected_drift(full):
     _, _, s = full
     ch = s["changes"]["II->III"]
-    assert "theta01" in ch["significant"]
+    # the rigid fits' standard errors carry their model error (the one A4's gravity sag,
+    # chi2/dof ~ 30), so the drift is measured at z ~ 2 and no longer passes the Bonferroni
+    # threshold; it still agrees with the expected change
     p = ch["parameters"]["theta01"]
+    assert p["z"] > 1
     assert abs(p["delta"] - p["expected_delta"]) < Z_DELTA * p["std"]
     # the expected change is the full zero drift of joint 1 (5e-4 rad when warm)
     assert p["expected_delta"] == pytest.approx(np.degrees(5e-4), rel=0.02)
@@ -301,18 +304,28 @@ def test_full_campaign_load_pushes_the_base_along_x(full):
     assert abs(p["delta"] - p["expected_delta"]) < Z_DELTA * p["std"]
 
 
-def test_full_campaign_chi_square_of_runs_I_to_III_not_flagged(full):
-    # declared noise: CMA plus servo holding jitter, whitened per posture; runs I-III hold
-    # nothing the rigid model cannot absorb but gravity sag (mostly absorbed)
+def test_full_campaign_chi_square_flags_the_rigid_fits_not_the_compliance_fits(full):
+    # declared noise: CMA plus servo holding jitter, whitened per posture. The one A4 sags
+    # 0.1-0.25 in under gravity (docs/a4-model.md), which the rigid model cannot absorb (the
+    # thesis' own run I left sigma_r = 0.031 in, ~15x its repeatability); with the lab's
+    # compliance terms every run fits to its noise
     _, _, s = full
-    for run in ("I", "II", "III"):
-        assert not s["runs"][run]["flagged"], run
-        assert s["runs"][run]["p_value"] > 1e-3
+    for run in ("I", "II", "III", "IV"):
+        r = s["runs"][run]
+        assert r["flagged"] and r["p_value"] < 1e-3, run
+        c = r["compliance"]
+        assert c["p_value"] > 1e-3, run
+        assert c["holdout_rms_after_in"] < 2.5 * c["noise_floor_in"], run
 
 
-def test_full_campaign_correction_improves_accuracy_thirty_fold(full):
+def test_full_campaign_correction_reaches_the_calibrated_accuracy(full):
+    # the correction runs on run I's (rigid) model: its error on 30 new targets is that
+    # model's held-out error (the sag it cannot represent), and ten times better than nominal
     _, _, s = full
-    assert s["correction"]["improvement"] >= 30
+    c = s["correction"]
+    assert c["improvement"] == pytest.approx(c["rms_before_in"] / c["rms_after_in"])
+    assert c["improvement"] >= 10
+    assert c["rms_after_in"] == pytest.approx(s["runs"]["I"]["holdout_rms_after_in"], rel=0.25)
 
 
 def test_full_campaign_truth_records_the_physics(full):
@@ -320,7 +333,8 @@ def test_full_campaign_truth_records_the_physics(full):
     iv = _json(out / "run-IV" / "truth.json")["instruments"]
     assert iv["servo"]["approach"] == "one-way"
     assert iv["gravity"] is True
-    assert len(iv["compliance"]) == 11
+    assert len(iv["compliance"]) == len(A4_COMPLIANCE)
+    assert [c["parameter"] for c in iv["compliance"]] == [c.parameter for c in A4_COMPLIANCE]
     assert [c["parameter"] for c in iv["compliance"]][:2] == ["a1", "b1"]
     assert iv["load_N"] == [5 * LBF, 0.0, 0.0]
     iii = _json(out / "run-III" / "truth.json")["instruments"]["warmup"]

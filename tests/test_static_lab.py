@@ -388,7 +388,9 @@ def test_five_pound_load_along_x_moves_the_end_effector_mostly_along_x(load_disp
     assert np.all(d[:, 0] > 0)  # positive dot product with +x at every posture and ball
     mean_abs = np.mean(np.abs(d), axis=0)
     assert mean_abs[0] > mean_abs[1] and mean_abs[0] > mean_abs[2]
-    assert 0.002 < np.mean(np.linalg.norm(d, axis=1)) / IN < 0.012  # a few thousandths
+    # the one A4 (docs/a4-model.md): 0.034-0.070 in at the worst ball over the plan, a tip
+    # stiffness of 13-26 N/mm; the mean over every ball lies inside that band
+    assert 0.03 < np.mean(np.linalg.norm(d, axis=1)) / IN < 0.07
 
 
 def test_load_deflection_is_linear_in_the_force(load_displacements):
@@ -400,7 +402,7 @@ def test_pedestal_slides_deflect_by_force_over_stiffness(lab, truth):
     force = np.array([5 * LBF, 0.0, 0.0])
     names = ("c1_slide_x", "c1_slide_y")
     k = {c.name: c.stiffness for c in lab.compliance}
-    assert k["c1_slide_x"] == k["c1_slide_y"] == 2e5
+    assert k["c1_slide_x"] > 0 and k["c1_slide_y"] > 0
     for theta in a4_posture_plan()[::9]:
         m, q = _model_and_qpos(lab, truth, theta)
         d = mujoco.MjData(m)
@@ -421,7 +423,7 @@ def test_pedestal_slides_deflect_by_force_over_stiffness(lab, truth):
         # the base stands within ~0.2 deg of the CMA axes: F / k along x to 1e-4
         ix = int(np.flatnonzero(dofs == m.jnt_dofadr[m.joint("c1_slide_x").id])[0])
         dx = loaded.deflection[ix] - free.deflection[ix]
-        assert dx == pytest.approx(5 * LBF / 2e5, rel=1e-4)
+        assert dx == pytest.approx(5 * LBF / k["c1_slide_x"], rel=1e-4)
 
 
 # -- compliance joints ---------------------------------------------------------------------------
@@ -480,9 +482,10 @@ def test_compliant_joint_names_and_parameters():
         cj = CompliantJoint(slot, kind, axis, 1e5)
         assert cj.parameter == param
         assert cj.name == f"c{slot}_{kind}_{axis}"
+    # the one A4 (docs/a4-model.md): pedestal, upper arm, quill and wrist, 16 joints
     assert [c.parameter for c in A4_STATIC_COMPLIANCE] == [
-        "a1", "b1", "alpha1", "gamma1", "beta1", "alpha2", "gamma2", "beta2",
-        "gamma3", "beta3", "alpha4",
+        "a1", "b1", "gamma1", "beta1", "alpha1", "a2", "b2", "c2", "gamma2", "alpha2",
+        "a3", "b3", "c3", "gamma3", "beta3", "alpha4",
     ]  # fmt: skip
     for bad in (("ball", "x", 1.0), ("hinge", "w", 1.0), ("hinge", "x", 0.0)):
         with pytest.raises(ValueError):
