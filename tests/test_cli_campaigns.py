@@ -26,7 +26,10 @@ from bench.vibration.experiments import MODAL_FORMAT, ModalRecord
 from bench.vibration.shaker_test import Excitation
 from bench.vibration.wear import WearScenario
 
-QUICK = Excitation(period_s=2.0, n_periods=2, n_realizations=2)
+#: short tests; the transient is skipped to 1e-6 (not the default 1e-3): with the one A4's
+#: weakly damped 9 Hz mode the 1e-3 leftover biased a posture's |H| (error over its random
+#: bound 2.07 at seed 2, 1.45 with 1e-6)
+QUICK = Excitation(period_s=2.0, n_periods=2, n_realizations=2, skip_tol=1e-6)
 FLOAT = r"[-+]?\d+(?:\.\d+)?"
 
 
