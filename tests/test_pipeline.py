@@ -390,10 +390,15 @@ def test_run_command_resumed_prints_the_readme_lines(quick_run, capsys, monkeypa
     assert main(argv) == 0
     lines = capsys.readouterr().out.splitlines()
     s = json.loads((out / "summary.json").read_text())
-    assert re.fullmatch(
-        rf"static: held-out error vs exact {FLOAT} -> {FLOAT} in \(run I\); changes: I->II .*",
+    m = re.fullmatch(
+        rf"static: held-out error vs exact {FLOAT} -> ({FLOAT}) in \(run I\), ({FLOAT}) in with "
+        r"the compliance terms; changes: I->II .*",
         lines[0],
     )
+    assert m, lines[0]
+    run_i = json.loads((out / "static" / "summary.json").read_text())["runs"]["I"]
+    assert m[1] == f"{run_i['holdout_rms_after_in']:.5f}"
+    assert m[2] == f"{run_i['compliance']['holdout_rms_after_in']:.5f}"
     assert "I->II a1, b1, c1" in lines[0]
     assert lines[1].startswith("modes identified: ") and "(thesis: 9, 12, 15," in lines[1]
     assert lines[1].count(",") >= len(s["modal"]["matches"]) - 1

@@ -176,7 +176,13 @@ def cmd_run(args) -> int:
     run_i = r.static.run_figures()["I"]
     print(
         f"static: {HELDOUT_EXACT} {run_i.holdout_rms_before_in:.4f} -> "
-        f"{run_i.holdout_rms_after_in:.5f} in (run I); changes: "
+        f"{run_i.holdout_rms_after_in:.5f} in (run I)"
+        + (
+            ""
+            if run_i.compliance_holdout_rms_after_in is None
+            else f", {run_i.compliance_holdout_rms_after_in:.5f} in with the compliance terms"
+        )
+        + "; changes: "
         + "; ".join(
             f"{k} {', '.join(v) or 'none'}" for k, v in r.static.significant_changes().items()
         )

@@ -39,6 +39,9 @@ class RunFigures:
         ``p_value < 1e-3`` or the identification did not converge.
     converged : bool
         The identification converged (True in summaries written before it was recorded).
+    compliance_holdout_rms_after_in : float or None
+        The same held-out error with the lab's compliance terms identified too
+        (docs/compliance.md) [in]; None when the run has no compliance fit.
     """
 
     description: str
@@ -51,11 +54,15 @@ class RunFigures:
     p_value: float
     flagged: bool
     converged: bool = True
+    compliance_holdout_rms_after_in: float | None = None
 
     @classmethod
     def from_json(cls, r: Mapping[str, Any]) -> RunFigures:
         """From a run entry of ``summary.json["runs"]``."""
-        return cls(**{k: r[k] for k in cls.__dataclass_fields__ if k in r})
+        fields = {k: r[k] for k in cls.__dataclass_fields__ if k in r}
+        if r.get("compliance"):
+            fields["compliance_holdout_rms_after_in"] = r["compliance"]["holdout_rms_after_in"]
+        return cls(**fields)
 
 
 def run_figures(summary: Mapping[str, Any]) -> dict[str, RunFigures]:
