@@ -36,6 +36,7 @@ from calib.kinematics.transforms import (
     wrap_angle,
 )
 from calib.static.measurements import MeasurementSet
+from calib.static.numeric_jacobian import numeric_jacobian
 
 __all__ = ["ATTITUDE_FORMS", "Problem", "RowInfo", "thesis_attitude_weight"]
 
@@ -469,33 +470,6 @@ class Problem:
         Returns
         -------
         array, shape (n_res, n_estimated)
-            As :meth:`jacobian`.
+            As :meth:`jacobian` (:func:`calib.static.numeric_jacobian.numeric_jacobian`).
         """
-        x = np.asarray(x, dtype=float)
-        params = [self.model.parameters[i] for i in self.estimate]
-        h = np.empty(len(x))
-        for j, p in enumerate(params):
-            # the step moves a joint by about cbrt(eps) rad or m, as for theta0
-            typical = max(abs(x[j]), 1.0)
-            if p.kind == "compliance":  # a deflection of about cbrt(eps) rad or m
-                col = list(self._compliance.terms).index(p.index)  # type: ignore[attr-defined]
-                tmax = np.max(np.abs(self._compliance.tau[:, col]))  # type: ignore[attr-defined]
-                typical = max(abs(x[j]), 1.0 / tmax) if tmax > 0 else typical
-            if p.kind in ("k", "poly"):
-                power = 1 if p.kind == "k" else p.component
-                vmax = np.max(np.abs(self.data.readings[:, p.slot - 1])) ** power
-                if vmax > 0:
-                    typical = max(abs(x[j]), 1.0 / vmax)
-            h[j] = np.cbrt(np.finfo(float).eps) * typical
-        X = np.empty((self.n_residuals, len(x)))
-        for j in range(len(x)):
-            xp, xm = x.copy(), x.copy()
-            xp[j] += h[j]
-            xm[j] -= h[j]
-            # residual = measured - predicted, so d(predicted) = -(d residual)
-            diff = self.residuals(xm) - self.residuals(xp)
-            if self.attitude_form == "euler":
-                att = ~self.rows.is_position
-                diff[att] = wrap_angle(diff[att])
-            X[:, j] = diff / (2.0 * h[j])
-        return X
+        return numeric_jacobian(self, x)
