@@ -294,6 +294,42 @@ def test_full_campaign_warmup_moves_theta01_by_the_expected_drift(full):
     assert p["expected_delta"] == pytest.approx(np.degrees(5e-4), rel=0.02)
 
 
+def test_full_campaign_compliance_fits_resolve_the_warmup_and_the_cma_shift(full):
+    # the compliance fits fit to the noise, so their standard errors are the noise's and
+    # not the sag's: the same changes, on these fits, are measured far above the threshold
+    _, _, s = full
+    comp = s["changes_compliance"]
+    assert list(comp) == list(s["changes"])
+    # warm-up II->III: joint 1's zero drifts by the lab's full 5e-4 rad (cold-zeroed run II,
+    # warm run III); it is resolvable (expected change many standard errors above the
+    # threshold), found significant, and agrees with the expected change
+    ch = comp["II->III"]
+    assert ch["not_compared"] == []
+    p = ch["parameters"]["theta01"]
+    assert p["expected_delta"] == pytest.approx(np.degrees(5e-4), rel=0.02)
+    assert abs(p["expected_delta"]) / p["std"] > ch["threshold_z"] + Z_DELTA
+    assert "theta01" in ch["significant"]
+    assert abs(p["delta"] - p["expected_delta"]) < Z_DELTA * p["std"]
+    # CMA zero shift I->II: it moves the base position a1 b1 c1 and nothing else; each of
+    # the three shifts is larger than the threshold in standard errors, so exactly those
+    # three are significant, each agreeing with the shift
+    ch = comp["I->II"]
+    assert ch["not_compared"] == []
+    assert set(ch["significant"]) == {"a1", "b1", "c1"}
+    for i, name in enumerate(("a1", "b1", "c1")):
+        p = ch["parameters"][name]
+        assert abs(SHIFT_IN[i]) / p["std"] > ch["threshold_z"], name
+        assert abs(p["delta"] + SHIFT_IN[i]) < Z_DELTA * p["std"], name
+    # run IV's horizontal load makes compliance terms identifiable that gravity alone does
+    # not (torque about the vertical drive axes: the windup): those pairs compare the
+    # common parameters and name the others
+    for key in ("II->IV", "III->IV"):
+        skipped = comp[key]["not_compared"]
+        assert {"C_alpha1", "C_alpha2", "C_alpha4"} <= set(skipped), key
+        assert all(n.startswith("C_") for n in skipped), key
+        assert not set(skipped) & set(comp[key]["parameters"]), key
+
+
 def test_full_campaign_load_pushes_the_base_along_x(full):
     _, _, s = full
     ch = s["changes"]["II->IV"]

@@ -16,7 +16,8 @@
 - ``estimates-a1.png``, ``estimates-b2.png``: final estimates across runs and
   cases with two-standard-error bars (Figures 2.8-2.9);
 - ``summary.json`` and ``summary.md``: validation against truth per run,
-  changes between runs, the correction experiment;
+  changes between runs (of the rigid fits and of the compliance fits), the
+  correction experiment;
 - ``timing.json``: the run's timings (the one file that differs between two
   runs with the same seed; every other file is byte-identical);
 - ``calibrated-run-I.xml``: the calibrated robot as MJCF;
@@ -358,6 +359,19 @@ def run_static_campaign(
         )
         for a, b, what in COMPARISONS
     )
+    # the compliance fits fit to the noise (their errors are not inflated by the sag); run
+    # IV's load makes more terms identifiable, so those pairs compare the common ones
+    compliance_comparisons = tuple(
+        Comparison(
+            a,
+            b,
+            what,
+            compare_runs(runs[a].compliance.result, runs[b].compliance.result, common=True),
+            compare_runs(runs[a].compliance.expected, runs[b].compliance.expected, common=True),
+        )
+        for a, b, what in COMPARISONS
+        if runs[a].compliance is not None and runs[b].compliance is not None
+    )
     t0 = time.perf_counter()
     corr = correction_experiment(lab, runs["I"].result.model, a4_random_postures(rng, 30), rng)
     timing["mujoco_s"] += time.perf_counter() - t0
@@ -373,6 +387,7 @@ def run_static_campaign(
         corr,
         timing | {"total_s": time.perf_counter() - t_start},
         {name: residual_shape(f) for name, f in fits.items()},
+        compliance_comparisons,
     )
     atomic_write_text(out / "table-2.2.txt", result.table_2_2())
     result.write_summary(out)

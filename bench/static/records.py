@@ -160,7 +160,7 @@ class Comparison:
     what : str
         What differs between the runs.
     change : RunChange
-        Of the automatic-base-set estimates.
+        Of the automatic-base-set estimates (or of the compliance fits').
     expected : RunChange
         Of the estimates from exact data (what the physics changed).
     """
@@ -177,12 +177,16 @@ class Comparison:
         return f"{self.before}->{self.after}"
 
     def to_json(self) -> dict[str, Any]:
-        """The entry of ``summary.json["changes"]`` (deltas in file units)."""
+        """The entry of ``summary.json["changes"]`` (deltas in file units).
+
+        ``not_compared`` lists the parameters only one of the two fits estimates.
+        """
         c, ce = self.change, self.expected
         return {
             "what": self.what,
             "significant": list(c.significant),
             "threshold_z": c.threshold,
+            "not_compared": list(c.not_compared),
             "parameters": {
                 n: {
                     "delta": float(d),
@@ -261,6 +265,11 @@ class StaticCampaignResult:
         Run I's final position residuals without declared noise, per fit
         (``"case 5"``, ``"case 5 + axis tilts"``, ``"automatic base set"``):
         the figures of Figures 2.10-2.11 (docs/residuals.md).
+    compliance_comparisons : tuple of Comparison
+        The same pairs on the runs' compliance fits (:attr:`StaticRun.compliance`),
+        which fit to the noise: on the parameters both fits estimate where the
+        load makes more terms identifiable (``change.not_compared``); empty for
+        a rigid lab.
     """
 
     config: Any
@@ -273,6 +282,7 @@ class StaticCampaignResult:
     correction: CorrectionResult
     timing: Mapping[str, float] = field(default_factory=dict)
     residuals: Mapping[str, ResidualShape] = field(default_factory=dict)
+    compliance_comparisons: tuple[Comparison, ...] = ()
 
     @property
     def truth(self) -> RobotModel:
@@ -312,7 +322,8 @@ class StaticCampaignResult:
         dict
             ``config``, ``preliminary``, ``runs`` (per run: sigma_r [in], rank,
             validation figures [in], chi-square check, per-case figures),
-            ``changes``, ``correction`` [in], ``residuals`` (run I's final
+            ``changes``, ``changes_compliance`` (the same on the compliance
+            fits; empty for a rigid lab), ``correction`` [in], ``residuals`` (run I's final
             position residuals per fit, :class:`ResidualShape` [in]). The timings
             are not in it (they differ from run to run): the campaign writes them
             to ``timing.json``.
@@ -326,6 +337,7 @@ class StaticCampaignResult:
             "preliminary": self.preliminary.to_json(L),
             "runs": {name: _run_json(r, L) for name, r in self.runs.items()},
             "changes": {c.key: c.to_json() for c in self.comparisons},
+            "changes_compliance": {c.key: c.to_json() for c in self.compliance_comparisons},
             "correction": {
                 "rms_before_in": corr.rms_before / L,
                 "rms_after_in": corr.rms_after / L,

@@ -124,17 +124,16 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         )
     lines += compliance_lines(s["runs"])
     lines += ["", "## Changes between runs", ""]
-    for key, ch in s["changes"].items():
-        sig = ch["significant"]
-        detail = ", ".join(
-            f"{n} {ch['parameters'][n]['delta']:+.4g} (z {ch['parameters'][n]['z']:.1f}, "
-            f"expected {ch['parameters'][n]['expected_delta']:+.4g})"
-            for n in sig
-        )
-        lines.append(f"- {key} ({ch['what']}): {detail or 'no significant change'}")
-        bad = [n for n in key.split("->") if n in unconverged]
-        if bad:
-            lines[-1] += f" (run {', '.join(bad)} did not converge)"
+    lines += _change_lines(s["changes"], unconverged)
+    comp = s.get("changes_compliance", {})
+    if comp:
+        bad_fits = [
+            name
+            for name, r in s["runs"].items()
+            if not r.get("compliance", {}).get("converged", True)
+        ]
+        lines += ["", "## Changes between runs, compliance fits", ""]
+        lines += _change_lines(comp, bad_fits)
     lines += _residual_lines(s.get("residuals", {}))
     cr = s["correction"]
     lines += [
@@ -150,6 +149,26 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _change_lines(changes: Mapping[str, Any], unconverged: list[str]) -> list[str]:
+    """One line per comparison: its significant changes, measured and expected."""
+    lines = []
+    for key, ch in changes.items():
+        sig = ch["significant"]
+        detail = ", ".join(
+            f"{n} {ch['parameters'][n]['delta']:+.4g} (z {ch['parameters'][n]['z']:.1f}, "
+            f"expected {ch['parameters'][n]['expected_delta']:+.4g})"
+            for n in sig
+        )
+        lines.append(f"- {key} ({ch['what']}): {detail or 'no significant change'}")
+        skipped = ch.get("not_compared", [])
+        if skipped:
+            lines[-1] += f" (common parameters only; not compared: {' '.join(skipped)})"
+        bad = [n for n in key.split("->") if n in unconverged]
+        if bad:
+            lines[-1] += f" (run {', '.join(bad)} did not converge)"
+    return lines
 
 
 def _residual_lines(res: Mapping[str, Any]) -> list[str]:

@@ -122,7 +122,7 @@ def validate(
 
 @dataclass(frozen=True)
 class RunChange:
-    """Parameter changes from run A to run B (same selection).
+    """Parameter changes from run A to run B (same selection, or their common part).
 
     Attributes
     ----------
@@ -132,6 +132,8 @@ class RunChange:
     threshold : float
         ``|z|`` above which a change is significant (Bonferroni over the
         parameters at family-wise rate ``alpha``).
+    not_compared : tuple of str
+        Parameters only one of the runs estimates (``compare_runs(common=True)``).
     """
 
     names: tuple[str, ...]
@@ -139,21 +141,53 @@ class RunChange:
     std: np.ndarray
     z: np.ndarray
     threshold: float
+    not_compared: tuple[str, ...] = ()
 
     @property
     def significant(self) -> tuple[str, ...]:
         return tuple(n for n, z in zip(self.names, self.z, strict=True) if abs(z) > self.threshold)
 
 
-def compare_runs(a: CalibrationResult, b: CalibrationResult, alpha: float = 0.01) -> RunChange:
-    """Which identifiable parameters changed between two independent runs."""
-    if a.estimated != b.estimated:
+def compare_runs(
+    a: CalibrationResult, b: CalibrationResult, alpha: float = 0.01, *, common: bool = False
+) -> RunChange:
+    """Which identifiable parameters changed between two independent runs.
+
+    Parameters
+    ----------
+    a, b : CalibrationResult
+        Fits of the same model (same parameter list) to the two runs.
+    alpha : float
+        Family-wise false-alarm rate over the compared parameters.
+    common : bool
+        Compare the parameters both fits estimate when their selections differ
+        (e.g. a load makes more compliance terms identifiable): each estimate's
+        standard error is its marginal one in its own fit; the others are
+        listed in ``not_compared``. Without it, different selections are an error.
+
+    Returns
+    -------
+    RunChange
+    """
+    names_a = [p.name for p in a.model.parameters]
+    same_model = names_a == [p.name for p in b.model.parameters]
+    if a.estimated != b.estimated and not (common and same_model):
         raise ValueError("compare_runs: the runs estimate different parameters")
-    ok = a.identifiability.identifiable & b.identifiability.identifiable
-    idx = np.array(a.estimated)[ok]
+    col_b = {idx: col for col, idx in enumerate(b.estimated)}
+    pairs = [
+        (idx, col, col_b[idx])
+        for col, idx in enumerate(a.estimated)
+        if idx in col_b
+        and a.identifiability.identifiable[col]
+        and b.identifiability.identifiable[col_b[idx]]
+    ]
+    idx = np.array([i for i, _, _ in pairs], dtype=int)
+    ca = np.array([c for _, c, _ in pairs], dtype=int)
+    cb = np.array([c for _, _, c in pairs], dtype=int)
     f = a.model.unit_factors()[idx]
     delta = (b.model.vector()[idx] - a.model.vector()[idx]) / f
-    std = np.sqrt(a.std[ok] ** 2 + b.std[ok] ** 2) / f
-    names = tuple(a.model.parameters[i].name for i in idx)
+    std = np.sqrt(a.std[ca] ** 2 + b.std[cb] ** 2) / f
+    names = tuple(names_a[i] for i in idx)
     thr = float(stats.norm.isf(alpha / (2 * max(len(idx), 1))))
-    return RunChange(names, delta, std, delta / std, thr)
+    only = tuple(names_a[i] for i in sorted(set(a.estimated) ^ set(b.estimated)))
+    return RunChange(names, delta, std, delta / std, thr, only)
