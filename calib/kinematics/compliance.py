@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.kinematics.chain import ChainFrames, _joint_motion, chain_frames
-from calib.kinematics.jacobian import parameter_twists
+from calib.kinematics.jacobian import _cross, parameter_twists  # the kernel's cross product
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import rot_y, rot_z, shape_transform
 
@@ -51,13 +51,6 @@ __all__ = [
 #: most fixed-point steps of tau at the deflected chain when the model's C are not all zero
 #: (each divides the change by about 1 / |C dtau/dq|, 1e2 or more for a robot)
 DEFLECTED_ITERATIONS = 20
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the first axis (component-major arrays), broadcasting the rest."""
-    return np.stack(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
 
 
 def _targets(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
