@@ -54,13 +54,11 @@ from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 from bench.static.records import StaticCampaign, load_static_campaign
 from bench.vibration.campaign import write_modal_outputs
 from bench.vibration.experiments import COLLECTION_POSTURES, ModalRecord, modal_test
-from bench.vibration.session import (
-    PostureRecord,
+from bench.vibration.session import PostureRecord, frf_path, vibration_session
+from bench.vibration.session_decomposition import (
     SessionDecomposition,
     decompose_session,
-    frf_path,
     parameter_spectra,
-    vibration_session,
 )
 from bench.vibration.shaker_test import Excitation
 from calib.io import write_json

@@ -9,12 +9,8 @@ import pytest
 from bench.dynamics import exact_frf
 from bench.robot.a4 import a4_nominal, a4_posture_plan
 from bench.vibration.rig import EE_ACCELEROMETER, build_rig
-from bench.vibration.session import (
-    SessionDecomposition,
-    measure_posture,
-    parameter_spectra,
-    spectrum_unit,
-)
+from bench.vibration.session import measure_posture, spectrum_unit
+from bench.vibration.session_decomposition import SessionDecomposition, parameter_spectra
 from bench.vibration.shaker_test import Excitation, linear_model
 from calib.vibration.decompose import decompose
 

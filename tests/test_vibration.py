@@ -244,7 +244,8 @@ def test_measured_noise_standard_errors_of_a_session_are_honest():
     """
     from bench.pipeline import _BRAKES, _selected_only_compliance
     from bench.report.complete import exact_records
-    from bench.vibration.session import decompose_session, vibration_session
+    from bench.vibration.session import vibration_session
+    from bench.vibration.session_decomposition import decompose_session
     from calib.vibration.noise import z_rms_range
 
     model = a4_nominal()

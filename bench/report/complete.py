@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.vibration.session import PostureRecord, SessionDecomposition, decompose_session
+from bench.vibration.session import PostureRecord
+from bench.vibration.session_decomposition import SessionDecomposition, decompose_session
 from calib.frf.forms import convert_frf
 from calib.vibration.noise import z_rms_range
 

@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from bench.report.figures import new_figure, save_figure
-from bench.vibration.session import SessionDecomposition, decompose_session, spectrum_unit
+from bench.vibration.session import spectrum_unit
+from bench.vibration.session_decomposition import SessionDecomposition, decompose_session
 from calib.kinematics.model import RobotModel
 
 __all__ = [

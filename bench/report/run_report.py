@@ -36,7 +36,7 @@ def spectra_figure(session, path: str | Path, title: str, model: RobotModel) -> 
 
     Parameters
     ----------
-    session : bench.vibration.session.SessionDecomposition
+    session : bench.vibration.session_decomposition.SessionDecomposition
         With a truth.
     path : str or Path
         PNG file to write.
@@ -114,7 +114,7 @@ def write_tables(out: str | Path, model: RobotModel, record: Mapping[str, Any], 
     record : dict
         Its ``calbench-result/1`` record: the estimated parameters with their
         estimates and standard errors in file units (empty std: none).
-    session : bench.vibration.session.SessionDecomposition
+    session : bench.vibration.session_decomposition.SessionDecomposition
         With a truth: ``|spectrum|`` and ``|truth|`` per line [SI / N].
     """
     out = Path(out)

@@ -17,7 +17,7 @@ import numpy as np
 
 from bench.static.records import StaticCampaign
 from bench.vibration.experiments import ModalRecord
-from bench.vibration.session import SessionDecomposition, agreement
+from bench.vibration.session_decomposition import SessionDecomposition, agreement
 
 __all__ = [
     "ESTIMATE_FIGURES",

@@ -36,20 +36,12 @@ from bench.vibration.campaign import save_frf
 from bench.vibration.rig import EE_ACCELEROMETER, build_rig
 from bench.vibration.shaker_test import Excitation, ShakerRecording, linear_model, run_test
 from calib.frf.covariance import FRFNoiseCovariance, frf_noise_covariance
-from calib.history import ParameterSpectrum
 from calib.kinematics.model import Quantity, RobotModel
-from calib.vibration.decompose import Decomposition, decompose
-from calib.vibration.noise import z_rms_range
-from calib.vibration.postures import WeightedTruth, matrix_weighted_truth, stack_postures
 
 __all__ = [
     "PostureRecord",
-    "SessionDecomposition",
-    "agreement",
-    "decompose_session",
     "frf_path",
     "measure_posture",
-    "parameter_spectra",
     "spectrum_unit",
     "vibration_session",
 ]
@@ -422,146 +414,4 @@ def vibration_session(
                 with_truth=with_truth,
             )
         )
-    return out
-
-
-@dataclass(frozen=True, eq=False)
-class SessionDecomposition:
-    """The stacked decomposition of one session.
-
-    Attributes
-    ----------
-    freq_hz : array, shape (n_lines,)
-    decomposition : Decomposition
-        Parameter spectra [SI unit / N] with standard errors.
-    truth : WeightedTruth or None
-        The matrix-weighted true spectra (when the records carry the truth).
-    coherence : array, shape (n_lines,)
-        Median coherence over the stacked rows at each line.
-    """
-
-    freq_hz: np.ndarray
-    decomposition: Decomposition
-    truth: WeightedTruth | None
-    coherence: np.ndarray
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        """The decomposed parameters."""
-        return self.decomposition.names
-
-
-def decompose_session(
-    records: Sequence[PostureRecord], names: tuple[str, ...], *, measured_noise: bool = True
-) -> SessionDecomposition:
-    """Stack the postures' world receptances and decompose them into ``names``.
-
-    Parameters
-    ----------
-    records : sequence of PostureRecord
-        From :func:`vibration_session`, on a common frequency grid, each with
-        ``receptance`` and ``jacobian`` (and ``truth`` for the weighted truth).
-    names : tuple of str
-        A subset of the records' ``names``.
-    measured_noise : bool
-        Standard errors from the FRFs' own noise covariance (the scatter over
-        realizations, :meth:`PostureRecord.world_noise`), when every record
-        has one; False: from the residual scatter, which also counts the
-        posture-to-posture variation of the truth (docs/decomposition.md).
-
-    Returns
-    -------
-    SessionDecomposition
-    """
-    cols = [records[0].names.index(n) for n in names]
-    Js = [r.jacobian[:, cols] for r in records]
-    Ws = [r.weights for r in records]
-    X, Y, W = stack_postures(Js, [r.receptance for r in records], Ws)
-    noise = dof = None
-    if measured_noise and all(r.noise is not None and r.rotation is not None for r in records):
-        blocks = [r.world_noise() for r in records]
-        noise = np.stack([b[0] for b in blocks])
-        dof = np.array([b[1] for b in blocks], dtype=float)
-    dec = decompose(X, Y, weights=W, names=names, noise=noise, noise_dof=dof)
-    truth = None
-    if all(r.truth is not None for r in records):
-        truth = matrix_weighted_truth(Js, [r.truth[cols] for r in records], Ws)
-    coh = np.median(np.concatenate([r.coherence for r in records]), axis=0)
-    return SessionDecomposition(records[0].freq_hz, dec, truth, coh)
-
-
-def parameter_spectra(session: SessionDecomposition, model: RobotModel) -> list[ParameterSpectrum]:
-    """The session's spectra as history-store records, on the lines that have a std.
-
-    Parameters
-    ----------
-    session : SessionDecomposition
-    model : RobotModel
-        Gives each parameter's quantity, hence its unit (:func:`spectrum_unit`).
-
-    Returns
-    -------
-    list of ParameterSpectrum
-        One per parameter with at least one testable line: the lines where
-        the estimate and its standard error are finite and the std > 0 (a
-        line without a standard error cannot be tested, so it is not recorded).
-    """
-    dec, out = session.decomposition, []
-    for n in dec.names:
-        v, sd = dec.spectrum(n), dec.std[dec.index(n)]
-        ok = np.isfinite(v) & np.isfinite(sd) & (sd > 0)
-        if ok.any():
-            out.append(
-                ParameterSpectrum(n, session.freq_hz[ok], v[ok], sd[ok], spectrum_unit(model, n))
-            )
-    return out
-
-
-def agreement(session: SessionDecomposition, names: Sequence[str]) -> dict[str, dict]:
-    """Error of each spectrum against its truth on the coherent, well-determined lines.
-
-    Lines: median coherence over the stacked rows above 0.9 and the truth above
-    three standard errors (elsewhere an estimate is noise around a tiny truth and
-    its dB error says nothing). ``z_rms`` (the rms of ``|estimate - truth| /
-    std`` over all coherent lines, ~1 for a correct estimator) and ``z_lines``
-    (how many lines it is over).
-
-    Parameters
-    ----------
-    session : SessionDecomposition
-        With a truth.
-    names : sequence of str
-
-    Returns
-    -------
-    dict
-        Per parameter: ``median_abs_db``, ``p95_abs_db``, ``median_abs_phase_deg``
-        (None without lines), ``lines``, ``z_rms``, ``z_lines`` and
-        ``z_rms_honest_range`` (:func:`calib.vibration.noise.z_rms_range` of
-        the lines' :attr:`~calib.vibration.decompose.Decomposition.std_dof`;
-        None where it is undefined: a line with 2 degrees of freedom or fewer),
-        ``z_dof_min`` and ``z_dof_max`` (the extremes of those, inf with known noise).
-    """
-    dec, truth = session.decomposition, session.truth
-    out = {}
-    ok = session.coherence > 0.9
-    for n in names:
-        i = dec.index(n)
-        est, tru, std = dec.spectra[i], truth.spectra[i], dec.std[i]
-        sig = ok & (np.abs(tru) > 3 * std)
-        db = 20 * np.log10(np.abs(est[sig]) / np.abs(tru[sig]))
-        ph = np.degrees(np.angle(est[sig] / tru[sig]))
-        z = np.abs((est[ok] - tru[ok]) / std[ok])
-        lo, hi = z_rms_range(dec.std_dof[i][ok])
-        out[n] = {
-            "median_abs_db": float(np.median(np.abs(db))) if db.size else None,
-            "p95_abs_db": float(np.percentile(np.abs(db), 95)) if db.size else None,
-            "median_abs_phase_deg": float(np.median(np.abs(ph))) if ph.size else None,
-            "lines": int(sig.sum()),
-            "z_rms": float(np.sqrt(np.mean(z**2))) if z.size else None,
-            "z_lines": int(z.size),
-            "z_rms_honest_range": [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None,
-            "z_dof_min": float(np.min(dec.std_dof[i][ok])) if z.size else None,
-            "z_dof_max": float(np.max(dec.std_dof[i][ok])) if z.size else None,
-        }
     return out

@@ -22,7 +22,8 @@ import numpy as np
 
 from bench.dynamics import A4_VIBRATION_COMPLIANCE
 from bench.robot.a4 import a4_nominal
-from bench.vibration.session import decompose_session, parameter_spectra, vibration_session
+from bench.vibration.session import vibration_session
+from bench.vibration.session_decomposition import decompose_session, parameter_spectra
 from bench.vibration.shaker_test import Excitation
 from calib.history import ChangeFlag, open_store
 
