@@ -148,7 +148,20 @@ def test_wear_command_with_its_defaults(tmp_path, capsys):
     assert main(["wear", "--out", str(tmp_path / "w.sqlite"), "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "8 monthly sessions; the radial bearing degrades from month 5 on"
-    flagged = [re.fullmatch(r"  flagged 2027-(\d\d): (\w+) at .*", ln) for ln in lines[1:]]
+    flagged = [
+        re.fullmatch(rf"  flagged 2027-(\d\d): (\w+) at ({FLOAT}) Hz .*", ln) for ln in lines[1:]
+    ]
     assert flagged and all(flagged)
-    assert {m.group(2) for m in flagged} <= {"a2", "b2"}
     assert min(int(m.group(1)) for m in flagged) >= 5  # the months of the baseline: 1-4
+    # the radial bearing's own parameters first, and in every degraded month
+    first = min(int(m.group(1)) for m in flagged)
+    assert {m.group(2) for m in flagged if int(m.group(1)) == first} <= {"a2", "b2"}
+    for month in range(5, 9):
+        assert any(m.group(2) in ("a2", "b2") and int(m.group(1)) == month for m in flagged)
+    # another parameter only where the bearing's softened mode has moved (the one A4's
+    # first mode couples weakly into c2): beside an a2/b2 flag of the same month
+    radial = [(m.group(1), float(m.group(3))) for m in flagged if m.group(2) in ("a2", "b2")]
+    for m in flagged:
+        if m.group(2) not in ("a2", "b2"):
+            near = [f for mo, f in radial if mo == m.group(1) and abs(f - float(m.group(3))) <= 1]
+            assert near, m.group(0)

@@ -230,14 +230,16 @@ def test_a_non_editable_install_runs_from_another_folder(tmp_path):
     """Build a wheel, install it into a fresh venv, run static and calibrate outside the tree."""
     venv, dist, work = tmp_path / "venv", tmp_path / "dist", tmp_path / "work"
     work.mkdir()
-    run = partial(subprocess.run, check=True, capture_output=True, text=True, timeout=900)
+    # without PYTHONPATH: a source tree on it (with its egg-info) would make pip think
+    # calbench is installed already and skip the wheel
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    run = partial(subprocess.run, check=True, capture_output=True, text=True, timeout=900, env=env)
     run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", str(ROOT), "-w", str(dist)])
     (wheel,) = dist.glob("calbench-*.whl")
     run([sys.executable, "-m", "venv", str(venv)])
     run([str(venv / "bin" / "pip"), "install", "-q", str(wheel)])
     calbench = str(venv / "bin" / "calbench")
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    cli = partial(run, cwd=work, env=env)
+    cli = partial(run, cwd=work)
     cli([calbench, "static", "--out", "s1", "--quiet"])
     assert (work / "s1" / "run-I" / "result.json").is_file()
     umask = os.umask(0)
