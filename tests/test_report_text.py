@@ -213,7 +213,15 @@ def check_claims(text: str, s) -> None:
     assert "exact up to noise" not in text  # the claim the numbers never backed
     cases = s["static_cases"]
     sels = {sel for r in cases.values() for sel in r}
-    never = sorted(sel for sel in sels if all(not r[sel]["converged"] for r in cases.values()))
+
+    def conv(r, sel):
+        return r.get(sel, {}).get("converged", True)
+
+    never = sorted(sel for sel in sels if all(not conv(r, sel) for r in cases.values()))
+    some = [s_ for s_ in sels if s_ not in never and any(not conv(r, s_) for r in cases.values())]
+    if some:  # the sentence names them, after those that never converged
+        m = re.search(r"Of the selections, ([^:]*) did not converge in some runs:", text)
+        assert m and all(sel in m[1] for sel in some), some
     if never:
         assert re.search(
             rf"Of the selections, {re.escape(', '.join(never))}[^.]*did not converge in any run",
@@ -222,7 +230,7 @@ def check_claims(text: str, s) -> None:
         for sel in never:  # its table row (HTML cells or Markdown pipes) says so for every run
             rows = re.findall(rf"{sel}(?: \|)?((?: did not converge(?: \|)?)+)", text)
             assert max(r.count("did not converge") for r in rows) == len(cases), sel
-    else:
+    if not never and not some:
         assert "Every selection converged in every run." in text
     limit = s["report_limits"]["holdout_over_floor"]
     high = [k for k, v in s["static"].items() if v["holdout_after_over_floor"] > limit]

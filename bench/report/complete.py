@@ -129,11 +129,13 @@ def _verdicts(doc: Any, rows: list[tuple[str, str]], field: str) -> list[Any]:
     """The names whose rms |z| in ``field`` is within, above, below its range, in words."""
     from bench.report.run_text import z_verdict
 
-    groups: dict[str, list[str]] = {"within": [], "above": [], "below": []}
+    groups: dict[str, list[Any]] = {"within": [], "above": [], "below": []}
     for name, key in rows:
         v = lookup_entry(doc.record, key)
         if v[field] is not None and v["z_rms_honest_range"] is not None:
-            groups[z_verdict(v[field], v["z_rms_honest_range"])].append(name)
+            # a combination's label holds its coefficients: quoted from the summary
+            label = doc.num(f"{key}/label", "s") if "label" in v else name
+            groups[z_verdict(v[field], v["z_rms_honest_range"])].append(label)
     words = {
         "within": "consistent with their standard errors",
         "above": "larger than their standard errors",
@@ -142,7 +144,9 @@ def _verdicts(doc: Any, rows: list[tuple[str, str]], field: str) -> list[Any]:
     parts: list[Any] = []
     for g, names in groups.items():
         if names:
-            parts.append(f"{'; ' if parts else ''}{words[g]} for {', '.join(names)}")
+            parts.append(f"{'; ' if parts else ''}{words[g]} for ")
+            for i, n in enumerate(names):
+                parts += [", ", n] if i else [n]
     return parts or ["not testable (no range: standard errors of too few degrees of freedom)"]
 
 
