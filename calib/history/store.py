@@ -59,11 +59,11 @@ from .records import (
     RobotInfo,
     as_utc,
     json_text,
-    robot_diffs,
     robot_info,
     spectra_list,
     static_parts,
 )
+from .robot_diff import robot_diffs
 from .schema import APPLICATION_ID, array_from_blob, blob, migrate, utc_text
 
 __all__ = ["HistoryStore", "open_store"]
