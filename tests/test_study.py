@@ -438,6 +438,8 @@ def test_wear_metrics_from_flags(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_wear_study_runs(tmp_path):
+    # the healthy robot loses nothing: with the default damping loss (0.2 a month) the one A4's
+    # bearing damping wear alone is flagged (a2 at 3.5 Hz in month 3 at this seed), rightly
     text = """name = "wear"
 kind = "wear"
 seed = 2
@@ -446,6 +448,7 @@ replicates = 1
 months = 5
 onset = 3
 baseline = 2
+damping_loss = 0.0
 [factors]
 stiffness_loss = [0.0, 0.3]
 """
