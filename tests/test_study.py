@@ -436,6 +436,24 @@ def test_wear_metrics_from_flags(tmp_path, monkeypatch):
     assert (m.healthy_tested, m.false_alarms, m.thrust_flags) == (2, 1, 1)
 
 
+def test_dask_config_leaves_distributed_defaults_for_the_next_study():
+    """Found in the slow suite: a second study in one process failed in LocalCluster."""
+    code = (
+        "import dask\n"
+        "from bench.study.runner import dask_config\n"
+        "with dask_config():\n"
+        "    assert dask.config.get('distributed.worker.profile.enabled') is False\n"
+        "print(dask.config.get('distributed.comm.require-encryption'))\n"
+        "print(dask.config.get('distributed.worker.profile.enabled'))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert out.returncode == 0, out.stderr
+    # distributed's defaults survive the context, and its settings are undone
+    assert out.stdout.split() == ["None", "True"]
+
+
 @pytest.mark.slow
 def test_wear_study_runs(tmp_path):
     # the healthy robot loses nothing: with the default damping loss (0.2 a month) the one A4's

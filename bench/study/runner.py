@@ -34,7 +34,7 @@ from calib.errors import CalibInputError
 from calib.io import atomic_write_text
 from calib.version import code_version
 
-__all__ = ["StudyRun", "check_tasks", "dask_settings", "run_study"]
+__all__ = ["StudyRun", "check_tasks", "dask_config", "dask_settings", "run_study"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,6 +116,26 @@ def dask_settings() -> dict[str, Any]:
         },
         "distributed.worker.profile.enabled": False,
     }
+
+
+def dask_config() -> contextlib.AbstractContextManager:
+    """:func:`dask_settings` in force, with distributed's own defaults kept after it.
+
+    ``distributed`` registers its configuration defaults when first imported.
+    Imported inside ``dask.config.set``, those defaults land under keys the
+    context created, and its exit deletes them: the next study of the same
+    process then failed in ``LocalCluster`` (``KeyError`` in
+    ``dask.config.get("distributed.comm.require-encryption")``). So it is
+    imported first.
+
+    Returns
+    -------
+    context manager
+    """
+    import dask
+    import distributed  # noqa: F401  (its defaults, before the set below)
+
+    return dask.config.set(dask_settings())
 
 
 def _connect(scheduler: str, workers: int | None, processes: bool):
@@ -214,9 +234,7 @@ def run_study(
     cl, own = client, None
     stack = contextlib.ExitStack()
     if client is None and scheduler != "serial":
-        import dask
-
-        stack.enter_context(dask.config.set(dask_settings()))
+        stack.enter_context(dask_config())
         try:
             cl, own = _connect(scheduler, workers, processes)
         except BaseException:
