@@ -4,7 +4,9 @@ The truth of each term is ``1 / k`` of the lab's compliant joint for its
 parameter (imported from the lab, never copied). Tolerances come from the
 fit's covariance: estimates within Z standard errors of the truth; the
 held-out error against exact positions compared with what the covariance
-predicts for it (a chi-square mixture, Satterthwaite's degrees of freedom).
+predicts for it (a chi-square mixture, Satterthwaite's degrees of freedom);
+the model error (the same fit to exact data) below the spread of that
+held-out error, so that what is left at the held-out postures is the noise's.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from bench.static.compliance_fit import (
 from bench.static.experiments import collect_run, robot_repeatability, thesis_runs
 from bench.static.lab import StaticLab
 from bench.static.synthetic import perturb
+from bench.static.validate import HoldoutPrediction, holdout_prediction
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel
@@ -49,6 +52,79 @@ def _holdout_check(result: CalibrationResult, held_exact: MeasurementSet) -> tup
     A = X @ result.covariance @ X.T
     k = np.trace(A) ** 2 / np.sum(A * A)
     return float(e @ e / np.trace(A)), float(stats.chi2.ppf(1 - ALPHA, k) / k)
+
+
+def _model_error_is_below_the_noise(model_error: float, check: HoldoutPrediction) -> bool:
+    """The model error adds less to the held-out SSQ than one standard deviation of its noise.
+
+    ``n b^2 < sqrt(2 tr A^2)``, with ``tr A = n predicted^2`` and ``tr A^2 = (tr A)^2 / k``.
+    """
+    return model_error**2 < check.predicted**2 * np.sqrt(2.0 / check.dof)
+
+
+def _z_rms_bounds(n: int) -> tuple[float, float]:
+    """The 1 - ALPHA interval of the rms of n standard normal z."""
+    return tuple(np.sqrt(stats.chi2.ppf(q, n) / n) for q in (ALPHA / 2, 1 - ALPHA / 2))
+
+
+def test_committed_lab_run_iv_with_compliance_is_at_its_noise_and_recovers_the_stiffnesses():
+    # the committed lab as `calbench static` builds it (every compliant joint, gravity, servo
+    # jitter and backlash, warm-up), one run IV: the held-out error is what the covariance
+    # predicts at the held-out postures, the model error is invisible beside it, and every
+    # stiffness determined on its own is within Z standard errors of the lab's 1 / k
+    config = StaticCampaignConfig()
+    lab = make_lab(config, np.random.default_rng(config.seed))
+    noise = declared_noise(lab)
+    sigma = robot_repeatability(lab, np.random.default_rng(1), approach="one-way").pooled_std
+    spec = {s.name: s for s in thesis_runs()}["IV"]
+    run = collect_run(lab, spec, np.random.default_rng(7))
+    rigid = identify(lab.controller, run.data, noise=noise)
+    fit = identify_compliance(lab, run, rigid, noise, sigma)
+    assert fit is not None and fit.result.converged
+    # the comparison is sound: the held-out postures carry run IV's force as the data do
+    held = declare_load(run.holdout_exact, lab, spec.load)
+    assert np.array_equal(held.force[0], spec.load.force)
+    check = fit.holdout
+    assert check == holdout_prediction(fit.result, held)
+    assert check.rms == pytest.approx(fit.validation.holdout_rms_after, rel=1e-9)
+    assert not check.flagged, check
+    assert _model_error_is_below_the_noise(fit.model_error, check), (fit.model_error, check)
+    # the same check fails the rigid fit (gravity sag and load, 20x the floor)
+    assert holdout_prediction(rigid, run.holdout_exact).flagged
+    terms = fit.terms()
+    assert {"C_alpha1", "C_alpha2", "C_alpha4", "C_gamma1", "C_beta1"} <= set(terms)
+    z = np.array([t["z"] for t in terms.values()])
+    assert np.all(np.abs(z) < Z), terms
+    lo, hi = _z_rms_bounds(len(z))
+    assert lo < np.sqrt(np.mean(z**2)) < hi, z
+    for name, t in terms.items():
+        cj = next(c for c in lab.compliance if f"C_{c.parameter}" == name)
+        assert t["truth"] == 1.0 / cj.stiffness
+
+
+@pytest.mark.slow
+def test_default_campaign_every_run_is_at_its_noise_with_the_stiffnesses_within_their_errors(
+    tmp_path,
+):
+    # `calbench static` at the default seed: every run's compliance fit passes the held-out
+    # check and the model-error bound, and the z of all terms determined on their own, over
+    # the four runs, are standard normal (each within Z, their rms inside its interval)
+    from bench.static.campaign import run_static_campaign
+
+    s = run_static_campaign(StaticCampaignConfig(cases=()), tmp_path).summary()
+    z = []
+    for name, r in s["runs"].items():
+        c = r["compliance"]
+        held = c["holdout_check"]
+        check = HoldoutPrediction(
+            c["holdout_rms_after_in"], c["predicted_holdout_in"], held["dof"], 0.0, False
+        )
+        assert held["p_value"] > ALPHA and not held["flagged"], (name, held)
+        assert _model_error_is_below_the_noise(c["model_error_in"], check), (name, c)
+        z += [t["z"] for t in c["terms"].values()]
+        assert all(abs(t["z"]) < Z for t in c["terms"].values()), (name, c["terms"])
+    lo, hi = _z_rms_bounds(len(z))
+    assert lo < float(np.sqrt(np.mean(np.square(z)))) < hi, z
 
 
 def _windup_lab(seed: int) -> StaticLab:
@@ -149,6 +225,8 @@ def test_summary_lines_state_the_numbers_of_the_record():
         "parameters": ["C_alpha1"],
         "holdout_rms_after_in": 0.0012,
         "predicted_holdout_in": 0.0011,
+        "holdout_check": {"dof": 8.5, "p_value": 0.031, "flagged": False},
+        "model_error_in": 0.0002,
         "noise_floor_in": 0.001,
         "chi2": 290.5,
         "dof": 297,
@@ -161,7 +239,9 @@ def test_summary_lines_state_the_numbers_of_the_record():
     text = "\n".join(compliance_lines(runs))
     for piece in (
         "Run IV with the compliance terms C_alpha1 identified",
-        "0.00120 in (its covariance predicts 0.00110 in), 1.20x the noise floor (3.00x",
+        "0.00120 in (its covariance predicts 0.00110 in; p 0.031 over 8.5 degrees of freedom, "
+        "not flagged at 0.001), 1.20x the noise floor (3.00x without them); the same fit to the "
+        "exact data leaves 0.00020 in (0.20x the floor: the model error)",
         "chi2 290.5 / 297, p 0.6.",
         "delta chi2 40.0 / 1, p 2.5e-10 (flagged at 0.001)",
         "- C_alpha1: stiffness 5e+04 N m/rad (lab truth 4e+04); C = 2e-05 +/- 5e-06 rad/(N m), "
@@ -170,4 +250,8 @@ def test_summary_lines_state_the_numbers_of_the_record():
         assert piece in text, piece
     entry["nested"]["flagged"] = False
     assert "(not flagged at 0.001)" in "\n".join(compliance_lines(runs))
+    entry["holdout_check"] |= {"p_value": 2e-4, "flagged": True}
+    assert "p 0.0002 over 8.5 degrees of freedom, flagged at 0.001" in "\n".join(
+        compliance_lines(runs)
+    )
     assert compliance_lines({"I": {}}) == []

@@ -14,7 +14,10 @@ from the same data with the load declared, removes it:
   (read from its MJCF by MuJoCo) and the compliance terms (automatic base set:
   what the data cannot separate is fixed and grouped), refits once so that
   ``tau`` is taken at the fitted chain, validates it as the rigid fit is
-  validated (expected estimate, held-out error, noise check), and tests the
+  validated (expected estimate, held-out error, noise check), tests its
+  held-out error against what its covariance predicts
+  (:func:`bench.static.validate.holdout_prediction`) and measures its model
+  error (the held-out error of the same fit to exact data), and tests the
   rigid fit against it: the chi-square difference of the two nested fits
   (:class:`NestedCheck`).
 
@@ -32,12 +35,12 @@ from scipy import stats
 from bench.robot.masses import a4_mass_table, compliance_truth, with_compliance
 from bench.static.experiments import CalibrationRun
 from bench.static.lab import Load, StaticLab
-from bench.static.validate import Validation, validate
+from bench.static.validate import HoldoutPrediction, Validation, holdout_prediction, validate
 from calib.static.base import select_base
 from calib.static.identify import CalibrationResult, identify
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel
-from calib.static.residuals import Problem
+from calib.static.results import position_errors
 
 __all__ = [
     "ComplianceFit",
@@ -46,7 +49,6 @@ __all__ = [
     "identify_compliance",
     "lab_parameters",
     "nested_check",
-    "predicted_holdout_rms",
     "windup_parameters",
 ]
 
@@ -157,30 +159,6 @@ def nested_check(
     return NestedCheck(d, int(dof), p, bool(p < alpha))
 
 
-def predicted_holdout_rms(result: CalibrationResult, held_exact: MeasurementSet) -> float:
-    """RMS held-out error against exact positions that the fit's covariance predicts [m].
-
-    The estimates' error propagated to the held-out sites, ``A = X_h Cov X_h^T``:
-    ``sqrt(tr A / n_points)``. Unlike the noise floor (an average over the
-    calibration postures) it is the expectation at the held-out postures themselves.
-
-    Parameters
-    ----------
-    result : CalibrationResult
-        The fit.
-    held_exact : MeasurementSet
-        Exact held-out positions (with their declared load).
-
-    Returns
-    -------
-    float
-    """
-    pr = Problem(result.model, held_exact, tuple(result.estimated), use_attitude=False)
-    _, X = pr.residuals_and_jacobian(pr.initial())
-    A = np.einsum("ij,jk,ik->i", X, result.covariance, X)
-    return float(np.sqrt(A.sum() / (len(A) // 3)))
-
-
 @dataclass(frozen=True, eq=False)
 class ComplianceFit:
     """A run identified with compliance terms, checked against the lab's truth.
@@ -197,8 +175,13 @@ class ComplianceFit:
         ``1 / k`` of the lab's joints [rad/(N m)].
     nested : NestedCheck
         The rigid fit of the same data against this one.
-    predicted_holdout : float
-        :func:`predicted_holdout_rms` of ``result`` [m].
+    holdout : HoldoutPrediction
+        ``validation``'s held-out error against what ``result``'s covariance
+        predicts at the held-out postures.
+    model_error : float
+        RMS held-out error of ``expected`` against the exact positions [m]: what
+        the model leaves without noise (first-order ``tau``, the order in which
+        a slot's deflections compose, whatever the terms cannot represent).
     groups : dict of str to tuple of str
         For each estimated term that trades with other parameters (a
         redundancy group of the automatic base set), the group: its estimate
@@ -212,7 +195,8 @@ class ComplianceFit:
     validation: Validation
     truth: dict[str, float]
     nested: NestedCheck
-    predicted_holdout: float
+    holdout: HoldoutPrediction
+    model_error: float
     groups: dict[str, tuple[str, ...]]
 
     def terms(self) -> dict[str, dict[str, float]]:
@@ -264,7 +248,13 @@ class ComplianceFit:
         return {
             "parameters": list(self.parameters),
             "holdout_rms_after_in": v.holdout_rms_after / L,
-            "predicted_holdout_in": self.predicted_holdout / L,
+            "predicted_holdout_in": self.holdout.predicted / L,
+            "holdout_check": {
+                "dof": self.holdout.dof,
+                "p_value": self.holdout.p_value,
+                "flagged": self.holdout.flagged,
+            },
+            "model_error_in": self.model_error / L,
             "noise_floor_in": v.noise_floor / L,
             "max_abs_z_vs_expected": v.max_abs_z,
             "chi2": nc.chi2,
@@ -335,7 +325,9 @@ def identify_compliance(
     v = validate(res, expected, nominal=model, holdout_exact=held, declared_sigma=declared_sigma)
     truth = compliance_truth(cj for cj in lab.compliance if cj.parameter in params)
     names = tuple(f"C_{p}" for p in params)
-    predicted = predicted_holdout_rms(res, held)
+    check = holdout_prediction(res, held)
+    e = position_errors(expected.model, held)
+    model_error = float(np.sqrt(np.mean(e**2)))
     estimated = {res.model.parameters[i].name for i in res.estimated}
     groups = {
         n: g.names
@@ -345,4 +337,4 @@ def identify_compliance(
         if n.startswith("C_") and n in estimated
     }
     nested = nested_check(rigid, res)
-    return ComplianceFit(names, res, expected, v, truth, nested, predicted, groups)
+    return ComplianceFit(names, res, expected, v, truth, nested, check, model_error, groups)

@@ -41,15 +41,20 @@ def compliance_lines(runs: Mapping[str, Mapping[str, Any]]) -> list[str]:
             continue
         ratio = c["holdout_rms_after_in"] / c["noise_floor_in"]
         rigid = r["holdout_rms_after_in"] / r["noise_floor_in"]
-        nested = c["nested"]
+        nested, held = c["nested"], c["holdout_check"]
         flag = "flagged" if nested["flagged"] else "not flagged"
+        held_flag = "flagged" if held["flagged"] else "not flagged"
         out += [
             "",
             f"Run {name} with the compliance terms {', '.join(c['parameters'])} identified "
             f"(docs/compliance.md): held-out error against the exact positions "
             f"{c['holdout_rms_after_in']:.5f} in (its covariance predicts "
-            f"{c['predicted_holdout_in']:.5f} in), {ratio:.2f}x the noise floor "
-            f"({rigid:.2f}x without them); chi2 {c['chi2']:.1f} / {c['dof']}, "
+            f"{c['predicted_holdout_in']:.5f} in; p {held['p_value']:.2g} over "
+            f"{held['dof']:.1f} degrees of freedom, {held_flag} at 0.001), "
+            f"{ratio:.2f}x the noise floor ({rigid:.2f}x without them); the same fit to the "
+            f"exact data leaves {c['model_error_in']:.5f} in "
+            f"({c['model_error_in'] / c['noise_floor_in']:.2f}x the floor: the model error); "
+            f"chi2 {c['chi2']:.1f} / {c['dof']}, "
             f"p {c['p_value']:.3g}. The fit without them against this one: "
             f"delta chi2 {nested['delta_chi2']:.1f} / {nested['dof']}, p {nested['p_value']:.3g} "
             f"({flag} at 0.001).",

@@ -27,9 +27,17 @@ from scipy import stats
 from calib.kinematics.model import RobotModel
 from calib.static.identify import CalibrationResult
 from calib.static.measurements import MeasurementSet
+from calib.static.residuals import Problem
 from calib.static.results import position_errors
 
-__all__ = ["RunChange", "Validation", "compare_runs", "validate"]
+__all__ = [
+    "HoldoutPrediction",
+    "RunChange",
+    "Validation",
+    "compare_runs",
+    "holdout_prediction",
+    "validate",
+]
 
 
 @dataclass(frozen=True)
@@ -117,6 +125,69 @@ def validate(
         p,
         float(declared_sigma),
         bool(p < alpha),
+    )
+
+
+@dataclass(frozen=True)
+class HoldoutPrediction:
+    """The held-out error against exact positions beside what the fit's covariance predicts.
+
+    With the model right and the declared noise honest, the error at the
+    held-out sites is the estimates' error propagated, ``e ~ N(0, A)`` with
+    ``A = X_h Cov X_h^T``, so ``e'e / tr A`` is a mixture of chi-squares,
+    approximated by ``chi2(k) / k`` with Satterthwaite's ``k = (tr A)^2 / tr A^2``.
+    Unlike the noise floor (an average over the calibration postures) this is the
+    expectation at the held-out postures themselves, with its spread: the error
+    over 30 postures is a quantity of about ``k`` degrees of freedom.
+
+    Attributes
+    ----------
+    rms : float
+        RMS position error over the held-out points [m].
+    predicted : float
+        ``sqrt(tr A / n_points)`` [m].
+    dof : float
+        ``k``.
+    p_value : float
+        Probability of an error at least this large under the covariance.
+    flagged : bool
+        ``p_value < alpha``: more error than the estimates' noise explains.
+    """
+
+    rms: float
+    predicted: float
+    dof: float
+    p_value: float
+    flagged: bool
+
+
+def holdout_prediction(
+    result: CalibrationResult, held_exact: MeasurementSet, alpha: float = 1e-3
+) -> HoldoutPrediction:
+    """Test the held-out error against exact positions against the fit's covariance.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        The fit (its model, estimated parameters and covariance) [SI].
+    held_exact : MeasurementSet
+        Exact positions at held-out postures, with their declared load.
+    alpha : float
+        False-alarm rate of the flag.
+
+    Returns
+    -------
+    HoldoutPrediction
+    """
+    pr = Problem(result.model, held_exact, tuple(result.estimated), use_attitude=False)
+    e, X = pr.residuals_and_jacobian(pr.initial())
+    A = X @ result.covariance @ X.T
+    n_points = len(e) // 3
+    tr = float(np.trace(A))
+    k = tr**2 / float(np.sum(A * A))
+    p = float(stats.chi2.sf(float(e @ e) / tr * k, k))
+    return HoldoutPrediction(
+        float(np.sqrt(e @ e / n_points)), float(np.sqrt(tr / n_points)), k, p, bool(p < alpha)
     )
 
 
