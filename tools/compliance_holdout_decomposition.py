@@ -15,7 +15,11 @@ first table is the campaign's own, and then takes the held-out error apart:
   with ``--draws`` further seeds: the held-out error over the floor and over
   its covariance prediction, the p of the held-out check, the Mahalanobis
   distance of the estimates from the expected ones (chi-square with the rank
-  when the covariance is right) and the rms z of the terms against the truth.
+  when the covariance is right) and the rms z of the terms against the truth;
+- **what the lab does not do**: run IV once more with the side of each chain
+  joint's lost motion chosen by the sign of the load's torque on it instead of
+  the approach (the lab's servos keep the approach side: friction holds the
+  link there), to show what the compliance terms could not represent.
 
     python tools/compliance_holdout_decomposition.py [--draws N]
 """
@@ -23,7 +27,7 @@ first table is the campaign's own, and then takes the held-out error apart:
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -44,7 +48,9 @@ from bench.static.experiments import (
     thesis_runs,
     warmup_drift,
 )
-from bench.static.lab import Load, StaticLab
+from bench.static.lab import Load, Servo, StaticLab
+from calib.kinematics.compliance import generalized_forces
+from calib.kinematics.model import ComplianceTerm
 from calib.static.base import select_base
 from calib.static.identify import identify
 from calib.static.results import position_errors
@@ -96,6 +102,38 @@ def _model_error(lab, noise, plan, held, load: Load | None, refits: int) -> list
         res = identify(res.model, d, params=res.estimated, noise=noise)
         out.append(float(np.sqrt(np.mean(position_errors(res.model, h) ** 2))) / INCH)
     return out
+
+
+@dataclass(frozen=True)
+class _SideServo(Servo):
+    """Servo whose lost motion sits on a given side per posture and joint (not the approach)."""
+
+    side: np.ndarray | None = None
+
+    def offsets(self, rng, n_postures, *, jitter=True):
+        jit = self.jitter * rng.standard_normal((n_postures, len(self.jitter)))
+        return (jit if jitter else 0 * jit) + 0.5 * self.backlash * self.side
+
+
+@dataclass(frozen=True, eq=False)
+class _LoadSideLab(StaticLab):
+    """The lab with the load's torque, where there is one, choosing the lost motion's side."""
+
+    def site_positions(self, rigid, V, rng, *, load=None, approach=None, sites=None, noise=True):
+        if load is None or self.servo is None:
+            return super().site_positions(
+                rigid, V, rng, load=load, approach=approach, sites=sites, noise=noise
+            )
+        V = np.atleast_2d(V)
+        n, Q = rigid.n_joints, len(V)
+        joints = tuple(ComplianceTerm(f"theta0{i + 1}") for i in range(n))
+        m = replace(rigid, masses=a4_mass_table(), compliance=joints)
+        tau = generalized_forces(m, V, np.zeros((Q, 3)), np.tile(load.force, (Q, 1)), 0 * V[:, :3])
+        s = self.servo
+        servo = _SideServo(s.jitter, s.backlash, s.approach, side=np.where(tau >= 0, 1.0, -1.0))
+        return StaticLab.site_positions(
+            replace(self, servo=servo), rigid, V, rng, load=load, sites=sites, noise=noise
+        )
 
 
 def _mahalanobis(fit: ComplianceFit) -> tuple[float, int]:
@@ -187,13 +225,23 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
         print(f"  draw {s}: " + _line("IV", fit).split(": ", 1)[1], flush=True)
-    a = np.array(rows)
-    print(
-        f"  median held-out {np.median(a[:, 0]):.2f}x floor, predicted {np.median(a[:, 1]):.2f}x; "
-        f"mean (held-out / predicted)^2 {a[:, 2].mean():.2f}; p < 0.05 in {np.sum(a[:, 3] < 0.05)} "
-        f"of {len(a)}, smallest p {a[:, 3].min():.2g}; mean Mahalanobis / rank "
-        f"{a[:, 4].mean():.3f}; z rms over all draws {np.sqrt(a[:, 5].mean()):.2f}"
-    )
+    a = np.array(rows).reshape(-1, 6)
+    if len(a):
+        print(
+            f"  median held-out {np.median(a[:, 0]):.2f}x floor, "
+            f"predicted {np.median(a[:, 1]):.2f}x; "
+            f"mean (held-out / predicted)^2 {a[:, 2].mean():.2f}; "
+            f"p < 0.05 in {np.sum(a[:, 3] < 0.05)} of {len(a)}, smallest p {a[:, 3].min():.2g}; "
+            f"mean Mahalanobis / rank "
+            f"{a[:, 4].mean():.3f}; z rms over all draws {np.sqrt(a[:, 5].mean()):.2f}",
+            flush=True,
+        )
+
+    print("\nNot the lab's physics: the load's torque takes up the lost motion (draw 0):")
+    side = _LoadSideLab(**{f.name: getattr(lab, f.name) for f in fields(StaticLab)})
+    for label, lab_v in (("the committed lab", lab), ("the load chooses the side", side)):
+        run = collect_run(lab_v, spec, np.random.default_rng(3000), plan=plan, holdout=held)
+        print(f"  {label}: " + _line("IV", _fit(lab_v, run, sigma)).split(": ", 1)[1], flush=True)
     return 0
 
 
