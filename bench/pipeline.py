@@ -198,21 +198,42 @@ def _si(model: RobotModel) -> dict[str, float]:
     return {p.name: float(x) for p, x in zip(model.parameters, model.vector(), strict=True)}
 
 
-def _static_stage(out: Path, seed: int, resume: bool, say) -> StaticCampaign:
+def _sag_model(final: RobotModel, values: Mapping[str, float] | None) -> RobotModel:
+    """Run I's fit with compliance terms from its SI values by name, or ``final`` without one.
+
+    The vibration Jacobian is taken where this model's compliance puts each
+    posture under gravity (docs/decomposition.md); its mass table is the one
+    the static fit used (:func:`bench.robot.masses.a4_mass_table`).
+    """
+    if not values:
+        return final
+    from bench.robot.masses import with_compliance
+
+    model = with_compliance(final, [n[2:] for n in values if n.startswith("C_")])
+    v = model.vector().copy()
+    for p in model.parameters:
+        v[p.index] = float(values[p.name])
+    return model.with_vector(v)
+
+
+def _static_stage(out: Path, seed: int, resume: bool, say) -> tuple[StaticCampaign, RobotModel]:
     """The static campaign, run or (``resume``) read back with the exact models.
 
-    ``vibration/models.json`` keeps the true robot and run I's identified model
-    in SI exactly (JSON floats round-trip), so that a resumed run rebuilds the
+    ``vibration/models.json`` keeps the true robot, run I's identified model
+    and run I's fit with compliance terms (the vibration Jacobian's sag) in
+    SI exactly (JSON floats round-trip), so that a resumed run rebuilds the
     very rigs (site attitudes) and Jacobians of the first; the campaign's own
-    files hold them in file units.
+    files hold them in file units. Returns the campaign and the sag model
+    (:func:`_sag_model`).
     """
     path = out / "vibration" / "models.json"
     if resume and path.exists():
         si = json.loads(path.read_text())
         saved = load_static_campaign(out / "static", truth_si=si["truth"], final_si=si["run_I"])
         if saved is not None:
-            return saved
+            return saved, _sag_model(saved.final_model, si.get("run_I_compliance"))
     static = run_static_campaign(StaticCampaignConfig(seed=seed), out / "static", say)
+    fit = static.runs["I"].compliance
     record = {
         "format": "calbench-run-models/1",
         "code_version": code_version(),
@@ -220,9 +241,10 @@ def _static_stage(out: Path, seed: int, resume: bool, say) -> StaticCampaign:
         "note": "parameters in SI (m, rad, per reading), by name",
         "truth": _si(static.truth),
         "run_I": _si(static.final_model),
+        "run_I_compliance": None if fit is None else _si(fit.result.model),
     }
     write_json(record, path)
-    return static
+    return static, _sag_model(static.final_model, record["run_I_compliance"])
 
 
 def run_all(
@@ -279,7 +301,7 @@ def run_all(
     exc = exc or Excitation(period_s=4.0, n_periods=3, n_realizations=4)
     say("static campaign")
     clock.begin("static campaign")
-    static = _static_stage(out, seed, resume, say)
+    static, sagging = _static_stage(out, seed, resume, say)
     truth, final = static.truth, static.final_model
     rng = np.random.default_rng(seed + 1)
     names = tuple(dict.fromkeys(SELECTION + REDUNDANT + COMPLETE))
@@ -287,7 +309,7 @@ def run_all(
     clock.begin(f"vibration, {len(postures)} postures")
     data = vibration_session(
         truth,
-        final,
+        sagging,  # the Jacobian where run I's compliance fit puts each posture
         postures,
         exc,
         rng,

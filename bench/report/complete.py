@@ -16,10 +16,15 @@ estimator (:func:`calib.vibration.noise.z_rms_range`):
 - against the **expectation** of the estimator, the same decomposition of the
   exact (noise-free) FRFs of the linearized rig: it tests the standard errors;
 - against the **matrix-weighted truth**: it also counts the bias of the
-  estimator, which uses the static model's Jacobian at the nominal posture
-  while the rig vibrates about its sagged equilibrium (and the accelerometer
-  feels the tilt of gravity), errors of 0.2-2 % per column amplified by the
-  posture-to-posture variation of the truth; ``bias_relative_median`` gives it.
+  estimator. The Jacobian is taken where run I's static fit with compliance
+  puts each posture under gravity, with the accelerometer's gravity tilt
+  (:mod:`calib.vibration.loaded`); what remains (the static model's geometry,
+  which the lab's truth defines in its own frames, and the simulated
+  accelerometer's gain; docs/decomposition.md) is ``bias_relative_median``.
+
+Identifiability is that of the static model's rigid Jacobian at the postures
+(``structure`` of :func:`calib.vibration.decompose.decompose`); the sagged
+Jacobian's own rank, higher, is ``rank_sagged``.
 """
 
 from __future__ import annotations
@@ -89,7 +94,9 @@ def complete_json(
     Returns
     -------
     dict
-        ``parameters``, ``rank``, ``condition_number``, ``noise_ratio_median``
+        ``parameters``, ``rank``, ``condition_number``, ``rank_sagged`` (the
+        numerical rank of the solved, sagged Jacobian, median over the lines),
+        ``noise_ratio_median``
         (residual over noise: the posture-to-posture variation of the truth),
         ``identifiable`` (per parameter, :func:`_entry` figures), ``groups``
         (names of each redundant group) and ``combinations`` (a list, each with
@@ -118,6 +125,7 @@ def complete_json(
         "parameters": list(dec.names),
         "rank": int(rep.rank),
         "condition_number": float(rep.condition_number),
+        "rank_sagged": int(np.median(dec.rank)),
         "noise_ratio_median": float(np.nanmedian(dec.noise_ratio)),
         "identifiable": ident,
         "groups": [list(g) for g in rep.redundant_groups],
@@ -183,8 +191,12 @@ def complete_text(doc: Any, s: Any) -> None:
         doc.num(f"{base}/rank", "d"),
         ", condition number ",
         doc.num(f"{base}/condition_number", ".3g"),
-        f" of the identifiable part. Not identifiable from the end effector's position: {groups}"
-        " (only the combinations in the table are). Standard errors from the FRFs' measured "
+        " of the identifiable part. Not identifiable from the end effector's position: "
+        f"{groups} (only the combinations in the table are; the Jacobian where the robot sags "
+        "has rank ",
+        doc.num(f"{base}/rank_sagged", "d"),
+        ", but the directions the sag adds are set by the load model, not by the geometry). "
+        "Standard errors from the FRFs' measured "
         "noise (docs/decomposition.md); the residual is ",
         doc.num(f"{base}/noise_ratio_median", ".3g"),
         " times what that noise explains (median over the lines): the truth varies from "
@@ -193,8 +205,8 @@ def complete_text(doc: Any, s: Any) -> None:
         *_verdicts(doc, rows, "z_rms_vs_expectation"),
         "; against the matrix-weighted truth they are ",
         *_verdicts(doc, rows, "z_rms_vs_truth"),
-        " (the static model's Jacobian at the nominal posture is not the rig's at its "
-        "sagged equilibrium: the median relative bias is in the table).",
+        " (the Jacobian is taken where run I's compliance fit puts each posture, with the "
+        "accelerometer's gravity tilt; the median relative bias that remains is in the table).",
     )
 
     def cell(key: str, field: str, fmt: str) -> Any:

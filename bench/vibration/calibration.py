@@ -26,12 +26,13 @@ from bench.dynamics import LinearModel, frequency_states
 from bench.robot.compliance import parameter_of_joint
 from bench.vibration.shaker_test import Rig
 from calib.frf.forms import convert_frf
-from calib.kinematics.jacobian import site_jacobian
 from calib.kinematics.model import RobotModel, Site
+from calib.vibration.loaded import gravity_tilt, loaded_site_jacobian
 
 __all__ = [
     "parameter_truth",
     "posture_jacobian",
+    "posture_jacobians",
     "site_rotation",
     "truth_parameter",
     "world_receptance",
@@ -145,11 +146,55 @@ def site_rotation(rig: Rig, site: str = "ee") -> np.ndarray:
     return d.site_xmat[sid].reshape(3, 3).copy()
 
 
+def posture_jacobians(
+    model: RobotModel, theta: np.ndarray, names: tuple[str, ...], gravity: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The end-effector accelerometer's Jacobian where the model says the robot sags, and its tilt.
+
+    :func:`calib.vibration.loaded.loaded_site_jacobian` of the end-effector
+    origin: with a model that has compliance terms and a mass table (a static
+    fit with compliance, docs/compliance.md) the Jacobian is taken at the
+    posture its compliance deflects under ``gravity``; a rigid model gives the
+    nominal posture's. The tilt term is
+    :func:`calib.vibration.loaded.gravity_tilt` of its attitude rows. The
+    unloaded Jacobian (rigid chain, no sag) decides what is identifiable
+    (:func:`calib.vibration.decompose.decompose`'s ``structure``).
+
+    Parameters
+    ----------
+    model : RobotModel
+        The user's static model (never the lab's truth).
+    theta : array, shape (n_joints,)
+        Joint positions [rad or m].
+    names : tuple of str
+    gravity : array, shape (3,)
+        Declared gravitational acceleration, world frame [m/s^2] (zeros: none).
+
+    Returns
+    -------
+    jacobian : array, shape (3, len(names))
+        [m per SI unit of each parameter].
+    tilt : array, shape (3, len(names))
+        [m/s^2 per SI unit]; zero without gravity.
+    unloaded : array, shape (3, len(names))
+        The rigid chain's Jacobian at the posture (no compliance, no load)
+        [m per SI unit].
+    """
+    m = replace(model, sites=(*model.sites, Site("vib_ee", model.n_joints + 1, np.zeros(3))))
+    g = np.asarray(gravity, dtype=float)
+    V = m.readings_for(np.atleast_2d(theta))
+    J = loaded_site_jacobian(m, V, "vib_ee", params=names, gravity=g)
+    rigid = replace(m, compliance=())
+    J0 = loaded_site_jacobian(rigid, V, "vib_ee", params=names, gravity=np.zeros(3))
+    return J.position[0], gravity_tilt(J.rotation[0], g), J0.position[0]
+
+
 def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
     """Jacobian of the end-effector origin's world position w.r.t. named parameters.
 
     The Jacobian of the static model (the thesis uses the final static
-    iteration's) at the posture ``theta``.
+    iteration's) at the posture ``theta``, unloaded (no sag):
+    :func:`posture_jacobians` without gravity.
 
     Parameters
     ----------
@@ -163,6 +208,4 @@ def posture_jacobian(model: RobotModel, theta: np.ndarray, names: tuple[str, ...
     array, shape (3, len(names))
         [m per SI unit of each parameter].
     """
-    m = replace(model, sites=(*model.sites, Site("vib_ee", model.n_joints + 1, np.zeros(3))))
-    V = m.readings_for(np.atleast_2d(theta))
-    return site_jacobian(m, V, "vib_ee", params=names)[0]
+    return posture_jacobians(model, theta, names, np.zeros(3))[2]

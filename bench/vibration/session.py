@@ -28,7 +28,7 @@ import numpy as np
 from bench.robot.a4 import a4_posture_plan
 from bench.vibration.calibration import (
     parameter_truth,
-    posture_jacobian,
+    posture_jacobians,
     site_rotation,
     world_receptance,
 )
@@ -97,7 +97,9 @@ class PostureRecord:
     receptance : complex array, shape (3, n_lines) or None
         End-effector receptance in the world frame [m/N]: the decomposition's input.
     jacobian : array, shape (3, len(names)) or None
-        Static Jacobian of the end-effector position at the posture [m per SI unit].
+        Static Jacobian of the end-effector position at the posture [m per SI unit],
+        where the static model's compliance puts the robot under gravity
+        (:func:`bench.vibration.calibration.posture_jacobians`).
     truth : complex array, shape (len(names), n_lines) or None
         True parameter vibrations per newton [SI unit / N].
     names : tuple of str
@@ -108,6 +110,13 @@ class PostureRecord:
         no time series).
     rotation : array, shape (3, 3) or None
         Accelerometer site frame to world frame at the test's equilibrium.
+    tilt : array, shape (3, len(names)) or None
+        The gravity-tilt term of the accelerometer
+        (:func:`calib.vibration.loaded.gravity_tilt`) [m/s^2 per SI unit]: the
+        receptance's Jacobian at ``w`` is ``jacobian + tilt / w^2``.
+    structure : array, shape (3, len(names)) or None
+        The static model's rigid Jacobian at the posture (no sag): what decides
+        identifiability (docs/decomposition.md).
     """
 
     posture: int
@@ -124,6 +133,8 @@ class PostureRecord:
     names: tuple[str, ...] = ()
     noise: FRFNoiseCovariance | None = None
     rotation: np.ndarray | None = None
+    tilt: np.ndarray | None = None
+    structure: np.ndarray | None = None
 
     @classmethod
     def from_test(cls, posture: int, test: ShakerRecording) -> PostureRecord:
@@ -281,7 +292,9 @@ def measure_posture(
     robot : RobotModel
         The robot the rig is built on (its true geometry).
     static_model : RobotModel
-        The static identification whose Jacobian the decomposition uses.
+        The static identification whose Jacobian the decomposition uses; with
+        compliance terms and a mass table, at the posture it sags to under the
+        rig's gravity (:func:`bench.vibration.calibration.posture_jacobians`).
     posture : int
         Static plan posture number (1-based).
     exc : Excitation
@@ -320,6 +333,7 @@ def measure_posture(
             save_frf(test, path, seed=seed)
         rec = PostureRecord.from_test(posture, test)
     f = rec.freq_hz
+    J, tilt, J0 = posture_jacobians(static_model, theta, names, rig.model.opt.gravity)
     return PostureRecord(
         rec.posture,
         f,
@@ -330,11 +344,13 @@ def measure_posture(
         rec.n_averages,
         rec.skip_periods,
         receptance=world_receptance(rec.inertance, rec.outputs, f, rig),
-        jacobian=posture_jacobian(static_model, theta, names),
+        jacobian=J,
         truth=parameter_truth(rig, lin, f, names) if with_truth else None,
         names=tuple(names),
         noise=rec.noise,
         rotation=site_rotation(rig),
+        tilt=tilt,
+        structure=J0,
     )
 
 

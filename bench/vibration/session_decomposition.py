@@ -56,7 +56,12 @@ class SessionDecomposition:
 
 
 def decompose_session(
-    records: Sequence[PostureRecord], names: tuple[str, ...], *, measured_noise: bool = True
+    records: Sequence[PostureRecord],
+    names: tuple[str, ...],
+    *,
+    measured_noise: bool = True,
+    gravity_tilt: bool = True,
+    rtol: float = 1e-8,
 ) -> SessionDecomposition:
     """Stack the postures' world receptances and decompose them into ``names``.
 
@@ -72,6 +77,12 @@ def decompose_session(
         realizations, :meth:`PostureRecord.world_noise`), when every record
         has one; False: from the residual scatter, which also counts the
         posture-to-posture variation of the truth (docs/decomposition.md).
+    gravity_tilt : bool
+        Decompose with the accelerometer's gravity-tilt term
+        (:attr:`PostureRecord.tilt`, per-line Jacobians) when every record has
+        one; False: the position Jacobian alone (thesis eq. 3.2).
+    rtol : float
+        Relative singular-value threshold of the rank (:func:`decompose`).
 
     Returns
     -------
@@ -86,10 +97,30 @@ def decompose_session(
         blocks = [r.world_noise() for r in records]
         noise = np.stack([b[0] for b in blocks])
         dof = np.array([b[1] for b in blocks], dtype=float)
-    dec = decompose(X, Y, weights=W, names=names, noise=noise, noise_dof=dof)
+    tilts = None
+    if gravity_tilt and all(r.tilt is not None for r in records):
+        tilts = [r.tilt[:, cols] for r in records]
+    structure = None  # identifiability from the rigid geometry (docs/decomposition.md)
+    if all(r.structure is not None for r in records):
+        structure = np.concatenate([r.structure[:, cols] for r in records])
+    f = records[0].freq_hz
+    dec = decompose(
+        X,
+        Y,
+        weights=W,
+        names=names,
+        noise=noise,
+        noise_dof=dof,
+        tilt=None if tilts is None else np.concatenate(tilts),
+        freq_hz=f,
+        rtol=rtol,
+        structure=structure,
+    )
     truth = None
     if all(r.truth is not None for r in records):
-        truth = matrix_weighted_truth(Js, [r.truth[cols] for r in records], Ws)
+        truth = matrix_weighted_truth(
+            Js, [r.truth[cols] for r in records], Ws, tilts=tilts, freq_hz=f, rtol=rtol
+        )
     coh = np.median(np.concatenate([r.coherence for r in records]), axis=0)
     return SessionDecomposition(records[0].freq_hz, dec, truth, coh)
 

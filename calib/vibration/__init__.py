@@ -6,6 +6,8 @@
 - :mod:`calib.vibration.noise`: standard errors from the measured noise covariance of
   the spectra (the sandwich), their degrees of freedom, the honest rms |z| range;
 - :mod:`calib.vibration.jacobian`: the static problem's Jacobian of measured positions;
+- :mod:`calib.vibration.loaded`: the Jacobian where the robot sags under its load, and
+  the gravity an accelerometer feels tilt (a Jacobian per spectral line);
 - :mod:`calib.vibration.solver`: input checks and the column-scaled pseudo-inverse.
 
 The submodules are imported by name (``from calib.vibration.decompose import

@@ -52,6 +52,7 @@ from calib.static.identifiability import (
 from calib.static.linalg import column_norms
 
 from .jacobian import measured_site_jacobian
+from .loaded import line_jacobians
 from .noise import noise_blocks, propagate, residual_expectation, solve_operator
 from .noise import noise_dof as _block_dof
 from .solver import (
@@ -59,6 +60,7 @@ from .solver import (
     clean_spectra,
     line_batches,
     line_weights,
+    mean_gram_root,
     parameter_names,
     per_line_svd,
     rank_rtol,
@@ -276,6 +278,9 @@ def decompose(
     unit_factors: np.ndarray | None = None,
     noise: np.ndarray | None = None,
     noise_dof: float | np.ndarray | None = None,
+    tilt: np.ndarray | None = None,
+    freq_hz: np.ndarray | None = None,
+    structure: np.ndarray | None = None,
 ) -> Decomposition:
     """Parameter spectra by linear least squares at every spectral line (eq. 3.3).
 
@@ -316,6 +321,26 @@ def decompose(
     noise_dof : float or array of shape (n_blocks,), optional
         Complex degrees of freedom of each block of an estimated ``noise``
         (``M (P - 1)`` of a robust-method FRF); None: known exactly.
+    tilt : array, shape (n_rows, n_params), optional
+        The gravity-tilt term of accelerometer rows
+        (:func:`calib.vibration.loaded.gravity_tilt`) [m/s^2 per SI unit]:
+        the Jacobian of line ``f`` is then ``jacobian + tilt / (2 pi f)^2``
+        (:func:`calib.vibration.loaded.line_jacobians`), for the solve, the
+        standard errors, the residual and the identifiability alike.
+    freq_hz : array, shape (n_freq,), optional
+        The lines [Hz] (> 0); required with ``tilt``.
+    structure : array, shape (n_rows, n_params), optional
+        The Jacobian that decides what is identifiable (default: the one
+        solved with). Give the unloaded, rigid Jacobian of the same postures
+        when ``jacobian`` is taken at the sagged posture or ``tilt`` is on:
+        those corrections (0.2-2 % of a column) make directions the geometry
+        cannot separate formally identifiable, with singular values of
+        1e-4 to 1e-6 of the largest that only the load model determines
+        (docs/decomposition.md). The solve still uses every direction of the
+        corrected Jacobian above ``rtol`` (so no part of the data leaks into
+        the identifiable estimates); parameters that are identifiable there
+        but not in ``structure`` get no standard error, and the identifiable
+        combinations are those of ``structure``'s redundant groups.
 
     Returns
     -------
@@ -353,11 +378,32 @@ def decompose(
     f = unit_factor_array(unit_factors, m)
     W_full = np.ones((n, 1)) if W is None else (W[:, None] if W.ndim == 1 else W)
     Y = clean_spectra(Y, np.broadcast_to(W_full, Y.shape), "spectra")
+    Xf = None  # one Jacobian per line with the gravity tilt
+    if tilt is not None:
+        if freq_hz is None:
+            raise CalibInputError("tilt: needs freq_hz, the lines [Hz]")
+        T = real_matrix(tilt, "tilt")
+        if T.shape != X.shape:
+            raise CalibInputError(
+                f"tilt: expected shape {X.shape} like the jacobian, got {T.shape}"
+            )
+        fr = np.asarray(freq_hz, dtype=float)
+        if fr.shape != (F,):
+            raise CalibInputError(f"freq_hz: expected {F} lines like the spectra, got {fr.shape}")
+        Xf = line_jacobians(X, T, fr)
 
     # identifiability before the solve
     w_rep = np.ones(n) if W is None else (W if W.ndim == 1 else W.mean(axis=1))
-    Xr = X * np.sqrt(w_rep)[:, None]
-    report = analyze(Xr, names_t, unit_factors=f, rtol=rtol)
+    Xr = X * np.sqrt(w_rep)[:, None] if Xf is None else mean_gram_root(Xf, W_full)
+    if structure is None:
+        report = analyze(Xr, names_t, unit_factors=f, rtol=rtol)
+    else:
+        S = real_matrix(structure, "structure")
+        if S.shape != X.shape:
+            raise CalibInputError(
+                f"structure: expected shape {X.shape} like the jacobian, got {S.shape}"
+            )
+        report = analyze(S * np.sqrt(w_rep)[:, None], names_t, unit_factors=f, rtol=rtol)
     D = column_norms(Xr)
     A, groups = _combination_rows(report, f)
     Sig = None if noise is None else noise_blocks(noise, n, F)
@@ -374,16 +420,18 @@ def decompose(
                 cnvar[:, sl], cndof[:, sl] = propagate(
                     np.einsum("qm,fmn->fqn", A, P), Sig[..., sl], nu
                 )
-            expect[sl] = residual_expectation(X, P, Sig[..., sl], Wn[:, sl])
+            expect[sl] = residual_expectation(
+                X if Xf is None else Xf[sl], P, Sig[..., sl], Wn[:, sl]
+            )
 
-    if W is None or W.ndim == 1:  # one SVD for all lines
+    if Xf is None and (W is None or W.ndim == 1):  # one SVD for all lines
         sw = np.sqrt(w_rep)
         U, s, Vt = np.linalg.svd(Xr / D, full_matrices=False)
-        k = min(report.rank, len(s))
+        k = min(report.rank, len(s)) if structure is None else _rank(s, rtol)
         pinv = ScaledPinv(Vt[:k], 1.0 / s[:k], D)
         beta = (pinv.Vt.T @ (pinv.inv_s[:, None] * (U[:, :k].T @ (sw[:, None] * Y)))) / D[:, None]
         cdiag = np.broadcast_to(pinv.quad(np.eye(m))[:, None], (m, F))
-        ident = np.broadcast_to(report.identifiable[:, None], (m, F))
+        ident = np.broadcast_to((pinv.estimable(np.eye(m)) & report.identifiable)[:, None], (m, F))
         rank = np.full(F, k)
         n_eff = np.full(F, int(np.count_nonzero(w_rep > 0)))
         cvar = np.broadcast_to(pinv.quad(A)[:, None], (len(A), F))
@@ -392,7 +440,7 @@ def decompose(
             P0 = solve_operator(U[None, :, :k], pinv.inv_s[None], pinv.Vt[None], sw[:, None], D)
             _noise_lines(slice(0, F), np.broadcast_to(P0, (F, m, n)))
     else:
-        sw_all = np.sqrt(W)
+        sw_all = np.sqrt(np.broadcast_to(W_full, (n, F)))
         beta = np.empty((m, F), complex)
         cdiag = np.empty((m, F))
         ident = np.empty((m, F), bool)
@@ -401,7 +449,7 @@ def decompose(
         cest = np.empty((len(A), F), bool)
         eye = np.eye(m)
         for sl in line_batches(F, n, m):
-            U, inv_s, Vt = per_line_svd(X, sw_all[:, sl], D, rtol)
+            U, inv_s, Vt = per_line_svd(X if Xf is None else Xf[sl], sw_all[:, sl], D, rtol)
             pinv = ScaledPinv(Vt, inv_s, D)
             proj = np.einsum("fnk,nf->fk", U, sw_all[:, sl] * Y[:, sl]) * inv_s
             beta[:, sl] = np.einsum("fkm,fk->mf", Vt, proj) / D[:, None]
@@ -413,10 +461,11 @@ def decompose(
                 cest[:, sl] = pinv.estimable(A)
             if Sig is not None:
                 _noise_lines(sl, solve_operator(U, inv_s, Vt, sw_all[:, sl], D))
-        n_eff = np.count_nonzero(W > 0, axis=0)
+        n_eff = np.count_nonzero(np.broadcast_to(W_full, (n, F)) > 0, axis=0)
 
-    residual = np.asarray(spectra, dtype=complex) - X @ beta
-    r_clean = Y - X @ beta
+    fit = X @ beta if Xf is None else np.einsum("fnm,mf->nf", Xf, beta)
+    residual = np.asarray(spectra, dtype=complex) - fit
+    r_clean = Y - fit
     ssq = np.sum(W_full * np.abs(r_clean) ** 2, axis=0)
     ysq = np.sum(W_full * np.abs(Y) ** 2, axis=0)
     dof = n_eff - rank
@@ -461,6 +510,11 @@ def decompose(
         std_dof=np.array(std_dof),
         noise_ratio=ratio,
     )
+
+
+def _rank(s: np.ndarray, rtol: float) -> int:
+    """Numerical rank of singular values ``s`` (descending) at ``rtol``."""
+    return int(np.count_nonzero(s > rtol * s[0])) if len(s) and s[0] > 0 else 0
 
 
 def _combination_rows(report: IdentifiabilityReport, f: np.ndarray):

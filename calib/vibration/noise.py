@@ -159,8 +159,8 @@ def residual_expectation(
 
     Parameters
     ----------
-    X : array, shape (n, m)
-        Unweighted Jacobian.
+    X : array, shape (n, m) or (F, n, m)
+        Unweighted Jacobian, one for all lines or one per line.
     P : array, shape (F, m, n)
         :func:`solve_operator`.
     blocks : complex array, shape (n_blocks, k, k, F)
@@ -173,9 +173,10 @@ def residual_expectation(
     array, shape (F,)
         ``trace(W (I - X P) Sigma (I - X P)^T)``.
     """
-    n = X.shape[0]
+    n = X.shape[-2]
     nb, k = blocks.shape[0], blocks.shape[1]
-    R = np.eye(n)[None] - np.einsum("nm,fmj->fnj", X, P)  # (F, n, n)
+    XP = np.einsum("fnm,fmj->fnj" if X.ndim == 3 else "nm,fmj->fnj", X, P)
+    R = np.eye(n)[None] - XP  # (F, n, n)
     Rb = R.reshape(R.shape[0], n, nb, k)
     diag = np.einsum("fibk,bklf,fibl->if", Rb, blocks, Rb).real
     return np.sum(w * diag, axis=0)

@@ -17,10 +17,12 @@ import numpy as np
 from calib.errors import CalibInputError
 from calib.static.linalg import column_norms
 
+from .loaded import line_jacobians
 from .solver import (
     ScaledPinv,
     line_batches,
     line_weights,
+    mean_gram_root,
     per_line_svd,
     rank_rtol,
     real_matrix,
@@ -147,6 +149,8 @@ def matrix_weighted_truth(
     weights: Sequence[np.ndarray | None] | None = None,
     *,
     rtol: float = 1e-8,
+    tilts: Sequence[np.ndarray] | None = None,
+    freq_hz: np.ndarray | None = None,
 ) -> WeightedTruth:
     """The stacked estimate's expectation when each posture has its own truth.
 
@@ -166,6 +170,12 @@ def matrix_weighted_truth(
     rtol : float
         Rank threshold, as in :func:`calib.vibration.decompose.decompose` (same scaled
         pseudo-inverse).
+    tilts : sequence of arrays, shape (rows_p, n_params), optional
+        Per-posture gravity-tilt terms (:func:`calib.vibration.loaded.gravity_tilt`):
+        ``X_p`` of line ``f`` is then ``X_p + tilt_p / (2 pi f)^2``, as in
+        :func:`calib.vibration.decompose.decompose`.
+    freq_hz : array, shape (n_freq,), optional
+        The lines [Hz]; required with ``tilts``.
 
     Returns
     -------
@@ -194,16 +204,38 @@ def matrix_weighted_truth(
     X = np.concatenate(Xs)
     n = X.shape[0]
     Wf = np.ones((n, 1)) if W is None else (W[:, None] if W.ndim == 1 else W)
+    Xl = None  # per-line Jacobians with the gravity tilt
+    if tilts is not None:
+        if freq_hz is None or len(tilts) != len(Xs):
+            raise CalibInputError("tilts: one per posture, with freq_hz")
+        Tl = np.concatenate([real_matrix(t, f"tilts[{p}]") for p, t in enumerate(tilts)])
+        if Tl.shape != X.shape:
+            raise CalibInputError(f"tilts: expected stacked shape {X.shape}, got {Tl.shape}")
+        Xl = line_jacobians(X, Tl, np.asarray(freq_hz, dtype=float))
+        if Xl.shape[0] != F:
+            raise CalibInputError(f"freq_hz: expected {F} lines like the truths")
     # right-hand side sum_p X_p^T W_p X_p delta_p, posture by posture
     b = np.zeros((m, F), complex)
     start = 0
     for Xp, t, r in zip(Xs, T, rows, strict=True):
-        b += Xp.T @ (Wf[start : start + r] * (Xp @ t))
+        w = Wf[start : start + r]
+        if Xl is None:
+            b += Xp.T @ (w * (Xp @ t))
+        else:
+            Xpl = Xl[:, start : start + r]  # (F, r, m)
+            y = np.einsum("frk,kf->rf", Xpl, t) * w
+            b += np.einsum("frm,rf->mf", Xpl, y)
         start += r
     w_rep = np.ones(n) if W is None else (W if W.ndim == 1 else W.mean(axis=1))
-    Xr = X * np.sqrt(w_rep)[:, None]
+    Xr = X * np.sqrt(w_rep)[:, None] if Xl is None else mean_gram_root(Xl, Wf)
     D = column_norms(Xr)
-    if W is None or W.ndim == 1:
+    if Xl is not None:
+        spectra = np.empty((m, F), complex)
+        sw = np.sqrt(np.broadcast_to(Wf, (n, F)))
+        for sl in line_batches(F, n, m):
+            _, inv_s, Vt = per_line_svd(Xl[sl], sw[:, sl], D, rtol)
+            spectra[:, sl] = ScaledPinv(Vt, inv_s, D).apply_normal(b[:, sl])
+    elif W is None or W.ndim == 1:
         _, s, Vt = np.linalg.svd(Xr / D, full_matrices=False)
         k = int(np.count_nonzero(s > rtol * s[0])) if s[0] > 0 else 0
         spectra = ScaledPinv(Vt[:k], 1.0 / s[:k], D).apply_normal(b)

@@ -23,6 +23,7 @@ __all__ = [
     "clean_spectra",
     "line_batches",
     "line_weights",
+    "mean_gram_root",
     "parameter_names",
     "per_line_svd",
     "rank_rtol",
@@ -268,12 +269,13 @@ def line_batches(n_freq: int, n_rows: int, m: int) -> Iterator[slice]:
 def per_line_svd(
     X: np.ndarray, sw: np.ndarray, D: np.ndarray, rtol: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Thin SVDs of ``diag(sw[:, f]) X D^-1`` for the lines of ``sw``.
+    """Thin SVDs of ``diag(sw[:, f]) X_f D^-1`` for the lines of ``sw``.
 
     Parameters
     ----------
-    X : array, shape (n, m)
-        Unweighted Jacobian [m per SI unit].
+    X : array, shape (n, m) or (F, n, m)
+        Unweighted Jacobian [m per SI unit], one for all lines or one per line
+        (:func:`calib.vibration.loaded.line_jacobians`).
     sw : array, shape (n, F)
         Square roots of the weights at each of F lines.
     D : array, shape (m,)
@@ -290,7 +292,7 @@ def per_line_svd(
     Vt : array, shape (F, k, m)
         Right singular vectors.
     """
-    Xs = sw.T[:, :, None] * (X / D)[None]
+    Xs = sw.T[:, :, None] * (X / D if X.ndim == 3 else (X / D)[None])
     U, s, Vt = np.linalg.svd(Xs, full_matrices=False)
     smax = s[:, :1]
     keep = (s > rtol * smax) & (smax > 0)
@@ -387,3 +389,33 @@ def unit_factor_array(unit_factors: object, m: int) -> np.ndarray:
             f"unit_factors: expected {m} finite values > 0 (SI value per file-unit value)"
         )
     return f
+
+
+def mean_gram_root(Xf: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """A square matrix whose Gram matrix is the mean over lines of ``X_f^T W_f X_f``.
+
+    The triangular factor of the lines' weighted Jacobians stacked (and scaled
+    by ``1 / sqrt(F)``), accumulated batch by batch: a QR keeps the small
+    singular values that forming the Gram matrix would lose (its rounding is
+    ``1e-16`` of the largest squared, ``1e-8`` of the largest singular value).
+
+    Parameters
+    ----------
+    Xf : array, shape (F, n, m)
+        Per-line Jacobians.
+    W : array, shape (n, 1) or (n, F)
+        Weights.
+
+    Returns
+    -------
+    array, shape (min(m, F n), m)
+        ``R`` with ``R^T R = mean_f X_f^T diag(W_f) X_f``: the identifiability
+        report depends on that Gram matrix only.
+    """
+    F, n, m = Xf.shape
+    sw = np.sqrt(np.broadcast_to(W, (n, F)))
+    R = np.zeros((0, m))
+    for sl in line_batches(F, n, m):
+        block = (sw[:, sl].T[:, :, None] * Xf[sl]).reshape(-1, m)
+        R = np.asarray(np.linalg.qr(np.vstack([R, block]), mode="r"))
+    return R / np.sqrt(F)

@@ -1,0 +1,302 @@
+"""The vibration posture's linearization (calib.vibration.loaded) against the MuJoCo rig.
+
+- the gravity-tilt term against the rig's exact linearized accelerometer FRF
+  (MuJoCo's own sensor, through ``mjd_transitionFD``);
+- the Jacobian at the sagged posture against ``mj_jacSite`` at the rig's static
+  equilibrium, with the lab's true geometry and compliance;
+- the decomposition with the per-line Jacobian: algebra, sandwich, and the bias
+  against the lab's truth that the sag and the tilt remove.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+
+from bench.dynamics import A4_VIBRATION_COMPLIANCE, frequency_states
+from bench.robot.a4 import a4_nominal, a4_posture_plan
+from bench.robot.masses import compliance_truth, with_compliance
+from bench.vibration.calibration import (
+    parameter_truth,
+    posture_jacobians,
+    site_rotation,
+    truth_parameter,
+)
+from bench.vibration.experiments import COLLECTION_POSTURES
+from bench.vibration.rig import EE_ACCELEROMETER, build_rig
+from bench.vibration.session import PostureRecord
+from bench.vibration.shaker_test import linear_model
+from calib.kinematics.compliance import compliant_chain
+from calib.vibration.decompose import decompose
+from calib.vibration.loaded import gravity_tilt, line_jacobians
+from calib.vibration.postures import matrix_weighted_truth
+
+COMPLETE = tuple(
+    dict.fromkeys(
+        [c.parameter for c in A4_VIBRATION_COMPLIANCE] + [f"theta0{i}" for i in range(1, 5)]
+    )
+)
+
+
+def compliant_truth(robot):
+    """``robot`` with the lab's compliance as terms (``C = 1 / k``) and the A4's mass table."""
+    C = compliance_truth(A4_VIBRATION_COMPLIANCE)
+    model = with_compliance(robot, [n[2:] for n in C])
+    v = model.vector().copy()
+    for n, x in C.items():
+        v[model.parameter(n).index] = x
+    return model.with_vector(v)
+
+
+def rig_site_jacobians(rig, names):
+    """``mj_jacSite`` of the accelerometer site at the rig's equilibrium, per parameter."""
+    m = rig.model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.ctrl[:] = rig.qpos, rig.ctrl
+    mujoco.mj_forward(m, d)
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, jr, sid)
+    P, R = np.zeros((3, len(names))), np.zeros((3, len(names)))
+    arm = np.zeros(len(names))  # |site - joint anchor| of the parameter's (last) joint [m]
+    for j in range(m.njnt):
+        p = truth_parameter(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
+        if p in names:
+            P[:, names.index(p)] += jp[:, m.jnt_dofadr[j]]
+            R[:, names.index(p)] += jr[:, m.jnt_dofadr[j]]
+            arm[names.index(p)] = np.linalg.norm(d.site_xpos[sid] - d.xanchor[j])
+    return jp, jr, d, P, R, arm
+
+
+@pytest.fixture(scope="module")
+def rig5():
+    robot = a4_nominal()
+    return robot, build_rig(robot, a4_posture_plan()[4], accelerometers=EE_ACCELEROMETER)
+
+
+# -- the gravity tilt ------------------------------------------------------------------------
+
+
+def test_gravity_tilt_matches_the_rigs_exact_linearized_accelerometer(rig5):
+    """MuJoCo's accelerometer reads ``R^T (a + dphi x g)``: the world inertance is ``a - T q``.
+
+    The exact FRF of the linearized rig (``C (zI - A)^-1 B + D``, the accelerometer
+    rows of ``mjd_transitionFD``) rotated to the world equals ``Jp qacc(w)`` minus
+    ``gravity_tilt(Jr) q(w)``, with ``qacc(w)`` the linearized acceleration of the
+    same state response (central differences of ``mj_forward``'s ``qacc``). Hence
+    the receptance ``x + T q / w^2`` of :func:`line_jacobians`.
+    """
+    _, rig = rig5
+    lin = linear_model(rig)
+    jp, jr, d, _, _, _ = rig_site_jacobians(rig, COMPLETE)
+    m, nv = rig.model, rig.model.nv
+    R0 = d.site_xmat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")].reshape(3, 3)
+    f = np.array([2.0, 4.0, 6.0, 12.0, 30.0, 80.0])
+    X = frequency_states(lin, f, rig.shaker_index)
+    H = R0 @ (lin.C[rig.accel_rows] @ X.T + lin.D[rig.accel_rows, rig.shaker_index][:, None])
+
+    # linearized qacc: d qacc / d (q, v, u) by central differences at the equilibrium
+    def qacc(dq, dv, du):
+        e = mujoco.MjData(m)
+        e.qpos[:], e.qvel[:], e.ctrl[:] = rig.qpos, dv, rig.ctrl
+        e.ctrl[rig.shaker_index] += du
+        mujoco.mj_integratePos(m, e.qpos, dq, 1.0)
+        mujoco.mj_forward(m, e)
+        return e.qacc.copy()
+
+    h, z = 1e-6, np.zeros(nv)
+    eye = np.eye(nv)
+    Aq = np.stack([(qacc(h * eye[k], z, 0) - qacc(-h * eye[k], z, 0)) / (2 * h) for k in range(nv)])
+    Av = np.stack([(qacc(z, h * eye[k], 0) - qacc(z, -h * eye[k], 0)) / (2 * h) for k in range(nv)])
+    b = (qacc(z, z, h) - qacc(z, z, -h)) / (2 * h)
+    q, v = X[:, :nv], X[:, nv:]
+    acc = jp @ (q @ Aq + v @ Av + b).T  # (3, F)
+    T = gravity_tilt(jr, m.opt.gravity)
+    tilt = T @ q.T
+    scale = np.linalg.norm(H, axis=0)
+    err = np.linalg.norm(H - (acc - tilt), axis=0) / scale
+    # central differences at 1e-6 (ours and mjd_transitionFD's): 1e-6 of the reading
+    assert err.max() < 1e-5, err
+    # the term matters where the shaker is slow: dropped or of the other sign it is off
+    for wrong in (acc, acc + tilt):
+        bad = np.linalg.norm(H - wrong, axis=0) / scale
+        assert bad[:3].min() > 100 * err.max(), bad
+    # the receptance's Jacobian: x + T q / w^2 (line_jacobians), the accelerometer's
+    # reading over -w^2 where the acceleration is -w^2 x
+    w2 = (2 * np.pi * f) ** 2
+    Xl = line_jacobians(jp, T, f)  # (F, 3, nv)
+    rec = np.einsum("fij,fj->if", Xl, q)
+    np.testing.assert_allclose(rec, (-w2 * (jp @ q.T) - tilt) / -w2, rtol=1e-12, atol=0)
+
+
+# -- the sagged Jacobian ---------------------------------------------------------------------
+
+
+def test_sagged_jacobian_matches_mj_jacsite_at_the_labs_equilibrium():
+    """The true geometry with the true compliance gives the rig's Jacobian where it sags.
+
+    Each parameter's column is compared with the rig's joint column at its static
+    equilibrium under gravity (``mj_jacSite``, summed over the lab joints that
+    change the parameter). Tolerance per column: 2e-4 (second order in the
+    deflections, and the load cell's 30 g the static model does not carry) plus,
+    for a shape parameter, twice the other hinge deflections of its slot: the
+    lab's joints of a slot act one after the other about body axes, calib's
+    ``alpha beta gamma`` compose as ``Rz Ry Rx`` (docs/compliance.md), so an axis
+    differs to first order in them, times the lever ``|site - axis| / |column|``
+    for a rotation; an attitude column (the tilt term's) by those deflections
+    alone. The nominal, unsagged Jacobian is off by far more (0.2-2 %).
+    """
+    robot = a4_nominal()
+    model = compliant_truth(robot)
+    g = np.array([0.0, 0.0, -9.81])
+    worst_sag, worst_nominal = 0.0, 0.0
+    for k in (5, 19, 31):
+        theta = a4_posture_plan()[k - 1]
+        rig = build_rig(robot, theta, accelerometers=EE_ACCELEROMETER)
+        np.testing.assert_allclose(rig.model.opt.gravity, g)
+        _, _, _, P, Rr, arm = rig_site_jacobians(rig, COMPLETE)
+        J, T, J0 = posture_jacobians(model, theta, COMPLETE, g)
+        # each term's deflection C tau where the model sags
+        V = model.readings_for(theta[None])
+        hook = compliant_chain(model, V, g[None], np.zeros((1, 3)), np.zeros((1, 3)))
+        delta = hook.tau[0] * model.vector()[hook.terms]
+        defl = {model.parameters[t].name: abs(x) for t, x in zip(hook.targets, delta, strict=True)}
+        norm = np.linalg.norm(P, axis=0)
+        tol, axis_tol = np.full(len(COMPLETE), 2e-4), np.full(len(COMPLETE), 2e-4)
+        for j, name in enumerate(COMPLETE):
+            p = model.parameter(name)
+            if p.kind != "shape":
+                continue
+            others = sum(
+                defl.get(q.name, 0.0)
+                for q in model.parameters
+                if q.kind == "shape" and q.slot == p.slot and q.component >= 3 and q.name != name
+            )
+            tol[j] += 2 * others * (arm[j] / norm[j] if p.component >= 3 else 1.0)
+            axis_tol[j] += 2 * others
+        err = np.linalg.norm(J - P, axis=0) / norm
+        assert np.all(err < tol), {n: (e, t) for n, e, t in zip(COMPLETE, err, tol, strict=True)}
+        # the tilt term from the attitude rows: the rig's own rotation columns (|g x du| <= g |du|)
+        tilt_err = np.linalg.norm(T - gravity_tilt(Rr, g), axis=0)
+        assert np.all(tilt_err < 9.81 * axis_tol), tilt_err / (9.81 * axis_tol)
+        nominal = np.linalg.norm(J0 - P, axis=0) / norm
+        tight = tol < 1e-3
+        worst_sag = max(worst_sag, float((err / tol)[tight].max()))
+        worst_nominal = max(worst_nominal, float((nominal / tol)[tight].max()))
+    # the unsagged geometry would fail the same tolerance many times over
+    assert worst_sag < 1 and worst_nominal > 10, (worst_sag, worst_nominal)
+
+
+# -- the decomposition with a Jacobian per line ----------------------------------------------
+
+
+def test_decompose_with_tilt_solves_every_line_with_its_own_jacobian():
+    """Exact recovery, the per-line least squares, and the sandwich of the same matrices."""
+    rng = np.random.default_rng(3)
+    n, m, F = 18, 4, 9
+    X = rng.standard_normal((n, m))
+    T = 40.0 * rng.standard_normal((n, m))
+    f = np.linspace(2.0, 40.0, F)
+    Xf = line_jacobians(X, T, f)
+    beta = rng.standard_normal((m, F)) + 1j * rng.standard_normal((m, F))
+    Y0 = np.einsum("fnm,mf->nf", Xf, beta)
+    var = rng.uniform(0.5, 2.0, (n, F)) * 1e-4
+    Y = Y0 + np.sqrt(var / 2) * (rng.standard_normal((n, F)) + 1j * rng.standard_normal((n, F)))
+    W = rng.uniform(0.3, 1.0, (n, F))
+    for w in (None, W[:, 0], W):
+        exact = decompose(X, Y0, weights=w, tilt=T, freq_hz=f)
+        np.testing.assert_allclose(exact.spectra, beta, rtol=1e-10, atol=1e-12)
+        dec = decompose(X, Y, weights=w, tilt=T, freq_hz=f, noise=var)
+        Wf = np.ones((n, F)) if w is None else np.broadcast_to(w.reshape(n, -1), (n, F))
+        for k in range(F):
+            sw = np.sqrt(Wf[:, k])
+            P = np.linalg.pinv(sw[:, None] * Xf[k]) * sw[None, :]
+            np.testing.assert_allclose(dec.spectra[:, k], P @ Y[:, k], rtol=1e-10)
+            np.testing.assert_allclose(dec.std[:, k], np.sqrt(P**2 @ var[:, k]), rtol=1e-10)
+        # without the term the lines are solved with the wrong matrix
+        off = decompose(X, Y0, weights=w)
+        assert np.max(np.abs(off.spectra - beta)) > 1e-2
+    # the matrix-weighted truth uses the same per-line matrices
+    wt = matrix_weighted_truth([X[:9], X[9:]], [beta, beta], tilts=[T[:9], T[9:]], freq_hz=f)
+    np.testing.assert_allclose(wt.spectra, beta, rtol=1e-10, atol=1e-12)
+
+
+def exact_posture(robot, static_model, k, names, f):
+    """A noise-free record of an ideal accelerometer on the linearized rig, and the truth.
+
+    The receptance is the rig's own kinematics of its state response per newton of
+    the load cell: ``Jp q + gravity_tilt(Jr) q / w^2`` with ``mj_jacSite`` at the
+    equilibrium (the reading of an accelerometer that measures ``-w^2 x``; MuJoCo's,
+    through the implicit integrator, adds a gain error, docs/decomposition.md).
+    """
+    theta = a4_posture_plan()[k - 1]
+    rig = build_rig(robot, theta, accelerometers=EE_ACCELEROMETER)
+    lin = linear_model(rig)
+    jp, jr, _, _, _, _ = rig_site_jacobians(rig, names)
+    X = frequency_states(lin, f, rig.shaker_index)
+    Hf = rig.force_sign * (X @ lin.C[rig.force_row] + lin.D[rig.force_row, rig.shaker_index])
+    q = X[:, : rig.model.nv] / Hf[:, None]
+    w2 = (2 * np.pi * f) ** 2
+    Y = jp @ q.T + gravity_tilt(jr, rig.model.opt.gravity) @ q.T / w2
+    R0 = site_rotation(rig)
+    H = R0.T @ (-w2 * Y)  # the site-frame inertance of that accelerometer
+    J, T, J0 = posture_jacobians(static_model, theta, names, rig.model.opt.gravity)
+    return PostureRecord(
+        k,
+        f,
+        tuple(rig.accel_names),
+        H,
+        np.ones(H.shape),
+        H,
+        1,
+        0,
+        receptance=Y,
+        jacobian=J,
+        truth=parameter_truth(rig, lin, f, names),
+        names=names,
+        rotation=R0,
+        tilt=T,
+        structure=J0,
+    )
+
+
+def test_sag_and_tilt_remove_the_complete_decompositions_bias():
+    """Exact FRFs, every compliance selected: the estimate against the lab's truth.
+
+    A user whose static model is the truth (geometry and compliance) decomposes the
+    exact receptances of the twelve postures. At the sagged posture with the gravity
+    tilt the median error of the identifiable parameters is under 0.1 % of their
+    spectra (energy over the lines, where the resonances weigh as they do in |z|),
+    each under 0.5 %; with the Jacobian at the nominal posture (3x) or without
+    the tilt (2x) the median is off by several times that. Identifiability is that
+    of the rigid Jacobian: the groups stay named, though the sagged Jacobian has a
+    higher numerical rank.
+    """
+    from bench.vibration.session_decomposition import decompose_session
+
+    robot = a4_nominal()
+    model = compliant_truth(robot)
+    f = np.geomspace(3.0, 90.0, 24)
+    recs = [exact_posture(robot, model, k, COMPLETE, f) for k in COLLECTION_POSTURES]
+
+    def bias(rs, **kw):
+        s = decompose_session(rs, COMPLETE, **kw)
+        dec, tr = s.decomposition, s.truth.spectra
+        rel = np.linalg.norm(dec.spectra - tr, axis=1) / np.linalg.norm(tr, axis=1)
+        return dec, rel
+
+    dec, sag = bias(recs)
+    ident = dec.identifiable
+    assert dec.identifiability.groups and ident.sum() >= 5
+    assert np.median(dec.rank) > dec.identifiability.rank  # the sag lifts it formally
+    _, no_tilt = bias(recs, gravity_tilt=False)
+    _, nominal = bias([replace(r, jacobian=r.structure) for r in recs])
+    # measured: 0.04-0.06 % for most, 0.15-0.27 % for gamma1 and a1 (the pedestal's
+    # hinges compose in another order in the lab); nominal 0.2-1.3 %, no tilt 0.03-0.3 %
+    med = np.median(sag[ident])
+    assert med < 1e-3 and np.all(sag[ident] < 5e-3), dict(zip(COMPLETE, sag, strict=True))
+    assert np.median(no_tilt[ident]) > 2 * med, (no_tilt[ident], med)
+    assert np.median(nominal[ident]) > 3 * med, (nominal[ident], med)
