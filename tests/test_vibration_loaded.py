@@ -300,3 +300,75 @@ def test_sag_and_tilt_remove_the_complete_decompositions_bias():
     assert med < 1e-3 and np.all(sag[ident] < 5e-3), dict(zip(COMPLETE, sag, strict=True))
     assert np.median(no_tilt[ident]) > 2 * med, (no_tilt[ident], med)
     assert np.median(nominal[ident]) > 3 * med, (nominal[ident], med)
+
+
+def ideal_accelerometer(rec, rig):
+    """``rec`` with an accelerometer that reads ``-w^2 x`` (and the gravity tilt).
+
+    MuJoCo's accelerometer on the implicit integrator reads the explicit
+    acceleration, 0.4-0.5 % off the simulated motion's (docs/decomposition.md);
+    the deterministic difference of the exact FRFs is added to the noisy data, so
+    the noise is the test's own.
+    """
+    lin = linear_model(rig)
+    jp, jr, _, _, _, _ = rig_site_jacobians(rig, rec.names)
+    f = rec.freq_hz
+    X = frequency_states(lin, f, rig.shaker_index)
+    Hf = rig.force_sign * (X @ lin.C[rig.force_row] + lin.D[rig.force_row, rig.shaker_index])
+    q = X[:, : rig.model.nv] / Hf[:, None]
+    w2 = (2 * np.pi * f) ** 2
+    ideal = jp @ q.T + gravity_tilt(jr, rig.model.opt.gravity) @ q.T / w2
+    rows = rec.rows()
+    exact = rec.rotation @ (rec.exact[rows] / -w2)
+    shift = ideal - exact
+    H = rec.exact.copy()
+    H[rows] = rec.rotation.T @ (-w2 * ideal)
+    return replace(rec, receptance=rec.receptance + shift, exact=H)
+
+
+@pytest.mark.slow
+def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
+    """Twelve noisy shaker tests, every compliance selected: |z| against the lab's truth.
+
+    With the rig's own Jacobian at its equilibrium, the gravity tilt and an
+    accelerometer that reads the simulated motion, the rms |z| against the
+    matrix-weighted truth of every identifiable parameter and combination is
+    within the range of a correct estimator: the loop closes. With calib's sagged
+    Jacobian of the true geometry and compliance, what is left is the pedestal's
+    and the quill's composition order (docs/decomposition.md).
+    """
+    from bench.report.complete import complete_json
+    from bench.vibration.session import vibration_session
+    from bench.vibration.session_decomposition import decompose_session
+    from bench.vibration.shaker_test import Excitation
+
+    robot = a4_nominal()
+    model = compliant_truth(robot)
+    exc = Excitation(period_s=4.0, n_periods=3, n_realizations=4)
+    recs = vibration_session(
+        robot,
+        model,
+        COLLECTION_POSTURES,
+        exc,
+        np.random.default_rng(5),
+        names=COMPLETE,
+        with_truth=True,
+    )
+    oracle, sagged = [], []
+    for r in recs:
+        rig = build_rig(robot, a4_posture_plan()[r.posture - 1], accelerometers=EE_ACCELEROMETER)
+        _, _, _, P, Rr, _ = rig_site_jacobians(rig, COMPLETE)
+        ideal = ideal_accelerometer(r, rig)
+        oracle.append(replace(ideal, jacobian=P, tilt=gravity_tilt(Rr, rig.model.opt.gravity)))
+        sagged.append(ideal)
+
+    def z(rs):
+        c = complete_json(decompose_session(rs, COMPLETE), rs)
+        return list(c["identifiable"].values()) + c["combinations"]
+
+    for v in z(oracle):
+        lo, hi = v["z_rms_honest_range"]
+        assert lo < v["z_rms_vs_truth"] < hi and lo < v["z_rms_vs_expectation"] < hi, v
+    for v in z(sagged):
+        lo, hi = v["z_rms_honest_range"]
+        assert lo < v["z_rms_vs_expectation"] < hi and v["z_rms_vs_truth"] < 1.6, v
