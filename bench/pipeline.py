@@ -309,7 +309,7 @@ def run_all(
     clock.begin(f"vibration, {len(postures)} postures")
     data = vibration_session(
         truth,
-        sagging,  # the Jacobian where run I's compliance fit puts each posture
+        final,
         postures,
         exc,
         rng,
@@ -341,7 +341,10 @@ def run_all(
         decompose_session(data, REDUNDANT),
         decompose_session(exact_data, SELECTION),
     )
-    complete = decompose_session(data, COMPLETE)
+    # every compliance selected: the Jacobian where run I's compliance fit puts each
+    # posture under gravity, with the accelerometer's gravity tilt (docs/decomposition.md)
+    complete_data = [r.with_static_model(sagging) for r in data]
+    complete = decompose_session(complete_data, COMPLETE, gravity_tilt=True)
     cases = _figure_3_13_cases(data)
     clock.begin("spectra figures")
     figures = {
@@ -385,7 +388,7 @@ def run_all(
                 sel, red, only, selection=SELECTION, redundant=REDUNDANT, rows=3 * len(postures)
             ),
             "figure_3_13": {key: case.to_json() for key, case in cases.items()},
-            "complete": complete_json(complete, data),
+            "complete": complete_json(complete, complete_data),
         },
         "modal": modal.to_json(),
         "modal_checks": modal_checks(modal),

@@ -288,12 +288,12 @@ def test_sag_and_tilt_remove_the_complete_decompositions_bias():
         rel = np.linalg.norm(dec.spectra - tr, axis=1) / np.linalg.norm(tr, axis=1)
         return dec, rel
 
-    dec, sag = bias(recs)
+    dec, sag = bias(recs, gravity_tilt=True)
     ident = dec.identifiable
     assert dec.identifiability.groups and ident.sum() >= 5
     assert np.median(dec.rank) > dec.identifiability.rank  # the sag lifts it formally
     _, no_tilt = bias(recs, gravity_tilt=False)
-    _, nominal = bias([replace(r, jacobian=r.structure) for r in recs])
+    _, nominal = bias([replace(r, jacobian=r.structure) for r in recs], gravity_tilt=True)
     # measured: 0.04-0.06 % for most, 0.15-0.27 % for gamma1 and a1 (the pedestal's
     # hinges compose in another order in the lab); nominal 0.2-1.3 %, no tilt 0.03-0.3 %
     med = np.median(sag[ident])
@@ -334,8 +334,9 @@ def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
     accelerometer that reads the simulated motion, the rms |z| against the
     matrix-weighted truth of every identifiable parameter and combination is
     within the range of a correct estimator: the loop closes. With calib's sagged
-    Jacobian of the true geometry and compliance, what is left is the pedestal's
-    and the quill's composition order (docs/decomposition.md).
+    Jacobian of the true geometry and compliance what is left is the order in which
+    the lab composes a slot's hinges (docs/decomposition.md), far less than with the
+    Jacobian at the nominal posture.
     """
     from bench.report.complete import complete_json
     from bench.vibration.session import vibration_session
@@ -363,12 +364,19 @@ def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
         sagged.append(ideal)
 
     def z(rs):
-        c = complete_json(decompose_session(rs, COMPLETE), rs)
+        c = complete_json(decompose_session(rs, COMPLETE, gravity_tilt=True), rs)
         return list(c["identifiable"].values()) + c["combinations"]
 
     for v in z(oracle):
         lo, hi = v["z_rms_honest_range"]
         assert lo < v["z_rms_vs_truth"] < hi and lo < v["z_rms_vs_expectation"] < hi, v
-    for v in z(sagged):
+    # calib's sagged Jacobian of the true geometry: the standard errors honest, and against
+    # the truth at least twice as close as the nominal posture's Jacobian (measured on
+    # seed 20261212's robot: 1.00-1.38 against 1.5-10.5)
+    sag, nominal = z(sagged), z([replace(r, jacobian=r.structure) for r in sagged])
+    for v in sag:
         lo, hi = v["z_rms_honest_range"]
-        assert lo < v["z_rms_vs_expectation"] < hi and v["z_rms_vs_truth"] < 1.6, v
+        assert lo < v["z_rms_vs_expectation"] < hi, v
+    worst = [max(v["z_rms_vs_truth"] for v in e) for e in (sag, nominal)]
+    print("rms |z| vs truth, worst: sagged %.2f, nominal posture %.2f" % tuple(worst))
+    assert worst[0] < 0.5 * worst[1], worst

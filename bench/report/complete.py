@@ -103,7 +103,9 @@ def complete_json(
         its ``label``, SI coefficients).
     """
     dec, truth = session.decomposition, session.truth
-    expect = decompose_session(exact_records(records), session.names).decomposition
+    expect = decompose_session(
+        exact_records(records), session.names, gravity_tilt=session.gravity_tilt
+    ).decomposition
     # every line, not only the coherent ones: the coherence is computed from the same
     # noisy data, and lines picked for a high coherence have picked small errors too
     ok = np.ones(session.freq_hz.shape, bool)

@@ -19,7 +19,7 @@ are left out of what is recorded, never given a made-up one.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -117,6 +117,9 @@ class PostureRecord:
     structure : array, shape (3, len(names)) or None
         The static model's rigid Jacobian at the posture (no sag): what decides
         identifiability (docs/decomposition.md).
+    gravity : array, shape (3,) or None
+        Gravitational acceleration of the test, world frame [m/s^2] (declared:
+        the rig's).
     """
 
     posture: int
@@ -135,6 +138,7 @@ class PostureRecord:
     rotation: np.ndarray | None = None
     tilt: np.ndarray | None = None
     structure: np.ndarray | None = None
+    gravity: np.ndarray | None = None
 
     @classmethod
     def from_test(cls, posture: int, test: ShakerRecording) -> PostureRecord:
@@ -268,6 +272,24 @@ class PostureRecord:
             "skip_periods": self.skip_periods,
         }
 
+    def with_static_model(self, model: RobotModel) -> PostureRecord:
+        """The record with the Jacobians of another static model (same test, same truth).
+
+        Parameters
+        ----------
+        model : RobotModel
+            E.g. a static fit with compliance terms: the Jacobian is taken where it
+            sags under :attr:`gravity` (:func:`bench.vibration.calibration.posture_jacobians`).
+
+        Returns
+        -------
+        PostureRecord
+        """
+        g = np.zeros(3) if self.gravity is None else self.gravity
+        theta = a4_posture_plan()[self.posture - 1]
+        J, tilt, J0 = posture_jacobians(model, theta, self.names, g)
+        return replace(self, jacobian=J, tilt=tilt, structure=J0)
+
 
 def measure_posture(
     robot: RobotModel,
@@ -351,6 +373,7 @@ def measure_posture(
         rotation=site_rotation(rig),
         tilt=tilt,
         structure=J0,
+        gravity=np.array(rig.model.opt.gravity),
     )
 
 

@@ -42,12 +42,15 @@ class SessionDecomposition:
         The matrix-weighted true spectra (when the records carry the truth).
     coherence : array, shape (n_lines,)
         Median coherence over the stacked rows at each line.
+    gravity_tilt : bool
+        Whether the accelerometer's gravity-tilt term was in the Jacobian.
     """
 
     freq_hz: np.ndarray
     decomposition: Decomposition
     truth: WeightedTruth | None
     coherence: np.ndarray
+    gravity_tilt: bool = False
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -60,7 +63,7 @@ def decompose_session(
     names: tuple[str, ...],
     *,
     measured_noise: bool = True,
-    gravity_tilt: bool = True,
+    gravity_tilt: bool = False,
     rtol: float = 1e-8,
 ) -> SessionDecomposition:
     """Stack the postures' world receptances and decompose them into ``names``.
@@ -80,7 +83,9 @@ def decompose_session(
     gravity_tilt : bool
         Decompose with the accelerometer's gravity-tilt term
         (:attr:`PostureRecord.tilt`, per-line Jacobians) when every record has
-        one; False: the position Jacobian alone (thesis eq. 3.2).
+        one (the complete decomposition of ``calbench run``); False: the
+        position Jacobian alone (thesis eq. 3.2, as the a2 b2 c2, Figure 3.13
+        and wear decompositions keep it).
     rtol : float
         Relative singular-value threshold of the rank (:func:`decompose`).
 
@@ -122,7 +127,7 @@ def decompose_session(
             Js, [r.truth[cols] for r in records], Ws, tilts=tilts, freq_hz=f, rtol=rtol
         )
     coh = np.median(np.concatenate([r.coherence for r in records]), axis=0)
-    return SessionDecomposition(records[0].freq_hz, dec, truth, coh)
+    return SessionDecomposition(records[0].freq_hz, dec, truth, coh, tilts is not None)
 
 
 def parameter_spectra(session: SessionDecomposition, model: RobotModel) -> list[ParameterSpectrum]:
