@@ -216,6 +216,11 @@ def test_decompose_with_tilt_solves_every_line_with_its_own_jacobian():
             P = np.linalg.pinv(sw[:, None] * Xf[k]) * sw[None, :]
             np.testing.assert_allclose(dec.spectra[:, k], P @ Y[:, k], rtol=1e-10)
             np.testing.assert_allclose(dec.std[:, k], np.sqrt(P**2 @ var[:, k]), rtol=1e-10)
+            # the residual's expectation under the noise, with the same matrix
+            Rk = np.eye(n) - Xf[k] @ P
+            expect = np.sum(Wf[:, k] * (Rk**2 @ var[:, k]))
+            ssq = np.sum(Wf[:, k] * np.abs(Y[:, k] - Xf[k] @ (P @ Y[:, k])) ** 2)
+            np.testing.assert_allclose(dec.noise_ratio[k], ssq / expect, rtol=1e-9)
         # without the term the lines are solved with the wrong matrix
         off = decompose(X, Y0, weights=w)
         assert np.max(np.abs(off.spectra - beta)) > 1e-2
@@ -378,5 +383,5 @@ def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
         lo, hi = v["z_rms_honest_range"]
         assert lo < v["z_rms_vs_expectation"] < hi, v
     worst = [max(v["z_rms_vs_truth"] for v in e) for e in (sag, nominal)]
-    print("rms |z| vs truth, worst: sagged %.2f, nominal posture %.2f" % tuple(worst))
+    print(f"rms |z| vs truth, worst: sagged {worst[0]:.2f}, nominal posture {worst[1]:.2f}")
     assert worst[0] < 0.5 * worst[1], worst
