@@ -46,7 +46,26 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def parameter_twists(model: RobotModel, frames: ChainFrames) -> tuple[np.ndarray, np.ndarray]:
+def _rotated(R_A: np.ndarray, local: np.ndarray, k: int) -> np.ndarray:
+    """``einsum("nij,kj->ink", R_A, local)[:, :, k]``, bit for bit, shape (3, N).
+
+    numpy's einsum sums a three-term product as ``(0 + (t0 + t2)) + t1`` (its
+    SIMD lanes); written out on whole columns, the same number, without an
+    inner loop of length three.
+    """
+    L0, L1, L2 = (float(x) for x in local[k])
+    out = np.empty((3, R_A.shape[0]))
+    for r in range(3):
+        t = R_A[:, r, 0] * L0
+        t += R_A[:, r, 2] * L2
+        np.add(0.0, t, out=out[r])
+        out[r] += R_A[:, r, 1] * L1
+    return out
+
+
+def parameter_twists(
+    model: RobotModel, frames: ChainFrames, columns: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """World-frame twist of every chain parameter at every posture.
 
     Parameters
@@ -55,49 +74,79 @@ def parameter_twists(model: RobotModel, frames: ChainFrames) -> tuple[np.ndarray
         The model whose parameters are differentiated.
     frames : ChainFrames
         ``chain_frames(model, readings)`` at the ``N`` postures.
+    columns : array of int, shape (m,), optional
+        Indices into ``model.parameters`` of the columns wanted, in this
+        order; default every parameter in model order. Each column is the
+        same number either way (the fit asks for the estimated ones only).
 
     Returns
     -------
-    twist : array, shape (6, N, n_params)
+    twist : array, shape (6, N, m)
         Component-major ``(omega, v)`` per unit change of each parameter
         [rad/SI unit, m/SI unit]; zero for site coordinates (handled by
         :func:`point_jacobian`).
-    first_slot : array of int, shape (n_params,)
+    first_slot : array of int, shape (m,)
         The parameter moves the frames of slots ``>= first_slot``; site
         coordinates get ``n + 2`` (they move no frame).
     """
     n = model.n_joints
     N = frames.theta.shape[0]
+    params = model.parameters
+    cols = np.arange(len(params)) if columns is None else np.asarray(columns, dtype=int)
+    twist = np.zeros((6, N, len(cols)))
+    wanted: dict[int, list[int]] = {}
+    for out_col, idx in enumerate(cols.tolist()):
+        wanted.setdefault(idx, []).append(out_col)
     ex, ey, ez = np.eye(3)
-    twist = np.zeros((6, N, len(model.parameters)))
     # shape parameters, slot by slot: a, b, c translate along the axes of the
     # previous slot's frame; alpha, beta, gamma rotate about the successive
     # axes z, Rz(alpha) y, Rz(alpha) Ry(beta) x through the translated origin
     for i in range(n + 1):
+        here = [j for j in range(6) if 6 * i + j in wanted]
+        if not here:
+            continue
         A = frames.T_world_slot[i]
         R_A = A[:, :3, :3]
-        alpha, beta = model.shape[i, 3], model.shape[i, 4]
-        origin = (A[:, :3, 3] + R_A @ model.shape[i, :3]).T  # (3, N)
-        Rz = rot_z(alpha)  # one rotation for both axes (the same matrix)
-        local = np.stack([ez, Rz @ ey, Rz @ rot_y(beta) @ ex])
-        u = np.einsum("nij,kj->ink", R_A, local)  # (3, N, 3): axes of alpha, beta, gamma
-        twist[3:, :, 6 * i : 6 * i + 3] = R_A.transpose(1, 0, 2)
-        twist[:3, :, 6 * i + 3 : 6 * i + 6] = u
-        twist[3:, :, 6 * i + 3 : 6 * i + 6] = _cross(origin[:, :, None], u)
+        if any(j >= 3 for j in here):
+            alpha, beta = model.shape[i, 3], model.shape[i, 4]
+            origin = (A[:, :3, 3] + R_A @ model.shape[i, :3]).T  # (3, N)
+            Rz = rot_z(alpha)  # one rotation for both axes (the same matrix)
+            local = np.stack([ez, Rz @ ey, Rz @ rot_y(beta) @ ex])
+        for j in here:
+            c = wanted[6 * i + j]
+            if j < 3:  # translation along axis j: v is that axis
+                for r in range(3):
+                    twist[3 + r][:, c] = R_A[:, r, j, None]
+                continue
+            u = _rotated(R_A, local, j - 3)  # (3, N): the rotation axis
+            v = _cross(origin, u)
+            for r in range(3):
+                twist[r][:, c] = u[r, :, None]
+                twist[3 + r][:, c] = v[r, :, None]
     # transducer parameters: the joint's twist times d theta / d parameter
     # (1 for theta0, V for k, V ** p for a polynomial term; eq. 2.4)
-    axis = frames.T_world_joint[:, :, :3, 2].transpose(2, 1, 0)  # (3, N, n)
-    origin = frames.T_world_joint[:, :, :3, 3].transpose(2, 1, 0)
-    rev = np.array([j == "R" for j in model.joints])
-    joint = np.concatenate([axis * rev, np.where(rev, _cross(origin, axis), axis)])  # (6, N, n)
     V = frames.readings
     i0 = 6 * (n + 1)
-    twist[:, :, i0 : i0 + n] = joint
-    twist[:, :, i0 + n : i0 + 2 * n] = joint * V
-    for p in model.parameters:
-        if p.kind == "poly":
-            twist[:, :, p.index] = joint[:, :, p.slot - 1] * V[:, p.slot - 1] ** p.component
-    return twist, _first_slots(model)
+    joint_cols: dict[int, list[tuple[list[int], np.ndarray | None]]] = {}
+    for idx, c in wanted.items():
+        p = params[idx]
+        if i0 <= idx < i0 + n:
+            joint_cols.setdefault(idx - i0, []).append((c, None))
+        elif i0 + n <= idx < i0 + 2 * n:
+            joint_cols.setdefault(idx - i0 - n, []).append((c, V[:, idx - i0 - n]))
+        elif p.kind == "poly":
+            joint_cols.setdefault(p.slot - 1, []).append((c, V[:, p.slot - 1] ** p.component))
+    for j, uses in joint_cols.items():
+        axis = frames.T_world_joint[j, :, :3, 2].T  # (3, N)
+        if model.joints[j] == "R":
+            joint = np.concatenate([axis * True, _cross(frames.T_world_joint[j, :, :3, 3].T, axis)])
+        else:
+            joint = np.concatenate([axis * False, axis])
+        for c, factor in uses:
+            col = joint if factor is None else joint * factor
+            for r in range(6):
+                twist[r][:, c] = col[r, :, None]
+    return twist, _first_slots(model)[cols]
 
 
 def _first_slots(model: RobotModel) -> np.ndarray:
@@ -116,6 +165,8 @@ def point_jacobian(
     params: np.ndarray,
     posture: np.ndarray,
     sites: Sequence[str],
+    *,
+    selected: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions of site points and their parameter derivatives (eq. 2.11).
 
@@ -129,13 +180,16 @@ def point_jacobian(
     frames : ChainFrames
         Frames at the postures, ``chain_frames(model, readings)``.
     twists : (array, array)
-        ``parameter_twists(model, frames)``.
+        ``parameter_twists(model, frames)``, or with ``selected``
+        ``parameter_twists(model, frames, params)`` (the wanted columns only).
     params : array of int, shape (m,)
         Indices into ``model.parameters`` of the columns wanted.
     posture : array of int, shape (P,)
         Posture (row of ``frames``) of each point.
     sites : sequence of str, length P
         Site name of each point.
+    selected : bool
+        The twists hold the columns of ``params`` only, in that order.
 
     Returns
     -------
@@ -156,22 +210,41 @@ def point_jacobian(
     T = frames.T_world_slot[link, q]  # (P, 4, 4)
     p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
     twist, first = twists
-    first_est = first[est]
-    dp = np.empty((len(q), 3, len(est)))
+    if not selected:
+        twist, first = twist.take(est, axis=2), first[est]  # C order: fast gathers below
+    m = len(est)
+    dp = np.empty((len(q), 3, m))
+    # every point moves with every column when no column starts after the first link
+    # (the usual case, sites on the last link): the mask would multiply by one
+    unmasked = len(q) == 0 or m == 0 or int(first.max()) <= int(link.min())
     # block by block over the points, so that the gathered twists and the
     # products stay in cache (no temporary as large as the Jacobian); every
     # element is the same expression as on whole arrays, so the same number
+    blk = min(POINT_BLOCK, max(len(q), 1))
+    t1, t2 = np.empty((blk, m)), np.empty((blk, m))
     for a in range(0, len(q), POINT_BLOCK):
         b = min(a + POINT_BLOCK, len(q))
-        qb = q[a:b]
-        # (block, m) per component: the posture's twists of the wanted columns
-        wx, wy, wz, vx, vy, vz = (twist[c][qb][:, est] for c in range(6))
-        mask = first_est[None, :] <= link[a:b, None]  # (block, m)
+        k = b - a
+        # (6, block, m): the posture's twists of the wanted columns, one gather
+        w = twist.take(q[a:b], axis=1)
+        wx, wy, wz, vx, vy, vz = w
         px, py, pz = (p_world[a:b, c, None] for c in range(3))
-        # dp = omega x p + v, one component at a time
-        dp[a:b, 0] = (wy * pz - wz * py + vx) * mask
-        dp[a:b, 1] = (wz * px - wx * pz + vy) * mask
-        dp[a:b, 2] = (wx * py - wy * px + vz) * mask
+        u1, u2 = t1[:k], t2[:k]
+        # the mask as 0.0 / 1.0 (a boolean multiplies as that float; no casting loop)
+        mask = None if unmasked else (first[None, :] <= link[a:b, None]).astype(float)
+        # dp = (omega x p + v) * mask, one component at a time, as
+        # ``(wy * pz - wz * py + vx) * mask`` evaluates it
+        for c, (f1, g1, f2, g2, v) in enumerate(
+            ((wy, pz, wz, py, vx), (wz, px, wx, pz, vy), (wx, py, wy, px, vz))
+        ):
+            np.multiply(f1, g1, out=u1)
+            np.multiply(f2, g2, out=u2)
+            np.subtract(u1, u2, out=u1)
+            if mask is None:
+                np.add(u1, v, out=dp[a:b, c])
+            else:
+                np.add(u1, v, out=u1)
+                np.multiply(u1, mask, out=dp[a:b, c])
     # site coordinates: the point moves along its link frame's axes
     point_site = None
     for col, idx in enumerate(est):

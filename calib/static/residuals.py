@@ -284,10 +284,14 @@ class Problem:
             return self._compliance.frames(model, self._posture_readings)  # type: ignore[attr-defined]
         return chain_frames(model, self._posture_readings)  # type: ignore[attr-defined]
 
-    def _twists(self, model: RobotModel, frames: ChainFrames) -> tuple[np.ndarray, np.ndarray]:
+    def _twists(
+        self, model: RobotModel, frames: ChainFrames, est: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The twists of the estimated columns (``est``), in their order."""
         if self._compliance is not None:  # type: ignore[attr-defined]
-            return self._compliance.twists(model, frames)  # type: ignore[attr-defined]
-        return parameter_twists(model, frames)
+            twist, first = self._compliance.twists(model, frames)  # type: ignore[attr-defined]
+            return twist.take(est, axis=2), first[est]  # C order (the kernel gathers rows)
+        return parameter_twists(model, frames, est)
 
     def _attitude_frames(self, frames: ChainFrames) -> np.ndarray:
         ap = self._att_points  # type: ignore[attr-defined]
@@ -403,18 +407,18 @@ class Problem:
             return last.Y.copy(), last.X.copy()  # type: ignore[union-attr]
         model, frames = (last.model, last.frames) if last is not None else self._model_frames(x)
         est = np.asarray(self.estimate, dtype=int)
-        twists = self._twists(model, frames)
+        twists = self._twists(model, frames, est)
         q = self._posture_index  # type: ignore[attr-defined]
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
         sites = self._pos_sites  # type: ignore[attr-defined]
-        p_world, dp = point_jacobian(model, frames, twists, est, q[pp], sites)
+        p_world, dp = point_jacobian(model, frames, twists, est, q[pp], sites, selected=True)
         T_att = self._attitude_frames(frames)
         Y = self._residuals_from(p_world, T_att)
         blocks = [dp.reshape(-1, len(est))]
         if len(ap):
-            twist, first = twists
-            mask = first[est][None, :] <= self._link[ap, None]  # type: ignore[attr-defined]
-            tw_c = twist[:3, :, est]
+            twist, first = twists  # the estimated columns
+            mask = first[None, :] <= self._link[ap, None]  # type: ignore[attr-defined]
+            tw_c = twist[:3]
             omega = np.stack([tw_c[c][q[ap]] * mask for c in range(3)], axis=-1)  # (Na, m, 3)
             R = T_att[:, :3, :3]
             if self.attitude_form == "euler":

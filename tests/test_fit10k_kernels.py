@@ -1,0 +1,170 @@
+"""The 10,000-posture fit's kernels give the numbers of the code they replace, bit for bit.
+
+The reference implementations below are the previous ones (main b8d0cc5),
+copied verbatim: the twists of every column with one ``einsum`` per slot,
+and the point kernel with the boolean mask and six gathers per block.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import calib.kinematics.jacobian as jac
+from calib.kinematics.chain import chain_frames
+from calib.kinematics.model import RobotModel, Site
+from calib.kinematics.transforms import rot_y, rot_z
+from tests.models import a4, rprprr_random, six_r_perturbed
+
+
+def _reference_twists(model: RobotModel, frames) -> tuple[np.ndarray, np.ndarray]:
+    n = model.n_joints
+    N = frames.theta.shape[0]
+    ex, ey, ez = np.eye(3)
+    twist = np.zeros((6, N, len(model.parameters)))
+    for i in range(n + 1):
+        A = frames.T_world_slot[i]
+        R_A = A[:, :3, :3]
+        alpha, beta = model.shape[i, 3], model.shape[i, 4]
+        origin = (A[:, :3, 3] + R_A @ model.shape[i, :3]).T  # (3, N)
+        Rz = rot_z(alpha)
+        local = np.stack([ez, Rz @ ey, Rz @ rot_y(beta) @ ex])
+        u = np.einsum("nij,kj->ink", R_A, local)
+        twist[3:, :, 6 * i : 6 * i + 3] = R_A.transpose(1, 0, 2)
+        twist[:3, :, 6 * i + 3 : 6 * i + 6] = u
+        twist[3:, :, 6 * i + 3 : 6 * i + 6] = jac._cross(origin[:, :, None], u)
+    axis = frames.T_world_joint[:, :, :3, 2].transpose(2, 1, 0)  # (3, N, n)
+    origin = frames.T_world_joint[:, :, :3, 3].transpose(2, 1, 0)
+    rev = np.array([j == "R" for j in model.joints])
+    joint = np.concatenate([axis * rev, np.where(rev, jac._cross(origin, axis), axis)])
+    V = frames.readings
+    i0 = 6 * (n + 1)
+    twist[:, :, i0 : i0 + n] = joint
+    twist[:, :, i0 + n : i0 + 2 * n] = joint * V
+    for p in model.parameters:
+        if p.kind == "poly":
+            twist[:, :, p.index] = joint[:, :, p.slot - 1] * V[:, p.slot - 1] ** p.component
+    return twist, jac._first_slots(model)
+
+
+def _reference_point_jacobian(model, frames, twists, params, posture, sites):
+    est = np.asarray(params, dtype=int)
+    q = np.asarray(posture, dtype=int)
+    order = {s.name: i for i, s in enumerate(model.sites)}
+    site_index = np.fromiter(map(order.__getitem__, sites), dtype=int, count=len(q))
+    link = np.array([s.link for s in model.sites], dtype=int)[site_index]
+    xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
+    T = frames.T_world_slot[link, q]
+    p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
+    twist, first = twists
+    first_est = first[est]
+    dp = np.empty((len(q), 3, len(est)))
+    for a in range(0, len(q), 1024):
+        b = min(a + 1024, len(q))
+        qb = q[a:b]
+        wx, wy, wz, vx, vy, vz = (twist[c][qb][:, est] for c in range(6))
+        mask = first_est[None, :] <= link[a:b, None]
+        px, py, pz = (p_world[a:b, c, None] for c in range(3))
+        dp[a:b, 0] = (wy * pz - wz * py + vx) * mask
+        dp[a:b, 1] = (wz * px - wx * pz + vy) * mask
+        dp[a:b, 2] = (wx * py - wy * px + vz) * mask
+    point_site = None
+    for col, idx in enumerate(est):
+        p = model.parameters[idx]
+        if p.kind != "site":
+            continue
+        if point_site is None:
+            point_site = np.asarray(sites, dtype=object)
+        sel = point_site == p.name.rsplit(".", 1)[0]
+        dp[sel, :, col] = T[sel, :3, p.component]
+    return p_world, dp
+
+
+#: three balls on the tool, as on the shipped example (inches)
+BALLS = tuple(
+    Site(f"ball{i + 1}", 5, np.array(xyz) * 0.0254)
+    for i, xyz in enumerate([(1.0, 0.0, -2.0), (-0.5, 0.8, -2.0), (-0.5, -0.8, -2.0)])
+)
+
+
+def _a4(rng):
+    return a4(sites=BALLS)
+
+
+def _a4_with_zeros(rng):
+    """The A4 (a prismatic joint) with signed zeros among the values (signs of zeros count)."""
+    model = a4(sites=BALLS)
+    shape = model.shape.copy()
+    shape[1, 3:5] = -0.0, 0.0
+    return replace(model, shape=shape)
+
+
+MODELS = {
+    "a4": _a4,
+    "a4 zeros": _a4_with_zeros,
+    "6R poly": six_r_perturbed,
+    "RPRPRR poly sites": rprprr_random,
+}
+
+
+def _case(name: str, N: int = 2500):
+    rng = np.random.default_rng(7)
+    model = MODELS[name](rng)
+    V = rng.uniform(-3000.0, 3000.0, (N, model.n_joints))
+    V[::11, 0] = 0.0  # theta = theta0 exactly at some postures
+    return model, chain_frames(model, V), rng
+
+
+def _bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_twists_equal_the_einsum_twists(name):
+    model, frames, rng = _case(name)
+    ref, first = _reference_twists(model, frames)
+    got, got_first = jac.parameter_twists(model, frames)
+    assert _bits(got, ref) and _bits(got_first, first)
+    m = len(model.parameters)
+    # a subset in another order, with a repeated column: each column as in the full array
+    cols = np.concatenate([rng.permutation(m)[: m // 2], [m // 3, m // 3]])
+    sub, sub_first = jac.parameter_twists(model, frames, cols)
+    assert _bits(sub, ref[:, :, cols]) and _bits(sub_first, first[cols])
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_point_kernel_equals_the_masked_kernel(name):
+    """The kernel on the selected columns' twists gives the previous kernel's numbers."""
+    model, frames, rng = _case(name, 700)
+    if name == "a4":  # points on several links: the masks differ within a block
+        extra = (Site("elbow", 2, np.array([0.1, 0.02, -0.03])), Site("wrist", 4, np.zeros(3)))
+        model = replace(model, sites=(*model.sites, *extra))
+    names = [s.name for s in model.sites]
+    P = 3 * 700
+    posture = np.sort(rng.integers(0, 700, P))
+    sites = [names[i] for i in rng.integers(0, len(names), P)]
+    m = len(model.parameters)
+    est = np.sort(rng.permutation(m)[: (2 * m) // 3])
+    twists = _reference_twists(model, frames)
+    ref = _reference_point_jacobian(model, frames, twists, est, posture, sites)
+    whole = jac.point_jacobian(model, frames, twists, est, posture, sites)
+    sel = jac.parameter_twists(model, frames, est)
+    got = jac.point_jacobian(model, frames, sel, est, posture, sites, selected=True)
+    for out in (whole, got):
+        assert _bits(out[0], ref[0]) and _bits(out[1], ref[1])
+
+
+def test_point_kernel_sites_on_the_last_link_skip_the_mask():
+    """Every point on the last link (the usual fit): the unmasked path, the same numbers."""
+    model, frames, _rng = _case("a4", 1500)
+    posture = np.repeat(np.arange(1500), 3)
+    sites = [s.name for s in model.sites] * 1500
+    est = np.arange(len(model.parameters))
+    twists = _reference_twists(model, frames)
+    assert twists[1].max() <= min(s.link for s in model.sites)
+    ref = _reference_point_jacobian(model, frames, twists, est, posture, sites)
+    mine = jac.parameter_twists(model, frames)
+    got = jac.point_jacobian(model, frames, mine, est, posture, sites)
+    assert _bits(got[1], ref[1])
