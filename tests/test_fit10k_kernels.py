@@ -168,3 +168,19 @@ def test_point_kernel_sites_on_the_last_link_skip_the_mask():
     mine = jac.parameter_twists(model, frames)
     got = jac.point_jacobian(model, frames, mine, est, posture, sites)
     assert _bits(got[1], ref[1])
+
+
+@pytest.mark.parametrize("N", [1, 3, 1000, 20000])
+def test_rotated_axes_equal_einsum_with_signed_zeros(N):
+    """The written-out sum is einsum's, signed zeros included (a -0.0 sum stays +0.0)."""
+    rng = np.random.default_rng(N)
+    A = rng.standard_normal((N, 4, 4))
+    A.flat[::7] = -0.0
+    A.flat[::11] = 0.0
+    R_A = A[:, :3, :3]
+    local = rng.standard_normal((3, 3))
+    local[0] = 0.0, -0.0, 1.0
+    local[1, 0], local[2, 1] = -0.0, 0.0
+    ref = np.einsum("nij,kj->ink", R_A, local)
+    for k in range(3):
+        assert _bits(jac._rotated(R_A, local, k), np.ascontiguousarray(ref[:, :, k]))
