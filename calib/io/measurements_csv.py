@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from decimal import Decimal, InvalidOperation
 from functools import partial
+from itertools import repeat
 
 import numpy as np
 
@@ -51,12 +52,12 @@ def _expected_columns(n: int) -> str:
 _ASCII_SPACE = re.compile(r"[ \t\r\x0b\x0c\x1c-\x1f]")
 
 
-def _simple_rows(text: str) -> list[tuple[int, list[str]]] | None:
-    """:func:`_csv_rows` of a file without quotes, comments, blank lines or spaces, or None.
+def _simple_lines(text: str) -> list[str] | None:
+    """The lines of a file without quotes, comments, blank lines or spaces, or None.
 
     ASCII without anything ``str.strip`` removes, ``"``, ``#`` or NUL, one
-    ``\n`` per line and no overlong line: each line is its cells split at
-    the commas, as :func:`_csv_rows` would give them, at C speed.
+    ``\n`` per line and no overlong line: each line's cells are the line
+    split at the commas, as :func:`_csv_rows` would give them.
     """
     if not text.isascii() or '"' in text or "#" in text or "\0" in text:
         return None
@@ -66,6 +67,17 @@ def _simple_rows(text: str) -> list[tuple[int, list[str]]] | None:
     if lines[-1] == "":
         lines.pop()
     if "" in lines or max(map(len, lines), default=0) >= csv.field_size_limit():
+        return None
+    return lines
+
+
+def _simple_rows(text: str) -> list[tuple[int, list[str]]] | None:
+    """:func:`_csv_rows` of a file without quotes, comments, blank lines or spaces, or None.
+
+    The lines of :func:`_simple_lines`, each split at the commas, at C speed.
+    """
+    lines = _simple_lines(text)
+    if lines is None:
         return None
     return list(zip(range(1, len(lines) + 1), [line.split(",") for line in lines], strict=True))
 
@@ -196,7 +208,11 @@ def read_measurements(
         For any bad header, cell or inconsistency, with file and line.
     """
     src, n = str(path), model.n_joints
-    rows = _csv_rows(read_text(path), src)
+    text = read_text(path)
+    fast = _columnar_set(text, model, src)
+    if fast is not None:  # the usual file, read column by column (the same set)
+        return _plausible(fast, model, src) if check_plausible else fast
+    rows = _csv_rows(text, src)
     if not rows:
         raise CalibInputError(f"the file is empty; {_expected_columns(n)}", path=src)
     hline, header = rows[0]
@@ -227,12 +243,7 @@ def _read_points(rows, header, cols, model: RobotModel, src: str, check_plausibl
     n, hline = model.n_joints, rows[0][0]
     fast = _fast_set(rows, header, cols, model, src)
     if fast is not None:
-        V, pos, att, w = fast.readings, fast.position, fast.attitude, fast.weight
-        if check_plausible and (bad := measurement_problem(V, pos, att, w, model)):
-            raise CalibInputError(
-                f"column {bad.key!r}: {bad.message}", path=src, line=fast.lines[bad.where[0]]
-            )
-        return fast
+        return _plausible(fast, model, src) if check_plausible else fast
     points, lines = [], []
     seen: dict[tuple[str, str], int] = {}
     first: dict[str, tuple[int, np.ndarray, list[str]]] = {}  # posture -> line, V, V texts
@@ -287,10 +298,47 @@ def _plain_column(texts: list[str], factor: float) -> np.ndarray | None:
     if not _PLAIN_CHARS.fullmatch(",".join(texts)):
         return None
     try:
-        x = np.array(list(map(float, texts))) * factor
+        x = np.fromiter(map(float, texts), dtype=float, count=len(texts)) * factor
     except ValueError:
         return None
     return x if np.all(np.isfinite(x)) else None
+
+
+def _plausible(data: MeasurementSet, model: RobotModel, src: str) -> MeasurementSet:
+    """``data`` when its values are plausible; else the error, naming the line."""
+    V, pos, att, w = data.readings, data.position, data.attitude, data.weight
+    if bad := measurement_problem(V, pos, att, w, model):
+        raise CalibInputError(
+            f"column {bad.key!r}: {bad.message}", path=src, line=data.lines[bad.where[0]]
+        )
+    return data
+
+
+def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | None:
+    """:func:`_fast_set` of a plain per-point file, split column by column, or None.
+
+    The file of :func:`_simple_lines` with a per-point header of known columns
+    and no load columns, every line with the header's number of cells: the
+    cells are the file's split at every comma and line break, column ``c``
+    every ``ncol``-th of them (no list per line). Anything else (None) goes
+    the general way, which gives the same set or names what is wrong.
+    """
+    lines = _simple_lines(text)
+    if lines is None or len(lines) < 2:
+        return None
+    header = lines[0].split(",")
+    if "site" not in header and any(c.startswith("q_") for c in header):
+        return None  # the table of one row per posture
+    cols = _columns(header, model.n_joints, partial(CalibInputError, path=src, line=1))
+    if any(c in cols for c in _LOADS):
+        return None
+    ncol = len(header)
+    body = lines[1:]
+    if any(k != ncol - 1 for k in map(str.count, body, repeat(","))):
+        return None
+    flat = ",".join(body).split(",")
+    columns = [flat[c::ncol] for c in range(ncol)]
+    return _set_from_columns(columns, cols, model, src, np.arange(2, len(lines) + 1))
 
 
 def _fast_set(rows, header, cols, model: RobotModel, src: str) -> MeasurementSet | None:
@@ -306,11 +354,24 @@ def _fast_set(rows, header, cols, model: RobotModel, src: str) -> MeasurementSet
     if any(len(cells) != ncol for _no, cells in data):
         return None
     columns = list(zip(*(cells for _no, cells in data), strict=True))
+    lines = np.array([no for no, _cells in data])
+    return _set_from_columns(columns, cols, model, src, lines)
+
+
+def _first_of(labels) -> list[int]:
+    """Index of the first point of each point's posture (``setdefault`` order, at C speed)."""
+    first = dict(zip(reversed(labels), range(len(labels) - 1, -1, -1), strict=True))
+    return list(map(first.__getitem__, labels))
+
+
+def _set_from_columns(columns, cols, model: RobotModel, src: str, lines) -> MeasurementSet | None:
+    """:func:`_fast_set` of the cells column by column (``lines``: the line of each row)."""
     posture, site = columns[cols["posture"]], columns[cols["site"]]
+    n_rows = len(posture)
     names = {s.name for s in model.sites}
     if not all(posture) or not set(site) <= names:
         return None
-    if len(set(zip(posture, site, strict=True))) != len(data):
+    if len(set(zip(posture, site, strict=True))) != n_rows:
         return None
 
     def block(names_: tuple[str, ...] | list[str], factor: float) -> np.ndarray | None:
@@ -321,7 +382,7 @@ def _fast_set(rows, header, cols, model: RobotModel, src: str) -> MeasurementSet
     pos = block(_POS, model.length_factor)
     if V is None or pos is None:
         return None
-    att = np.full((len(data), 3), np.nan)
+    att = np.full((n_rows, 3), np.nan)
     if any(c in cols for c in _ATT):
         if all(not t for c in _ATT for t in columns[cols[c]]):
             pass  # attitude columns left empty: not measured
@@ -329,17 +390,14 @@ def _fast_set(rows, header, cols, model: RobotModel, src: str) -> MeasurementSet
             att = att_
         else:
             return None
-    w = np.ones(len(data))
+    w = np.ones(n_rows)
     if "weight" in cols:
         w_ = _plain_column(list(columns[cols["weight"]]), 1.0)
         if w_ is None or np.any(w_ < 0):
             return None
         w = w_
-    first: dict[str, int] = {}
-    first_of = [first.setdefault(p, i) for i, p in enumerate(posture)]
-    if not np.array_equal(V, V[first_of]):
+    if not np.array_equal(V, V[_first_of(posture)]):
         return None
-    lines = np.array([no for no, _cells in data])
     return MeasurementSet(tuple(posture), tuple(site), V, pos, att, w, src, lines)
 
 

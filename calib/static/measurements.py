@@ -98,8 +98,8 @@ class MeasurementSet:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _load_rows(name, value, self.posture))
-        object.__setattr__(self, "posture", tuple(str(p) for p in self.posture))
-        object.__setattr__(self, "site", tuple(str(s) for s in self.site))
+        object.__setattr__(self, "posture", tuple(map(str, self.posture)))
+        object.__setattr__(self, "site", tuple(map(str, self.site)))
         object.__setattr__(self, "readings", V)
         object.__setattr__(self, "position", pos)
         object.__setattr__(self, "attitude", att)
@@ -129,16 +129,12 @@ class MeasurementSet:
             Posture index of each point.
         readings : array, shape (Q, n)
         """
-        labels: list[str] = []
-        where: dict[str, int] = {}
-        first: list[int] = []
-        index = np.empty(len(self), dtype=int)
-        for i, p in enumerate(self.posture):
-            if p not in where:
-                where[p] = len(labels)
-                labels.append(p)
-                first.append(i)
-            index[i] = where[p]
+        # at C speed: the labels in order of appearance, the first point of each
+        labels = list(dict.fromkeys(self.posture))
+        where = {p: k for k, p in enumerate(labels)}
+        index = np.fromiter(map(where.__getitem__, self.posture), dtype=int, count=len(self))
+        start = dict(zip(reversed(self.posture), range(len(self) - 1, -1, -1), strict=True))
+        first = list(map(start.__getitem__, labels))
         return labels, index, self.readings[first]
 
     def subset(self, mask: np.ndarray) -> MeasurementSet:
@@ -255,11 +251,11 @@ def _load_rows(name: str, value, posture: tuple[str, ...]) -> np.ndarray:
 def _check_postures(posture, site, V: np.ndarray) -> None:
     """Points of one posture share readings; each (posture, site) appears once."""
     # the usual case at C speed; the loop below finds the first offence (its message)
-    labels = [str(p) for p in posture]
+    labels = list(map(str, posture))
     if len(set(zip(labels, map(str, site), strict=True))) == len(labels):
-        where: dict[str, int] = {}
-        first_of = [where.setdefault(p, i) for i, p in enumerate(labels)]
-        if np.array_equal(V, V[first_of]):
+        # the first point of each point's posture (``setdefault`` order)
+        where = dict(zip(reversed(labels), range(len(labels) - 1, -1, -1), strict=True))
+        if np.array_equal(V, V[list(map(where.__getitem__, labels))]):
             return
     first: dict[str, int] = {}
     seen: set[tuple[str, str]] = set()

@@ -147,9 +147,10 @@ class Problem:
         object.__setattr__(self, "attitude_weight", w_att)
         object.__setattr__(self, "_w_att", w_att)
         names = {s.name for s in self.model.sites}
-        for i, s in enumerate(self.data.site):
-            if s not in names:
-                raise ValueError(f"{self.data.point_label(i)}: site {s!r} is not in the model")
+        if not set(self.data.site) <= names:  # the first unknown site, named
+            for i, s in enumerate(self.data.site):
+                if s not in names:
+                    raise ValueError(f"{self.data.point_label(i)}: site {s!r} is not in the model")
         if self.data.readings.shape[1] != self.model.n_joints:
             raise ValueError(
                 f"{self.data.source}: {self.data.readings.shape[1]} readings per posture for a "
@@ -157,7 +158,9 @@ class Problem:
             )
         _labels, index, readings = self.data.postures()
         order = {s.name: i for i, s in enumerate(self.model.sites)}
-        site_index = np.array([order[s] for s in self.data.site], dtype=int)
+        site_index = np.fromiter(
+            map(order.__getitem__, self.data.site), dtype=int, count=len(self.data.site)
+        )
         link = np.array([s.link for s in self.model.sites], dtype=int)[site_index]
         object.__setattr__(self, "_site_index", site_index)
         object.__setattr__(self, "_posture_index", index)
@@ -173,7 +176,9 @@ class Problem:
         pos = self.data.has_position & self.use_position
         att = self.data.has_attitude & self.use_attitude
         object.__setattr__(self, "_pos_points", np.flatnonzero(pos))
-        object.__setattr__(self, "_pos_sites", [self.data.site[i] for i in np.flatnonzero(pos)])
+        sites = self.data.site
+        pos_sites = list(sites) if pos.all() else [sites[i] for i in np.flatnonzero(pos)]
+        object.__setattr__(self, "_pos_sites", pos_sites)
         object.__setattr__(self, "_att_points", np.flatnonzero(att))
         object.__setattr__(self, "_row_info", self._make_row_info())
         if self.n_residuals == 0:
