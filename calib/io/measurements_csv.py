@@ -334,7 +334,8 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
         return None
     ncol = len(header)
     body = lines[1:]
-    if any(k != ncol - 1 for k in map(str.count, body, repeat(","))):
+    commas = list(map(str.count, body, repeat(",")))
+    if commas.count(ncol - 1) != len(commas):
         return None
     flat = ",".join(body).split(",")
     columns = [flat[c::ncol] for c in range(ncol)]
@@ -358,20 +359,12 @@ def _fast_set(rows, header, cols, model: RobotModel, src: str) -> MeasurementSet
     return _set_from_columns(columns, cols, model, src, lines)
 
 
-def _first_of(labels) -> list[int]:
-    """Index of the first point of each point's posture (``setdefault`` order, at C speed)."""
-    first = dict(zip(reversed(labels), range(len(labels) - 1, -1, -1), strict=True))
-    return list(map(first.__getitem__, labels))
-
-
 def _set_from_columns(columns, cols, model: RobotModel, src: str, lines) -> MeasurementSet | None:
     """:func:`_fast_set` of the cells column by column (``lines``: the line of each row)."""
     posture, site = columns[cols["posture"]], columns[cols["site"]]
     n_rows = len(posture)
     names = {s.name for s in model.sites}
     if not all(posture) or not set(site) <= names:
-        return None
-    if len(set(zip(posture, site, strict=True))) != n_rows:
         return None
 
     def block(names_: tuple[str, ...] | list[str], factor: float) -> np.ndarray | None:
@@ -396,9 +389,12 @@ def _set_from_columns(columns, cols, model: RobotModel, src: str, lines) -> Meas
         if w_ is None or np.any(w_ < 0):
             return None
         w = w_
-    if not np.array_equal(V, V[_first_of(posture)]):
+    # a repeated point or a posture with two readings: MeasurementSet refuses it, and
+    # the loop names the line (the set checks each at C speed, once)
+    try:
+        return MeasurementSet(tuple(posture), tuple(site), V, pos, att, w, src, lines)
+    except ValueError:
         return None
-    return MeasurementSet(tuple(posture), tuple(site), V, pos, att, w, src, lines)
 
 
 def _csv_cell(s: str) -> str:

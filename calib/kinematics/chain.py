@@ -77,10 +77,10 @@ def chain_frames(model: RobotModel, readings: np.ndarray) -> ChainFrames:
     T_slot = np.empty((n + 2, N, 4, 4))
     T_joint = np.empty((n, N, 4, 4))
     T_slot[0] = np.eye(4)
-    for i in range(n):
-        T_joint[i] = T_slot[i] @ S[i]
-        T_slot[i + 1] = T_joint[i] @ _joint_motion(model.joints[i], theta[:, i])
-    T_slot[n + 1] = T_slot[n] @ S[n]
+    for i in range(n):  # each product written in place (the same matmul, no copy)
+        np.matmul(T_slot[i], S[i], out=T_joint[i])
+        np.matmul(T_joint[i], _joint_motion(model.joints[i], theta[:, i]), out=T_slot[i + 1])
+    np.matmul(T_slot[n], S[n], out=T_slot[n + 1])
     return ChainFrames(T_slot, T_joint, theta, V)
 
 

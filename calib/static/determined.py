@@ -145,12 +145,7 @@ _CACHE_SIZE = 64
 
 
 def _key(problem: Problem, rtol: float) -> tuple:
-    d = problem.data
-    seen: dict[str, list[bool]] = {}
-    for s, p, a in zip(d.site, d.has_position, d.has_attitude, strict=True):
-        f = seen.setdefault(s, [False, False])
-        f[0], f[1] = f[0] or bool(p), f[1] or bool(a)
-    sites = tuple((s, *f) for s, f in seen.items())
+    sites = tuple((s, p, a) for s, (p, a) in _measured(problem.data).items())
     m = problem.model
     return (
         m.joints,
@@ -164,6 +159,16 @@ def _key(problem: Problem, rtol: float) -> tuple:
         problem.attitude_weight,
         rtol,
     )
+
+
+def _measured(d: MeasurementSet) -> dict[str, tuple[bool, bool]]:
+    """Whether each site (in order of appearance) has a position and an attitude anywhere."""
+    pos, att = d.has_position, d.has_attitude
+    order = list(dict.fromkeys(d.site))
+    if pos.all() and not att.any():  # the usual file, at C speed
+        return dict.fromkeys(order, (True, False))
+    site = np.array(d.site, dtype=object)
+    return {s: (bool(pos[site == s].any()), bool(att[site == s].any())) for s in order}
 
 
 def structural_report(problem: Problem, rtol: float) -> IdentifiabilityReport | None:
@@ -199,9 +204,10 @@ def _structural_report(problem: Problem, rtol: float) -> IdentifiabilityReport |
     V = _generic_readings(problem, n)
     if V is None:
         return None
-    sites = list(dict.fromkeys(data.site))
-    has_p = {s: bool(data.has_position[np.array(data.site) == s].any()) for s in sites}
-    has_a = {s: bool(data.has_attitude[np.array(data.site) == s].any()) for s in sites}
+    measured = _measured(data)
+    sites = list(measured)
+    has_p = {s: p for s, (p, _a) in measured.items()}
+    has_a = {s: a for s, (_p, a) in measured.items()}
     k = len(sites)
     pos = np.array([np.zeros(3) if has_p[s] else np.full(3, np.nan) for s in sites] * n)
     att = np.array([np.zeros(3) if has_a[s] else np.full(3, np.nan) for s in sites] * n)

@@ -195,6 +195,8 @@ class Weighting:
         self.sw = np.asarray(sw, dtype=float)
         self.W = W
         self.sr = None if sr is None else np.asarray(sr, dtype=float)
+        # unit weights (the usual file): x * 1.0 is x, bit for bit (signed zeros, NaN too)
+        self._unit = bool(np.all(self.sw == 1.0))
 
     @property
     def whitened(self) -> bool:
@@ -232,7 +234,11 @@ class Weighting:
             Weighted rows [m], or whitened rows [dimensionless].
         """
         sw = self.sw if A.ndim == 1 else self.sw[:, None]
-        if own and self.W is None and A.dtype == np.float64 and A.flags.writeable:
+        mine = own and A.dtype == np.float64 and A.flags.writeable
+        if self._unit and A.dtype == np.float64 and A.shape[0] == len(self.sw):
+            if not mine and self.W is None:  # A * 1.0 is a copy of A
+                A = A.copy(order="K")
+        elif mine and self.W is None:
             A = np.multiply(A, sw, out=A)
         else:
             A = A * sw
