@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import tomllib
 from functools import cache
-from importlib import metadata
 from pathlib import Path
 
 __all__ = ["code_version"]
@@ -33,6 +32,8 @@ def code_version() -> str:
             return project["version"]
     except (OSError, tomllib.TOMLDecodeError):
         pass
+    from importlib import metadata  # only outside a source tree (its import costs start-up)
+
     try:
         return metadata.version("calbench")
     except metadata.PackageNotFoundError:
