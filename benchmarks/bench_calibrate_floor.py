@@ -23,6 +23,16 @@ folder by :func:`write_problem`).
 Ratios: calibrate / 5 SVDs at each size; calibrate on the example / the
 import baseline. Peak memory per row of the Jacobian shows that memory
 grows linearly (the increase from 1,000 to 10,000 postures over the rows added).
+Each ratio is given on wall time and on CPU time (user + system, from
+``os.wait4``): on a busy machine a process also waits for a core, and the CPU
+time is the work it did. The load average is printed with the figures.
+
+Byte code: every command runs with Python's byte-code cache on, in a private
+folder (``PYTHONPYCACHEPREFIX``; an inherited ``PYTHONDONTWRITEBYTECODE`` is
+dropped), so that the warm-up round compiles the sources once and the timed
+rounds start as an installed package does; without it each ``calbench`` run
+would compile ``bench`` and ``calib`` again (0.2-0.4 s here), which numpy's
+installed byte code never pays.
 
 The honest floor is the one on one BLAS thread: ``calbench calibrate`` runs
 its fits on one thread (:mod:`calib.static.threads`), so the floor it is held
@@ -44,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "run_once", "write_problem"]
+__all__ = ["cached_bytecode_env", "main", "run_once", "write_problem"]
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "bench" / "examples" / "a4"
@@ -98,8 +108,8 @@ def write_problem(
     return model_path, data_path, J.shape
 
 
-def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
-    """Wall time [s] and peak resident memory [MB] of one command.
+def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float, float]:
+    """Wall time [s], CPU time [s] and peak resident memory [MB] of one command.
 
     Parameters
     ----------
@@ -110,7 +120,8 @@ def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, 
 
     Returns
     -------
-    (float, float)
+    (float, float, float)
+        Wall time, user + system CPU time, peak resident memory.
     """
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL)
@@ -119,7 +130,24 @@ def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, 
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode not in (0, 3):  # 3: not converged (still a full run)
         raise SystemExit(f"{' '.join(cmd)} failed with exit status {proc.returncode}")
-    return wall, usage.ru_maxrss / 1024.0
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0
+
+
+def cached_bytecode_env(folder: Path) -> dict[str, str]:
+    """The environment with Python's byte-code cache on, in ``folder`` (module docstring).
+
+    Parameters
+    ----------
+    folder : Path
+        Where the cache goes (a temporary folder of the benchmark).
+
+    Returns
+    -------
+    dict
+    """
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(folder)
+    return env
 
 
 def _calbench() -> list[str]:
@@ -141,14 +169,15 @@ def main() -> None:
         write_problem(int(args.write[0]) or None, Path(args.write[1]))
         return
     sizes: list[int | None] = [None] + [int(s) for s in args.postures.split(",") if s]
-    env1 = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     with tempfile.TemporaryDirectory() as tmp:
+        env0 = cached_bytecode_env(Path(tmp) / "pycache")
+        env1 = dict(env0, OPENBLAS_NUM_THREADS="1")
         commands: dict[str, tuple[list[str], dict | None]] = {
             "import numpy, scipy.linalg": (
                 [sys.executable, "-c", "import numpy, scipy.linalg"],
-                None,
+                env0,
             ),
-            "import numpy": ([sys.executable, "-c", "import numpy"], None),
+            "import numpy": ([sys.executable, "-c", "import numpy"], env0),
         }
         rows: dict[str, int] = {}
         cols: dict[str, int] = {}
@@ -166,34 +195,45 @@ def main() -> None:
             out = folder / "RESULT.json"
             commands[f"calibrate {label}"] = (
                 [*_calbench(), "calibrate", str(model), str(data), "--out", str(out), "--quiet"],
-                None,
+                env0,
             )
             svd = (
                 "import numpy as np; J = np.load({!r}); "
                 "[np.linalg.svd(J, full_matrices=False) for _ in range(5)]"
             ).format(str(folder / "J.npy"))
-            commands[f"5 SVDs {label}"] = ([sys.executable, "-c", svd], None)
+            commands[f"5 SVDs {label}"] = ([sys.executable, "-c", svd], env0)
             commands[f"5 SVDs {label}, 1 thread"] = ([sys.executable, "-c", svd], env1)
         for cmd, env in commands.values():  # warm the file cache
             run_once(cmd, env)
         times: dict[str, list[float]] = {k: [] for k in commands}
+        cpu: dict[str, list[float]] = {k: [] for k in commands}
         peak: dict[str, float] = {}
+        load0 = os.getloadavg()[0]
         for _ in range(args.repeat):
             for label, (cmd, env) in commands.items():
-                wall, mb = run_once(cmd, env)
+                wall, used, mb = run_once(cmd, env)
                 times[label].append(wall)
+                cpu[label].append(used)
                 peak[label] = max(peak.get(label, 0.0), mb)
+        load1 = os.getloadavg()[0]
     med = {k: statistics.median(v) for k, v in times.items()}
-    print(f"{'command':40s} {'median':>9s} {'min':>9s} {'peak RSS':>9s}")
+    cmed = {k: statistics.median(v) for k, v in cpu.items()}
+    print(f"load average (1 min) {load0:.2f} at the start, {load1:.2f} at the end")
+    print(f"{'command':40s} {'median':>9s} {'min':>9s} {'CPU':>9s} {'peak RSS':>9s}")
     for label in commands:
-        print(f"{label:40s} {med[label]:8.3f}s {min(times[label]):8.3f}s {peak[label]:7.1f}MB")
+        print(
+            f"{label:40s} {med[label]:8.3f}s {min(times[label]):8.3f}s {cmed[label]:8.3f}s "
+            f"{peak[label]:7.1f}MB"
+        )
     print()
     base = med["import numpy, scipy.linalg"]
     for label, nrows in rows.items():
         c = med[f"calibrate {label}"]
+        one = f"5 SVDs {label}, 1 thread"
         print(
             f"postures {label:13s} rows {nrows:6d}: calibrate / 5 SVDs on 1 BLAS thread "
-            f"(the honest floor) = {c / med[f'5 SVDs {label}, 1 thread']:.2f}; with the "
+            f"(the honest floor) = {c / med[one]:.2f} (CPU time "
+            f"{cmed[f'calibrate {label}'] / cmed[one]:.2f}); with the "
             f"default threads {c / med[f'5 SVDs {label}']:.2f}; / import numpy, scipy.linalg "
             f"= {c / base:.2f}; / import numpy = {c / med['import numpy']:.2f}"
         )

@@ -184,3 +184,19 @@ def test_rotated_axes_equal_einsum_with_signed_zeros(N):
     ref = np.einsum("nij,kj->ink", R_A, local)
     for k in range(3):
         assert _bits(jac._rotated(R_A, local, k), np.ascontiguousarray(ref[:, :, k]))
+
+
+def test_median_is_numpys_bit_for_bit():
+    """The robust scales' median without numpy.ma: numpy's number, NaN rule included."""
+    from calib.static.median import median
+
+    rng = np.random.default_rng(11)
+    cases = [rng.standard_normal(n) for n in (1, 2, 3, 4, 5, 100, 101, 90000, 90001)]
+    cases += [np.abs(rng.standard_normal(1000)).round(2), np.zeros(6), np.array([-0.0, 0.0])]
+    cases += [np.array([1.0, np.nan, 2.0]), np.array([np.inf, 1.0, -np.inf, 2.0])]
+    cases += [np.array([3.0, 1.0, 2.0, 1e308, 1e308])]
+    for x in cases:
+        ours, theirs = median(x), np.median(x)
+        assert type(ours) is type(theirs)
+        assert np.asarray(ours).tobytes() == np.asarray(theirs).tobytes(), x[:5]
+    assert median(np.array([1.0, 1e308, 1e308, 2.0])) == np.median([1.0, 1e308, 1e308, 2.0])

@@ -19,6 +19,7 @@ import numpy as np
 from calib.errors import CalibInputError
 from calib.static.linalg import ScaledSVD, scaled_svd
 from calib.static.marquardt import IterationLog, MarquardtResult, marquardt
+from calib.static.median import median
 from calib.static.noise import NoiseModel, Weighting, fit_weighting
 from calib.static.outliers import point_scores, prediction_studentized, robust_row_scales
 from calib.static.residuals import Problem
@@ -73,7 +74,7 @@ def robust_weights(r: np.ndarray, loss: str) -> np.ndarray:
     array, shape (n_res,)
         Weights in (0, 1].
     """
-    scale = 1.4826 * np.median(np.abs(r))
+    scale = 1.4826 * median(np.abs(r))
     if scale <= 0:
         return np.ones_like(r)
     u = np.abs(r) / (LOSS_C[loss] * scale)

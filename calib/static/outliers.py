@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from calib.static.linalg import ScaledSVD, scaled_svd
+from calib.static.median import median
 
 __all__ = [
     "MAD_TO_SIGMA",
@@ -40,7 +41,7 @@ CONTAMINATION_RATIO = 1.5
 def _mad_scale(r: np.ndarray, share: float) -> float:
     if r.size == 0:
         return 0.0
-    return float(MAD_TO_SIGMA * np.median(np.abs(r)) / np.sqrt(share))
+    return float(MAD_TO_SIGMA * median(np.abs(r)) / np.sqrt(share))
 
 
 def robust_row_scales(
