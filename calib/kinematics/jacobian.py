@@ -63,6 +63,12 @@ def _rotated(R_A: np.ndarray, local: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
+def _put(component: np.ndarray, columns: list[int], values: np.ndarray) -> None:
+    """``component[:, c] = values`` for each output column ``c`` of one parameter."""
+    for c in columns:  # a plain strided copy (no fancy-index assignment)
+        component[:, c] = values
+
+
 def parameter_twists(
     model: RobotModel, frames: ChainFrames, columns: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -116,13 +122,13 @@ def parameter_twists(
             c = wanted[6 * i + j]
             if j < 3:  # translation along axis j: v is that axis
                 for r in range(3):
-                    twist[3 + r][:, c] = R_A[:, r, j, None]
+                    _put(twist[3 + r], c, R_A[:, r, j])
                 continue
             u = _rotated(R_A, local, j - 3)  # (3, N): the rotation axis
             v = _cross(origin, u)
             for r in range(3):
-                twist[r][:, c] = u[r, :, None]
-                twist[3 + r][:, c] = v[r, :, None]
+                _put(twist[r], c, u[r])
+                _put(twist[3 + r], c, v[r])
     # transducer parameters: the joint's twist times d theta / d parameter
     # (1 for theta0, V for k, V ** p for a polynomial term; eq. 2.4)
     V = frames.readings
@@ -145,7 +151,7 @@ def parameter_twists(
         for c, factor in uses:
             col = joint if factor is None else joint * factor
             for r in range(6):
-                twist[r][:, c] = col[r, :, None]
+                _put(twist[r], c, col[r])
     return twist, _first_slots(model)[cols]
 
 
@@ -167,6 +173,7 @@ def point_jacobian(
     sites: Sequence[str],
     *,
     selected: bool = False,
+    site_index: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions of site points and their parameter derivatives (eq. 2.11).
 
@@ -190,6 +197,8 @@ def point_jacobian(
         Site name of each point.
     selected : bool
         The twists hold the columns of ``params`` only, in that order.
+    site_index : array of int, shape (P,), optional
+        Index into ``model.sites`` of each point's site, when the caller has it.
 
     Returns
     -------
@@ -200,11 +209,12 @@ def point_jacobian(
     """
     est = np.asarray(params, dtype=int)
     q = np.asarray(posture, dtype=int)
-    order = {s.name: i for i, s in enumerate(model.sites)}
-    try:
-        site_index = np.fromiter(map(order.__getitem__, sites), dtype=int, count=len(q))
-    except KeyError as e:
-        raise ValueError(f"site {e.args[0]!r} is not in the model") from None
+    if site_index is None:
+        order = {s.name: i for i, s in enumerate(model.sites)}
+        try:
+            site_index = np.fromiter(map(order.__getitem__, sites), dtype=int, count=len(q))
+        except KeyError as e:
+            raise ValueError(f"site {e.args[0]!r} is not in the model") from None
     link = np.array([s.link for s in model.sites], dtype=int)[site_index]
     xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
     T = frames.T_world_slot[link, q]  # (P, 4, 4)

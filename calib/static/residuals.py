@@ -416,7 +416,10 @@ class Problem:
         q = self._posture_index  # type: ignore[attr-defined]
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
         sites = self._pos_sites  # type: ignore[attr-defined]
-        p_world, dp = point_jacobian(model, frames, twists, est, q[pp], sites, selected=True)
+        site_index = self._site_index[pp]  # type: ignore[attr-defined]
+        p_world, dp = point_jacobian(
+            model, frames, twists, est, q[pp], sites, selected=True, site_index=site_index
+        )
         T_att = self._attitude_frames(frames)
         Y = self._residuals_from(p_world, T_att)
         blocks = [dp.reshape(-1, len(est))]
