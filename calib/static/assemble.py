@@ -254,6 +254,7 @@ def _point_scores(problem: Problem, t: np.ndarray) -> np.ndarray:
 def _outliers(problem: Problem, t: np.ndarray, thr: float, index=None) -> tuple[Outlier, ...]:
     score = _point_scores(problem, t)
     order = np.argsort(-score)
+    order = order[score[order] > thr]  # the flagged points, in the same order (no loop over all)
     d = problem.data
     index = np.arange(len(d)) if index is None else index
     return tuple(
@@ -266,7 +267,6 @@ def _outliers(problem: Problem, t: np.ndarray, thr: float, index=None) -> tuple[
             d.point_label(int(i)),
         )
         for i in order
-        if score[i] > thr
     )
 
 
