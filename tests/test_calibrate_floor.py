@@ -129,7 +129,8 @@ def test_blocked_kernel_with_sites_on_several_links(monkeypatch, example):
 
 
 def _general_rows(monkeypatch):
-    monkeypatch.setattr(mcsv, "_simple_rows", lambda text: None)
+    # no plain-file shortcut at all: neither the per-line split nor the column readers
+    monkeypatch.setattr(mcsv, "_simple_lines", lambda text: None)
 
 
 H = "posture,site,V1,V2,V3,V4,x,y,z\n"

@@ -200,3 +200,70 @@ def test_median_is_numpys_bit_for_bit():
         assert type(ours) is type(theirs)
         assert np.asarray(ours).tobytes() == np.asarray(theirs).tobytes(), x[:5]
     assert median(np.array([1.0, 1e308, 1e308, 2.0])) == np.median([1.0, 1e308, 1e308, 2.0])
+
+
+H = "posture,site,V1,V2,V3,V4,x,y,z\n"
+HA = "posture,site,V1,V2,V3,V4,x,y,z,phi1,phi2,phi3,weight\n"
+READS = {
+    "attitude and weight": HA
+    + "1,ball1,10,20,30,40,1.5,-2,3e1,1,2,3,0.5\n2,ball1,1,2,3,4,1,2,3,4,5,6,2\n",
+    "attitude empty": HA + "1,ball1,10,20,30,40,1.5,-2,3e1,,,,1\n",
+    "negative weight": HA + "1,ball1,10,20,30,40,1,2,3,1,2,3,-1\n",
+    "site first": "site,posture,V1,V2,V3,V4,x,y,z\nball1,1,10,20,30,40,1,2,3\n",
+    "repeated point": H + "1,ball1,1,2,3,4,1,2,3\n1,ball1,1,2,3,4,1,2,3\n",
+    "two readings": H + "1,ball1,1,2,3,4,1,2,3\n1,ball2,1,2,3,5,1,2,3\n",
+    "unknown site": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball9,1,2,3,4,1,2,3\n",
+    "empty posture": "posture,site,V1,V2,V3,V4,x,y,z\n,ball1,1,2,3,4,1,2,3\n",
+    "word": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,x\n",
+    "overflow": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1e999\n",
+    "bad number": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1-2\n",
+    "cell missing": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2\n",
+    "implausible": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1e9\n",
+}
+
+
+def _record(path, model):
+    from calib.errors import CalibInputError
+    from calib.io import read_measurements
+
+    try:
+        d = read_measurements(path, model)
+    except CalibInputError as e:
+        return str(e)
+    arrays = (d.readings, d.position, d.attitude, d.weight, d.lines)
+    return (d.posture, d.site, d.source) + tuple(
+        (a.tobytes(), a.strides, a.dtype.str) for a in arrays
+    )
+
+
+@pytest.mark.parametrize("case", [*sorted(READS), "example", "holdout", "10k-like"])
+def test_numbers_read_by_numpy_as_by_the_column_and_line_paths(monkeypatch, tmp_path, case):
+    """numpy's reader, the column-by-column split and the line-by-line loop give one set."""
+    import calib.io.measurements_csv as mcsv
+    from bench.examples import A4_EXAMPLE_DIR
+    from calib.io import read_measurements as read
+    from calib.io import read_model, write_measurements
+
+    model = read_model(A4_EXAMPLE_DIR / "model.toml")
+    path = tmp_path / "d.csv"
+    if case in READS:
+        path.write_text(READS[case])
+    elif case == "10k-like":  # random readings and positions at 8 significant digits
+        data = read(A4_EXAMPLE_DIR / "data.csv", model)
+        rng = np.random.default_rng(5)
+        pos = data.position + rng.standard_normal(data.position.shape) * 1e-3
+        write_measurements(replace(data, position=pos), model, path, float_format="%.8g")
+    else:
+        path.write_bytes(
+            (A4_EXAMPLE_DIR / f"{'data' if case == 'example' else case}.csv").read_bytes()
+        )
+    calls = []
+    numeric = mcsv._numeric_set
+    monkeypatch.setattr(mcsv, "_numeric_set", lambda *a: calls.append(1) or numeric(*a))
+    fast = _record(path, model)
+    if case in ("example", "holdout", "10k-like", "attitude and weight"):
+        assert calls and not isinstance(fast, str)  # numpy's reader read it
+    monkeypatch.setattr(mcsv, "_numeric_set", lambda *a: None)
+    assert _record(path, model) == fast
+    monkeypatch.setattr(mcsv, "_simple_lines", lambda text: None)
+    assert _record(path, model) == fast

@@ -9,6 +9,7 @@ raises :class:`CalibInputError` with file and line. Writes are atomic
 from __future__ import annotations
 
 import csv
+import io
 import os
 import re
 from collections.abc import Callable
@@ -337,9 +338,72 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
     commas = list(map(str.count, body, repeat(",")))
     if commas.count(ncol - 1) != len(commas):
         return None
+    lines_no = np.arange(2, len(lines) + 1)
+    if header[:2] == ["posture", "site"]:  # the usual layout: numbers parsed in C
+        numeric = _numeric_set(text[len(lines[0]) + 1 :], header, cols, model, src, lines_no)
+        if numeric is not None:
+            return numeric
     flat = ",".join(body).split(",")
     columns = [flat[c::ncol] for c in range(ncol)]
-    return _set_from_columns(columns, cols, model, src, np.arange(2, len(lines) + 1))
+    return _set_from_columns(columns, cols, model, src, lines_no)
+
+
+#: the first two cells of each line (posture and site labels)
+_LABELS = re.compile(r"^([^,\n]*),([^,\n]*),", re.MULTILINE)
+
+
+def _numeric_set(
+    body: str, header, cols, model: RobotModel, src: str, lines
+) -> MeasurementSet | None:
+    """:func:`_set_from_columns` of ``posture,site,<numbers>`` lines, the numbers read by numpy.
+
+    Every cell after the labels one to :data:`_PLAIN_LEN` characters of
+    :data:`_PLAIN_CHARS` (one regular expression over the text); numpy's
+    ``loadtxt`` then reads them with Python's own ``float`` algorithm
+    (``PyOS_string_to_double``, the same number) without a string object per
+    cell. None for anything else (an empty attitude column, a word among the
+    numbers): the column-by-column path decides.
+    """
+    k = len(header) - 2
+    cell = rf"[0-9eE+.\-]{{1,{_PLAIN_LEN}}}"
+    line = r"[^,\n]*,[^,\n]*" + ("," + cell) * k
+    if not re.fullmatch(rf"(?:{line}\n)*{line}\n?", body):
+        return None
+    try:
+        values = np.loadtxt(
+            io.StringIO(body),
+            delimiter=",",
+            usecols=range(2, 2 + k),
+            dtype=float,
+            comments=None,
+            quotechar=None,
+            ndmin=2,
+        )
+    except ValueError:
+        return None
+    if values.shape != (len(lines), k) or not np.all(np.isfinite(values)):
+        return None
+    posture, site = zip(*_LABELS.findall(body), strict=True)
+    names = {s.name for s in model.sites}
+    if len(posture) != len(lines) or not all(posture) or not set(site) <= names:
+        return None
+
+    def block(names_, factor: float) -> np.ndarray:
+        # C order, as the column-by-column path stacks them (the layout reaches the BLAS)
+        return np.ascontiguousarray(values[:, [cols[c] - 2 for c in names_]]) * factor
+
+    V = block(_v_names(model.n_joints), 1.0)
+    pos = block(_POS, model.length_factor)
+    att = block(_ATT, model.angle_factor) if _ATT[0] in cols else np.full((len(lines), 3), np.nan)
+    w = np.ones(len(lines))
+    if "weight" in cols:
+        w = np.ascontiguousarray(values[:, cols["weight"] - 2]) * 1.0
+        if np.any(w < 0):
+            return None
+    try:
+        return MeasurementSet(posture, site, V, pos, att, w, src, lines)
+    except ValueError:
+        return None
 
 
 def _fast_set(rows, header, cols, model: RobotModel, src: str) -> MeasurementSet | None:
