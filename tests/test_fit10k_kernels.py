@@ -218,6 +218,8 @@ READS = {
     "overflow": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1e999\n",
     "bad number": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1-2\n",
     "cell missing": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2\n",
+    # 21 characters: Decimal times the inch, not float times the inch (another number)
+    "long number": H + "1,ball1,1,2,3,4,1,2,5.7418746259291992828\n",
     "implausible": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1e9\n",
 }
 
@@ -230,10 +232,9 @@ def _record(path, model):
         d = read_measurements(path, model)
     except CalibInputError as e:
         return str(e)
-    arrays = (d.readings, d.position, d.attitude, d.weight, d.lines)
-    return (d.posture, d.site, d.source) + tuple(
-        (a.tobytes(), a.strides, a.dtype.str) for a in arrays
-    )
+    arrays = [(a.tobytes(), a.strides, a.dtype.str) for a in (d.readings, d.position, d.attitude)]
+    arrays += [(a.tobytes(), a.strides, a.dtype.str) for a in (d.weight, d.lines)]
+    return (d.posture, d.site, d.source, *arrays)
 
 
 @pytest.mark.parametrize("case", [*sorted(READS), "example", "holdout", "10k-like"])
