@@ -268,3 +268,23 @@ def test_numbers_read_by_numpy_as_by_the_column_and_line_paths(monkeypatch, tmp_
     assert _record(path, model) == fast
     monkeypatch.setattr(mcsv, "_simple_lines", lambda text: None)
     assert _record(path, model) == fast
+
+
+@pytest.mark.parametrize("n", [5, 30, 8192, 9000, 20000])
+def test_scaled_factor_equals_the_factor_of_the_scaled_matrix(n):
+    """Scaling block by block as the blocks are factored: the same triangle, bit for bit."""
+    from calib.static.linalg import scaled_triangular_factor, triangular_factor
+
+    rng = np.random.default_rng(n)
+    X = rng.standard_normal((n, 12)) * np.logspace(-3, 3, 12)
+    X[:, 4] = 0.0
+    X[::2, 4] = -0.0  # a column of signed zeros: set to +0.0 after the scaling
+    X[::3, 7] = -0.0
+    zero = np.zeros(12, bool)
+    zero[4] = True
+    D = np.where(zero, 1.0, np.linalg.norm(X, axis=0))
+    Xs = X / D
+    Xs[:, zero] = 0.0
+    assert _bits(scaled_triangular_factor(X, D, zero), triangular_factor(Xs))
+    F = np.asfortranarray(X)  # another layout, the same numbers
+    assert _bits(scaled_triangular_factor(F, D, zero), triangular_factor(Xs))

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.static.linalg import ScaledSVD, euclidean_column_norms, triangular_factor
+from calib.static.linalg import ScaledSVD, euclidean_column_norms, scaled_triangular_factor
 
 __all__ = ["IdentifiabilityReport", "RedundantGroup", "analyze", "format_combination"]
 
@@ -276,11 +276,8 @@ def analyze(
     R = None
     if factor is not None and factor.Xs.shape == X.shape and not no_effect.any():
         R = factor.R if np.array_equal(factor.D, norms) else None
-    if R is None:  # the scaled matrix only when there is no factor of it to reuse
-        Xs = X / D
-        Xs[:, no_effect] = 0.0
-        R = triangular_factor(Xs)
-        del Xs
+    if R is None:  # no factor to reuse: the scaled matrix's, block by block
+        R = scaled_triangular_factor(X, D, no_effect)
     _, s, Vt = np.linalg.svd(R, full_matrices=True)
     s_full = np.zeros(m)
     s_full[: len(s)] = s

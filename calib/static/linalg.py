@@ -23,6 +23,7 @@ __all__ = [
     "column_norms",
     "euclidean_column_norms",
     "scaled_svd",
+    "scaled_triangular_factor",
     "triangular_factor",
 ]
 
@@ -103,6 +104,41 @@ def triangular_factor(X: np.ndarray) -> np.ndarray:
     if n <= 2 * BLOCK_ROWS:
         return _r_factor(X)
     Rs = [_r_factor(X[i : i + BLOCK_ROWS]) for i in range(0, n, BLOCK_ROWS)]
+    return _r_factor(np.vstack(Rs))
+
+
+def scaled_triangular_factor(X: np.ndarray, D: np.ndarray, zero: np.ndarray) -> np.ndarray:
+    """``triangular_factor(Xs)`` of ``Xs = X / D`` with the ``zero`` columns set to 0.
+
+    The same blocks, each scaled as it is factored: the same numbers without
+    the scaled matrix (a copy of ``X``) held whole.
+
+    Parameters
+    ----------
+    X : array, shape (n, m)
+        A matrix.
+    D : array, shape (m,)
+        Column scales.
+    zero : array of bool, shape (m,)
+        Columns set to exactly zero after the scaling.
+
+    Returns
+    -------
+    array, shape (min(n, m), m)
+        As :func:`triangular_factor` of the scaled matrix.
+    """
+
+    def scaled(A: np.ndarray) -> np.ndarray:
+        B = A / D
+        B[:, zero] = 0.0
+        return B
+
+    n, m = X.shape
+    if n <= m:
+        return scaled(X)
+    if n <= 2 * BLOCK_ROWS:
+        return _r_factor(scaled(X))
+    Rs = [_r_factor(scaled(X[i : i + BLOCK_ROWS])) for i in range(0, n, BLOCK_ROWS)]
     return _r_factor(np.vstack(Rs))
 
 
