@@ -251,12 +251,19 @@ def _load_rows(name: str, value, posture: tuple[str, ...]) -> np.ndarray:
 def _check_postures(posture, site, V: np.ndarray) -> None:
     """Points of one posture share readings; each (posture, site) appears once."""
     # the usual case at C speed; the loop below finds the first offence (its message)
-    labels = list(map(str, posture))
-    if len(set(zip(labels, map(str, site), strict=True))) == len(labels):
-        # the first point of each point's posture (``setdefault`` order)
-        where = dict(zip(reversed(labels), range(len(labels) - 1, -1, -1), strict=True))
-        if np.array_equal(V, V[list(map(where.__getitem__, labels))]):
-            return
+    labels, names = list(map(str, posture)), list(map(str, site))
+    if len(labels) == len(names):
+        # labels as integer codes (in order of appearance): each (posture, site) pair
+        # once, and every point's readings those of its posture's first point
+        n = len(labels)
+        p_of = {p: k for k, p in enumerate(dict.fromkeys(labels))}
+        s_of = {s: k for k, s in enumerate(dict.fromkeys(names))}
+        pc = np.fromiter(map(p_of.__getitem__, labels), dtype=np.int64, count=n)
+        sc = np.fromiter(map(s_of.__getitem__, names), dtype=np.int64, count=n)
+        if np.unique(pc * max(len(s_of), 1) + sc).size == n:
+            first = np.unique(pc, return_index=True)[1]  # first point of each posture
+            if np.array_equal(V, V[first[pc]]):
+                return
     first: dict[str, int] = {}
     seen: set[tuple[str, str]] = set()
     for i, (p, s) in enumerate(zip(posture, site, strict=True)):
