@@ -348,8 +348,9 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
     return _set_from_columns(columns, cols, model, src, lines_no)
 
 
-#: the first two cells of each line (posture and site labels)
-_LABELS = re.compile(r"^([^,\n]*),([^,\n]*),", re.MULTILINE)
+#: the first and the second cell of each line (posture and site labels)
+_POSTURES = re.compile(r"^([^,\n]*),", re.MULTILINE)
+_SITES = re.compile(r"^[^,\n]*,([^,\n]*),", re.MULTILINE)
 
 
 def _numeric_set(
@@ -383,9 +384,9 @@ def _numeric_set(
         return None
     if values.shape != (len(lines), k) or not np.all(np.isfinite(values)):
         return None
-    posture, site = zip(*_LABELS.findall(body), strict=True)
+    posture, site = tuple(_POSTURES.findall(body)), tuple(_SITES.findall(body))
     names = {s.name for s in model.sites}
-    if len(posture) != len(lines) or not all(posture) or not set(site) <= names:
+    if not len(posture) == len(site) == len(lines) or not all(posture) or not set(site) <= names:
         return None
 
     def block(names_, factor: float) -> np.ndarray:
