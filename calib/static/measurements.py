@@ -261,8 +261,8 @@ def _check_postures(posture, site, V: np.ndarray) -> None:
         pc = np.fromiter(map(p_of.__getitem__, labels), dtype=np.int64, count=n)
         sc = np.fromiter(map(s_of.__getitem__, names), dtype=np.int64, count=n)
         if np.unique(pc * max(len(s_of), 1) + sc).size == n:
-            first = np.unique(pc, return_index=True)[1]  # first point of each posture
-            if np.array_equal(V, V[first[pc]]):
+            first_point = np.unique(pc, return_index=True)[1]  # of each posture
+            if np.array_equal(V, V[first_point[pc]]):
                 return
     first: dict[str, int] = {}
     seen: set[tuple[str, str]] = set()
