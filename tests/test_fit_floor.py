@@ -77,7 +77,7 @@ def test_solution_jacobian_factored_once(monkeypatch, example):
     model, data = example
     sel = select_base(model, data)
     qr = _counting(monkeypatch, linalg, "triangular_factor")
-    qr_ident = _counting(monkeypatch, ident_mod, "triangular_factor")
+    qr_ident = _counting(monkeypatch, ident_mod, "scaled_triangular_factor")  # analyze's own
     res = identify(model, data, params=sel)
     n = res.problem.n_residuals
     loops = len(res.iterations) - 1
