@@ -147,6 +147,8 @@ def test_quantiles_match_scipy_stats():
 
 
 def _slow(monkeypatch):
+    # the loop: neither the column readers of a plain file nor the rows' fast set
+    monkeypatch.setattr(mcsv, "_columnar_set", lambda *a: None)
     monkeypatch.setattr(mcsv, "_fast_set", lambda *a: None)
 
 
