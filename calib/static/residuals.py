@@ -147,9 +147,10 @@ class Problem:
         object.__setattr__(self, "attitude_weight", w_att)
         object.__setattr__(self, "_w_att", w_att)
         names = {s.name for s in self.model.sites}
-        for i, s in enumerate(self.data.site):
-            if s not in names:
-                raise ValueError(f"{self.data.point_label(i)}: site {s!r} is not in the model")
+        if not set(self.data.site) <= names:  # the first unknown site, named
+            for i, s in enumerate(self.data.site):
+                if s not in names:
+                    raise ValueError(f"{self.data.point_label(i)}: site {s!r} is not in the model")
         if self.data.readings.shape[1] != self.model.n_joints:
             raise ValueError(
                 f"{self.data.source}: {self.data.readings.shape[1]} readings per posture for a "
@@ -157,7 +158,9 @@ class Problem:
             )
         _labels, index, readings = self.data.postures()
         order = {s.name: i for i, s in enumerate(self.model.sites)}
-        site_index = np.array([order[s] for s in self.data.site], dtype=int)
+        site_index = np.fromiter(
+            map(order.__getitem__, self.data.site), dtype=int, count=len(self.data.site)
+        )
         link = np.array([s.link for s in self.model.sites], dtype=int)[site_index]
         object.__setattr__(self, "_site_index", site_index)
         object.__setattr__(self, "_posture_index", index)
@@ -173,7 +176,9 @@ class Problem:
         pos = self.data.has_position & self.use_position
         att = self.data.has_attitude & self.use_attitude
         object.__setattr__(self, "_pos_points", np.flatnonzero(pos))
-        object.__setattr__(self, "_pos_sites", [self.data.site[i] for i in np.flatnonzero(pos)])
+        sites = self.data.site
+        pos_sites = list(sites) if pos.all() else [sites[i] for i in np.flatnonzero(pos)]
+        object.__setattr__(self, "_pos_sites", pos_sites)
         object.__setattr__(self, "_att_points", np.flatnonzero(att))
         object.__setattr__(self, "_row_info", self._make_row_info())
         if self.n_residuals == 0:
@@ -284,10 +289,14 @@ class Problem:
             return self._compliance.frames(model, self._posture_readings)  # type: ignore[attr-defined]
         return chain_frames(model, self._posture_readings)  # type: ignore[attr-defined]
 
-    def _twists(self, model: RobotModel, frames: ChainFrames) -> tuple[np.ndarray, np.ndarray]:
+    def _twists(
+        self, model: RobotModel, frames: ChainFrames, est: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The twists of the estimated columns (``est``), in their order."""
         if self._compliance is not None:  # type: ignore[attr-defined]
-            return self._compliance.twists(model, frames)  # type: ignore[attr-defined]
-        return parameter_twists(model, frames)
+            twist, first = self._compliance.twists(model, frames)  # type: ignore[attr-defined]
+            return twist.take(est, axis=2), first[est]  # C order (the kernel gathers rows)
+        return parameter_twists(model, frames, est)
 
     def _attitude_frames(self, frames: ChainFrames) -> np.ndarray:
         ap = self._att_points  # type: ignore[attr-defined]
@@ -403,18 +412,21 @@ class Problem:
             return last.Y.copy(), last.X.copy()  # type: ignore[union-attr]
         model, frames = (last.model, last.frames) if last is not None else self._model_frames(x)
         est = np.asarray(self.estimate, dtype=int)
-        twists = self._twists(model, frames)
+        twists = self._twists(model, frames, est)
         q = self._posture_index  # type: ignore[attr-defined]
         pp, ap = self._pos_points, self._att_points  # type: ignore[attr-defined]
         sites = self._pos_sites  # type: ignore[attr-defined]
-        p_world, dp = point_jacobian(model, frames, twists, est, q[pp], sites)
+        site_index = self._site_index[pp]  # type: ignore[attr-defined]
+        p_world, dp = point_jacobian(
+            model, frames, twists, est, q[pp], sites, selected=True, site_index=site_index
+        )
         T_att = self._attitude_frames(frames)
         Y = self._residuals_from(p_world, T_att)
         blocks = [dp.reshape(-1, len(est))]
         if len(ap):
-            twist, first = twists
-            mask = first[est][None, :] <= self._link[ap, None]  # type: ignore[attr-defined]
-            tw_c = twist[:3, :, est]
+            twist, first = twists  # the estimated columns
+            mask = first[None, :] <= self._link[ap, None]  # type: ignore[attr-defined]
+            tw_c = twist[:3]
             omega = np.stack([tw_c[c][q[ap]] * mask for c in range(3)], axis=-1)  # (Na, m, 3)
             R = T_att[:, :3, :3]
             if self.attitude_form == "euler":

@@ -1,0 +1,290 @@
+"""The 10,000-posture fit's kernels give the numbers of the code they replace, bit for bit.
+
+The reference implementations below are the previous ones (main b8d0cc5),
+copied verbatim: the twists of every column with one ``einsum`` per slot,
+and the point kernel with the boolean mask and six gathers per block.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import calib.kinematics.jacobian as jac
+from calib.kinematics.chain import chain_frames
+from calib.kinematics.model import RobotModel, Site
+from calib.kinematics.transforms import rot_y, rot_z
+from tests.models import a4, rprprr_random, six_r_perturbed
+
+
+def _reference_twists(model: RobotModel, frames) -> tuple[np.ndarray, np.ndarray]:
+    n = model.n_joints
+    N = frames.theta.shape[0]
+    ex, ey, ez = np.eye(3)
+    twist = np.zeros((6, N, len(model.parameters)))
+    for i in range(n + 1):
+        A = frames.T_world_slot[i]
+        R_A = A[:, :3, :3]
+        alpha, beta = model.shape[i, 3], model.shape[i, 4]
+        origin = (A[:, :3, 3] + R_A @ model.shape[i, :3]).T  # (3, N)
+        Rz = rot_z(alpha)
+        local = np.stack([ez, Rz @ ey, Rz @ rot_y(beta) @ ex])
+        u = np.einsum("nij,kj->ink", R_A, local)
+        twist[3:, :, 6 * i : 6 * i + 3] = R_A.transpose(1, 0, 2)
+        twist[:3, :, 6 * i + 3 : 6 * i + 6] = u
+        twist[3:, :, 6 * i + 3 : 6 * i + 6] = jac._cross(origin[:, :, None], u)
+    axis = frames.T_world_joint[:, :, :3, 2].transpose(2, 1, 0)  # (3, N, n)
+    origin = frames.T_world_joint[:, :, :3, 3].transpose(2, 1, 0)
+    rev = np.array([j == "R" for j in model.joints])
+    joint = np.concatenate([axis * rev, np.where(rev, jac._cross(origin, axis), axis)])
+    V = frames.readings
+    i0 = 6 * (n + 1)
+    twist[:, :, i0 : i0 + n] = joint
+    twist[:, :, i0 + n : i0 + 2 * n] = joint * V
+    for p in model.parameters:
+        if p.kind == "poly":
+            twist[:, :, p.index] = joint[:, :, p.slot - 1] * V[:, p.slot - 1] ** p.component
+    return twist, jac._first_slots(model)
+
+
+def _reference_point_jacobian(model, frames, twists, params, posture, sites):
+    est = np.asarray(params, dtype=int)
+    q = np.asarray(posture, dtype=int)
+    order = {s.name: i for i, s in enumerate(model.sites)}
+    site_index = np.fromiter(map(order.__getitem__, sites), dtype=int, count=len(q))
+    link = np.array([s.link for s in model.sites], dtype=int)[site_index]
+    xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
+    T = frames.T_world_slot[link, q]
+    p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
+    twist, first = twists
+    first_est = first[est]
+    dp = np.empty((len(q), 3, len(est)))
+    for a in range(0, len(q), 1024):
+        b = min(a + 1024, len(q))
+        qb = q[a:b]
+        wx, wy, wz, vx, vy, vz = (twist[c][qb][:, est] for c in range(6))
+        mask = first_est[None, :] <= link[a:b, None]
+        px, py, pz = (p_world[a:b, c, None] for c in range(3))
+        dp[a:b, 0] = (wy * pz - wz * py + vx) * mask
+        dp[a:b, 1] = (wz * px - wx * pz + vy) * mask
+        dp[a:b, 2] = (wx * py - wy * px + vz) * mask
+    point_site = None
+    for col, idx in enumerate(est):
+        p = model.parameters[idx]
+        if p.kind != "site":
+            continue
+        if point_site is None:
+            point_site = np.asarray(sites, dtype=object)
+        sel = point_site == p.name.rsplit(".", 1)[0]
+        dp[sel, :, col] = T[sel, :3, p.component]
+    return p_world, dp
+
+
+#: three balls on the tool, as on the shipped example (inches)
+BALLS = tuple(
+    Site(f"ball{i + 1}", 5, np.array(xyz) * 0.0254)
+    for i, xyz in enumerate([(1.0, 0.0, -2.0), (-0.5, 0.8, -2.0), (-0.5, -0.8, -2.0)])
+)
+
+
+def _a4(rng):
+    return a4(sites=BALLS)
+
+
+def _a4_with_zeros(rng):
+    """The A4 (a prismatic joint) with signed zeros among the values (signs of zeros count)."""
+    model = a4(sites=BALLS)
+    shape = model.shape.copy()
+    shape[1, 3:5] = -0.0, 0.0
+    return replace(model, shape=shape)
+
+
+MODELS = {
+    "a4": _a4,
+    "a4 zeros": _a4_with_zeros,
+    "6R poly": six_r_perturbed,
+    "RPRPRR poly sites": rprprr_random,
+}
+
+
+def _case(name: str, N: int = 2500):
+    rng = np.random.default_rng(7)
+    model = MODELS[name](rng)
+    V = rng.uniform(-3000.0, 3000.0, (N, model.n_joints))
+    V[::11, 0] = 0.0  # theta = theta0 exactly at some postures
+    return model, chain_frames(model, V), rng
+
+
+def _bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_twists_equal_the_einsum_twists(name):
+    model, frames, rng = _case(name)
+    ref, first = _reference_twists(model, frames)
+    got, got_first = jac.parameter_twists(model, frames)
+    assert _bits(got, ref) and _bits(got_first, first)
+    m = len(model.parameters)
+    # a subset in another order, with a repeated column: each column as in the full array
+    cols = np.concatenate([rng.permutation(m)[: m // 2], [m // 3, m // 3]])
+    sub, sub_first = jac.parameter_twists(model, frames, cols)
+    assert _bits(sub, ref[:, :, cols]) and _bits(sub_first, first[cols])
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_point_kernel_equals_the_masked_kernel(name):
+    """The kernel on the selected columns' twists gives the previous kernel's numbers."""
+    model, frames, rng = _case(name, 700)
+    if name == "a4":  # points on several links: the masks differ within a block
+        extra = (Site("elbow", 2, np.array([0.1, 0.02, -0.03])), Site("wrist", 4, np.zeros(3)))
+        model = replace(model, sites=(*model.sites, *extra))
+    names = [s.name for s in model.sites]
+    P = 3 * 700
+    posture = np.sort(rng.integers(0, 700, P))
+    sites = [names[i] for i in rng.integers(0, len(names), P)]
+    m = len(model.parameters)
+    est = np.sort(rng.permutation(m)[: (2 * m) // 3])
+    twists = _reference_twists(model, frames)
+    ref = _reference_point_jacobian(model, frames, twists, est, posture, sites)
+    whole = jac.point_jacobian(model, frames, twists, est, posture, sites)
+    sel = jac.parameter_twists(model, frames, est)
+    got = jac.point_jacobian(model, frames, sel, est, posture, sites, selected=True)
+    for out in (whole, got):
+        assert _bits(out[0], ref[0]) and _bits(out[1], ref[1])
+
+
+def test_point_kernel_sites_on_the_last_link_skip_the_mask():
+    """Every point on the last link (the usual fit): the unmasked path, the same numbers."""
+    model, frames, _rng = _case("a4", 1500)
+    posture = np.repeat(np.arange(1500), 3)
+    sites = [s.name for s in model.sites] * 1500
+    est = np.arange(len(model.parameters))
+    twists = _reference_twists(model, frames)
+    assert twists[1].max() <= min(s.link for s in model.sites)
+    ref = _reference_point_jacobian(model, frames, twists, est, posture, sites)
+    mine = jac.parameter_twists(model, frames)
+    got = jac.point_jacobian(model, frames, mine, est, posture, sites)
+    assert _bits(got[1], ref[1])
+
+
+@pytest.mark.parametrize("N", [1, 3, 1000, 20000])
+def test_rotated_axes_equal_einsum_with_signed_zeros(N):
+    """The written-out sum is einsum's, signed zeros included (a -0.0 sum stays +0.0)."""
+    rng = np.random.default_rng(N)
+    A = rng.standard_normal((N, 4, 4))
+    A.flat[::7] = -0.0
+    A.flat[::11] = 0.0
+    R_A = A[:, :3, :3]
+    local = rng.standard_normal((3, 3))
+    local[0] = 0.0, -0.0, 1.0
+    local[1, 0], local[2, 1] = -0.0, 0.0
+    ref = np.einsum("nij,kj->ink", R_A, local)
+    for k in range(3):
+        assert _bits(jac._rotated(R_A, local, k), np.ascontiguousarray(ref[:, :, k]))
+
+
+def test_median_is_numpys_bit_for_bit():
+    """The robust scales' median without numpy.ma: numpy's number, NaN rule included."""
+    from calib.static.median import median
+
+    rng = np.random.default_rng(11)
+    cases = [rng.standard_normal(n) for n in (1, 2, 3, 4, 5, 100, 101, 90000, 90001)]
+    cases += [np.abs(rng.standard_normal(1000)).round(2), np.zeros(6), np.array([-0.0, 0.0])]
+    cases += [np.array([1.0, np.nan, 2.0]), np.array([np.inf, 1.0, -np.inf, 2.0])]
+    cases += [np.array([3.0, 1.0, 2.0, 1e308, 1e308])]
+    for x in cases:
+        ours, theirs = median(x), np.median(x)
+        assert type(ours) is type(theirs)
+        assert np.asarray(ours).tobytes() == np.asarray(theirs).tobytes(), x[:5]
+    assert median(np.array([1.0, 1e308, 1e308, 2.0])) == np.median([1.0, 1e308, 1e308, 2.0])
+
+
+H = "posture,site,V1,V2,V3,V4,x,y,z\n"
+HA = "posture,site,V1,V2,V3,V4,x,y,z,phi1,phi2,phi3,weight\n"
+READS = {
+    "attitude and weight": HA
+    + "1,ball1,10,20,30,40,1.5,-2,3e1,1,2,3,0.5\n2,ball1,1,2,3,4,1,2,3,4,5,6,2\n",
+    "attitude empty": HA + "1,ball1,10,20,30,40,1.5,-2,3e1,,,,1\n",
+    "negative weight": HA + "1,ball1,10,20,30,40,1,2,3,1,2,3,-1\n",
+    "site first": "site,posture,V1,V2,V3,V4,x,y,z\nball1,1,10,20,30,40,1,2,3\n",
+    "repeated point": H + "1,ball1,1,2,3,4,1,2,3\n1,ball1,1,2,3,4,1,2,3\n",
+    "two readings": H + "1,ball1,1,2,3,4,1,2,3\n1,ball2,1,2,3,5,1,2,3\n",
+    "unknown site": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball9,1,2,3,4,1,2,3\n",
+    "empty posture": "posture,site,V1,V2,V3,V4,x,y,z\n,ball1,1,2,3,4,1,2,3\n",
+    "word": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,x\n",
+    "overflow": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1e999\n",
+    "bad number": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1-2\n",
+    "cell missing": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2\n",
+    # 21 characters: Decimal times the inch, not float times the inch (another number)
+    "long number": H + "1,ball1,1,2,3,4,1,2,5.7418746259291992828\n",
+    "implausible": "posture,site,V1,V2,V3,V4,x,y,z\n1,ball1,1,2,3,4,1,2,1e9\n",
+}
+
+
+def _record(path, model):
+    from calib.errors import CalibInputError
+    from calib.io import read_measurements
+
+    try:
+        d = read_measurements(path, model)
+    except CalibInputError as e:
+        return str(e)
+    arrays = [(a.tobytes(), a.strides, a.dtype.str) for a in (d.readings, d.position, d.attitude)]
+    arrays += [(a.tobytes(), a.strides, a.dtype.str) for a in (d.weight, d.lines)]
+    return (d.posture, d.site, d.source, *arrays)
+
+
+@pytest.mark.parametrize("case", [*sorted(READS), "example", "holdout", "10k-like"])
+def test_numbers_read_by_numpy_as_by_the_column_and_line_paths(monkeypatch, tmp_path, case):
+    """numpy's reader, the column-by-column split and the line-by-line loop give one set."""
+    import calib.io.measurements_csv as mcsv
+    from bench.examples import A4_EXAMPLE_DIR
+    from calib.io import read_measurements as read
+    from calib.io import read_model, write_measurements
+
+    model = read_model(A4_EXAMPLE_DIR / "model.toml")
+    path = tmp_path / "d.csv"
+    if case in READS:
+        path.write_text(READS[case])
+    elif case == "10k-like":  # random readings and positions at 8 significant digits
+        data = read(A4_EXAMPLE_DIR / "data.csv", model)
+        rng = np.random.default_rng(5)
+        pos = data.position + rng.standard_normal(data.position.shape) * 1e-3
+        write_measurements(replace(data, position=pos), model, path, float_format="%.8g")
+    else:
+        path.write_bytes(
+            (A4_EXAMPLE_DIR / f"{'data' if case == 'example' else case}.csv").read_bytes()
+        )
+    calls = []
+    numeric = mcsv._numeric_set
+    monkeypatch.setattr(mcsv, "_numeric_set", lambda *a: calls.append(1) or numeric(*a))
+    fast = _record(path, model)
+    if case in ("example", "holdout", "10k-like", "attitude and weight"):
+        assert calls and not isinstance(fast, str)  # numpy's reader read it
+    monkeypatch.setattr(mcsv, "_numeric_set", lambda *a: None)
+    assert _record(path, model) == fast
+    monkeypatch.setattr(mcsv, "_simple_lines", lambda text: None)
+    assert _record(path, model) == fast
+
+
+@pytest.mark.parametrize("n", [5, 30, 8192, 9000, 20000])
+def test_scaled_factor_equals_the_factor_of_the_scaled_matrix(n):
+    """Scaling block by block as the blocks are factored: the same triangle, bit for bit."""
+    from calib.static.linalg import scaled_triangular_factor, triangular_factor
+
+    rng = np.random.default_rng(n)
+    X = rng.standard_normal((n, 12)) * np.logspace(-3, 3, 12)
+    X[:, 4] = 0.0
+    X[::2, 4] = -0.0  # a column of signed zeros: set to +0.0 after the scaling
+    X[::3, 7] = -0.0
+    zero = np.zeros(12, bool)
+    zero[4] = True
+    D = np.where(zero, 1.0, np.linalg.norm(X, axis=0))
+    Xs = X / D
+    Xs[:, zero] = 0.0
+    assert _bits(scaled_triangular_factor(X, D, zero), triangular_factor(Xs))
+    F = np.asfortranarray(X)  # another layout, the same numbers
+    assert _bits(scaled_triangular_factor(F, D, zero), triangular_factor(Xs))
