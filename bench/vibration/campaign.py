@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -350,7 +350,7 @@ class VibrationCampaign:
             "format": "calbench-vibration/1",
             "code_version": code_version(),
             "seed": self.seed,
-            "excitation": asdict(self.excitation),
+            "excitation": self.excitation.record(),
             "preliminary": {k: g.to_json() for k, g in self.preliminary.items()},
             "postures": {str(k): r.to_json() for k, r in self.postures.items()},
         }

@@ -244,7 +244,7 @@ class ModalRecord:
                 for (i, j), m in zip(mt.pairs, mt.mac_diagonal, strict=True)
             ),
             unmatched_truth_hz=tuple(float(f) for j, f in enumerate(fm) if j not in matched),
-            excitation=asdict(excitation),
+            excitation=excitation.record(),
             code_version=code_version(),
             mac=tuple(map(float, best)),
             orders=tuple(tuple(map(int, o)) for o in mt.extraction.orders),

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -30,12 +31,14 @@ from bench.dynamics import LinearModel, frequency_states, linearize
 from bench.robot.statics import check_finite_state
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
 from bench.vibration.excitation import multisine, transient_periods
+from bench.vibration.steady_start import periodic_states, periodicity_error
 from calib.frf.estimate import FRFEstimate
 from calib.frf.robust import NoiseDistortion, estimate_frf_realizations
 from calib.frf.uff_geometry import UFFGeometry
 
 __all__ = [
     "REFERENCE_NODE",
+    "START",
     "Excitation",
     "Rig",
     "ShakerRecording",
@@ -47,6 +50,9 @@ __all__ = [
     "run_test",
     "slowest_decay",
 ]
+
+#: initial states of :attr:`Excitation.start`
+START = ("rest", "steady")
 
 #: process CPU seconds spent in ``rollout`` by :func:`run_test` so far (one cell: no global)
 _ROLLOUT_CPU_S = [0.0]
@@ -94,6 +100,12 @@ class Excitation:
         Amplifier low-frequency half-power point [Hz] (thesis: 3 Hz).
     amp_volts_per_volt : float
         Amplifier gain at 0 dB [V/V].
+    start : {"rest", "steady"}
+        Initial state of each realization: ``"rest"``, the equilibrium (the
+        first ``transient_periods`` periods are discarded); ``"steady"``, the
+        periodic steady state of the linearized rig for that realization's
+        drive (:mod:`bench.vibration.steady_start`; one period discarded, the
+        anti-alias filter's head). Not the default: it changes every result.
     """
 
     f_min: float = 2.0
@@ -108,6 +120,25 @@ class Excitation:
     gain_db: float = -9.3
     amp_cutoff_hz: float = 3.0
     amp_volts_per_volt: float = 1.0
+    start: str = "rest"
+
+    def __post_init__(self) -> None:
+        if self.start not in START:
+            raise ValueError(f"Excitation.start: expected one of {START}, got {self.start!r}")
+
+    def record(self) -> dict[str, Any]:
+        """The settings as the JSON records store them (``start`` only when not at rest).
+
+        Returns
+        -------
+        dict
+            ``dataclasses.asdict`` of the settings; a test started at rest
+            (the default) records no ``start``, as before the option existed.
+        """
+        out = asdict(self)
+        if self.start == "rest":
+            del out["start"]
+        return out
 
     @property
     def period(self) -> int:
@@ -409,32 +440,46 @@ def run_test(
     """
     lin = lin if lin is not None else linear_model(rig)
     sigma = slowest_decay(lin, exc.f_max)
-    skip = max(1, transient_periods(sigma, exc.period_s, exc.skip_tol))
+    steady = exc.start == "steady"
+    # from the periodic steady state only the anti-alias filter's head is discarded
+    skip = 1 if steady else max(1, transient_periods(sigma, exc.period_s, exc.skip_tol))
     P_sim = exc.period * exc.decimation
     # one more period at the end: the anti-alias filter's tail must not reach the data
     n_per = skip + exc.n_periods + 1
     # the generator output, then the amplifier applied exactly on the periodic lines
-    drives, lines = [], None
+    periods, lines = [], None
     for _ in range(exc.n_realizations):
         ms = multisine(
             rng, fs=exc.fs_sim, period=P_sim, f_min=exc.f_min, f_max=exc.f_max, rms=exc.rms_v
         )
         X = np.fft.rfft(ms.signal)
         f = np.fft.rfftfreq(P_sim, 1 / exc.fs_sim)
-        amp = np.fft.irfft(X * amplifier_response(f, exc), n=P_sim)
-        drives.append(np.tile(amp, n_per))
+        periods.append(np.fft.irfft(X * amplifier_response(f, exc), n=P_sim))
         lines = ms.lines
     m = rig.model
     ctrl = np.tile(rig.ctrl, (exc.n_realizations, n_per * P_sim, 1))
-    ctrl[:, :, rig.shaker_index] = np.array(drives)
+    ctrl[:, :, rig.shaker_index] = np.tile(np.array(periods), (1, n_per))
     if progress:
         progress(f"rollout: {exc.n_realizations} x {n_per * P_sim} steps")
-    state0 = _state(rig)
+    if steady:
+        # the drives are deviations from the equilibrium's shaker control
+        drives = np.array(periods) - rig.ctrl[rig.shaker_index]
+        state0 = periodic_states(m, rig.qpos, rig.ctrl, lin, drives, rig.shaker_index)
+    else:
+        state0 = np.tile(_state(rig), (exc.n_realizations, 1))
     data = [mujoco.MjData(m)]
     c0 = time.process_time()
-    states, sens = rollout.rollout(m, data, np.tile(state0, (exc.n_realizations, 1)), ctrl)
+    states, sens = rollout.rollout(m, data, state0, ctrl)
     _ROLLOUT_CPU_S[0] += time.process_time() - c0
     check_finite_state("shaker test rollout", states, sens)
+    if steady:
+        err = periodicity_error(sens, P_sim, skip, skip + exc.n_periods - 1)
+        if not err < exc.skip_tol:
+            raise RuntimeError(
+                f"shaker test started at the steady state: the measured periods differ by "
+                f"{err:.3g} of the response (skip_tol {exc.skip_tol:g}); the rig is not linear "
+                f"enough for Excitation(start='steady'), use start='rest'"
+            )
     # sensordata at step k is for the state after step k; that is what the analyser samples
     force = rig.force_sign * sens[:, :, rig.force_row]
     # (realization, output, sample) as a view of the time-major sensordata when the rows
