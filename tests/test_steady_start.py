@@ -118,7 +118,7 @@ def test_periodicity_error_tells_a_transient_from_a_steady_start(rig, lin):
 def test_the_start_is_recorded_only_when_it_is_not_at_rest():
     assert "start" not in Excitation().record()
     assert Excitation(start="steady").record()["start"] == "steady"
-    with pytest.raises(ValueError, match="Excitation.start"):
+    with pytest.raises(ValueError, match=r"Excitation\.start"):
         Excitation(start="periodic")
 
 
