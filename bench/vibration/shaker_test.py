@@ -18,6 +18,7 @@ rate ``min(zeta omega)`` of the linearized model (docs/facts.md).
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -47,6 +48,7 @@ __all__ = [
     "linear_model",
     "rig_geometry",
     "rollout_cpu_s",
+    "rollout_model",
     "run_test",
     "slowest_decay",
 ]
@@ -390,6 +392,37 @@ def _rows(rows: np.ndarray) -> slice | np.ndarray:
     return rows
 
 
+def rollout_model(mj_model: mujoco.MjModel) -> mujoco.MjModel:
+    """The model the rollout steps: collision detection off where no contact can occur.
+
+    With no explicit contact pair and every geom's ``contype`` and
+    ``conaffinity`` zero (the lab's rigs), ``mj_collision`` can find nothing,
+    yet its broad phase runs every step (about 3 % of a step of the 21-dof
+    rig). Switching it off (``mjDSBL_CONTACT``) leaves every state and sensor
+    value of the rollout the same bit for bit (tests/test_steady_start.py,
+    docs/speed.md "The main job"). Any other model is returned as it is.
+
+    Parameters
+    ----------
+    mj_model : mujoco.MjModel
+
+    Returns
+    -------
+    mujoco.MjModel
+        A copy with ``mjDSBL_CONTACT`` set, or ``mj_model`` itself.
+    """
+    if (
+        mj_model.npair
+        or mj_model.nflex
+        or np.any(mj_model.geom_contype)
+        or np.any(mj_model.geom_conaffinity)
+    ):
+        return mj_model
+    m = copy.copy(mj_model)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return m
+
+
 def _state(rig: Rig) -> np.ndarray:
     m = rig.model
     d = mujoco.MjData(m)
@@ -467,9 +500,10 @@ def run_test(
         state0 = periodic_states(m, rig.qpos, rig.ctrl, lin, drives, rig.shaker_index)
     else:
         state0 = np.tile(_state(rig), (exc.n_realizations, 1))
-    data = [mujoco.MjData(m)]
+    m_roll = rollout_model(m)
+    data = [mujoco.MjData(m_roll)]
     c0 = time.process_time()
-    states, sens = rollout.rollout(m, data, state0, ctrl)
+    states, sens = rollout.rollout(m_roll, data, state0, ctrl)
     _ROLLOUT_CPU_S[0] += time.process_time() - c0
     check_finite_state("shaker test rollout", states, sens)
     if steady:
