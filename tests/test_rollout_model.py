@@ -30,7 +30,8 @@ def test_the_lab_rig_rolls_out_bit_for_bit_the_same_without_collision_detection(
     n = 3000
     ctrl = np.tile(rig.ctrl, (2, n, 1))
     t = np.arange(n) * rig.model.opt.timestep
-    ctrl[:, :, rig.shaker_index] = [0.3 * np.sin(2 * np.pi * 40 * t), 0.2 * np.sin(2 * np.pi * 9 * t)]
+    drive = [0.3 * np.sin(2 * np.pi * 40 * t), 0.2 * np.sin(2 * np.pi * 9 * t)]
+    ctrl[:, :, rig.shaker_index] = drive
     s0 = np.tile(_state(rig), (2, 1))
     st0, sd0 = rollout.rollout(rig.model, [mujoco.MjData(rig.model)], s0, ctrl)
     st1, sd1 = rollout.rollout(fast, [mujoco.MjData(fast)], s0, ctrl)
@@ -44,7 +45,8 @@ def test_models_that_can_touch_keep_their_collisions():
     no_affinity = _model('contype="1" conaffinity="0"', 'contype="1" conaffinity="0"')
     assert rollout_model(no_affinity) is no_affinity  # conservative: any contype or affinity
     pair = '<contact><pair geom1="ball" geom2="floor"/></contact>'
-    explicit = _model('name="floor" contype="0" conaffinity="0"', 'contype="0" conaffinity="0"', pair)
+    off_geom = 'contype="0" conaffinity="0"'
+    explicit = _model(f'name="floor" {off_geom}', off_geom, pair)
     assert rollout_model(explicit) is explicit  # an explicit pair ignores contype
     none = _model('contype="0" conaffinity="0"', 'contype="0" conaffinity="0"')
     assert rollout_model(none).opt.disableflags & CONTACT
