@@ -131,3 +131,11 @@ def test_periodicity_error_is_relative_to_the_vibration_not_the_static_part():
     last = y[2 * P :]
     expected = np.max(np.abs(ring[:P] - ring[2 * P :])) / np.max(np.abs(last - last.mean()))
     assert periodicity_error(sens, P, 0, 2) == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_rig_that_is_not_linear_enough_refuses_the_steady_start():
+    # dry friction in the drive trains: the linearization's steady state is not the motion's
+    rough = build_rig(a4_nominal(), modal_posture(), gear_friction=0.05)
+    exc = replace(SHORT, n_periods=3, start="steady")
+    with pytest.raises(RuntimeError, match=r"start='rest'"):
+        run_test(rough, exc, np.random.default_rng(3))
