@@ -272,7 +272,12 @@ def run_all(
     history : str or Path, optional
         History store to record the session in (none without it).
     exc : Excitation, optional
-        Of the vibration tests; default 4 s periods, 3 periods, 4 realizations.
+        Of the vibration tests; default 4 s periods, 3 periods, 4 realizations,
+        each started at the rig's periodic steady state (``start="steady"``:
+        one period discarded instead of the 2-14 a start from rest needs; the
+        main job's CPU time, docs/speed.md). The modal test always starts from
+        rest (its records, and the README's modal figures, are those of that
+        test).
     postures : tuple of int
         Static plan postures of the vibration tests (default the thesis' twelve);
         fewer, with a shorter ``exc``, for a quick run.
@@ -298,7 +303,7 @@ def run_all(
     out = Path(out_dir)
     (out / "vibration").mkdir(parents=True, exist_ok=True)
     clock = StageClock(say)
-    exc = exc or Excitation(period_s=4.0, n_periods=3, n_realizations=4)
+    exc = exc or Excitation(period_s=4.0, n_periods=3, n_realizations=4, start="steady")
     say("static campaign")
     clock.begin("static campaign")
     static, sagging = _static_stage(out, seed, resume, say)
@@ -367,7 +372,7 @@ def run_all(
     }
     say("modal test")
     clock.begin("modal test")
-    modal = _modal_stage(out / "modal.json", truth, seed, exc, resume)
+    modal = _modal_stage(out / "modal.json", truth, seed, replace(exc, start="rest"), resume)
     entry = None
     if history is not None:
         clock.begin("history store")

@@ -448,3 +448,8 @@ def test_readme_main_job_lines_are_what_calbench_run_prints(tmp_path, capsys, mo
     page = check_numbers((out / "report.html").read_text(), summary, out)
     check_claims("".join(page.full), summary)
     check_claims((out / "summary.md").read_text(), summary)
+    # docs/decomposition.md's table of the complete decomposition is this run's
+    from bench.report.complete import complete_markdown
+
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "decomposition.md").read_text()
+    assert complete_markdown(summary["decomposition"]["complete"]) in docs

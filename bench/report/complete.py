@@ -29,7 +29,7 @@ Jacobian's own rank, higher, is ``rank_sagged``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -40,7 +40,7 @@ from bench.vibration.session_decomposition import SessionDecomposition, decompos
 from calib.frf.forms import convert_frf
 from calib.vibration.noise import z_rms_range
 
-__all__ = ["complete_json", "complete_text", "exact_records", "lookup_entry"]
+__all__ = ["complete_json", "complete_markdown", "complete_text", "exact_records", "lookup_entry"]
 
 
 def exact_records(records: Sequence[PostureRecord]) -> list[PostureRecord]:
@@ -243,3 +243,36 @@ def complete_text(doc: Any, s: Any) -> None:
         ],
         table,
     )
+
+
+def complete_markdown(complete: Mapping[str, Any]) -> str:
+    """The docs' table of the complete decomposition, from ``summary.json``.
+
+    ``docs/decomposition.md`` quotes it for the default run; the slow test of
+    the main job renders it from that run's summary and compares.
+
+    Parameters
+    ----------
+    complete : mapping
+        ``summary["decomposition"]["complete"]`` (:func:`complete_json`).
+
+    Returns
+    -------
+    str
+        A Markdown table, one row per identifiable parameter, then each
+        identifiable combination: rms ``|z|`` against the matrix-weighted truth
+        and against the estimator's expectation, and the median relative bias.
+    """
+    rows = [(name, e) for name, e in complete["identifiable"].items()]
+    rows += [(c["label"], c) for c in complete["combinations"]]
+    out = [
+        "| parameter or combination | rms \\|z\\| vs truth | vs expectation "
+        "| median relative bias |",
+        "| --- | --- | --- | --- |",
+    ]
+    for label, e in rows:
+        out.append(
+            f"| {label} | {e['z_rms_vs_truth']:.2f} | {e['z_rms_vs_expectation']:.2f} "
+            f"| {100 * e['bias_relative_median']:.2f} % |"
+        )
+    return "\n".join(out) + "\n"
