@@ -60,10 +60,13 @@ def run_once(src: Path, work: Path, keep: Path) -> dict:
     out = work / "run"
     shutil.rmtree(out, ignore_errors=True)
     c0, w0 = _child_cpu(), time.perf_counter()
+    # from a neutral folder: `python -m` puts the working folder before PYTHONPATH, so run
+    # from a source tree it would import that tree's bench for the baseline too
     subprocess.run(
         [sys.executable, "-m", "bench", "run", "--out", str(out), "--quiet"],
         check=True,
         env=env,
+        cwd=work,
         stdout=subprocess.DEVNULL,
     )
     cpu, wall = _child_cpu() - c0, time.perf_counter() - w0
