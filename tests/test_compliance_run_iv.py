@@ -67,16 +67,22 @@ def _z_rms_bounds(n: int) -> tuple[float, float]:
     return tuple(np.sqrt(stats.chi2.ppf(q, n) / n) for q in (ALPHA / 2, 1 - ALPHA / 2))
 
 
-def test_committed_lab_run_iv_with_compliance_is_at_its_noise_and_recovers_the_stiffnesses():
-    # the committed lab as `calbench static` builds it (every compliant joint, gravity, servo
-    # jitter and backlash, warm-up), one run IV: the held-out error is what the covariance
-    # predicts at the held-out postures, the model error is invisible beside it, and every
-    # stiffness determined on its own is within Z standard errors of the lab's 1 / k
+def _committed_lab_and_run_iv():
+    """The lab as `calbench static` builds it, its declared noise, repeatability and run IV."""
     config = StaticCampaignConfig()
     lab = make_lab(config, np.random.default_rng(config.seed))
     noise = declared_noise(lab)
     sigma = robot_repeatability(lab, np.random.default_rng(1), approach="one-way").pooled_std
     spec = {s.name: s for s in thesis_runs()}["IV"]
+    return lab, noise, sigma, spec
+
+
+def test_committed_lab_run_iv_with_compliance_is_at_its_noise_and_recovers_the_stiffnesses():
+    # the committed lab as `calbench static` builds it (every compliant joint, gravity, servo
+    # jitter and backlash, warm-up), one run IV: the held-out error is what the covariance
+    # predicts at the held-out postures, the model error is invisible beside it, and every
+    # stiffness determined on its own is within Z standard errors of the lab's 1 / k
+    lab, noise, sigma, spec = _committed_lab_and_run_iv()
     run = collect_run(lab, spec, np.random.default_rng(7))
     rigid = identify(lab.controller, run.data, noise=noise)
     fit = identify_compliance(lab, run, rigid, noise, sigma)
@@ -192,11 +198,7 @@ def test_full_lab_run_iv_over_seeds_recovers_the_compliance_within_its_standard_
     # the full lab: servo jitter (declared), backlash, warm-up, every compliant joint, gravity,
     # all of the lab's joints as terms: held-out error what the covariance predicts, the z of
     # the terms determined on their own standard normal (rms over seeds), the rigid fit flagged
-    config = StaticCampaignConfig()
-    lab = make_lab(config, np.random.default_rng(config.seed))
-    noise = declared_noise(lab)
-    sigma = robot_repeatability(lab, np.random.default_rng(1), approach="one-way").pooled_std
-    spec = {s.name: s for s in thesis_runs()}["IV"]
+    lab, noise, sigma, spec = _committed_lab_and_run_iv()
     z, ratios, rigid_ratios = [], [], []
     for seed in range(4):
         run = collect_run(lab, spec, np.random.default_rng(100 + seed))
