@@ -14,7 +14,7 @@ import pytest
 
 import calib.io as cio
 import calib.io.atomic as atomic
-import calib.io.measurements_csv as measurements_csv
+import calib.io.measurements_write as measurements_write
 import calib.io.model_toml as model_toml
 from calib.errors import CalibInputError
 from calib.kinematics.model import RobotModel, Site
@@ -601,7 +601,7 @@ def writers(tmp_path: Path):
     return [
         (model_toml, "model_to_toml", lambda p: cio.write_model(A4, p), "m.toml"),
         (
-            measurements_csv,
+            measurements_write,
             "measurements_to_csv",
             lambda p: cio.write_measurements(data, A4, p),
             "d.csv",

@@ -46,7 +46,8 @@ from calib.units import format_value
 
 from .atomic import atomic_write_text
 from .load_columns import LOAD_COLUMNS, load_cells, read_load_columns
-from .measurements_csv import _csv_cell, _csv_rows, _number
+from .measurements_csv import _csv_rows, _number
+from .measurements_write import _csv_cell
 from .text import read_text
 
 __all__ = [
