@@ -129,3 +129,34 @@ def test_begin_ends_the_stage_before_and_end_closes_the_last():
     a, b = clock.stages
     assert [a.name, b.name] == ["a", "b"] and len(said) == 2
     assert spent_a <= a.cpu_s <= spent_a + 0.05 and spent_b <= b.cpu_s <= spent_b + 0.05
+
+
+def test_bench_run_runs_each_tree_from_a_neutral_folder(tmp_path, monkeypatch):
+    """`python -m bench` imports the working folder's bench before PYTHONPATH's.
+
+    bench_run.py started in a source tree once ran that tree for --baseline too.
+    """
+    import importlib.util
+    import subprocess
+
+    spec = importlib.util.spec_from_file_location("bench_run", ROOT / "benchmarks" / "bench_run.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    seen = {}
+
+    def fake_run(cmd, **kw):
+        seen.update(kw, cmd=cmd)
+        out = Path(cmd[cmd.index("--out") + 1])
+        out.mkdir(parents=True)
+        (out / "timing.json").write_text(json.dumps({"cpu_s": 1.0}))
+        return subprocess.CompletedProcess(cmd, 0)
+
+    monkeypatch.setattr(mod.subprocess, "run", fake_run)
+    monkeypatch.chdir(ROOT)
+    other = tmp_path / "other-tree"
+    r = mod.run_once(other, tmp_path / "work", tmp_path / "work" / "kept")
+    assert r["timing"] == {"cpu_s": 1.0} and (tmp_path / "work" / "kept" / "timing.json").exists()
+    assert seen["env"]["PYTHONPATH"] == str(other)
+    # not the source tree it was started from, and no `bench` package there to shadow the tree
+    cwd = Path(seen["cwd"]).resolve()
+    assert cwd != ROOT and not (cwd / "bench").exists()
