@@ -41,7 +41,7 @@ from bench.vibration.experiments import COLLECTION_POSTURES
 from bench.vibration.fir import compiled
 from bench.vibration.modal_test import MODAL_ORIENTATIONS
 from bench.vibration.rig import EE_ACCELEROMETER, MODAL_LOCATIONS, build_rig
-from bench.vibration.shaker_test import Excitation, _state, linear_model, run_test
+from bench.vibration.shaker_test import Excitation, _state, linear_model, rollout_model, run_test
 from calib.frf import estimate_frf
 
 
@@ -51,12 +51,17 @@ def _clock() -> np.ndarray:
 
 
 def _raw(rig, exc: Excitation, skip: int) -> np.ndarray:
-    """CPU and wall time of a raw rollout of the test's model, state and steps."""
+    """CPU and wall time of a raw rollout of the test's model, state and steps.
+
+    The model the test rolls out (``rollout_model``: collision detection off where nothing can
+    collide), so that the ratio counts what the test adds around the same simulation.
+    """
     nstep = (skip + exc.n_periods + 1) * exc.period * exc.decimation
     ctrl = np.tile(rig.ctrl, (exc.n_realizations, nstep, 1))
     state0 = np.tile(_state(rig), (exc.n_realizations, 1))
+    m = rollout_model(rig.model)
     c0 = _clock()
-    rollout.rollout(rig.model, [mujoco.MjData(rig.model)], state0, ctrl)
+    rollout.rollout(m, [mujoco.MjData(m)], state0, ctrl)
     return _clock() - c0
 
 
