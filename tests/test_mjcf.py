@@ -21,8 +21,8 @@ from bench.robot.mjcf import (
     qpos_from_theta,
     quat_from_euler_zyx,
     site_positions_mujoco,
-    write_mjcf,
 )
+from bench.robot.mjcf_write import write_mjcf
 from calib.kinematics.chain import chain_frames, site_positions
 from calib.kinematics.model import RobotModel, Site
 from calib.kinematics.transforms import matrix_from_euler_zyx

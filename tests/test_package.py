@@ -168,7 +168,7 @@ def umask_022():
 @pytest.mark.usefixtures("umask_022")
 def test_mjcf_writer_writes_a_normal_file(tmp_path):
     from bench.robot.a4 import a4_nominal
-    from bench.robot.mjcf import write_mjcf
+    from bench.robot.mjcf_write import write_mjcf
 
     path = write_mjcf(a4_nominal(), tmp_path / "a4.xml")
     assert path.stat().st_mode & 0o777 == 0o644  # 0o666 minus the umask, not mkstemp's 0o600

@@ -22,7 +22,7 @@ from robot_files import FIXTURES, mujoco_from_urdf, mujoco_points, random_joint_
 
 from bench.robot.a4 import a4_nominal, a4_random_postures
 from bench.robot.export import mjcf_text, quat_from_matrix, write_robot_mjcf
-from bench.robot.mjcf import write_mjcf
+from bench.robot.mjcf_write import write_mjcf
 from calib.io.robot_tree import SiteRequest
 from calib.io.urdf import read_urdf, urdf_text, write_urdf
 from calib.kinematics.chain import site_positions

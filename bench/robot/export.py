@@ -12,7 +12,7 @@ the same name oriented as its slot frame. Unit masses keep the model
 simulable; geoms are display-only (no contacts). Only attributes that MuJoCo
 3.3.0 already parses are written, and every number in full precision.
 
-This module is separate from :func:`bench.robot.mjcf.write_mjcf`, which writes
+This module is separate from :func:`bench.robot.mjcf_write.write_mjcf`, which writes
 the A4's lab model with ``qpos = theta``.
 """
 

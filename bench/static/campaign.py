@@ -39,7 +39,7 @@ import numpy as np
 
 from bench.report.figures import plot_estimates, plot_residual_histograms, plot_warmup
 from bench.robot.a4 import a4_nominal, a4_random_postures
-from bench.robot.mjcf import write_mjcf
+from bench.robot.mjcf_write import write_mjcf
 from bench.static.compliance_figure import plot_compliance_fit
 from bench.static.compliance_fit import declare_load, identify_compliance
 from bench.static.correction import correction_experiment

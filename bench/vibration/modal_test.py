@@ -21,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from bench.dynamics import TABLE_3_1_HZ, linearize, modal_posture, modes
-from bench.vibration.rig import MODAL_LOCATIONS, build_rig, structure_model
+from bench.dynamics import TABLE_3_1_HZ, modal_posture
+from bench.vibration.modal_modes import MAX_ORDER, identify_modes, model_modes
+from bench.vibration.rig import MODAL_LOCATIONS, build_rig
 from bench.vibration.shaker_test import (
     REFERENCE_NODE,
     Excitation,
@@ -34,7 +35,7 @@ from bench.vibration.shaker_test import (
 from calib.frf.uff58 import UFFGeometry
 from calib.io import write_json
 from calib.kinematics.model import RobotModel
-from calib.modal import ModalExtraction, extract_modes, mac
+from calib.modal import ModalExtraction, mac
 from calib.version import code_version
 
 __all__ = [
@@ -59,7 +60,6 @@ MODAL_ORIENTATIONS = ("D", "C")
 #: output's FRF norm its term carries, ModalExtraction.reference_significance) is at least
 #: this fraction of its significance in the reference that shows it best
 EXCITED_SIGNIFICANCE = 0.25
-MAX_ORDER = 80
 
 
 @dataclass(frozen=True)
@@ -347,75 +347,6 @@ class ModalRecord:
             return cls.from_json(json.loads(path.read_text()))
         except (ValueError, KeyError, TypeError):
             return None
-
-
-def model_modes(model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The truth: modes of the structure beyond the load cell at the modal posture.
-
-    Parameters
-    ----------
-    model : RobotModel
-        The robot (true geometry).
-
-    Returns
-    -------
-    freq_hz, damping_ratio : arrays, shape (n_modes,)
-        Eigenvalues of the linearized structure [Hz], [-], ascending.
-    shapes : array, shape (60, n_modes)
-        Mode shapes at the 20 locations, each in its accelerometer's frame
-        (rows ``<location>.x, .y, .z`` in :data:`MODAL_LOCATIONS` order).
-    """
-    import mujoco
-
-    sm, sq, sc = structure_model(model, modal_posture(), accelerometers=MODAL_LOCATIONS)
-    md = modes(linearize(sm, sq, sc), sites=tuple(MODAL_LOCATIONS))
-    d = mujoco.MjData(sm)
-    d.qpos[:] = sq
-    mujoco.mj_kinematics(sm, d)
-    rows = []
-    for k, name in enumerate(MODAL_LOCATIONS):
-        sid = mujoco.mj_name2id(sm, mujoco.mjtObj.mjOBJ_SITE, name)
-        R = d.site_xmat[sid].reshape(3, 3)
-        rows.append(R.T @ md.site_shapes[k])
-    return md.freq_hz, md.damping_ratio, np.concatenate(rows, axis=0)
-
-
-def identify_modes(
-    freq_hz: np.ndarray,
-    H: np.ndarray,
-    *,
-    f_min: float = 5.0,
-    f_max: float = 100.0,
-    max_order: int = MAX_ORDER,
-) -> ModalExtraction:
-    """The modal test's identification: poly-reference LSCF/LSFD on inertances, no truth.
-
-    :func:`calib.modal.extract_modes` with the pole refinement on.
-
-    Parameters
-    ----------
-    freq_hz : array, shape (n_lines,)
-        Excited lines [Hz].
-    H : complex array, shape (n_outputs, n_refs, n_lines)
-        Inertances [(m/s^2)/N], one reference per test.
-    f_min, f_max : float
-        Band [Hz].
-    max_order : int
-        Highest LSCF order.
-
-    Returns
-    -------
-    ModalExtraction
-    """
-    return extract_modes(
-        freq_hz,
-        H,
-        f_min=f_min,
-        f_max=f_max,
-        max_order=max_order,
-        frf_form="inertance",
-        refine=True,
-    )
 
 
 def modal_test(
