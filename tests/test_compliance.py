@@ -62,6 +62,14 @@ def _compliant(model: RobotModel, values: dict[str, float]) -> RobotModel:
 # -- numbering and selection ------------------------------------------------------------------
 
 
+def _bare_lab(seed: int):
+    """A perturbed A4 in a lab without servos or warm-up (compliance and gravity only)."""
+    nominal = a4_nominal()
+    rng = np.random.default_rng(seed)
+    truth = perturb(nominal, rng)
+    return rng, truth, StaticLab(truth, nominal, servo=None, warmup=None)
+
+
 def test_compliance_terms_are_numbered_by_name_and_selectable_like_any_parameter():
     m = _compliant(a4_nominal(), {"alpha2": 0.0, "theta03": 0.0, "a1": 0.0})
     rigid = a4_nominal()
@@ -116,10 +124,7 @@ def test_without_terms_a_declared_load_changes_nothing_bit_for_bit():
 def test_tau_is_mujocos_generalized_force_on_the_labs_compliant_joints():
     # gravity on the MJCF's masses and a force at a point of the end effector, on every compliant
     # joint of the lab: MuJoCo's -qfrc_bias + mj_applyFT at the joints' zero (rounding only)
-    nominal = a4_nominal()
-    rng = np.random.default_rng(3)
-    truth = perturb(nominal, rng)
-    lab = StaticLab(truth, nominal, servo=None, warmup=None)
+    rng, truth, lab = _bare_lab(3)
     mj = lab.mujoco_model(truth)
     d = mujoco.MjData(mj)
     dofs = compliant_dofs(mj, lab.compliance)
@@ -156,10 +161,7 @@ def test_first_order_deflection_matches_the_labs_static_equilibrium():
     # the lab's equilibrium deflects every compliant joint by tau / k exactly (Newton to 1e-10);
     # calib's first-order model, tau at the undeflected pose, errs by the change of tau with the
     # deflection: second order, |delta|^2 times the reach
-    nominal = a4_nominal()
-    rng = np.random.default_rng(5)
-    truth = perturb(nominal, rng)
-    lab = StaticLab(truth, nominal, servo=None, warmup=None)
+    rng, truth, lab = _bare_lab(5)
     V = lab.command(a4_random_postures(rng, 12))
     load = Load(np.array([22.24, 0.0, 0.0]), np.array([0.0, 0.0, 0.01]))
     p_lab = lab.site_positions(truth, V, rng, load=load, noise=False)
@@ -341,10 +343,7 @@ def test_tau_of_a_compliant_model_is_taken_where_its_compliance_puts_the_chain()
     from bench.robot.statics import static_equilibrium
     from calib.kinematics.compliance import compliant_chain
 
-    nominal = a4_nominal()
-    rng = np.random.default_rng(5)
-    truth = perturb(nominal, rng)
-    lab = StaticLab(truth, nominal, servo=None, warmup=None)
+    rng, truth, lab = _bare_lab(5)
     mj = lab.mujoco_model(truth)
     d = mujoco.MjData(mj)
     dofs, adr = compliant_dofs(mj, lab.compliance), joint_qpos_addresses(mj, 4)
