@@ -74,7 +74,9 @@ def rig_site_jacobians(rig, names):
 @pytest.fixture(scope="module")
 def rig5():
     robot = a4_nominal()
-    return robot, build_rig(robot, a4_posture_plan()[4], accelerometers=EE_ACCELEROMETER)
+    return robot, build_rig(
+        robot, a4_posture_plan()[4], accelerometers=EE_ACCELEROMETER, mujoco_accelerometer=True
+    )
 
 
 # -- the gravity tilt ------------------------------------------------------------------------
@@ -96,7 +98,8 @@ def test_gravity_tilt_matches_the_rigs_exact_linearized_accelerometer(rig5):
     R0 = d.site_xmat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")].reshape(3, 3)
     f = np.array([2.0, 4.0, 6.0, 12.0, 30.0, 80.0])
     X = frequency_states(lin, f, rig.shaker_index)
-    H = R0 @ (lin.C[rig.accel_rows] @ X.T + lin.D[rig.accel_rows, rig.shaker_index][:, None])
+    rows = rig.mujoco_accel_rows
+    H = R0 @ (lin.C[rows] @ X.T + lin.D[rows, rig.shaker_index][:, None])
 
     # linearized qacc: d qacc / d (q, v, u) by central differences at the equilibrium
     def qacc(dq, dv, du):

@@ -20,6 +20,7 @@ import numpy as np
 from bench.dynamics import A4_VIBRATION_COMPLIANCE, ServoSettings, dynamic_spec
 from bench.robot.compliance import CompliantJoint
 from bench.robot.statics import full_equilibrium
+from bench.vibration.accelerometer import AccelerometerRows
 from bench.vibration.shaker import (
     ShakerSettings,
     add_accelerometer,
@@ -31,7 +32,13 @@ from bench.vibration.shaker_test import Rig
 from calib.kinematics.chain import chain_frames
 from calib.kinematics.model import RobotModel
 
-__all__ = ["EE_ACCELEROMETER", "MODAL_LOCATIONS", "build_rig", "structure_model"]
+__all__ = [
+    "EE_ACCELEROMETER",
+    "MODAL_LOCATIONS",
+    "accelerometer_rows",
+    "build_rig",
+    "structure_model",
+]
 
 #: the triaxial accelerometer of the calibration runs, "a point near the end effector"
 EE_ACCELEROMETER = {"ee": ("ee", (0.0, 0.0, 0.0))}
@@ -73,6 +80,7 @@ def build_rig(
     shaker: ShakerSettings | None = None,
     compliance: tuple[CompliantJoint, ...] = A4_VIBRATION_COMPLIANCE,
     gear_friction: float = 0.0,
+    mujoco_accelerometer: bool = False,
 ) -> Rig:
     """The robot at posture ``theta`` with the shaker and accelerometers, at rest.
 
@@ -98,6 +106,9 @@ def build_rig(
         compliant windup joints (hinges about z), the nonlinearity the thesis
         suspects behind its 38 Hz notch ("Coulomb friction and deformation
         between gear teeth"). 0: a linear structure.
+    mujoco_accelerometer : bool
+        Also MuJoCo's ``accelerometer`` sensors (``Rig.mujoco_accel_rows``),
+        for comparisons with the lab's accelerometer; they change no state.
 
     Returns
     -------
@@ -123,7 +134,9 @@ def build_rig(
         settings=shaker,
     )
     for name, (body, pos) in accelerometers.items():
-        add_accelerometer(spec, name, body=body, pos=np.asarray(pos, float))
+        add_accelerometer(
+            spec, name, body=body, pos=np.asarray(pos, float), mujoco_sensor=mujoco_accelerometer
+        )
     if gear_friction:
         for cj in compliance:
             if cj.kind == "hinge" and cj.axis == "z":
@@ -142,11 +155,12 @@ def build_rig(
     if eq.residual > 1e-6:
         raise RuntimeError(f"vibration rig: no static equilibrium (residual {eq.residual:g})")
     sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "load_cell_force")
-    rows, names = [], []
-    for name in accelerometers:
-        a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"{name}_acc")
-        rows += list(range(m.sensor_adr[a], m.sensor_adr[a] + 3))
-        names += [f"{name}.{c}" for c in "xyz"]
+    names = [f"{name}.{c}" for name in accelerometers for c in "xyz"]
+    mj_rows = (
+        _sensor_rows(m, [f"{name}_acc" for name in accelerometers]).ravel()
+        if mujoco_accelerometer
+        else np.zeros(0, dtype=int)
+    )
     shaker_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "shaker")
     # MuJoCo's force sensor reads the force the child (load cell) exerts on... its sign is
     # fixed here by a static push: a positive drive must read as a positive force
@@ -158,12 +172,52 @@ def build_rig(
         ctrl,
         shaker_id,
         int(m.sensor_adr[sid]) + 2,
-        np.array(rows, dtype=int),
+        accelerometer_rows(m, accelerometers),
         sign,
         tuple(names),
         push_point=T_ee[:3, 3].copy(),
         push_direction=np.asarray(u, float),
         orientation=orientation,
+        mujoco_accel_rows=mj_rows,
+    )
+
+
+def _sensor_rows(m: mujoco.MjModel, sensors: list[str]) -> np.ndarray:
+    """``sensordata`` rows of each named sensor, shape (n_sensors, dim)."""
+    out = []
+    for name in sensors:
+        k = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)
+        if k < 0:
+            raise ValueError(f"vibration rig: no sensor {name!r}")
+        out.append(np.arange(m.sensor_adr[k], m.sensor_adr[k] + m.sensor_dim[k]))
+    return np.array(out, dtype=int)
+
+
+def accelerometer_rows(
+    m: mujoco.MjModel, accelerometers: dict[str, tuple[str, tuple[float, float, float]]]
+) -> AccelerometerRows:
+    """Where the accelerometers' positions and attitudes are in a compiled rig's ``sensordata``.
+
+    Parameters
+    ----------
+    m : mujoco.MjModel
+        A model whose accelerometers :func:`bench.vibration.shaker.add_accelerometer` added.
+    accelerometers : dict
+        ``name -> (body, position in the body's frame [m])``.
+
+    Returns
+    -------
+    AccelerometerRows
+        The rows of ``<name>_pos`` and ``<body>_attitude`` per site, the
+        model's gravity and timestep.
+    """
+    return AccelerometerRows(
+        pos_rows=_sensor_rows(m, [f"{n}_pos" for n in accelerometers]).reshape(-1, 3),
+        quat_rows=_sensor_rows(m, [f"{b}_attitude" for b, _ in accelerometers.values()]).reshape(
+            -1, 4
+        ),
+        gravity=np.array(m.opt.gravity, dtype=float),
+        dt=float(m.opt.timestep),
     )
 
 

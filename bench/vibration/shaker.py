@@ -261,23 +261,36 @@ def add_shaker(
 
 
 def add_accelerometer(
-    spec: mujoco.MjSpec, name: str, *, body: str, pos: np.ndarray
+    spec: mujoco.MjSpec,
+    name: str,
+    *,
+    body: str,
+    pos: np.ndarray,
+    mujoco_sensor: bool = False,
 ) -> mujoco.MjSpec:
-    """A triaxial accelerometer (site plus ``accelerometer`` sensor) on a body.
+    """A triaxial accelerometer on a body: its site and the sensors that record its motion.
 
-    The sensor reads the site's linear acceleration in the site frame, gravity
-    included (docs/facts.md); the site frame is the body's frame.
+    The lab's accelerometer reads the specific force of the simulated motion
+    (:mod:`bench.vibration.accelerometer`) from a ``framepos`` sensor of the
+    site, ``<name>_pos`` (world position, 3 rows [m]), and a ``framequat``
+    sensor of the body's frame, ``<body>_attitude`` (4 rows; one per body,
+    shared by its accelerometers); the site frame is the body's frame.
 
     Parameters
     ----------
     spec : mujoco.MjSpec
         Edited in place.
     name : str
-        Name of the site; the sensor is ``<name>_acc`` (3 rows [m/s^2]).
+        Name of the site.
     body : str
         Body carrying it.
     pos : array, shape (3,)
         Position in the body's frame [m].
+    mujoco_sensor : bool
+        Also MuJoCo's own ``accelerometer`` sensor ``<name>_acc`` (3 rows
+        [m/s^2], site frame, gravity included), which on the implicit
+        integrators reads ``M^-1 f``, not the integrated motion: for
+        comparisons only (docs/modal.md, "The accelerometer").
 
     Returns
     -------
@@ -289,9 +302,23 @@ def add_accelerometer(
         raise ValueError(f"accelerometer {name}: no body {body!r} in the spec")
     host.add_site(name=name, pos=list(np.asarray(pos, float)), size=[0.004, 0, 0])
     spec.add_sensor(
-        name=f"{name}_acc",
-        type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+        name=f"{name}_pos",
+        type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
         objtype=mujoco.mjtObj.mjOBJ_SITE,
         objname=name,
     )
+    if spec.sensor(f"{body}_attitude") is None:
+        spec.add_sensor(
+            name=f"{body}_attitude",
+            type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
+            objtype=mujoco.mjtObj.mjOBJ_XBODY,
+            objname=body,
+        )
+    if mujoco_sensor:
+        spec.add_sensor(
+            name=f"{name}_acc",
+            type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=name,
+        )
     return spec

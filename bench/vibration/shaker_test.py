@@ -5,8 +5,10 @@ or off. The excitation is a random-phase multisine on the DFT grid of the
 analyser (several realizations of several periods each); the amplifier has
 a 3 Hz low-frequency half-power point and a gain setting in dB; the shaker
 drives the robot through its stinger; MuJoCo's ``rollout`` integrates all
-realizations; the load cell and the accelerometers are read through the
-acquisition chain (:mod:`bench.vibration.daq`); the FRFs come from the robust method
+realizations; the accelerometers read the specific force of the simulated
+motion (:mod:`bench.vibration.accelerometer`); the load cell and the
+accelerometers are read through the acquisition chain
+(:mod:`bench.vibration.daq`); the FRFs come from the robust method
 (:func:`calib.frf.robust.estimate_frf_realizations`). The same model
 linearized at the test's equilibrium gives the exact FRF of every
 measurement (:func:`exact_inertance`).
@@ -30,6 +32,7 @@ from mujoco import rollout
 
 from bench.dynamics import LinearModel, frequency_states, linearize
 from bench.robot.statics import check_finite_state
+from bench.vibration.accelerometer import AccelerometerRows, specific_force, specific_force_frf
 from bench.vibration.daq import ACCELEROMETER, LOAD_CELL, Transducer, acquire
 from bench.vibration.excitation import multisine, transient_periods
 from bench.vibration.rig_geometry import REFERENCE_NODE, rig_geometry
@@ -47,6 +50,7 @@ __all__ = [
     "amplifier_response",
     "exact_inertance",
     "linear_model",
+    "rest_sensordata",
     "rig_geometry",
     "rollout_cpu_s",
     "rollout_model",
@@ -191,8 +195,9 @@ class Rig:
         Index of the shaker actuator in ``ctrl``.
     force_row : int
         Row of the axial load-cell force in ``sensordata``.
-    accel_rows : array of int
-        Rows of the accelerometer components in ``sensordata``.
+    accelerometer : AccelerometerRows
+        Rows of the accelerometer sites' positions and attitudes in
+        ``sensordata`` (:mod:`bench.vibration.accelerometer`).
     force_sign : float
         Multiplies the sensor so that positive force pushes the structure
         along the shaker axis.
@@ -204,6 +209,9 @@ class Rig:
         Unit vector of the shaker's push (from shaker to robot), world frame.
     orientation : str, optional
         Shaker orientation label (thesis A-F).
+    mujoco_accel_rows : array of int, optional
+        Rows of MuJoCo's ``accelerometer`` sensors at the same sites, in the
+        order of ``accel_names``, when the rig has them (comparisons only).
     """
 
     model: mujoco.MjModel
@@ -212,12 +220,13 @@ class Rig:
     ctrl: np.ndarray
     shaker_index: int
     force_row: int
-    accel_rows: np.ndarray
+    accelerometer: AccelerometerRows
     force_sign: float
     accel_names: tuple[str, ...]
     push_point: np.ndarray | None = None
     push_direction: np.ndarray | None = None
     orientation: str = ""
+    mujoco_accel_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,8 +295,21 @@ def linear_model(rig: Rig, eps: float = 1e-6) -> LinearModel:
     return linearize(rig.model, rig.qpos, rig.ctrl, eps=eps)
 
 
+def rest_sensordata(rig: Rig) -> np.ndarray:
+    """The rig's sensor values at its equilibrium, shape (nsensordata,)."""
+    d = mujoco.MjData(rig.model)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = rig.qpos, rig.qvel, rig.ctrl
+    mujoco.mj_forward(rig.model, d)
+    return d.sensordata.copy()
+
+
 def exact_inertance(rig: Rig, lin: LinearModel, freq_hz: np.ndarray) -> np.ndarray:
     """Exact accelerometer/load-cell FRFs of the linearized rig (same input).
+
+    The accelerometer rows are the exact linear response of the lab's
+    accelerometer (:func:`bench.vibration.accelerometer.specific_force_frf`:
+    the stencil's discrete response times the sites' position FRFs, rotated
+    into the site frames, plus the gravity tilt of their attitudes).
 
     Parameters
     ----------
@@ -305,14 +327,12 @@ def exact_inertance(rig: Rig, lin: LinearModel, freq_hz: np.ndarray) -> np.ndarr
     """
     # one state solve for both (what exact_frf "direct" computes per row set)
     X = frequency_states(lin, freq_hz, rig.shaker_index)
-    Ca, Cf = lin.C[rig.accel_rows], lin.C[[rig.force_row]]
-    Da = lin.D[rig.accel_rows][:, rig.shaker_index]
-    Df = lin.D[[rig.force_row]][:, rig.shaker_index]
-    Ha = np.empty((len(rig.accel_rows), len(X)), dtype=complex)
-    Hf = np.empty((1, len(X)), dtype=complex)
-    for k, x in enumerate(X):
-        Ha[:, k] = Ca @ x + Da
-        Hf[:, k] = Cf @ x + Df
+    acc = rig.accelerometer
+    q0 = rest_sensordata(rig)[acc.quat_rows]
+    if lin.C.shape[0] != rig.model.nsensordata:
+        raise ValueError("exact_inertance: the linearization must keep every sensor row")
+    Ha = specific_force_frf(acc, lin.C, lin.D[:, rig.shaker_index], X, freq_hz, q0)
+    Hf = X @ lin.C[rig.force_row] + lin.D[rig.force_row, rig.shaker_index]
     return Ha / (rig.force_sign * Hf)
 
 
@@ -335,14 +355,6 @@ def slowest_decay(lin: LinearModel, f_max: float) -> float:
     p = lin.poles_continuous()
     osc = p[(p.imag > 2 * np.pi * 0.5) & (p.imag < 2 * np.pi * 2 * f_max)]
     return float(np.min(-osc.real)) if osc.size else float(np.min(-p.real))
-
-
-def _rows(rows: np.ndarray) -> slice | np.ndarray:
-    """``rows`` as a slice when they are consecutive (a view instead of a copy)."""
-    rows = np.asarray(rows, dtype=int)
-    if rows.size and np.array_equal(rows, np.arange(rows[0], rows[0] + rows.size)):
-        return slice(int(rows[0]), int(rows[0]) + rows.size)
-    return rows
 
 
 def rollout_model(mj_model: mujoco.MjModel) -> mujoco.MjModel:
@@ -432,6 +444,10 @@ def run_test(
     P_sim = exc.period * exc.decimation
     # one more period at the end: the anti-alias filter's tail must not reach the data
     n_per = skip + exc.n_periods + 1
+    # the accelerometer's centred stencil needs pad steps before the first sample and
+    # after the last: they are simulated (at rest before a rest start, the periodic
+    # steady state before a steady start), never replaced by one-sided differences
+    pad = rig.accelerometer.pad
     # the generator output, then the amplifier applied exactly on the periodic lines
     periods, lines = [], None
     for _ in range(exc.n_realizations):
@@ -443,35 +459,52 @@ def run_test(
         periods.append(np.fft.irfft(X * amplifier_response(f, exc), n=P_sim))
         lines = ms.lines
     m = rig.model
-    ctrl = np.tile(rig.ctrl, (exc.n_realizations, n_per * P_sim, 1))
-    ctrl[:, :, rig.shaker_index] = np.tile(np.array(periods), (1, n_per))
+    n_steps = n_per * P_sim
+    ctrl = np.tile(rig.ctrl, (exc.n_realizations, pad + n_steps + pad, 1))
+    drive = np.tile(np.array(periods), (1, n_per))
+    ctrl[:, pad : pad + n_steps, rig.shaker_index] = drive
+    ctrl[:, pad + n_steps :, rig.shaker_index] = drive[:, :pad]  # the periodic drive goes on
     if progress:
-        progress(f"rollout: {exc.n_realizations} x {n_per * P_sim} steps")
+        progress(f"rollout: {exc.n_realizations} x {n_steps + 2 * pad} steps")
     if steady:
-        # the drives are deviations from the equilibrium's shaker control
+        # the drives are deviations from the equilibrium's shaker control; the rollout
+        # starts pad steps before the first sample, at the periodic state of that phase
         drives = np.array(periods) - rig.ctrl[rig.shaker_index]
-        state0 = periodic_states(m, rig.qpos, rig.ctrl, lin, drives, rig.shaker_index)
+        ctrl[:, :pad, rig.shaker_index] = drive[:, n_steps - pad :]
+        state0 = periodic_states(
+            m, rig.qpos, rig.ctrl, lin, np.roll(drives, pad, axis=1), rig.shaker_index
+        )
     else:
+        # at rest at the equilibrium (shaker off) for pad steps before the first sample
         state0 = np.tile(_state(rig), (exc.n_realizations, 1))
     m_roll = rollout_model(m)
     data = [mujoco.MjData(m_roll)]
     c0 = time.process_time()
-    states, sens = rollout.rollout(m_roll, data, state0, ctrl)
+    states, sens_all = rollout.rollout(m_roll, data, state0, ctrl)
     _ROLLOUT_CPU_S[0] += time.process_time() - c0
-    check_finite_state("shaker test rollout", states, sens)
+    check_finite_state("shaker test rollout", states, sens_all)
+    del states
+    # row k of sensordata is computed from state k (before step k): the load cell's force,
+    # the sites' positions and attitudes; the accelerometer's s_k is centred on row k too
+    force = rig.force_sign * sens_all[:, pad : pad + n_steps, rig.force_row]
+    accel_t = specific_force(sens_all, rig.accelerometer)  # (realization, sample, output)
+    del sens_all
     if steady:
-        err = periodicity_error(sens, P_sim, skip, skip + exc.n_periods - 1)
+        # what the analyser reads: the force and the specific force
+        last = skip + exc.n_periods - 1
+        err = max(
+            periodicity_error(force[:, :, None], P_sim, skip, last),
+            periodicity_error(accel_t, P_sim, skip, last),
+        )
         if not err < exc.skip_tol:
             raise RuntimeError(
                 f"shaker test started at the steady state: the measured periods differ by "
                 f"{err:.3g} of the response (skip_tol {exc.skip_tol:g}); the rig is not linear "
                 f"enough for Excitation(start='steady'), use start='rest'"
             )
-    # sensordata at step k is for the state after step k; that is what the analyser samples
-    force = rig.force_sign * sens[:, :, rig.force_row]
-    # (realization, output, sample) as a view of the time-major sensordata when the rows
-    # are consecutive: acquire keeps that layout, which the compiled FIR reads in place
-    accel = np.transpose(sens[:, :, _rows(rig.accel_rows)], (0, 2, 1))
+    # (realization, output, sample) as a view of the time-major specific force: acquire
+    # keeps that layout, which the compiled FIR reads in place
+    accel = np.transpose(accel_t, (0, 2, 1))
     f_meas = acquire(force, exc.fs_sim, force_sensor, rng, decimation=exc.decimation, noise=noise)
     a_meas = acquire(accel, exc.fs_sim, accelerometer, rng, decimation=exc.decimation, noise=noise)
     keep = (n_per - 1) * exc.period
