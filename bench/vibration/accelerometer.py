@@ -9,9 +9,10 @@ acceleration ``M^-1 f`` while the state moves by ``(M - h D)^-1 f``, a gain
 So the lab records where the site is, not MuJoCo's sensor:
 
 - a ``framepos`` sensor per accelerometer site (world position of the
-  point) and a ``framequat`` sensor per body carrying accelerometers (the
-  site frame is the body's frame), both position-stage values of state
-  ``k`` at rollout row ``k``;
+  point; all of them in one block of rows) and a ``framequat`` sensor per
+  body carrying accelerometers (the site frame is the body's frame), both
+  position-stage values of state ``k`` at rollout row ``k``
+  (:func:`bench.vibration.shaker.add_accelerometers`);
 - ``a_k`` from the positions by the centred second-difference stencil of
   :data:`STENCIL_ORDER` (:func:`second_difference_stencil`): its error
   against ``-w^2`` is ``(w h)^8 / 3150`` (3e-8 at 100 Hz and ``h`` = 0.5 ms;
@@ -225,24 +226,25 @@ def _kernel() -> Any:
         return None
 
     @numba.njit(cache=True, nogil=True, fastmath=False)
-    def kernel(sens, pos, quat, body, c, g, p, out):  # pragma: no cover - compiled
-        G, N, C = out.shape
+    def kernel(sens, p0, C, quat, body, c, g, p, out):  # pragma: no cover - compiled
+        # the positions are rows p0 .. p0 + C - 1: contiguous reads, SIMD across them
+        G, N, _ = out.shape
         S = C // 3
         nb = quat.shape[0]
         a = np.empty(C)
-        x0 = np.empty(C)
         R = np.empty((nb, 9))  # each body's rotation, once per sample
         for gi in range(G):
             for t in range(N):
                 k = t + p
+                x0 = sens[gi, k, p0 : p0 + C]
                 for q in range(C):
-                    x0[q] = sens[gi, k, pos[q]]
                     a[q] = 0.0
                 for j in range(1, p + 1):
                     cj = c[p + j]
+                    xp = sens[gi, k + j, p0 : p0 + C]
+                    xm = sens[gi, k - j, p0 : p0 + C]
                     for q in range(C):
-                        r = pos[q]
-                        a[q] += cj * ((sens[gi, k + j, r] - x0[q]) + (sens[gi, k - j, r] - x0[q]))
+                        a[q] += cj * ((xp[q] - x0[q]) + (xm[q] - x0[q]))
                 for b in range(nb):
                     w = sens[gi, k, quat[b, 0]]
                     x = sens[gi, k, quat[b, 1]]
@@ -293,15 +295,20 @@ def specific_force(sens: np.ndarray, acc: AccelerometerRows) -> np.ndarray:
     p = acc.pad
     if sens.ndim != 3 or sens.shape[1] <= 2 * p:
         raise ValueError(f"accelerometer: expected (G, N + {2 * p}, rows) sensor data")
-    if kernel is None:
+    rows = acc.pos_rows.ravel()
+    p0 = int(rows[0]) if rows.size else 0
+    if kernel is None or not np.array_equal(rows, np.arange(p0, p0 + rows.size)):
+        # no numba, or positions not in one block (bench.vibration.shaker.add_accelerometers
+        # writes them so): the numpy form
         return np.ascontiguousarray(specific_force_reference(sens, acc))
     c = second_difference_stencil(acc.order) / acc.dt**2
     out = np.empty((sens.shape[0], sens.shape[1] - 2 * p, acc.n_outputs))
     # the rotation once per body: sites of one body share their quaternion's rows
     quat, body = np.unique(acc.quat_rows, axis=0, return_inverse=True)
     kernel(
-        sens,
-        np.ascontiguousarray(acc.pos_rows.ravel(), dtype=np.int64),
+        np.ascontiguousarray(sens),
+        p0,
+        rows.size,
         np.ascontiguousarray(quat, dtype=np.int64),
         np.ascontiguousarray(body.ravel(), dtype=np.int64),
         c,

@@ -23,7 +23,7 @@ from bench.robot.statics import full_equilibrium
 from bench.vibration.accelerometer import AccelerometerRows
 from bench.vibration.shaker import (
     ShakerSettings,
-    add_accelerometer,
+    add_accelerometers,
     add_load_cell,
     add_shaker,
     orientation_vector,
@@ -133,10 +133,7 @@ def build_rig(
         R_world_body=T_ee[:3, :3],
         settings=shaker,
     )
-    for name, (body, pos) in accelerometers.items():
-        add_accelerometer(
-            spec, name, body=body, pos=np.asarray(pos, float), mujoco_sensor=mujoco_accelerometer
-        )
+    add_accelerometers(spec, accelerometers, mujoco_sensor=mujoco_accelerometer)
     if gear_friction:
         for cj in compliance:
             if cj.kind == "hinge" and cj.axis == "z":
@@ -201,7 +198,7 @@ def accelerometer_rows(
     Parameters
     ----------
     m : mujoco.MjModel
-        A model whose accelerometers :func:`bench.vibration.shaker.add_accelerometer` added.
+        A model whose accelerometers :func:`bench.vibration.shaker.add_accelerometers` added.
     accelerometers : dict
         ``name -> (body, position in the body's frame [m])``.
 
@@ -278,8 +275,7 @@ def structure_model(
         model, compliance=compliance, servo=servo or ServoSettings(), theta=np.asarray(theta, float)
     )
     add_load_cell(spec.body("ee"), np.zeros(3), s)
-    for name, (body, pos) in accelerometers.items():
-        add_accelerometer(spec, name, body=body, pos=np.asarray(pos, float))
+    add_accelerometers(spec, accelerometers)
     key = spec.key("equilibrium")
     q0, ctrl = np.array(key.qpos), np.array(key.ctrl)
     for k in list(spec.keys):

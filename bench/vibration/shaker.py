@@ -30,7 +30,7 @@ import numpy as np
 __all__ = [
     "ORIENTATIONS",
     "ShakerSettings",
-    "add_accelerometer",
+    "add_accelerometers",
     "add_load_cell",
     "add_shaker",
     "orientation_vector",
@@ -260,54 +260,51 @@ def add_shaker(
     return spec
 
 
-def add_accelerometer(
+def add_accelerometers(
     spec: mujoco.MjSpec,
-    name: str,
+    accelerometers: dict[str, tuple[str, tuple[float, float, float]]],
     *,
-    body: str,
-    pos: np.ndarray,
     mujoco_sensor: bool = False,
 ) -> mujoco.MjSpec:
-    """A triaxial accelerometer on a body: its site and the sensors that record its motion.
+    """Triaxial accelerometers on bodies: their sites and the sensors that record their motion.
 
     The lab's accelerometer reads the specific force of the simulated motion
-    (:mod:`bench.vibration.accelerometer`) from a ``framepos`` sensor of the
+    (:mod:`bench.vibration.accelerometer`) from a ``framepos`` sensor of each
     site, ``<name>_pos`` (world position, 3 rows [m]), and a ``framequat``
-    sensor of the body's frame, ``<body>_attitude`` (4 rows; one per body,
-    shared by its accelerometers); the site frame is the body's frame.
+    sensor of each carrying body's frame, ``<body>_attitude`` (4 rows, shared
+    by the body's accelerometers); the site frame is the body's frame. The
+    ``framepos`` sensors come first and in a row, so that the compiled pass
+    reads their rows as one contiguous block.
 
     Parameters
     ----------
     spec : mujoco.MjSpec
         Edited in place.
-    name : str
-        Name of the site.
-    body : str
-        Body carrying it.
-    pos : array, shape (3,)
-        Position in the body's frame [m].
+    accelerometers : dict
+        ``name -> (body, position in the body's frame [m])``: the site names.
     mujoco_sensor : bool
-        Also MuJoCo's own ``accelerometer`` sensor ``<name>_acc`` (3 rows
-        [m/s^2], site frame, gravity included), which on the implicit
+        Also MuJoCo's own ``accelerometer`` sensor ``<name>_acc`` per site (3
+        rows [m/s^2], site frame, gravity included), which on the implicit
         integrators reads ``M^-1 f``, not the integrated motion: for
-        comparisons only (docs/modal.md, "The accelerometer").
+        comparisons only (docs/accelerometer.md).
 
     Returns
     -------
     mujoco.MjSpec
         ``spec`` itself, edited.
     """
-    host = spec.body(body)
-    if host is None:
-        raise ValueError(f"accelerometer {name}: no body {body!r} in the spec")
-    host.add_site(name=name, pos=list(np.asarray(pos, float)), size=[0.004, 0, 0])
-    spec.add_sensor(
-        name=f"{name}_pos",
-        type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
-        objtype=mujoco.mjtObj.mjOBJ_SITE,
-        objname=name,
-    )
-    if spec.sensor(f"{body}_attitude") is None:
+    for name, (body, pos) in accelerometers.items():
+        host = spec.body(body)
+        if host is None:
+            raise ValueError(f"accelerometer {name}: no body {body!r} in the spec")
+        host.add_site(name=name, pos=list(np.asarray(pos, float)), size=[0.004, 0, 0])
+        spec.add_sensor(
+            name=f"{name}_pos",
+            type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=name,
+        )
+    for body in dict.fromkeys(b for b, _ in accelerometers.values()):
         spec.add_sensor(
             name=f"{body}_attitude",
             type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
@@ -315,10 +312,11 @@ def add_accelerometer(
             objname=body,
         )
     if mujoco_sensor:
-        spec.add_sensor(
-            name=f"{name}_acc",
-            type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
-            objtype=mujoco.mjtObj.mjOBJ_SITE,
-            objname=name,
-        )
+        for name in accelerometers:
+            spec.add_sensor(
+                name=f"{name}_acc",
+                type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+                objtype=mujoco.mjtObj.mjOBJ_SITE,
+                objname=name,
+            )
     return spec
