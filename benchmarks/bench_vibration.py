@@ -1,6 +1,6 @@
 """Benchmarks of the vibration lab.
 
-Run:  python benchmarks/bench_vibration.py [--repeat N]
+Run:  python benchmarks/bench_vibration.py [--repeat N] [--baseline SRC]
 
 1. Simulation at MuJoCo's rate (issue 13): the modal test's two references
    (orientations D and C, 20 triaxial accelerometers, the default
@@ -12,6 +12,13 @@ Run:  python benchmarks/bench_vibration.py [--repeat N]
    in the same process, interleaved test / raw. CPU time of the process
    (user + system; wall time beside it, the machine being shared) summed over
    the tests; the ratio is the median over ``--repeat`` passes.
+   With ``--baseline SRC`` (another source tree, e.g. ``git archive 0b7e9b0 |
+   tar -x -C /tmp/base``) the modal test's case alone runs in fresh
+   interpreters of this tree and of that one, alternating (``--repeat``
+   pairs, the order swapped every pair): each tree's test / raw ratio and
+   the ratio of the two trees' test CPU times (median over the pairs), so
+   that a change of the lab's sensors counts, not only what the test adds
+   around its own model's rollout.
 2. FRF estimation throughput: ``calib.frf.estimate.estimate_frf`` against
    ``scipy.signal.welch``/``csd`` vectorized over the outputs (one call each
    for the force, the responses and the cross-spectra, then H1 and the
@@ -27,6 +34,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -114,6 +123,53 @@ def simulation(repeat: int) -> None:
         )
 
 
+_MODAL_PASS = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1] + "/benchmarks")
+import bench_vibration as bv
+from bench.dynamics import modal_posture
+from bench.robot.a4 import a4_nominal
+from bench.vibration.modal_test import MODAL_ORIENTATIONS
+from bench.vibration.rig import MODAL_LOCATIONS, build_rig
+from bench.vibration.shaker_test import Excitation, linear_model
+rigs = [
+    build_rig(a4_nominal(), modal_posture(), orientation=o, accelerometers=MODAL_LOCATIONS)
+    for o in MODAL_ORIENTATIONS
+]
+lins = [linear_model(r) for r in rigs]
+small = Excitation(period_s=1.0, n_periods=2, n_realizations=2, skip_tol=0.5)
+bv._pass(rigs[:1], [None], small, 0)
+t, r, _ = bv._pass(rigs, lins, Excitation(), int(sys.argv[2]))
+print(json.dumps([float(t[0]), float(r[0])]))
+"""
+
+
+def side_by_side(baseline: Path, repeat: int) -> None:
+    """The modal test's case in this tree and in ``baseline``, alternating fresh interpreters."""
+    trees = {"this tree": Path(__file__).resolve().parents[1], "baseline": baseline.resolve()}
+    runs: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
+    for i in range(repeat):
+        for name in list(trees) if i % 2 == 0 else list(trees)[::-1]:
+            env = dict(os.environ, PYTHONPATH=str(trees[name]), OPENBLAS_NUM_THREADS="1")
+            out = subprocess.run(
+                [sys.executable, "-c", _MODAL_PASS, str(trees[name]), str(i)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            t, r = json.loads(out.stdout.strip().splitlines()[-1])
+            runs[name].append((t, r))
+    ratios = {k: float(np.median([t / r for t, r in v])) for k, v in runs.items()}
+    over = float(np.median([a[0] / b[0] for a, b in zip(*runs.values(), strict=True)]))
+    print(
+        f"modal test side by side with {baseline} ({repeat} pairs, alternating): this tree "
+        f"test/raw {ratios['this tree']:.3f}x CPU, the baseline {ratios['baseline']:.3f}x; "
+        f"this tree's test / the baseline's test {over:.3f}x CPU (medians; load average "
+        f"{os.getloadavg()[0]:.1f})"
+    )
+
+
 def _scipy_spectra(f: np.ndarray, y: np.ndarray, **kw) -> tuple[np.ndarray, ...]:
     """H1 and coherence from scipy's welch/csd, vectorized over the outputs (no Python loop)."""
     _, Gff = signal.welch(f, **kw)
@@ -176,7 +232,11 @@ if __name__ == "__main__":
     ap.add_argument("--repeat", type=int, default=3, help="passes per case (median ratio)")
     ap.add_argument("--frf-only", action="store_true", help="only the FRF estimation part")
     ap.add_argument("--write-frf", type=Path, help="write the FRF estimation figures (JSON)")
+    ap.add_argument("--baseline", type=Path, help="another source tree: the modal test beside it")
     args = ap.parse_args()
+    if args.baseline is not None:
+        side_by_side(args.baseline, args.repeat)
+        raise SystemExit(0)
     if not args.frf_only:
         simulation(args.repeat)
     frf = estimation(max(args.repeat, 9))
