@@ -129,9 +129,11 @@ def stencil_response(freq_hz: np.ndarray, dt: float, order: int = STENCIL_ORDER)
 def quat_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices of quaternions ``(w, x, y, z)``, the homogeneous quadratic form.
 
-    ``R(q)`` of a unit quaternion; for any ``q`` the quadratic form
-    ``q q``-products (no ``1 - 2 (..)`` diagonal), so its derivative in ``q``
-    is that of the sensor's four components (:func:`specific_force_frf`).
+    ``R(q)`` of a unit quaternion, written with products of two components
+    only (the diagonal ``w^2 + x^2 - y^2 - z^2``, not ``1 - 2 (y^2 + z^2)``):
+    a homogeneous quadratic in all four, so that its derivative in ``q`` is
+    that of the sensor's four components, as the kernel computes it
+    (:func:`specific_force_frf`).
 
     Parameters
     ----------
