@@ -210,7 +210,7 @@ def test_parameter_truth_is_the_per_frequency_solve_batched(rig, lin):
 
     from bench.dynamics import exact_frf
     from bench.robot.compliance import parameter_of_joint
-    from bench.vibration.calibration import parameter_truth
+    from bench.vibration.calibration import parameter_map, parameter_truth
 
     m = rig.model
     f = np.linspace(2.0, 100.0, 197)
@@ -223,11 +223,8 @@ def test_parameter_truth_is_the_per_frequency_solve_batched(rig, lin):
     Hf = rig.force_sign * exact_frf(lin, f, rig.shaker_index, [rig.force_row], method="direct")[0]
     zs = np.exp(2j * np.pi * f * lin.dt)
     X = np.array([np.linalg.solve(z * np.eye(n) - lin.A, lin.B[:, rig.shaker_index]) for z in zs])
-    want = np.zeros((len(names), len(f)), complex)
-    for j, name in enumerate(joints):
-        p = parameter_of_joint(name) or (f"theta0{name[5:]}" if name.startswith("joint") else "")
-        if p in names:
-            want[names.index(p)] += X[:, m.jnt_dofadr[j]] / Hf
+    # the joints' motion in calib's parameters at the equilibrium (test_vibration_loaded.py)
+    want = (X[:, : m.nv] @ parameter_map(m, rig.qpos, names)).T / Hf
     assert np.all(want[:-1] != 0) and np.all(want[-1] == 0)  # a5: no joint changes it
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
 

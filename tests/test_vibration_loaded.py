@@ -190,6 +190,104 @@ def test_sagged_jacobian_matches_mj_jacsite_at_the_labs_equilibrium():
     assert worst_sag < 1 and worst_nominal > 10, (worst_sag, worst_nominal)
 
 
+def sagged_true_geometry(robot, rig):
+    """The lab's geometry where it sags, in calib's parameters, from MuJoCo's own frames.
+
+    ``S_i(p) = X_(i-1)^-1 X_i J_i(theta_i)^-1`` with ``X`` the bodies' world frames
+    at the rig's equilibrium (``link<i>``'s frame holds its compliant joints'
+    deflection and its chain joint) and ``J_i`` the chain joint's motion along z;
+    the chain joints' values are the readings' joint variables.
+    """
+    from calib.kinematics.transforms import euler_zyx_from_matrix
+
+    m, n = rig.model, robot.n_joints
+    d = mujoco.MjData(m)
+    d.qpos[:] = rig.qpos
+    mujoco.mj_kinematics(m, d)
+
+    def frame(body):
+        T = np.eye(4)
+        if body != "world":
+            b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+            T[:3, :3], T[:3, 3] = d.xmat[b].reshape(3, 3), d.xpos[b]
+        return T
+
+    shape, theta = robot.shape.copy(), np.zeros(n)
+    bodies = ["world", *(f"link{i}" for i in range(1, n + 1)), "ee"]
+    for i in range(1, n + 2):
+        X = np.linalg.inv(frame(bodies[i - 1])) @ frame(bodies[i])
+        if i <= n:
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"joint{i}")
+            theta[i - 1] = t = d.qpos[m.jnt_qposadr[jid]]
+            J = np.eye(4)
+            if robot.joints[i - 1] == "R":
+                J[:2, :2] = [[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]]
+            else:
+                J[2, 3] = t
+            X = X @ np.linalg.inv(J)
+        shape[i - 1] = np.concatenate([X[:3, 3], euler_zyx_from_matrix(X[:3, :3])])
+    return replace(robot, shape=shape), theta
+
+
+def test_parameter_map_makes_the_rigs_joint_columns_calibs_parameter_columns():
+    """``mj_jacSite`` of every chain and compliant joint = calib's Jacobian x the map.
+
+    At the rig's equilibrium under gravity, with a drawn true geometry (offsets in
+    every slot), calib's Jacobian of the accelerometer site at the lab's sagged
+    geometry (read from MuJoCo's frames, :func:`sagged_true_geometry`) times
+    :func:`parameter_map` gives the rig's joint columns, position and attitude,
+    to rounding (measured 5e-15 of the column). The map one joint per parameter
+    (the truth before issue 11 item 4) is off by up to 1 % (the pedestal's y
+    hinge, under the x hinge's 7 mrad sag); at the undeflected robot the map is
+    one joint per parameter to rounding (the lab turns each axis so).
+    """
+    from bench.robot.compliance import parameter_of_joint
+    from bench.static.synthetic import perturb
+    from bench.vibration.calibration import parameter_map
+    from calib.kinematics.model import Site
+    from calib.vibration.loaded import loaded_site_jacobian
+
+    robot = perturb(a4_nominal(), np.random.default_rng(0))
+    names = tuple(
+        p.name for p in robot.parameters if p.kind == "theta0" or (p.kind == "shape" and p.slot <= 4)
+    )
+    worst_identity = 0.0
+    for k in (5, 31):
+        rig = build_rig(robot, a4_posture_plan()[k - 1], accelerometers=EE_ACCELEROMETER)
+        m = rig.model
+        jp, jr, d, _, _, _ = rig_site_jacobians(rig, COMPLETE)
+        sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        sagged, theta = sagged_true_geometry(robot, rig)
+        sagged = replace(sagged, sites=(Site("acc", robot.n_joints + 1, m.site_pos[sid].copy()),))
+        J = loaded_site_jacobian(
+            sagged, sagged.readings_for(theta[None]), "acc", params=names, gravity=np.zeros(3)
+        )
+        A = parameter_map(m, rig.qpos, names)
+        ident = np.zeros_like(A)
+        dofs = []
+        for j in range(m.njnt):
+            p = truth_parameter(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
+            if p is not None:
+                dofs.append(m.jnt_dofadr[j])
+                ident[m.jnt_dofadr[j], names.index(p)] = 1.0
+        scale = np.linalg.norm(jp[:, dofs], axis=0) + np.linalg.norm(jr[:, dofs], axis=0)
+
+        def err(M):
+            e = np.linalg.norm(J.position[0] @ M[dofs].T - jp[:, dofs], axis=0)
+            e += np.linalg.norm(J.rotation[0] @ M[dofs].T - jr[:, dofs], axis=0)
+            return e / scale
+
+        assert err(A).max() < 1e-12, err(A)
+        worst_identity = max(worst_identity, float(err(ident).max()))
+        # undeflected: one joint per parameter, whatever the geometry's offsets
+        rest = rig.qpos.copy()
+        for j in range(m.njnt):
+            if parameter_of_joint(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or ""):
+                rest[m.jnt_qposadr[j]] = 0.0
+        np.testing.assert_allclose(parameter_map(m, rest, names)[dofs], ident[dofs], atol=1e-12)
+    assert worst_identity > 5e-3, worst_identity
+
+
 # -- the decomposition with a Jacobian per line ----------------------------------------------
 
 

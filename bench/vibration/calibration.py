@@ -6,12 +6,17 @@ world frame and stacked; with the Jacobian of the final static
 identification at those postures, :func:`calib.vibration.decompose.decompose` gives the
 vibration spectra of the selected parameters (thesis eqs. 3.2-3.3).
 
-The truth: every compliant joint of the model is a small change of one named
-parameter, so the true parameter vibration per newton at the load cell is
-the FRF of that joint's coordinate in the linearized model (summed over the
-joints that change the same parameter). Because it differs from posture to
-posture, the estimate must equal the matrix-weighted average of docs/design.md,
-not any one posture's truth.
+The truth: every compliant joint of the model is a small change of the shape
+parameters of its slot, so the true parameter vibration per newton at the
+load cell is a linear map of the FRFs of the joints' coordinates in the
+linearized model (:func:`parameter_map`). At the undeflected robot the map is
+one joint per parameter (:func:`bench.robot.compliance.add_compliance` turns
+each joint's axis so); at the rig's equilibrium, where gravity has deflected
+the joints, a slot's joints act one after the other about axes the earlier
+ones have turned, and each joint's motion is, to first order in those
+deflections, a mix of its slot's parameters (docs/decomposition.md). Because
+the truth differs from posture to posture, the estimate must equal the
+matrix-weighted average of docs/design.md, not any one posture's truth.
 """
 
 from __future__ import annotations
@@ -27,9 +32,15 @@ from bench.robot.compliance import parameter_of_joint
 from bench.vibration.shaker_test import Rig
 from calib.frf.forms import convert_frf
 from calib.kinematics.model import RobotModel, Site
+from calib.kinematics.transforms import (
+    euler_rate_matrix,
+    euler_zyx_from_matrix,
+    matrix_from_euler_zyx,
+)
 from calib.vibration.loaded import gravity_tilt, loaded_site_jacobian
 
 __all__ = [
+    "parameter_map",
     "parameter_truth",
     "posture_jacobian",
     "posture_jacobians",
@@ -40,6 +51,8 @@ __all__ = [
 
 
 _CHAIN_JOINT = re.compile(r"^joint(\d+)$")
+_SLOT = re.compile(r"^c(\d+)_")
+_SHAPE = ("a", "b", "c", "alpha", "beta", "gamma")
 
 
 def truth_parameter(joint: str) -> str | None:
@@ -61,16 +74,139 @@ def truth_parameter(joint: str) -> str | None:
     return f"theta0{found[1]}" if found else parameter_of_joint(joint)
 
 
+def _shape_twists(row: np.ndarray) -> np.ndarray:
+    """Body twists ``(omega, v)`` of ``S = Trans(a, b, c) Rz Ry Rx`` per unit of each parameter.
+
+    ``S^-1 dS/dp`` for ``p = a, b, c, alpha, beta, gamma`` (calib's slot
+    parameters, :func:`calib.kinematics.transforms.shape_transform`), shape (6, 6),
+    columns in that order [rad or m per m or rad], in the frame after ``S``.
+    """
+    phi = row[3:6]
+    R = matrix_from_euler_zyx(phi)
+    M = np.zeros((6, 6))
+    M[3:, :3] = R.T  # a, b, c translate along the axes before S
+    M[:3, 3:] = R.T @ euler_rate_matrix(phi)  # the Euler rates' angular velocity, body frame
+    return M
+
+
+def _joint_motion(m: mujoco.MjModel, j: int, q: float) -> np.ndarray:
+    """4x4 transform of hinge or slide ``j`` of its body at coordinate ``q``."""
+    axis = np.asarray(m.jnt_axis[j], dtype=float)
+    T = np.eye(4)
+    if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+        T[:3, 3] = axis * q
+        return T
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    R = np.eye(3) + np.sin(q) * K + (1.0 - np.cos(q)) * K @ K
+    r = np.asarray(m.jnt_pos[j], dtype=float)  # the hinge turns about its anchor
+    T[:3, :3], T[:3, 3] = R, r - R @ r
+    return T
+
+
+def _joint_twist(m: mujoco.MjModel, j: int) -> np.ndarray:
+    """Body twist ``(omega, v)`` of hinge or slide ``j`` per unit coordinate, its own frame."""
+    axis = np.asarray(m.jnt_axis[j], dtype=float)
+    if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+        return np.concatenate([np.zeros(3), axis])
+    return np.concatenate([axis, np.cross(m.jnt_pos[j], axis)])
+
+
+def _in_frame(T: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """A body twist of the frame before ``T`` expressed in the frame after it."""
+    R, p = T[:3, :3], T[:3, 3]
+    return np.concatenate([R.T @ xi[:3], R.T @ (xi[3:] + np.cross(xi[:3], p))])
+
+
+def parameter_map(m: mujoco.MjModel, qpos: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """The parameter vibration per unit motion of each of the rig's joints, at ``qpos``.
+
+    Slot ``i``'s compliant joints sit after its shape transform ``S_i`` (the body
+    frame of ``link<i>``, the true geometry) and before its chain joint ``J_i``,
+    one after the other: the frame before ``J_i`` is ``F_i = S_i C_1(q_1) ...
+    C_k(q_k)`` (:func:`bench.robot.compliance.add_compliance`). Calib names that
+    frame ``S_i(p)`` with ``p`` its slot's ``a, b, c, alpha, beta, gamma``; a
+    small motion ``dq_j`` of joint ``j`` moves it by the body twist
+    ``Ad((C_(j+1) ... C_k)^-1) xi_j dq_j``, which is ``S^-1 dS/dp dp`` for
+    ``dp = (S^-1 dS/dp)^-1 Ad(...) xi_j dq_j`` with the derivatives at the
+    deflected ``p`` of ``F_i``. At ``q = 0`` this is one joint per parameter
+    (the lab turns the axes so); at the deflected equilibrium a joint's motion
+    is a mix of its slot's parameters to first order in the deflections of the
+    joints after it (docs/decomposition.md). A chain joint ``joint<i>``, after
+    all of them, is ``theta0<i>`` exactly.
+
+    Parameters
+    ----------
+    m : mujoco.MjModel
+        A rig (or any model) with compliant joints ``c<slot>_<kind>_<axis>`` in
+        the bodies ``link<slot>``, before their chain joints.
+    qpos : array, shape (nq,)
+        Where the map is taken (the rig's equilibrium).
+    names : tuple of str
+        Parameter names of the columns; a parameter no joint moves has a zero column.
+
+    Returns
+    -------
+    array, shape (nv, len(names))
+        ``d parameter / d q`` per dof [SI unit of the parameter per rad or m]:
+        the parameter vibration is ``map.T @ dq``.
+
+    Raises
+    ------
+    ValueError
+        For a compliant joint outside ``link<slot>`` or after its chain joint.
+    """
+    q = np.asarray(qpos, dtype=float)
+    col = {n: c for c, n in enumerate(names)}
+    out = np.zeros((m.nv, len(names)))
+    name = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "" for j in range(m.njnt)]
+    for j in range(m.njnt):
+        found = _CHAIN_JOINT.match(name[j])
+        if found and f"theta0{found[1]}" in col:
+            out[m.jnt_dofadr[j], col[f"theta0{found[1]}"]] = 1.0
+    for b in range(m.nbody):
+        joints = [j for j in range(m.njnt) if m.jnt_bodyid[j] == b]
+        comp = [j for j in joints if parameter_of_joint(name[j])]
+        if not comp:
+            continue
+        slot = int(_SLOT.match(name[comp[0]])[1])
+        body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+        if body != f"link{slot}" or any(int(_SLOT.match(name[j])[1]) != slot for j in comp):
+            raise ValueError(f"compliance: joints {[name[j] for j in comp]} in body {body!r}")
+        if comp != joints[: len(comp)]:
+            raise ValueError(f"compliance: body {body!r} has a joint before its compliant ones")
+        S = np.eye(4)
+        quat = np.zeros(9)
+        mujoco.mju_quat2Mat(quat, m.body_quat[b])
+        S[:3, :3], S[:3, 3] = quat.reshape(3, 3), m.body_pos[b]
+        Cs = [_joint_motion(m, j, float(q[m.jnt_qposadr[j]])) for j in comp]
+        F = S
+        for C in Cs:
+            F = F @ C
+        row = np.concatenate([F[:3, 3], euler_zyx_from_matrix(F[:3, :3])])
+        inv = np.linalg.inv(_shape_twists(row))
+        for k, j in enumerate(comp):
+            after = np.eye(4)
+            for C in Cs[k + 1 :]:
+                after = after @ C
+            dp = inv @ _in_frame(after, _joint_twist(m, j))
+            for c, x in zip(_SHAPE, dp, strict=True):
+                if f"{c}{slot}" in col:
+                    out[m.jnt_dofadr[j], col[f"{c}{slot}"]] += x
+    return out
+
+
 def parameter_truth(
     rig: Rig, lin: LinearModel, freq_hz: np.ndarray, names: tuple[str, ...]
 ) -> np.ndarray:
     """True parameter FRFs per unit load-cell force.
 
     Compliant joints are named ``c<slot>_<kind>_<axis>`` and change the
-    parameter of :attr:`bench.robot.compliance.CompliantJoint.parameter`; the
-    chain joint ``joint<i>``, held by its servo or brake, gives way too, and its
-    coordinate is a vibration of ``theta0<i>`` (the joint variable at a fixed
-    reading); a parameter no joint changes has a true vibration of zero.
+    parameters of their slot (:func:`parameter_map`, at the rig's equilibrium;
+    at the undeflected robot one each,
+    :attr:`bench.robot.compliance.CompliantJoint.parameter`); the chain joint
+    ``joint<i>``, held by its servo or brake, gives way too, and its coordinate
+    is a vibration of ``theta0<i>`` (the joint variable at a fixed reading); a
+    parameter no joint changes has a true vibration of zero.
 
     Parameters
     ----------
@@ -90,12 +226,7 @@ def parameter_truth(
     # one batched solve of (zI - A) x = B u for every line serves the force and the joints
     X = frequency_states(lin, freq_hz, rig.shaker_index)  # (n_freq, n_states)
     Hf = rig.force_sign * (X @ lin.C[rig.force_row] + lin.D[rig.force_row, rig.shaker_index])
-    out = np.zeros((len(names), len(freq_hz)), complex)
-    for j in range(m.njnt):
-        param = truth_parameter(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
-        if param in names:
-            out[names.index(param)] += X[:, m.jnt_dofadr[j]] / Hf
-    return out
+    return (X[:, : m.nv] @ parameter_map(m, rig.qpos, names)).T / Hf
 
 
 def world_receptance(
