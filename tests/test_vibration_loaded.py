@@ -249,13 +249,15 @@ def test_parameter_map_makes_the_rigs_joint_columns_calibs_parameter_columns():
 
     robot = perturb(a4_nominal(), np.random.default_rng(0))
     names = tuple(
-        p.name for p in robot.parameters if p.kind == "theta0" or (p.kind == "shape" and p.slot <= 4)
+        p.name
+        for p in robot.parameters
+        if p.kind == "theta0" or (p.kind == "shape" and p.slot <= 4)
     )
     worst_identity = 0.0
     for k in (5, 31):
         rig = build_rig(robot, a4_posture_plan()[k - 1], accelerometers=EE_ACCELEROMETER)
         m = rig.model
-        jp, jr, d, _, _, _ = rig_site_jacobians(rig, COMPLETE)
+        jp, jr, _, _, _, _ = rig_site_jacobians(rig, COMPLETE)
         sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
         sagged, theta = sagged_true_geometry(robot, rig)
         sagged = replace(sagged, sites=(Site("acc", robot.n_joints + 1, m.site_pos[sid].copy()),))
@@ -270,15 +272,13 @@ def test_parameter_map_makes_the_rigs_joint_columns_calibs_parameter_columns():
             if p is not None:
                 dofs.append(m.jnt_dofadr[j])
                 ident[m.jnt_dofadr[j], names.index(p)] = 1.0
-        scale = np.linalg.norm(jp[:, dofs], axis=0) + np.linalg.norm(jr[:, dofs], axis=0)
-
-        def err(M):
-            e = np.linalg.norm(J.position[0] @ M[dofs].T - jp[:, dofs], axis=0)
-            e += np.linalg.norm(J.rotation[0] @ M[dofs].T - jr[:, dofs], axis=0)
-            return e / scale
-
-        assert err(A).max() < 1e-12, err(A)
-        worst_identity = max(worst_identity, float(err(ident).max()))
+        rig_cols = np.concatenate([jp[:, dofs], jr[:, dofs]])
+        calib = np.concatenate([J.position[0], J.rotation[0]])
+        scale = np.linalg.norm(rig_cols, axis=0)
+        err = np.linalg.norm(calib @ A[dofs].T - rig_cols, axis=0) / scale
+        assert err.max() < 1e-12, err
+        wrong = np.linalg.norm(calib @ ident[dofs].T - rig_cols, axis=0) / scale
+        worst_identity = max(worst_identity, float(wrong.max()))
         # undeflected: one joint per parameter, whatever the geometry's offsets
         rest = rig.qpos.copy()
         for j in range(m.njnt):
