@@ -39,6 +39,7 @@ from bench.vibration.session import PostureRecord
 from bench.vibration.session_decomposition import SessionDecomposition, decompose_session
 from calib.frf.forms import convert_frf
 from calib.vibration.noise import z_rms_range
+from calib.vibration.static_errors import one_robot_z_range
 
 __all__ = ["complete_json", "complete_markdown", "complete_text", "exact_records", "lookup_entry"]
 
@@ -63,24 +64,58 @@ def exact_records(records: Sequence[PostureRecord]) -> list[PostureRecord]:
     return out
 
 
-def _entry(est, expect, truth, std, dof, ok) -> dict[str, Any]:
-    z_e = np.abs(est - expect) / std
-    z_t = np.abs(est - truth) / std
+def _entry(
+    est, expect, truth, std, dof, ok, parts=None, covariance=None, per_posture=None
+) -> dict[str, Any]:
+    """The figures of one parameter or combination.
+
+    ``parts``: the noise's standard error, its degrees of freedom, and the static
+    model's gain per line (errors in variables), when ``std`` is the total.
+    """
+    noise_std, noise_dof = (std, dof) if parts is None else parts[:2]
+    z_e = np.abs(est - expect) / noise_std  # the same Jacobian: noise alone
+    z_t = np.abs(est - truth) / noise_std
     good = ok & np.isfinite(z_e) & np.isfinite(z_t)
-    lo, hi = z_rms_range(dof[good])
+    lo, hi = z_rms_range(noise_dof[good])
     with np.errstate(divide="ignore", invalid="ignore"):
         bias = np.abs(expect - truth) / np.abs(truth)
-    return {
+    out = {
         "z_rms_vs_expectation": float(np.sqrt(np.mean(z_e[good] ** 2))) if good.any() else None,
         "z_rms_vs_truth": float(np.sqrt(np.mean(z_t[good] ** 2))) if good.any() else None,
         "z_rms_honest_range": [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None,
         "z_lines": int(good.sum()),
         "bias_relative_median": float(np.nanmedian(bias[good])) if good.any() else None,
     }
+    if parts is not None and good.any():
+        gain = parts[2]
+        z_tot = np.abs(est - truth) / std
+        lo_t, hi_t, share = one_robot_z_range(
+            noise_std[good] ** 2, gain[good], covariance, noise_dof[good]
+        )
+        out |= {
+            "z_rms_vs_truth_total": float(np.sqrt(np.mean(z_tot[good] ** 2))),
+            "z_rms_one_robot_range": [lo_t, hi_t] if np.isfinite(lo_t) else None,
+            "static_share": share,
+            "static_share_median": float(np.median(1 - noise_std[good] ** 2 / std[good] ** 2)),
+        }
+    if per_posture is not None and good.any():
+        z_pp = np.abs(est - truth) / per_posture
+        lo_p, hi_p, share_p = one_robot_z_range(
+            noise_std[good] ** 2, parts[3][good], covariance, noise_dof[good]
+        )
+        out |= {
+            "z_rms_vs_truth_total_per_posture": float(np.sqrt(np.mean(z_pp[good] ** 2))),
+            "z_rms_one_robot_range_per_posture": [lo_p, hi_p] if np.isfinite(lo_p) else None,
+            "static_share_per_posture": share_p,
+        }
+    return out
 
 
 def complete_json(
-    session: SessionDecomposition, records: Sequence[PostureRecord]
+    session: SessionDecomposition,
+    records: Sequence[PostureRecord],
+    static_covariance: np.ndarray | None = None,
+    per_posture: SessionDecomposition | None = None,
 ) -> dict[str, Any]:
     """The ``decomposition/complete`` entry of ``summary.json``.
 
@@ -90,6 +125,20 @@ def complete_json(
         The complete selection decomposed, with its matrix-weighted truth.
     records : sequence of PostureRecord
         The postures it was decomposed from (for the exact-data expectation).
+    static_covariance : array, shape (k, k), optional
+        The static model's posterior covariance the session was decomposed
+        with (errors in variables): each entry then also has
+        ``z_rms_vs_truth_total`` (with the total standard errors),
+        ``z_rms_one_robot_range`` (what one robot's rms ``|z|`` stays in,
+        :func:`calib.vibration.static_errors.one_robot_z_range`; the static
+        draw is shared by every line), ``static_share`` (the static term's
+        expected share of the mean ``|z|^2``) and ``static_share_median``
+        (of the variance, median over the lines); ``z_rms_vs_truth`` and
+        ``z_rms_vs_expectation`` keep the noise's standard errors.
+    per_posture : SessionDecomposition, optional
+        The same decomposition with the static term's ``G`` from each
+        posture's own truth (``static_per_posture``; the lab's knowledge):
+        ``z_rms_vs_truth_total_per_posture``, its one-robot range and share.
 
     Returns
     -------
@@ -109,18 +158,49 @@ def complete_json(
     # every line, not only the coherent ones: the coherence is computed from the same
     # noisy data, and lines picked for a high coherence have picked small errors too
     ok = np.ones(session.freq_hz.shape, bool)
-    ident = {
-        n: _entry(
-            dec.spectra[i], expect.spectra[i], truth.spectra[i], dec.std[i], dec.std_dof[i], ok
-        )
-        for i, n in enumerate(dec.names)
-        if dec.identifiable[i]
-    }
+    eiv = dec.static_gain is not None
+    if eiv and static_covariance is None:
+        raise ValueError("complete_json: the session has a static term; give its covariance")
+    noise_dof = expect.std_dof  # the exact data's: the same noise, no static term
+    ident = {}
+    for i, n in enumerate(dec.names):
+        if dec.identifiable[i]:
+            parts = (dec.std_noise[i], noise_dof[i], dec.static_gain[:, i]) if eiv else None
+            pp = None
+            if per_posture is not None and parts is not None:
+                pd = per_posture.decomposition
+                parts, pp = (*parts, pd.static_gain[:, i]), pd.std[i]
+            ident[n] = _entry(
+                dec.spectra[i],
+                expect.spectra[i],
+                truth.spectra[i],
+                dec.std[i],
+                dec.std_dof[i],
+                ok,
+                parts,
+                static_covariance,
+                pp,
+            )
     combos = []
-    for c, ce in zip(dec.combinations, expect.combinations, strict=True):
+    pcs = per_posture.decomposition.combinations if per_posture is not None else None
+    for q, (c, ce) in enumerate(zip(dec.combinations, expect.combinations, strict=True)):
         row = np.zeros(dec.n_params)
         row[[dec.index(n) for n in c.names]] = c.coefficients_si
-        entry = _entry(c.spectrum, ce.spectrum, row @ truth.spectra, c.std, c.std_dof, ok)
+        parts = (c.std_noise, ce.std_dof, c.static_gain) if eiv else None
+        pp = None
+        if pcs is not None and parts is not None:
+            parts, pp = (*parts, pcs[q].static_gain), pcs[q].std
+        entry = _entry(
+            c.spectrum,
+            ce.spectrum,
+            row @ truth.spectra,
+            c.std,
+            c.std_dof,
+            ok,
+            parts,
+            static_covariance,
+            pp,
+        )
         combos.append({"label": c.label, **entry})
     rep = dec.identifiability
     return {

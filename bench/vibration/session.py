@@ -120,6 +120,10 @@ class PostureRecord:
     gravity : array, shape (3,) or None
         Gravitational acceleration of the test, world frame [m/s^2] (declared:
         the rig's).
+    static_jacobian, static_tilt : array, shape (3, len(names), k) or None
+        Derivatives of ``jacobian`` and ``tilt`` by the static model's ``k``
+        uncertain parameters (errors in variables,
+        :func:`bench.vibration.static_prior.with_static_uncertainty`).
     """
 
     posture: int
@@ -139,6 +143,8 @@ class PostureRecord:
     tilt: np.ndarray | None = None
     structure: np.ndarray | None = None
     gravity: np.ndarray | None = None
+    static_jacobian: np.ndarray | None = None
+    static_tilt: np.ndarray | None = None
 
     @classmethod
     def from_test(cls, posture: int, test: ShakerRecording) -> PostureRecord:
@@ -288,7 +294,9 @@ class PostureRecord:
         g = np.zeros(3) if self.gravity is None else self.gravity
         theta = a4_posture_plan()[self.posture - 1]
         J, tilt, J0 = posture_jacobians(model, theta, self.names, g)
-        return replace(self, jacobian=J, tilt=tilt, structure=J0)
+        return replace(
+            self, jacobian=J, tilt=tilt, structure=J0, static_jacobian=None, static_tilt=None
+        )
 
 
 def measure_posture(

@@ -65,6 +65,8 @@ def decompose_session(
     measured_noise: bool = True,
     gravity_tilt: bool = False,
     rtol: float = 1e-8,
+    static_covariance: np.ndarray | None = None,
+    static_per_posture: bool = False,
 ) -> SessionDecomposition:
     """Stack the postures' world receptances and decompose them into ``names``.
 
@@ -88,6 +90,16 @@ def decompose_session(
         and wear decompositions keep it).
     rtol : float
         Relative singular-value threshold of the rank (:func:`decompose`).
+    static_covariance : array, shape (k, k), optional
+        The posterior covariance of the static model's uncertain parameters
+        (:func:`calib.vibration.static_errors.static_posterior`): with the
+        records' ``static_jacobian`` (and ``static_tilt``) the standard errors
+        count it (errors in variables, docs/decomposition.md).
+    static_per_posture : bool
+        The static term's ``G`` from each posture's own true vibration (the
+        records' ``truth``: a lab's knowledge, for validation) instead of the
+        estimate: the first-order error about the matrix-weighted truth when
+        the truth differs from posture to posture (docs/decomposition.md).
 
     Returns
     -------
@@ -109,6 +121,18 @@ def decompose_session(
     if all(r.structure is not None for r in records):
         structure = np.concatenate([r.structure[:, cols] for r in records])
     f = records[0].freq_hz
+    static: dict = {}
+    if static_covariance is not None:
+        if any(r.static_jacobian is None for r in records):
+            raise ValueError("static_covariance: every record needs its static_jacobian")
+        static["static_jacobian"] = np.concatenate([r.static_jacobian[:, cols] for r in records])
+        static["static_covariance"] = static_covariance
+        if tilts is not None:
+            static["static_tilt"] = np.concatenate([r.static_tilt[:, cols] for r in records])
+        if static_per_posture:
+            static["static_spectra"] = np.concatenate(
+                [np.broadcast_to(r.truth[cols], (3, *r.truth[cols].shape)) for r in records]
+            )
     dec = decompose(
         X,
         Y,
@@ -120,6 +144,7 @@ def decompose_session(
         freq_hz=f,
         rtol=rtol,
         structure=structure,
+        **static,
     )
     truth = None
     if all(r.truth is not None for r in records):

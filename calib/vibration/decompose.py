@@ -92,6 +92,10 @@ def decompose(
     tilt: np.ndarray | None = None,
     freq_hz: np.ndarray | None = None,
     structure: np.ndarray | None = None,
+    static_jacobian: np.ndarray | None = None,
+    static_tilt: np.ndarray | None = None,
+    static_covariance: np.ndarray | None = None,
+    static_spectra: np.ndarray | None = None,
 ) -> Decomposition:
     """Parameter spectra by linear least squares at every spectral line (eq. 3.3).
 
@@ -152,6 +156,28 @@ def decompose(
         the identifiable estimates); parameters that are identifiable there
         but not in ``structure`` get no standard error, and the identifiable
         combinations are those of ``structure``'s redundant groups.
+    static_jacobian : array, shape (n_rows, n_params, k), optional
+        ``dX/dp_j``: the Jacobian's derivatives by the ``k`` uncertain
+        parameters ``p`` of the static model it comes from
+        (:func:`calib.vibration.static_errors.jacobian_sensitivity`)
+        [m per SI unit of the column per SI unit of ``p_j``]; with
+        ``static_covariance`` (and ``noise``) the standard errors count the
+        static model's uncertainty: ``G Sigma_p G^H`` with ``G = -P [dX/dp_j
+        beta]_j`` per line (errors in variables, :mod:`calib.vibration.static_errors`).
+    static_tilt : array, shape (n_rows, n_params, k), optional
+        ``d tilt / d p_j`` likewise, with ``tilt`` (the line's derivative is
+        ``static_jacobian + static_tilt / (2 pi f)^2``).
+    static_covariance : array, shape (k, k), optional
+        ``Sigma_p`` of those parameters
+        (:func:`calib.vibration.static_errors.static_posterior`) [SI^2].
+    static_spectra : complex array, shape (n_rows, n_params, n_freq), optional
+        The parameter spectra each row's Jacobian error multiplies in ``G``
+        (default the estimate ``beta`` at every row: exact to first order when
+        every row sees the same parameter vibration). With stacked postures
+        whose true vibrations differ, the estimate's error about the
+        matrix-weighted truth is ``-P [dX_p/dp_j delta_p]_j dp`` with each
+        posture's own truth ``delta_p`` (docs/decomposition.md): a lab can
+        give those rows here.
 
     Returns
     -------
@@ -177,7 +203,9 @@ def decompose(
     (docs/decomposition.md). With ``noise`` (the measured spectra's own noise
     covariance) they are the sandwich ``sqrt(diag(P Sigma P^T))``, with the
     Welch-Satterthwaite degrees of freedom of an estimated ``Sigma`` in
-    :attr:`Decomposition.std_dof`.
+    :attr:`Decomposition.std_dof`. With the ``static_*`` arguments :attr:`std`
+    is the total, :attr:`Decomposition.std_noise` the noise's part and
+    :attr:`Decomposition.std_static` the static model's.
     """
     X = real_matrix(jacobian, "jacobian")
     n, m = X.shape
@@ -203,6 +231,11 @@ def decompose(
             raise CalibInputError(f"freq_hz: expected {F} lines like the spectra, got {fr.shape}")
         Xf = line_jacobians(X, T, fr)
 
+    dX = _static_terms(static_jacobian, static_tilt, static_covariance, X.shape, tilt, noise)
+    if dX is not None:
+        Ks = np.asarray(static_covariance, dtype=float)
+        P_all = np.empty((F, m, n))
+
     # identifiability before the solve
     w_rep = np.ones(n) if W is None else (W if W.ndim == 1 else W.mean(axis=1))
     Xr = X * np.sqrt(w_rep)[:, None] if Xf is None else mean_gram_root(Xf, W_full)
@@ -226,6 +259,8 @@ def decompose(
 
         def _noise_lines(sl: slice, P: np.ndarray) -> None:
             """Sandwich variances of the lines ``sl`` from their solve operators."""
+            if dX is not None:
+                P_all[sl] = P
             nvar[:, sl], ndof[:, sl] = propagate(P, Sig[..., sl], nu)
             if len(A):
                 cnvar[:, sl], cndof[:, sl] = propagate(
@@ -274,6 +309,19 @@ def decompose(
                 _noise_lines(sl, solve_operator(U, inv_s, Vt, sw_all[:, sl], D))
         n_eff = np.count_nonzero(np.broadcast_to(W_full, (n, F)) > 0, axis=0)
 
+    gain = None
+    if dX is not None:  # errors in variables: d beta = G dp per line
+        Jd, Td = dX
+        w2 = (2 * np.pi * np.asarray(freq_hz, dtype=float)) ** 2 if Td is not None else None
+        B = beta[None] if static_spectra is None else _row_spectra(static_spectra, n, m, F)
+        Xb = np.einsum("nmj,nmf->fnj", Jd, np.broadcast_to(B, (n, m, F)))
+        if Td is not None:
+            Xb = (
+                Xb
+                + np.einsum("nmj,nmf->fnj", Td, np.broadcast_to(B, (n, m, F))) / w2[:, None, None]
+            )
+        gain = -np.einsum("fmn,fnj->fmj", P_all, Xb)  # (F, m, k)
+
     fit = X @ beta if Xf is None else np.einsum("fnm,mf->nf", Xf, beta)
     residual = np.asarray(spectra, dtype=complex) - fit
     r_clean = Y - fit
@@ -295,6 +343,13 @@ def decompose(
         std_dof = ndof
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(expect > 0, ssq / expect, np.nan)
+    std_noise, std_static = std, None
+    if gain is not None:
+        svar = np.einsum("fmj,jk,fmk->mf", gain, Ks, gain.conj()).real
+        std_static = np.where(ident, np.sqrt(svar), np.nan)
+        std = np.sqrt(std_noise**2 + svar)
+        # Welch-Satterthwaite with the static part known
+        std_dof = std_dof * (std**2 / np.where(std_noise > 0, std_noise, np.nan) ** 2) ** 2
 
     combos = []
     for q, (members, coeffs, coeffs_si, label) in enumerate(groups):
@@ -302,7 +357,18 @@ def decompose(
         cv = cvar[q] * s2 if Sig is None else cnvar[q]
         cdof = dof.astype(float) if Sig is None else cndof[q]
         cstd = np.where(cest[q], np.sqrt(cv), np.nan)
-        combos.append(CombinationSpectrum(members, coeffs, coeffs_si, label, spec, cstd, cdof))
+        extra: dict = {}
+        if gain is not None:
+            cg = np.einsum("m,fmj->fj", A[q], gain)
+            cs = np.einsum("fj,jk,fk->f", cg, Ks, cg.conj()).real
+            tot = np.sqrt(cstd**2 + cs)
+            cdof = cdof * (tot**2 / np.where(cstd > 0, cstd, np.nan) ** 2) ** 2
+            extra = dict(std_noise=cstd, std_static=np.where(cest[q], np.sqrt(cs), np.nan))
+            extra["static_gain"] = cg
+            cstd = tot
+        combos.append(
+            CombinationSpectrum(members, coeffs, coeffs_si, label, spec, cstd, cdof, **extra)
+        )
 
     return Decomposition(
         names=names_t,
@@ -320,7 +386,53 @@ def decompose(
         std_residual=std_res,
         std_dof=np.array(std_dof),
         noise_ratio=ratio,
+        std_noise=std_noise,
+        std_static=std_static,
+        static_gain=gain,
     )
+
+
+def _row_spectra(B: object, n: int, m: int, F: int) -> np.ndarray:
+    """The checked ``static_spectra`` (n, m, F)."""
+    a = np.asarray(B)
+    if a.shape != (n, m, F) or not np.all(np.isfinite(a)):
+        raise CalibInputError(
+            f"static_spectra: expected finite values of shape ({n}, {m}, {F}), got {a.shape}"
+        )
+    return a.astype(complex)
+
+
+def _static_terms(J, T, K, shape, tilt, noise):
+    """The checked ``(dX/dp, d tilt/dp or None)`` of the errors in variables, or None."""
+    if J is None and K is None and T is None:
+        return None
+    if J is None or K is None or noise is None:
+        raise CalibInputError(
+            "static_jacobian, static_covariance: give both, with noise (the standard "
+            "errors they add to are the noise's)"
+        )
+    Jd = np.asarray(J, dtype=float)
+    if Jd.ndim != 3 or Jd.shape[:2] != shape or not np.all(np.isfinite(Jd)):
+        raise CalibInputError(
+            f"static_jacobian: expected finite values of shape ({shape[0]}, {shape[1]}, k), "
+            f"got {Jd.shape}"
+        )
+    k = Jd.shape[2]
+    Kd = np.asarray(K, dtype=float)
+    if Kd.shape != (k, k) or not np.all(np.isfinite(Kd)) or not np.allclose(Kd, Kd.T):
+        raise CalibInputError(
+            f"static_covariance: expected a finite symmetric ({k}, {k}) matrix, got {Kd.shape}"
+        )
+    if (T is None) != (tilt is None):
+        raise CalibInputError("static_tilt: give it exactly when tilt is given")
+    Td = None
+    if T is not None:
+        Td = np.asarray(T, dtype=float)
+        if Td.shape != Jd.shape or not np.all(np.isfinite(Td)):
+            raise CalibInputError(
+                f"static_tilt: expected finite values of shape {Jd.shape}, got {Td.shape}"
+            )
+    return Jd, Td
 
 
 def _rank(s: np.ndarray, rtol: float) -> int:

@@ -44,6 +44,12 @@ class CombinationSpectrum:
         where there is no residual scatter to estimate it from.
     std_dof : array, shape (n_freq,)
         Degrees of freedom of ``std``, as :attr:`Decomposition.std_dof`.
+    std_noise, std_static : array, shape (n_freq,), or None
+        With the static model's uncertainty (errors in variables): the
+        noise's and the static model's part of ``std`` (``std^2`` is the sum
+        of their squares); None without it.
+    static_gain : complex array, shape (n_freq, k), or None
+        The combination's row of ``G`` per line (``d spectrum = G dp``).
     """
 
     names: tuple[str, ...]
@@ -53,6 +59,9 @@ class CombinationSpectrum:
     spectrum: np.ndarray
     std: np.ndarray
     std_dof: np.ndarray
+    std_noise: np.ndarray | None = None
+    std_static: np.ndarray | None = None
+    static_gain: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,6 +120,16 @@ class Decomposition:
         Weighted residual sum of squares over its expectation under ``noise``
         alone: ~1 when the residual is noise, > 1 by what the model cannot fit;
         NaN without ``noise``.
+    std_noise : array, shape (n_params, n_freq), or None
+        The noise's part of :attr:`std` (the sandwich); :attr:`std` itself
+        without the static model's uncertainty.
+    std_static : array, shape (n_params, n_freq), or None
+        The static model's part of :attr:`std` (errors in variables,
+        :mod:`calib.vibration.static_errors`): ``sqrt(diag(G Sigma_p G^H))``;
+        ``std^2 = std_noise^2 + std_static^2``. None without it.
+    static_gain : complex array, shape (n_freq, n_params, k), or None
+        ``G`` per line: the estimate's first-order change per unit error of
+        each uncertain static parameter [SI unit / N per SI unit of ``p``].
     """
 
     names: tuple[str, ...]
@@ -128,6 +147,9 @@ class Decomposition:
     std_residual: np.ndarray
     std_dof: np.ndarray
     noise_ratio: np.ndarray
+    std_noise: np.ndarray | None = None
+    std_static: np.ndarray | None = None
+    static_gain: np.ndarray | None = None
 
     @property
     def n_params(self) -> int:
