@@ -123,6 +123,23 @@ def test_static_gain_is_the_estimates_first_order_change():
     pred = np.einsum("fmj,j->mf", dec.static_gain, dp)
     err = np.linalg.norm(change - pred) / np.linalg.norm(pred)
     assert err < 1e-3, err  # second order in dp (the sign of G: err = 2)
+    # with the gravity tilt: each line's Jacobian X + T / w^2 and its derivative
+    f = np.geomspace(2.0, 50.0, F)
+    T0, DT = 40 * rng.standard_normal(X0.shape), 2 * rng.standard_normal(D.shape)
+    Yt = np.einsum("fnm,mf->nf", X0[None] + T0[None] / ((2 * np.pi * f) ** 2)[:, None, None], beta)
+    dec = decompose(
+        Xu,
+        Yt,
+        noise=noise,
+        tilt=T0 + DT @ dp,
+        freq_hz=f,
+        static_jacobian=D,
+        static_tilt=DT,
+        static_covariance=np.eye(3),
+    )
+    pred = np.einsum("fmj,j->mf", dec.static_gain, dp)
+    err = np.linalg.norm(dec.spectra - beta - pred) / np.linalg.norm(pred)
+    assert err < 1e-3, err
     # with per-posture truths the error about the matrix-weighted truth of X(dp)
     deltas = [beta + 0.3 * rng.standard_normal(beta.shape) for _ in range(n // 3)]
     Y = np.concatenate([X0[3 * p : 3 * p + 3] @ d for p, d in enumerate(deltas)])
