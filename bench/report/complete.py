@@ -95,7 +95,7 @@ def _entry(
         out |= {
             "z_rms_vs_truth_total": float(np.sqrt(np.mean(z_tot[good] ** 2))),
             "z_rms_one_robot_range": [lo_t, hi_t] if np.isfinite(lo_t) else None,
-            "static_share": share,
+            "static_share": share if np.isfinite(share) else None,
             "static_share_median": float(np.median(1 - noise_std[good] ** 2 / std[good] ** 2)),
         }
     if per_posture is not None and good.any():
@@ -106,7 +106,7 @@ def _entry(
         out |= {
             "z_rms_vs_truth_total_per_posture": float(np.sqrt(np.mean(z_pp[good] ** 2))),
             "z_rms_one_robot_range_per_posture": [lo_p, hi_p] if np.isfinite(lo_p) else None,
-            "static_share_per_posture": share_p,
+            "static_share_per_posture": share_p if np.isfinite(share_p) else None,
         }
     return out
 
@@ -132,7 +132,8 @@ def complete_json(
         ``z_rms_one_robot_range`` (what one robot's rms ``|z|`` stays in,
         :func:`calib.vibration.static_errors.one_robot_z_range`; the static
         draw is shared by every line), ``static_share`` (the static term's
-        expected share of the mean ``|z|^2``) and ``static_share_median``
+        expected share of the mean ``|z|^2``; these two None where a line's
+        noise has two degrees of freedom or fewer) and ``static_share_median``
         (of the variance, median over the lines); ``z_rms_vs_truth`` and
         ``z_rms_vs_expectation`` keep the noise's standard errors.
     per_posture : SessionDecomposition, optional
@@ -341,18 +342,49 @@ def complete_markdown(complete: Mapping[str, Any]) -> str:
     str
         A Markdown table, one row per identifiable parameter, then each
         identifiable combination: rms ``|z|`` against the matrix-weighted truth
-        and against the estimator's expectation, and the median relative bias.
+        and against the estimator's expectation, and the median relative bias;
+        with the static model's uncertainty (errors in variables) also the rms
+        ``|z|`` against the truth with the total standard errors, one robot's
+        range and the static share, with the user's ``G`` and with ``G`` from
+        each posture's truth.
     """
     rows = [(name, e) for name, e in complete["identifiable"].items()]
     rows += [(c["label"], c) for c in complete["combinations"]]
-    out = [
-        "| parameter or combination | rms \\|z\\| vs truth | vs expectation "
-        "| median relative bias |",
-        "| --- | --- | --- | --- |",
-    ]
+    eiv = all("z_rms_vs_truth_total" in e for _, e in rows)
+    head = "| parameter or combination | rms \\|z\\| vs truth | vs expectation "
+    head += "| median relative bias |"
+    rule = "| --- | --- | --- | --- |"
+    if eiv:
+        head += (
+            " with the static model's uncertainty | one robot's range | static share "
+            "| the same, G from each posture's truth | range | share |"
+        )
+        rule += " --- | --- | --- | --- | --- | --- |"
+    out = [head, rule]
+
+    def rng(v: Any) -> str:
+        return "-" if v is None else f"{v[0]:.2f}-{v[1]:.2f}"
+
+    def pct(v: Any) -> str:
+        return "-" if v is None else f"{100 * v:.0f} %"
+
     for label, e in rows:
-        out.append(
+        line = (
             f"| {label} | {e['z_rms_vs_truth']:.2f} | {e['z_rms_vs_expectation']:.2f} "
             f"| {100 * e['bias_relative_median']:.2f} % |"
         )
+        if eiv:
+            line += (
+                f" {e['z_rms_vs_truth_total']:.2f} | {rng(e['z_rms_one_robot_range'])} "
+                f"| {pct(e['static_share'])} |"
+            )
+            if "z_rms_vs_truth_total_per_posture" in e:
+                line += (
+                    f" {e['z_rms_vs_truth_total_per_posture']:.2f} "
+                    f"| {rng(e['z_rms_one_robot_range_per_posture'])} "
+                    f"| {pct(e['static_share_per_posture'])} |"
+                )
+            else:
+                line += " - | - | - |"
+        out.append(line)
     return "\n".join(out) + "\n"

@@ -50,8 +50,8 @@ from calib.vibration.static_errors import (
 __all__ = [
     "DEFLECTION_ANGLE",
     "DEFLECTION_LENGTH",
-    "STEP_FRACTION",
     "LOAD_FLOOR",
+    "STEP_FRACTION",
     "a4_tolerances",
     "run_i_posterior",
     "with_static_uncertainty",

@@ -8,6 +8,8 @@
 - :mod:`calib.vibration.jacobian`: the static problem's Jacobian of measured positions;
 - :mod:`calib.vibration.loaded`: the Jacobian where the robot sags under its load, and
   the gravity an accelerometer feels tilt (a Jacobian per spectral line);
+- :mod:`calib.vibration.static_errors`: the static model's uncertainty in the standard
+  errors (errors in variables: declared tolerances, the static posterior, ``dX/dp``);
 - :mod:`calib.vibration.solver`: input checks and the column-scaled pseudo-inverse.
 
 The submodules are imported by name (``from calib.vibration.decompose import

@@ -312,7 +312,7 @@ def decompose(
     gain = None
     if dX is not None:  # errors in variables: d beta = G dp per line
         Jd, Td = dX
-        w2 = (2 * np.pi * np.asarray(freq_hz, dtype=float)) ** 2 if Td is not None else None
+        w2 = (2 * np.pi * np.asarray(freq_hz, dtype=float)) ** 2 if Td is not None else np.ones(F)
         B = beta[None] if static_spectra is None else _row_spectra(static_spectra, n, m, F)
         Xb = np.einsum("nmj,nmf->fnj", Jd, np.broadcast_to(B, (n, m, F)))
         if Td is not None:
