@@ -436,13 +436,15 @@ def ideal_accelerometer(rec, rig):
 def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
     """Twelve noisy shaker tests, every compliance selected: |z| against the lab's truth.
 
-    With the rig's own Jacobian at its equilibrium, the gravity tilt and an
-    accelerometer that reads the simulated motion, the rms |z| against the
-    matrix-weighted truth of every identifiable parameter and combination is
-    within the range of a correct estimator: the loop closes. With calib's sagged
-    Jacobian of the true geometry and compliance what is left is the order in which
-    the lab composes a slot's hinges (docs/decomposition.md), far less than with the
-    Jacobian at the nominal posture.
+    With the rig's own Jacobian at its equilibrium (calib's Jacobian at the lab's
+    sagged geometry, :func:`sagged_true_geometry`: the rig's joint columns through
+    the parameter map), the gravity tilt and an accelerometer that reads the
+    simulated motion, the rms |z| against the matrix-weighted truth of every
+    identifiable parameter and combination is within the range of a correct
+    estimator: the loop closes. With calib's sagged Jacobian of the true geometry
+    and compliance (the sag to first order) it closes too, since the truth is in
+    calib's parameters (docs/decomposition.md; before, the lab's hinge order left
+    1.00-1.38), and the Jacobian at the nominal posture is at least twice as far.
     """
     from bench.report.complete import complete_json
     from bench.vibration.session import vibration_session
@@ -461,12 +463,21 @@ def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
         names=COMPLETE,
         with_truth=True,
     )
+    from calib.kinematics.model import Site
+    from calib.vibration.loaded import loaded_site_jacobian
+
     oracle, sagged = [], []
     for r in recs:
         rig = build_rig(robot, a4_posture_plan()[r.posture - 1], accelerometers=EE_ACCELEROMETER)
-        _, _, _, P, Rr, _ = rig_site_jacobians(rig, COMPLETE)
+        lab, theta = sagged_true_geometry(robot, rig)
+        sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        lab = replace(lab, sites=(Site("acc", robot.n_joints + 1, rig.model.site_pos[sid]),))
+        J = loaded_site_jacobian(
+            lab, lab.readings_for(theta[None]), "acc", params=COMPLETE, gravity=np.zeros(3)
+        )
         ideal = ideal_accelerometer(r, rig)
-        oracle.append(replace(ideal, jacobian=P, tilt=gravity_tilt(Rr, rig.model.opt.gravity)))
+        T = gravity_tilt(J.rotation[0], rig.model.opt.gravity)
+        oracle.append(replace(ideal, jacobian=J.position[0], tilt=T))
         sagged.append(ideal)
 
     def z(rs):
@@ -482,7 +493,7 @@ def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
     sag, nominal = z(sagged), z([replace(r, jacobian=r.structure) for r in sagged])
     for v in sag:
         lo, hi = v["z_rms_honest_range"]
-        assert lo < v["z_rms_vs_expectation"] < hi, v
+        assert lo < v["z_rms_vs_expectation"] < hi and lo < v["z_rms_vs_truth"] < hi, v
     worst = [max(v["z_rms_vs_truth"] for v in e) for e in (sag, nominal)]
     print(f"rms |z| vs truth, worst: sagged {worst[0]:.2f}, nominal posture {worst[1]:.2f}")
     assert worst[0] < 0.5 * worst[1], worst
