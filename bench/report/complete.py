@@ -216,17 +216,19 @@ def complete_json(
     }
 
 
-def _verdicts(doc: Any, rows: list[tuple[str, str]], field: str) -> list[Any]:
+def _verdicts(
+    doc: Any, rows: list[tuple[str, str]], field: str, range_field: str = "z_rms_honest_range"
+) -> list[Any]:
     """The names whose rms |z| in ``field`` is within, above, below its range, in words."""
     from bench.report.run_text import z_verdict
 
     groups: dict[str, list[Any]] = {"within": [], "above": [], "below": []}
     for name, key in rows:
         v = lookup_entry(doc.record, key)
-        if v[field] is not None and v["z_rms_honest_range"] is not None:
+        if v.get(field) is not None and v.get(range_field) is not None:
             # a combination's label holds its coefficients: quoted from the summary
             label = doc.num(f"{key}/label", "s") if "label" in v else name
-            groups[z_verdict(v[field], v["z_rms_honest_range"])].append(label)
+            groups[z_verdict(v[field], v[range_field])].append(label)
     words = {
         "within": "consistent with their standard errors",
         "above": "larger than their standard errors",
@@ -292,6 +294,27 @@ def complete_text(doc: Any, s: Any) -> None:
         "accelerometer's gravity tilt; the median relative bias that remains is in the table).",
     )
 
+    eiv = all("z_rms_vs_truth_total" in lookup_entry(s, key) for _, key in rows)
+    if eiv:
+        doc.text(
+            "With the static model's uncertainty in the standard errors (errors in "
+            "variables: the posterior of run I's compliance fit, the manufacturer's "
+            "tolerances as its prior; one static draw is shared by every line, so one "
+            "robot's rms |z| has the wide range of the table) the errors against the truth "
+            "are ",
+            *_verdicts(doc, rows, "z_rms_vs_truth_total", "z_rms_one_robot_range"),
+            "; with the static term taken from each posture's own true vibration (what the "
+            "lab knows and the user cannot: the matrix-weighted truth moves with the "
+            "Jacobian too) they are ",
+            *_verdicts(
+                doc,
+                rows,
+                "z_rms_vs_truth_total_per_posture",
+                "z_rms_one_robot_range_per_posture",
+            ),
+            ".",
+        )
+
     def cell(key: str, field: str, fmt: str) -> Any:
         v = lookup_entry(s, key)[field]
         return Missing("no line") if v is None else doc.num(f"{key}/{field}", fmt)
@@ -312,6 +335,14 @@ def complete_text(doc: Any, s: Any) -> None:
                 doc.num(f"{key}/z_lines", "d"),
             ]
         )
+        if eiv:
+            one = lookup_entry(s, key)["z_rms_one_robot_range"]
+            table[-1] += [
+                cell(key, "z_rms_vs_truth_total", ".2f"),
+                few if one is None else doc.num(f"{key}/z_rms_one_robot_range/0", ".2f"),
+                few if one is None else doc.num(f"{key}/z_rms_one_robot_range/1", ".2f"),
+                cell(key, "z_rms_vs_truth_total_per_posture", ".2f"),
+            ]
     doc.table(
         [
             "parameter or combination",
@@ -321,7 +352,17 @@ def complete_text(doc: Any, s: Any) -> None:
             "to",
             "median relative bias",
             "lines",
-        ],
+        ]
+        + (
+            [
+                "vs truth, total std",
+                "one robot from",
+                "to",
+                "vs truth, total std of each posture's truth",
+            ]
+            if eiv
+            else []
+        ),
         table,
     )
 
