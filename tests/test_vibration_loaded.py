@@ -411,10 +411,10 @@ def test_sag_and_tilt_remove_the_complete_decompositions_bias():
 def ideal_accelerometer(rec, rig):
     """``rec`` with an accelerometer that reads ``-w^2 x`` (and the gravity tilt).
 
-    MuJoCo's accelerometer on the implicit integrator reads the explicit
-    acceleration, 0.4-0.5 % off the simulated motion's (docs/decomposition.md);
-    the deterministic difference of the exact FRFs is added to the noisy data, so
-    the noise is the test's own.
+    The lab's accelerometer reads the simulated motion (docs/accelerometer.md), so
+    the deterministic difference of the exact FRFs added to the noisy data is
+    ~3e-8 now; it was 0.4-0.5 % with MuJoCo's accelerometer on the implicit
+    integrator (the explicit acceleration). The noise is the test's own.
     """
     lin = linear_model(rig)
     jp, jr, _, _, _, _ = rig_site_jacobians(rig, rec.names)
