@@ -193,6 +193,104 @@ def test_sagged_jacobian_matches_mj_jacsite_at_the_labs_equilibrium():
     assert worst_sag < 1 and worst_nominal > 10, (worst_sag, worst_nominal)
 
 
+def sagged_true_geometry(robot, rig):
+    """The lab's geometry where it sags, in calib's parameters, from MuJoCo's own frames.
+
+    ``S_i(p) = X_(i-1)^-1 X_i J_i(theta_i)^-1`` with ``X`` the bodies' world frames
+    at the rig's equilibrium (``link<i>``'s frame holds its compliant joints'
+    deflection and its chain joint) and ``J_i`` the chain joint's motion along z;
+    the chain joints' values are the readings' joint variables.
+    """
+    from calib.kinematics.transforms import euler_zyx_from_matrix
+
+    m, n = rig.model, robot.n_joints
+    d = mujoco.MjData(m)
+    d.qpos[:] = rig.qpos
+    mujoco.mj_kinematics(m, d)
+
+    def frame(body):
+        T = np.eye(4)
+        if body != "world":
+            b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+            T[:3, :3], T[:3, 3] = d.xmat[b].reshape(3, 3), d.xpos[b]
+        return T
+
+    shape, theta = robot.shape.copy(), np.zeros(n)
+    bodies = ["world", *(f"link{i}" for i in range(1, n + 1)), "ee"]
+    for i in range(1, n + 2):
+        X = np.linalg.inv(frame(bodies[i - 1])) @ frame(bodies[i])
+        if i <= n:
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"joint{i}")
+            theta[i - 1] = t = d.qpos[m.jnt_qposadr[jid]]
+            J = np.eye(4)
+            if robot.joints[i - 1] == "R":
+                J[:2, :2] = [[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]]
+            else:
+                J[2, 3] = t
+            X = X @ np.linalg.inv(J)
+        shape[i - 1] = np.concatenate([X[:3, 3], euler_zyx_from_matrix(X[:3, :3])])
+    return replace(robot, shape=shape), theta
+
+
+def test_parameter_map_makes_the_rigs_joint_columns_calibs_parameter_columns():
+    """``mj_jacSite`` of every chain and compliant joint = calib's Jacobian x the map.
+
+    At the rig's equilibrium under gravity, with a drawn true geometry (offsets in
+    every slot), calib's Jacobian of the accelerometer site at the lab's sagged
+    geometry (read from MuJoCo's frames, :func:`sagged_true_geometry`) times
+    :func:`parameter_map` gives the rig's joint columns, position and attitude,
+    to rounding (measured 5e-15 of the column). The map one joint per parameter
+    (the truth before issue 11 item 4) is off by up to 1 % (the pedestal's y
+    hinge, under the x hinge's 7 mrad sag); at the undeflected robot the map is
+    one joint per parameter to rounding (the lab turns each axis so).
+    """
+    from bench.robot.compliance import parameter_of_joint
+    from bench.static.synthetic import perturb
+    from bench.vibration.calibration import parameter_map
+    from calib.kinematics.model import Site
+    from calib.vibration.loaded import loaded_site_jacobian
+
+    robot = perturb(a4_nominal(), np.random.default_rng(0))
+    names = tuple(
+        p.name
+        for p in robot.parameters
+        if p.kind == "theta0" or (p.kind == "shape" and p.slot <= 4)
+    )
+    worst_identity = 0.0
+    for k in (5, 31):
+        rig = build_rig(robot, a4_posture_plan()[k - 1], accelerometers=EE_ACCELEROMETER)
+        m = rig.model
+        jp, jr, _, _, _, _ = rig_site_jacobians(rig, COMPLETE)
+        sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        sagged, theta = sagged_true_geometry(robot, rig)
+        sagged = replace(sagged, sites=(Site("acc", robot.n_joints + 1, m.site_pos[sid].copy()),))
+        J = loaded_site_jacobian(
+            sagged, sagged.readings_for(theta[None]), "acc", params=names, gravity=np.zeros(3)
+        )
+        A = parameter_map(m, rig.qpos, names)
+        ident = np.zeros_like(A)
+        dofs = []
+        for j in range(m.njnt):
+            p = truth_parameter(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "")
+            if p is not None:
+                dofs.append(m.jnt_dofadr[j])
+                ident[m.jnt_dofadr[j], names.index(p)] = 1.0
+        rig_cols = np.concatenate([jp[:, dofs], jr[:, dofs]])
+        calib = np.concatenate([J.position[0], J.rotation[0]])
+        scale = np.linalg.norm(rig_cols, axis=0)
+        err = np.linalg.norm(calib @ A[dofs].T - rig_cols, axis=0) / scale
+        assert err.max() < 1e-12, err
+        wrong = np.linalg.norm(calib @ ident[dofs].T - rig_cols, axis=0) / scale
+        worst_identity = max(worst_identity, float(wrong.max()))
+        # undeflected: one joint per parameter, whatever the geometry's offsets
+        rest = rig.qpos.copy()
+        for j in range(m.njnt):
+            if parameter_of_joint(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or ""):
+                rest[m.jnt_qposadr[j]] = 0.0
+        np.testing.assert_allclose(parameter_map(m, rest, names)[dofs], ident[dofs], atol=1e-12)
+    assert worst_identity > 5e-3, worst_identity
+
+
 # -- the decomposition with a Jacobian per line ----------------------------------------------
 
 
@@ -313,10 +411,10 @@ def test_sag_and_tilt_remove_the_complete_decompositions_bias():
 def ideal_accelerometer(rec, rig):
     """``rec`` with an accelerometer that reads ``-w^2 x`` (and the gravity tilt).
 
-    MuJoCo's accelerometer on the implicit integrator reads the explicit
-    acceleration, 0.4-0.5 % off the simulated motion's (docs/decomposition.md);
-    the deterministic difference of the exact FRFs is added to the noisy data, so
-    the noise is the test's own.
+    The lab's accelerometer reads the simulated motion (docs/accelerometer.md), so
+    the deterministic difference of the exact FRFs added to the noisy data is
+    ~3e-8 now; it was 0.4-0.5 % with MuJoCo's accelerometer on the implicit
+    integrator (the explicit acceleration). The noise is the test's own.
     """
     lin = linear_model(rig)
     jp, jr, _, _, _, _ = rig_site_jacobians(rig, rec.names)
@@ -338,13 +436,15 @@ def ideal_accelerometer(rec, rig):
 def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
     """Twelve noisy shaker tests, every compliance selected: |z| against the lab's truth.
 
-    With the rig's own Jacobian at its equilibrium, the gravity tilt and an
-    accelerometer that reads the simulated motion, the rms |z| against the
-    matrix-weighted truth of every identifiable parameter and combination is
-    within the range of a correct estimator: the loop closes. With calib's sagged
-    Jacobian of the true geometry and compliance what is left is the order in which
-    the lab composes a slot's hinges (docs/decomposition.md), far less than with the
-    Jacobian at the nominal posture.
+    With the rig's own Jacobian at its equilibrium (calib's Jacobian at the lab's
+    sagged geometry, :func:`sagged_true_geometry`: the rig's joint columns through
+    the parameter map), the gravity tilt and an accelerometer that reads the
+    simulated motion, the rms |z| against the matrix-weighted truth of every
+    identifiable parameter and combination is within the range of a correct
+    estimator: the loop closes. With calib's sagged Jacobian of the true geometry
+    and compliance (the sag to first order) it closes too, since the truth is in
+    calib's parameters (docs/decomposition.md; before, the lab's hinge order left
+    1.00-1.38), and the Jacobian at the nominal posture is at least twice as far.
     """
     from bench.report.complete import complete_json
     from bench.vibration.session import vibration_session
@@ -363,12 +463,21 @@ def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
         names=COMPLETE,
         with_truth=True,
     )
+    from calib.kinematics.model import Site
+    from calib.vibration.loaded import loaded_site_jacobian
+
     oracle, sagged = [], []
     for r in recs:
         rig = build_rig(robot, a4_posture_plan()[r.posture - 1], accelerometers=EE_ACCELEROMETER)
-        _, _, _, P, Rr, _ = rig_site_jacobians(rig, COMPLETE)
+        lab, theta = sagged_true_geometry(robot, rig)
+        sid = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        lab = replace(lab, sites=(Site("acc", robot.n_joints + 1, rig.model.site_pos[sid]),))
+        J = loaded_site_jacobian(
+            lab, lab.readings_for(theta[None]), "acc", params=COMPLETE, gravity=np.zeros(3)
+        )
         ideal = ideal_accelerometer(r, rig)
-        oracle.append(replace(ideal, jacobian=P, tilt=gravity_tilt(Rr, rig.model.opt.gravity)))
+        T = gravity_tilt(J.rotation[0], rig.model.opt.gravity)
+        oracle.append(replace(ideal, jacobian=J.position[0], tilt=T))
         sagged.append(ideal)
 
     def z(rs):
@@ -384,7 +493,7 @@ def test_complete_decomposition_recovers_the_truth_within_its_standard_errors():
     sag, nominal = z(sagged), z([replace(r, jacobian=r.structure) for r in sagged])
     for v in sag:
         lo, hi = v["z_rms_honest_range"]
-        assert lo < v["z_rms_vs_expectation"] < hi, v
+        assert lo < v["z_rms_vs_expectation"] < hi and lo < v["z_rms_vs_truth"] < hi, v
     worst = [max(v["z_rms_vs_truth"] for v in e) for e in (sag, nominal)]
     print(f"rms |z| vs truth, worst: sagged {worst[0]:.2f}, nominal posture {worst[1]:.2f}")
     assert worst[0] < 0.5 * worst[1], worst

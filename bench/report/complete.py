@@ -39,6 +39,7 @@ from bench.vibration.session import PostureRecord
 from bench.vibration.session_decomposition import SessionDecomposition, decompose_session
 from calib.frf.forms import convert_frf
 from calib.vibration.noise import z_rms_range
+from calib.vibration.static_errors import one_robot_z_range
 
 __all__ = ["complete_json", "complete_markdown", "complete_text", "exact_records", "lookup_entry"]
 
@@ -63,24 +64,58 @@ def exact_records(records: Sequence[PostureRecord]) -> list[PostureRecord]:
     return out
 
 
-def _entry(est, expect, truth, std, dof, ok) -> dict[str, Any]:
-    z_e = np.abs(est - expect) / std
-    z_t = np.abs(est - truth) / std
+def _entry(
+    est, expect, truth, std, dof, ok, parts=None, covariance=None, per_posture=None
+) -> dict[str, Any]:
+    """The figures of one parameter or combination.
+
+    ``parts``: the noise's standard error, its degrees of freedom, and the static
+    model's gain per line (errors in variables), when ``std`` is the total.
+    """
+    noise_std, noise_dof = (std, dof) if parts is None else parts[:2]
+    z_e = np.abs(est - expect) / noise_std  # the same Jacobian: noise alone
+    z_t = np.abs(est - truth) / noise_std
     good = ok & np.isfinite(z_e) & np.isfinite(z_t)
-    lo, hi = z_rms_range(dof[good])
+    lo, hi = z_rms_range(noise_dof[good])
     with np.errstate(divide="ignore", invalid="ignore"):
         bias = np.abs(expect - truth) / np.abs(truth)
-    return {
+    out = {
         "z_rms_vs_expectation": float(np.sqrt(np.mean(z_e[good] ** 2))) if good.any() else None,
         "z_rms_vs_truth": float(np.sqrt(np.mean(z_t[good] ** 2))) if good.any() else None,
         "z_rms_honest_range": [lo, hi] if np.isfinite(lo) and np.isfinite(hi) else None,
         "z_lines": int(good.sum()),
         "bias_relative_median": float(np.nanmedian(bias[good])) if good.any() else None,
     }
+    if parts is not None and good.any():
+        gain = parts[2]
+        z_tot = np.abs(est - truth) / std
+        lo_t, hi_t, share = one_robot_z_range(
+            noise_std[good] ** 2, gain[good], covariance, noise_dof[good]
+        )
+        out |= {
+            "z_rms_vs_truth_total": float(np.sqrt(np.mean(z_tot[good] ** 2))),
+            "z_rms_one_robot_range": [lo_t, hi_t] if np.isfinite(lo_t) else None,
+            "static_share": share if np.isfinite(share) else None,
+            "static_share_median": float(np.median(1 - noise_std[good] ** 2 / std[good] ** 2)),
+        }
+    if per_posture is not None and good.any():
+        z_pp = np.abs(est - truth) / per_posture
+        lo_p, hi_p, share_p = one_robot_z_range(
+            noise_std[good] ** 2, parts[3][good], covariance, noise_dof[good]
+        )
+        out |= {
+            "z_rms_vs_truth_total_per_posture": float(np.sqrt(np.mean(z_pp[good] ** 2))),
+            "z_rms_one_robot_range_per_posture": [lo_p, hi_p] if np.isfinite(lo_p) else None,
+            "static_share_per_posture": share_p if np.isfinite(share_p) else None,
+        }
+    return out
 
 
 def complete_json(
-    session: SessionDecomposition, records: Sequence[PostureRecord]
+    session: SessionDecomposition,
+    records: Sequence[PostureRecord],
+    static_covariance: np.ndarray | None = None,
+    per_posture: SessionDecomposition | None = None,
 ) -> dict[str, Any]:
     """The ``decomposition/complete`` entry of ``summary.json``.
 
@@ -90,6 +125,21 @@ def complete_json(
         The complete selection decomposed, with its matrix-weighted truth.
     records : sequence of PostureRecord
         The postures it was decomposed from (for the exact-data expectation).
+    static_covariance : array, shape (k, k), optional
+        The static model's posterior covariance the session was decomposed
+        with (errors in variables): each entry then also has
+        ``z_rms_vs_truth_total`` (with the total standard errors),
+        ``z_rms_one_robot_range`` (what one robot's rms ``|z|`` stays in,
+        :func:`calib.vibration.static_errors.one_robot_z_range`; the static
+        draw is shared by every line), ``static_share`` (the static term's
+        expected share of the mean ``|z|^2``; these two None where a line's
+        noise has two degrees of freedom or fewer) and ``static_share_median``
+        (of the variance, median over the lines); ``z_rms_vs_truth`` and
+        ``z_rms_vs_expectation`` keep the noise's standard errors.
+    per_posture : SessionDecomposition, optional
+        The same decomposition with the static term's ``G`` from each
+        posture's own truth (``static_per_posture``; the lab's knowledge):
+        ``z_rms_vs_truth_total_per_posture``, its one-robot range and share.
 
     Returns
     -------
@@ -109,18 +159,49 @@ def complete_json(
     # every line, not only the coherent ones: the coherence is computed from the same
     # noisy data, and lines picked for a high coherence have picked small errors too
     ok = np.ones(session.freq_hz.shape, bool)
-    ident = {
-        n: _entry(
-            dec.spectra[i], expect.spectra[i], truth.spectra[i], dec.std[i], dec.std_dof[i], ok
-        )
-        for i, n in enumerate(dec.names)
-        if dec.identifiable[i]
-    }
+    eiv = dec.static_gain is not None
+    if eiv and static_covariance is None:
+        raise ValueError("complete_json: the session has a static term; give its covariance")
+    noise_dof = expect.std_dof  # the exact data's: the same noise, no static term
+    ident = {}
+    for i, n in enumerate(dec.names):
+        if dec.identifiable[i]:
+            parts = (dec.std_noise[i], noise_dof[i], dec.static_gain[:, i]) if eiv else None
+            pp = None
+            if per_posture is not None and parts is not None:
+                pd = per_posture.decomposition
+                parts, pp = (*parts, pd.static_gain[:, i]), pd.std[i]
+            ident[n] = _entry(
+                dec.spectra[i],
+                expect.spectra[i],
+                truth.spectra[i],
+                dec.std[i],
+                dec.std_dof[i],
+                ok,
+                parts,
+                static_covariance,
+                pp,
+            )
     combos = []
-    for c, ce in zip(dec.combinations, expect.combinations, strict=True):
+    pcs = per_posture.decomposition.combinations if per_posture is not None else None
+    for q, (c, ce) in enumerate(zip(dec.combinations, expect.combinations, strict=True)):
         row = np.zeros(dec.n_params)
         row[[dec.index(n) for n in c.names]] = c.coefficients_si
-        entry = _entry(c.spectrum, ce.spectrum, row @ truth.spectra, c.std, c.std_dof, ok)
+        parts = (c.std_noise, ce.std_dof, c.static_gain) if eiv else None
+        pp = None
+        if pcs is not None and parts is not None:
+            parts, pp = (*parts, pcs[q].static_gain), pcs[q].std
+        entry = _entry(
+            c.spectrum,
+            ce.spectrum,
+            row @ truth.spectra,
+            c.std,
+            c.std_dof,
+            ok,
+            parts,
+            static_covariance,
+            pp,
+        )
         combos.append({"label": c.label, **entry})
     rep = dec.identifiability
     return {
@@ -135,17 +216,19 @@ def complete_json(
     }
 
 
-def _verdicts(doc: Any, rows: list[tuple[str, str]], field: str) -> list[Any]:
+def _verdicts(
+    doc: Any, rows: list[tuple[str, str]], field: str, range_field: str = "z_rms_honest_range"
+) -> list[Any]:
     """The names whose rms |z| in ``field`` is within, above, below its range, in words."""
     from bench.report.run_text import z_verdict
 
     groups: dict[str, list[Any]] = {"within": [], "above": [], "below": []}
     for name, key in rows:
         v = lookup_entry(doc.record, key)
-        if v[field] is not None and v["z_rms_honest_range"] is not None:
+        if v.get(field) is not None and v.get(range_field) is not None:
             # a combination's label holds its coefficients: quoted from the summary
             label = doc.num(f"{key}/label", "s") if "label" in v else name
-            groups[z_verdict(v[field], v["z_rms_honest_range"])].append(label)
+            groups[z_verdict(v[field], v[range_field])].append(label)
     words = {
         "within": "consistent with their standard errors",
         "above": "larger than their standard errors",
@@ -211,6 +294,27 @@ def complete_text(doc: Any, s: Any) -> None:
         "accelerometer's gravity tilt; the median relative bias that remains is in the table).",
     )
 
+    eiv = all("z_rms_vs_truth_total" in lookup_entry(s, key) for _, key in rows)
+    if eiv:
+        doc.text(
+            "With the static model's uncertainty in the standard errors (errors in "
+            "variables: the posterior of run I's compliance fit, the manufacturer's "
+            "tolerances as its prior; one static draw is shared by every line, so one "
+            "robot's rms |z| has the wide range of the table) the errors against the truth "
+            "are ",
+            *_verdicts(doc, rows, "z_rms_vs_truth_total", "z_rms_one_robot_range"),
+            "; with the static term taken from each posture's own true vibration (what the "
+            "lab knows and the user cannot: the matrix-weighted truth moves with the "
+            "Jacobian too) they are ",
+            *_verdicts(
+                doc,
+                rows,
+                "z_rms_vs_truth_total_per_posture",
+                "z_rms_one_robot_range_per_posture",
+            ),
+            ".",
+        )
+
     def cell(key: str, field: str, fmt: str) -> Any:
         v = lookup_entry(s, key)[field]
         return Missing("no line") if v is None else doc.num(f"{key}/{field}", fmt)
@@ -231,6 +335,14 @@ def complete_text(doc: Any, s: Any) -> None:
                 doc.num(f"{key}/z_lines", "d"),
             ]
         )
+        if eiv:
+            one = lookup_entry(s, key)["z_rms_one_robot_range"]
+            table[-1] += [
+                cell(key, "z_rms_vs_truth_total", ".2f"),
+                few if one is None else doc.num(f"{key}/z_rms_one_robot_range/0", ".2f"),
+                few if one is None else doc.num(f"{key}/z_rms_one_robot_range/1", ".2f"),
+                cell(key, "z_rms_vs_truth_total_per_posture", ".2f"),
+            ]
     doc.table(
         [
             "parameter or combination",
@@ -240,7 +352,17 @@ def complete_text(doc: Any, s: Any) -> None:
             "to",
             "median relative bias",
             "lines",
-        ],
+        ]
+        + (
+            [
+                "vs truth, total std",
+                "one robot from",
+                "to",
+                "vs truth, total std of each posture's truth",
+            ]
+            if eiv
+            else []
+        ),
         table,
     )
 
@@ -261,18 +383,49 @@ def complete_markdown(complete: Mapping[str, Any]) -> str:
     str
         A Markdown table, one row per identifiable parameter, then each
         identifiable combination: rms ``|z|`` against the matrix-weighted truth
-        and against the estimator's expectation, and the median relative bias.
+        and against the estimator's expectation, and the median relative bias;
+        with the static model's uncertainty (errors in variables) also the rms
+        ``|z|`` against the truth with the total standard errors, one robot's
+        range and the static share, with the user's ``G`` and with ``G`` from
+        each posture's truth.
     """
     rows = [(name, e) for name, e in complete["identifiable"].items()]
     rows += [(c["label"], c) for c in complete["combinations"]]
-    out = [
-        "| parameter or combination | rms \\|z\\| vs truth | vs expectation "
-        "| median relative bias |",
-        "| --- | --- | --- | --- |",
-    ]
+    eiv = all("z_rms_vs_truth_total" in e for _, e in rows)
+    head = "| parameter or combination | rms \\|z\\| vs truth | vs expectation "
+    head += "| median relative bias |"
+    rule = "| --- | --- | --- | --- |"
+    if eiv:
+        head += (
+            " with the static model's uncertainty | one robot's range | static share "
+            "| the same, G from each posture's truth | range | share |"
+        )
+        rule += " --- | --- | --- | --- | --- | --- |"
+    out = [head, rule]
+
+    def rng(v: Any) -> str:
+        return "-" if v is None else f"{v[0]:.2f}-{v[1]:.2f}"
+
+    def pct(v: Any) -> str:
+        return "-" if v is None else f"{100 * v:.0f} %"
+
     for label, e in rows:
-        out.append(
+        line = (
             f"| {label} | {e['z_rms_vs_truth']:.2f} | {e['z_rms_vs_expectation']:.2f} "
             f"| {100 * e['bias_relative_median']:.2f} % |"
         )
+        if eiv:
+            line += (
+                f" {e['z_rms_vs_truth_total']:.2f} | {rng(e['z_rms_one_robot_range'])} "
+                f"| {pct(e['static_share'])} |"
+            )
+            if "z_rms_vs_truth_total_per_posture" in e:
+                line += (
+                    f" {e['z_rms_vs_truth_total_per_posture']:.2f} "
+                    f"| {rng(e['z_rms_one_robot_range_per_posture'])} "
+                    f"| {pct(e['static_share_per_posture'])} |"
+                )
+            else:
+                line += " - | - | - |"
+        out.append(line)
     return "\n".join(out) + "\n"
