@@ -135,7 +135,10 @@ def complete_json(
         expected share of the mean ``|z|^2``; these two None where a line's
         noise has two degrees of freedom or fewer) and ``static_share_median``
         (of the variance, median over the lines); ``z_rms_vs_truth`` and
-        ``z_rms_vs_expectation`` keep the noise's standard errors.
+        ``z_rms_vs_expectation`` keep the noise's standard errors; the entry
+        gains ``z_rms_vs_truth_total_range`` (lowest and highest
+        ``z_rms_vs_truth_total``, which the report quotes: with the estimate's
+        ``G`` the term over-covers on the A4, docs/decomposition.md).
     per_posture : SessionDecomposition, optional
         The same decomposition with the static term's ``G`` from each
         posture's own truth (``static_per_posture``; the lab's knowledge):
@@ -204,6 +207,11 @@ def complete_json(
         )
         combos.append({"label": c.label, **entry})
     rep = dec.identifiability
+    extra: dict[str, Any] = {}
+    totals = [e.get("z_rms_vs_truth_total") for e in [*ident.values(), *combos]]
+    if eiv and totals and all(t is not None for t in totals):
+        # the user's G over-covers on the A4 (docs/decomposition.md): the report quotes the range
+        extra["z_rms_vs_truth_total_range"] = [float(min(totals)), float(max(totals))]
     return {
         "parameters": list(dec.names),
         "rank": int(rep.rank),
@@ -213,6 +221,7 @@ def complete_json(
         "identifiable": ident,
         "groups": [list(g) for g in rep.redundant_groups],
         "combinations": combos,
+        **extra,
     }
 
 
@@ -294,25 +303,25 @@ def complete_text(doc: Any, s: Any) -> None:
         "accelerometer's gravity tilt; the median relative bias that remains is in the table).",
     )
 
-    eiv = all("z_rms_vs_truth_total" in lookup_entry(s, key) for _, key in rows)
+    eiv = all("z_rms_vs_truth_total_per_posture" in lookup_entry(s, key) for _, key in rows)
     if eiv:
         doc.text(
-            "With the static model's uncertainty in the standard errors (errors in "
-            "variables: the posterior of run I's compliance fit, the manufacturer's "
-            "tolerances as its prior; one static draw is shared by every line, so one "
-            "robot's rms |z| has the wide range of the table) the errors against the truth "
-            "are ",
-            *_verdicts(doc, rows, "z_rms_vs_truth_total", "z_rms_one_robot_range"),
-            "; with the static term taken from each posture's own true vibration (what the "
-            "lab knows and the user cannot: the matrix-weighted truth moves with the "
-            "Jacobian too) they are ",
+            "The static model's uncertainty (errors in variables: the posterior of run I's "
+            "compliance fit, the manufacturer's tolerances as its prior), carried with each "
+            "posture's own true vibration (what the lab knows and a user cannot), accounts for "
+            "what is left: with those standard errors the errors against the truth are ",
             *_verdicts(
                 doc,
                 rows,
                 "z_rms_vs_truth_total_per_posture",
                 "z_rms_one_robot_range_per_posture",
             ),
-            ".",
+            " (one static draw is shared by every line, so one robot's range is wide). Carried "
+            "with the estimate instead, as a user would have to, the term over-covers: rms |z| ",
+            doc.num(f"{base}/z_rms_vs_truth_total_range/0", ".2f"),
+            " to ",
+            doc.num(f"{base}/z_rms_vs_truth_total_range/1", ".2f"),
+            ' (docs/decomposition.md, "The static model\'s uncertainty").',
         )
 
     def cell(key: str, field: str, fmt: str) -> Any:
@@ -336,12 +345,12 @@ def complete_text(doc: Any, s: Any) -> None:
             ]
         )
         if eiv:
-            one = lookup_entry(s, key)["z_rms_one_robot_range"]
+            one = lookup_entry(s, key)["z_rms_one_robot_range_per_posture"]
+            pp = f"{key}/z_rms_one_robot_range_per_posture"
             table[-1] += [
-                cell(key, "z_rms_vs_truth_total", ".2f"),
-                few if one is None else doc.num(f"{key}/z_rms_one_robot_range/0", ".2f"),
-                few if one is None else doc.num(f"{key}/z_rms_one_robot_range/1", ".2f"),
                 cell(key, "z_rms_vs_truth_total_per_posture", ".2f"),
+                few if one is None else doc.num(f"{pp}/0", ".2f"),
+                few if one is None else doc.num(f"{pp}/1", ".2f"),
             ]
     doc.table(
         [
@@ -355,10 +364,9 @@ def complete_text(doc: Any, s: Any) -> None:
         ]
         + (
             [
-                "vs truth, total std",
+                "vs truth, with the static term of each posture's truth",
                 "one robot from",
                 "to",
-                "vs truth, total std of each posture's truth",
             ]
             if eiv
             else []
