@@ -61,7 +61,7 @@ from bench.vibration.session_decomposition import (
     parameter_spectra,
 )
 from bench.vibration.shaker_test import Excitation
-from bench.vibration.static_prior import with_static_uncertainty
+from bench.vibration.static_prior import campaign_posterior, with_static_uncertainty
 from calib.io import write_json
 from calib.kinematics.model import RobotModel
 from calib.version import code_version
@@ -217,25 +217,6 @@ def _sag_model(final: RobotModel, values: Mapping[str, float] | None) -> RobotMo
     return model.with_vector(v)
 
 
-def _static_posterior(out: Path, sagging: RobotModel, truth: RobotModel, seed: int):
-    """Run I's compliance fit's posterior (:func:`bench.vibration.static_prior.run_i_posterior`).
-
-    None when run I has no compliance fit. The declared noise is the campaign's
-    (:func:`bench.static.campaign.declared_noise`: the instruments' figures,
-    whatever the robot).
-    """
-    if not sagging.compliance:
-        return None
-    from bench.robot.a4 import a4_nominal
-    from bench.static.campaign import StaticCampaignConfig, declared_noise
-    from bench.static.lab import a4_lab
-    from bench.vibration.static_prior import run_i_posterior
-
-    lab = a4_lab(truth, a4_nominal())
-    lab = replace(lab, cma=replace(lab.cma, noise=StaticCampaignConfig(seed=seed).cma_noise))
-    return run_i_posterior(sagging, out / "static", declared_noise(lab))
-
-
 def _static_stage(out: Path, seed: int, resume: bool, say) -> tuple[StaticCampaign, RobotModel]:
     """The static campaign, run or (``resume``) read back with the exact models.
 
@@ -370,7 +351,7 @@ def run_all(
     # posture under gravity, with the accelerometer's gravity tilt (docs/decomposition.md)
     complete_data = [r.with_static_model(sagging) for r in data]
     # and the static model's uncertainty in the standard errors (errors in variables)
-    posterior = _static_posterior(out, sagging, truth, seed)
+    posterior = campaign_posterior(out / "static", sagging, truth, seed)
     cov = None
     if posterior is not None:
         complete_data = with_static_uncertainty(complete_data, sagging, posterior)

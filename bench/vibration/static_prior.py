@@ -53,6 +53,7 @@ __all__ = [
     "LOAD_FLOOR",
     "STEP_FRACTION",
     "a4_tolerances",
+    "campaign_posterior",
     "run_i_posterior",
     "with_static_uncertainty",
 ]
@@ -180,3 +181,37 @@ def with_static_uncertainty(records: Sequence, model: RobotModel, posterior: Sta
         replace(r, static_jacobian=s.position[i], static_tilt=s.tilt[i])
         for i, r in enumerate(records)
     ]
+
+
+def campaign_posterior(
+    static_dir: Path, sagging: RobotModel, truth: RobotModel, seed: int
+) -> StaticPosterior | None:
+    """Run I's compliance fit's posterior in a ``calbench run`` (:func:`run_i_posterior`).
+
+    Parameters
+    ----------
+    static_dir : Path
+        The run's ``static`` folder (run I's measurements).
+    sagging : RobotModel
+        Run I's compliance fit (the complete decomposition's static model).
+    truth : RobotModel
+        The lab's true robot: only to build the lab whose instruments declare
+        the noise (:func:`bench.static.campaign.declared_noise`: the
+        instruments' figures, whatever the robot), never as a prior.
+    seed : int
+        The campaign's seed (its CMA noise setting).
+
+    Returns
+    -------
+    StaticPosterior or None
+        None when run I has no compliance fit.
+    """
+    if not sagging.compliance:
+        return None
+    from bench.robot.a4 import a4_nominal
+    from bench.static.campaign import StaticCampaignConfig, declared_noise
+    from bench.static.lab import a4_lab
+
+    lab = a4_lab(truth, a4_nominal())
+    lab = replace(lab, cma=replace(lab.cma, noise=StaticCampaignConfig(seed=seed).cma_noise))
+    return run_i_posterior(sagging, static_dir, declared_noise(lab))
