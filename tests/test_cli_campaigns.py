@@ -15,6 +15,7 @@ import functools
 import json
 import re
 import sqlite3
+from pathlib import Path
 
 import pytest
 
@@ -140,6 +141,11 @@ def test_vibration_command_with_its_defaults(tmp_path, capsys):
     text = capsys.readouterr().out
     for name in ("servos", "power", "orientation"):
         assert re.search(rf"^{name}\s+max\s+{FLOAT} dB at {FLOAT} Hz, typical", text, re.M)
+    # the README quotes these three lines as what the default run reports
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    for ln in text.splitlines():
+        if re.match(r"^(servos|power|orientation)\s+max", ln):
+            assert f"\n{ln}\n" in readme, f"README.md does not quote {ln!r}"
     _check_vibration_output(text, out, bench.vibration.experiments.COLLECTION_POSTURES)
 
 
