@@ -7,6 +7,7 @@ and the point kernel with the boolean mask and six gathers per block.
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -288,3 +289,179 @@ def test_scaled_factor_equals_the_factor_of_the_scaled_matrix(n):
     assert _bits(scaled_triangular_factor(X, D, zero), triangular_factor(Xs))
     F = np.asfortranarray(X)  # another layout, the same numbers
     assert _bits(scaled_triangular_factor(F, D, zero), triangular_factor(Xs))
+
+
+# -- session 20: the reader's labels and spaces, the posture check, the kept points --------
+#: the previous code (main 0b7e9b0), verbatim: the space test, the label patterns, the
+#: posture check with np.unique, MeasurementSet.postures and the kept points
+_OLD_ASCII_SPACE = re.compile(r"[ \t\r\x0b\x0c\x1c-\x1f]")
+_OLD_POSTURES = re.compile(r"^([^,\n]*),", re.MULTILINE)
+_OLD_SITES = re.compile(r"^[^,\n]*,([^,\n]*),", re.MULTILINE)
+
+
+def _old_postures(d):
+    labels = list(dict.fromkeys(d.posture))
+    where = {p: k for k, p in enumerate(labels)}
+    index = np.fromiter(map(where.__getitem__, d.posture), dtype=int, count=len(d))
+    start = dict(zip(reversed(d.posture), range(len(d) - 1, -1, -1), strict=True))
+    first = list(map(start.__getitem__, labels))
+    return labels, index, d.readings[first]
+
+
+def _old_check_passes(posture, site, V) -> bool:
+    """The fast path of the old check: True when it returned without the loop."""
+    labels, names = list(map(str, posture)), list(map(str, site))
+    n = len(labels)
+    p_of = {p: k for k, p in enumerate(dict.fromkeys(labels))}
+    s_of = {s: k for k, s in enumerate(dict.fromkeys(names))}
+    pc = np.fromiter(map(p_of.__getitem__, labels), dtype=np.int64, count=n)
+    sc = np.fromiter(map(s_of.__getitem__, names), dtype=np.int64, count=n)
+    if np.unique(pc * max(len(s_of), 1) + sc).size == n:
+        first_point = np.unique(pc, return_index=True)[1]  # of each posture
+        if np.array_equal(V, V[first_point[pc]]):
+            return True
+    return False
+
+
+def test_space_search_is_the_pattern():
+    """Every ASCII character: the per-character search refuses what the pattern refused."""
+    import calib.io.measurements_csv as mcsv
+
+    for code in range(128):
+        c = chr(code)
+        for text in (f"a{c}b\n", f"{c}", f"x,y\n1,{c}2\n", f"p{c}"):
+            old = None if _OLD_ASCII_SPACE.search(text) else "kept"
+            new = None if any(map(text.__contains__, mcsv._ASCII_SPACE)) else "kept"
+            assert old == new, repr(text)
+
+
+@pytest.mark.parametrize("ending", ["\n", ""])
+def test_labels_split_at_fixed_steps_are_the_patterns(ending):
+    """Posture and site labels from the file split at every comma: the patterns' labels."""
+    rng = np.random.default_rng(3)
+    alphabet = np.array(list("ab.-+eE019_XYZ/:;!?'()[]{}<>=*&%$@^~|"))
+    rows = []
+    for _ in range(400):
+        labels = ["".join(rng.choice(alphabet, rng.integers(0, 6))) for _ in range(2)]
+        rows.append(",".join([*labels, *map(str, rng.integers(-9, 9, 5))]))
+    body = "\n".join(rows) + ending
+    flat = body.replace("\n", ",").split(",")
+    if body.endswith("\n"):
+        flat.pop()
+    assert tuple(flat[0::7]) == tuple(_OLD_POSTURES.findall(body))
+    assert tuple(flat[1::7]) == tuple(_OLD_SITES.findall(body))
+
+
+def _sets(rng):
+    """Measurement sets: postures in scrambled order, repeated labels, one point, none."""
+    from calib.static.measurements import MeasurementSet
+
+    out = []
+    for n_post, k in ((50, 3), (7, 1), (1, 1), (200, 4)):
+        labels = rng.permutation([f"p{i}" for i in range(n_post)])
+        V = rng.uniform(-1e4, 1e4, (n_post, 4)).round()
+        posture = [lab for lab in labels for _ in range(k)]
+        site = [f"ball{j + 1}" for _ in labels for j in range(k)]
+        order = rng.permutation(len(posture))  # the points of a posture apart
+        Vp = np.repeat(V, k, axis=0)[order]
+        out.append(
+            MeasurementSet(
+                tuple(np.array(posture)[order]),
+                tuple(np.array(site)[order]),
+                Vp,
+                rng.standard_normal((len(order), 3)),
+            )
+        )
+    out.append(MeasurementSet((), (), np.zeros((0, 4)), np.zeros((0, 3))))
+    return out
+
+
+def test_postures_found_by_the_check_are_the_old_ones():
+    """postures() from the set's check: labels, codes and readings of the old code, bit for bit."""
+    rng = np.random.default_rng(9)
+    for d in _sets(rng):
+        for sub in (d, d.subset(np.arange(len(d)) % 3 != 1)):
+            new, old = sub.postures(), _old_postures(sub)
+            assert new[0] == old[0]
+            assert _bits(new[1], old[1]) and _bits(new[2], old[2])
+            new[0].append("x")  # callers own what they get
+            new[1][:] = -1
+            assert sub.postures()[0] == old[0] and _bits(sub.postures()[1], old[1])
+
+
+def test_posture_check_verdicts_are_the_old_ones():
+    """Repeated points and differing readings: refused as before; clean sets pass as before."""
+    from calib.static.measurements import _check_postures
+
+    rng = np.random.default_rng(4)
+    for d in _sets(rng):
+        P, S, V = list(d.posture), list(d.site), d.readings.copy()
+        assert (_check_postures(P, S, V) is not None) == _old_check_passes(P, S, V)
+        if len(d) < 2:
+            continue
+        dup = ([*P, P[-1]], [*S, S[-1]], np.vstack([V, V[-1]]))  # a point twice
+        assert not _old_check_passes(*dup)
+        with pytest.raises(ValueError, match="appears twice"):
+            _check_postures(*dup)
+        W = V.copy()
+        W[-1, 2] += 1.0  # a posture with two readings (if it has two points)
+        if _old_check_passes(P, S, W):  # its only point
+            assert _check_postures(P, S, W) is not None
+        else:
+            with pytest.raises(ValueError, match="readings that differ"):
+                _check_postures(P, S, W)
+
+
+def test_kept_points_are_setdiff1d():
+    """The points kept by the screen: np.setdiff1d's array, dtype included."""
+    from calib.static.identify import _kept_points
+
+    rng = np.random.default_rng(2)
+    for n in (0, 1, 5, 108, 30000):
+        for k in (0, 1, 3, min(n, 40)):
+            excl = [int(i) for i in rng.integers(0, max(n, 1), k)] if n else []
+            assert _bits(_kept_points(n, excl), np.setdiff1d(np.arange(n), excl))
+
+
+def test_calibrate_runs_on_one_blas_thread_throughout(monkeypatch, tmp_path):
+    """`calbench calibrate` holds BLAS at the fits' thread count while it reads and writes."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    import calib.io
+    from bench.cli.main import main
+    from bench.examples import A4_EXAMPLE_DIR
+
+    seen = []
+    read = calib.io.read_measurements
+
+    def reading(*a, **k):
+        seen.append([i["num_threads"] for i in threadpoolctl.threadpool_info()])
+        return read(*a, **k)
+
+    monkeypatch.setattr(calib.io, "read_measurements", reading)
+    ex = A4_EXAMPLE_DIR
+    argv = ["calibrate", str(ex / "model.toml"), str(ex / "data.csv")]
+    with threadpoolctl.threadpool_limits(2, user_api="blas"):
+        assert main([*argv, "--out", str(tmp_path / "r.json"), "--quiet"]) == 0
+    assert seen and all(t == [1] * len(t) for t in seen)
+
+
+def test_calibrate_imports_no_numpy_ma(tmp_path):
+    """`calbench calibrate` on the example (held-out file too) never imports numpy.ma."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from bench.examples import A4_EXAMPLE_DIR as ex
+
+    argv = ["calbench", "calibrate", str(ex / "model.toml"), str(ex / "data.csv")]
+    argv += ["--out", str(tmp_path / "r.json"), "--holdout", str(ex / "holdout.csv"), "--quiet"]
+    code = (
+        f"import sys\nsys.argv = {argv!r}\nfrom bench.cli.main import main\nrc = main()\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[:2] == ['numpy', 'ma']))\n"
+        "sys.exit(rc)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
+    )
+    assert out.stdout.strip().splitlines()[-1] == "[]"

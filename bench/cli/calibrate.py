@@ -149,6 +149,16 @@ def _noise_bound(option: str, value: float, angle: bool, model, what: str = "") 
 
 
 def cmd_calibrate(args) -> int:
+    from calib.static.threads import fit_threads
+
+    # the whole command on the fits' BLAS threads (calib.static.threads): outside the fits
+    # it has no BLAS work worth a second thread, and OpenBLAS's idle threads of the
+    # default setting cost a quarter of a CPU-second at 10,000 postures
+    with fit_threads():
+        return _calibrate(args)
+
+
+def _calibrate(args) -> int:
     from bench.cli.export_robot import check_exports, prepare_exports
     from calib.io import model_to_toml, read_measurements, read_model
     from calib.io.result_json import json_text

@@ -48,8 +48,9 @@ def _expected_columns(n: int) -> str:
     )
 
 
-#: characters ``str.strip`` removes from an ASCII cell (besides the line break)
-_ASCII_SPACE = re.compile(r"[ \t\r\x0b\x0c\x1c-\x1f]")
+#: characters ``str.strip`` removes from an ASCII cell (besides the line break); each
+#: looked for by ``str.__contains__`` (a fast search, several times the pattern's speed)
+_ASCII_SPACE = (" ", "\t", "\r", "\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x1f")
 
 
 def _simple_lines(text: str) -> list[str] | None:
@@ -61,7 +62,7 @@ def _simple_lines(text: str) -> list[str] | None:
     """
     if not text.isascii() or '"' in text or "#" in text or "\0" in text:
         return None
-    if _ASCII_SPACE.search(text):
+    if any(map(text.__contains__, _ASCII_SPACE)):
         return None
     lines = text.split("\n")
     if lines[-1] == "":
@@ -347,11 +348,6 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
     return _set_from_columns(columns, cols, model, src, lines_no)
 
 
-#: the first and the second cell of each line (posture and site labels)
-_POSTURES = re.compile(r"^([^,\n]*),", re.MULTILINE)
-_SITES = re.compile(r"^[^,\n]*,([^,\n]*),", re.MULTILINE)
-
-
 def _numeric_set(
     body: str, header, cols, model: RobotModel, src: str, lines
 ) -> MeasurementSet | None:
@@ -383,7 +379,14 @@ def _numeric_set(
         return None
     if values.shape != (len(lines), k) or not np.all(np.isfinite(values)):
         return None
-    posture, site = tuple(_POSTURES.findall(body)), tuple(_SITES.findall(body))
+    # the labels: every line has len(header) cells (the pattern), so the file split at
+    # every comma and line break holds posture and site at fixed steps
+    flat = body.replace("\n", ",").split(",")
+    if body.endswith("\n"):
+        flat.pop()
+    ncol = len(header)
+    posture, site = tuple(flat[0::ncol]), tuple(flat[1::ncol])
+    del flat
     names = {s.name for s in model.sites}
     if not len(posture) == len(site) == len(lines) or not all(posture) or not set(site) <= names:
         return None

@@ -257,9 +257,19 @@ def identify(
         screening=screened,
         determined=determined,
         noise=noise,
-        point_index=np.setdiff1d(np.arange(len(probe.data)), [i for i, _ in excluded]),
+        point_index=_kept_points(len(probe.data), [i for i, _ in excluded]),
         svd=svd if final is first else None,
     )
+
+
+def _kept_points(n: int, excluded: list[int]) -> np.ndarray:
+    """``np.setdiff1d(np.arange(n), excluded)`` (indices in range) without ``np.unique``.
+
+    The same sorted int array; ``np.unique``'s first call imports ``numpy.ma``.
+    """
+    keep = np.ones(n, bool)
+    keep[np.asarray(excluded, dtype=np.intp)] = False
+    return np.flatnonzero(keep)
 
 
 def _chosen_problem(params, model, data, everything, options) -> Problem | None:
@@ -305,7 +315,8 @@ def _selection_start(params, fit: Fitter, problem: Problem):
     given = params.weighting
     if not _same_weighting(plain, given):
         return None
-    X = np.ascontiguousarray(params.jacobian[:, _columns(chosen, problem)])
+    # take: the same C-ordered copy as fancy indexing, four times faster on a tall matrix
+    X = np.ascontiguousarray(np.take(params.jacobian, _columns(chosen, problem), axis=1))
     return plain, params.residuals.copy(), X
 
 

@@ -93,7 +93,7 @@ class MeasurementSet:
                 raise ValueError(f"{name}: each row must be three finite numbers or absent")
         if np.any(np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)):
             raise ValueError("every point needs a position or an attitude")
-        _check_postures(self.posture, self.site, V)
+        postures = _check_postures(self.posture, self.site, V)
         for name in ("gravity", "force", "force_point"):
             value = getattr(self, name)
             if value is not None:
@@ -105,6 +105,8 @@ class MeasurementSet:
         object.__setattr__(self, "attitude", att)
         object.__setattr__(self, "weight", w)
         object.__setattr__(self, "lines", lines)
+        # what postures() works out, found on the way (the same labels, codes, points)
+        object.__setattr__(self, "_postures", postures)
 
     def __len__(self) -> int:
         return len(self.posture)
@@ -129,6 +131,10 @@ class MeasurementSet:
             Posture index of each point.
         readings : array, shape (Q, n)
         """
+        known = self.__dict__.get("_postures")
+        if known is not None:  # the check of the set found them (copies: callers own them)
+            labels_, index_, first_ = known
+            return list(labels_), index_.copy(), self.readings[first_]
         # at C speed: the labels in order of appearance, the first point of each
         labels = list(dict.fromkeys(self.posture))
         where = {p: k for k, p in enumerate(labels)}
@@ -248,8 +254,16 @@ def _load_rows(name: str, value, posture: tuple[str, ...]) -> np.ndarray:
     return arr
 
 
-def _check_postures(posture, site, V: np.ndarray) -> None:
-    """Points of one posture share readings; each (posture, site) appears once."""
+def _check_postures(posture, site, V: np.ndarray) -> tuple | None:
+    """Points of one posture share readings; each (posture, site) appears once.
+
+    Returns
+    -------
+    tuple or None
+        On the fast path, what :meth:`MeasurementSet.postures` gives: the labels in
+        order of appearance (tuple), each point's posture code (int array, shape (N,))
+        and the first point of each posture (int array); None otherwise.
+    """
     # the usual case at C speed; the loop below finds the first offence (its message)
     labels, names = list(map(str, posture)), list(map(str, site))
     if len(labels) == len(names):
@@ -260,10 +274,18 @@ def _check_postures(posture, site, V: np.ndarray) -> None:
         s_of = {s: k for k, s in enumerate(dict.fromkeys(names))}
         pc = np.fromiter(map(p_of.__getitem__, labels), dtype=np.int64, count=n)
         sc = np.fromiter(map(s_of.__getitem__, names), dtype=np.int64, count=n)
-        if np.unique(pc * max(len(s_of), 1) + sc).size == n:
-            first_point = np.unique(pc, return_index=True)[1]  # of each posture
+        # without np.unique, whose first call imports numpy.ma (11 ms): sorted codes
+        # all different; posture codes are numbered in order of appearance, so a
+        # posture's first point is where its code exceeds every code before it
+        pairs = np.sort(pc * max(len(s_of), 1) + sc)
+        if n < 2 or bool(np.all(pairs[1:] != pairs[:-1])):
+            top = np.maximum.accumulate(pc)
+            new = np.zeros(n, bool)
+            new[:1] = True
+            np.greater(pc[1:], top[:-1], out=new[1:])
+            first_point = np.flatnonzero(new)
             if np.array_equal(V, V[first_point[pc]]):
-                return
+                return tuple(p_of), pc.astype(int, copy=False), first_point
     first: dict[str, int] = {}
     seen: set[tuple[str, str]] = set()
     for i, (p, s) in enumerate(zip(posture, site, strict=True)):
