@@ -296,3 +296,4 @@ def _check_postures(posture, site, V: np.ndarray) -> tuple | None:
         j = first.setdefault(str(p), i)
         if j != i and not np.array_equal(V[i], V[j]):
             raise ValueError(f"point {i}: posture {p} has readings that differ from point {j}")
+    return None  # checked point by point (the fast path did not decide)
