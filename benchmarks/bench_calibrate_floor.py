@@ -1,6 +1,7 @@
 """Benchmark: whole-process ``calbench calibrate`` against the SVD floor and start-up.
 
 Run:  python benchmarks/bench_calibrate_floor.py [--repeat N] [--postures 1000,10000]
+          [--baseline TREE] [--record JSON]
 
 Each command runs in a fresh interpreter, the commands interleaved round by
 round so that a busy machine slows them alike; the figure per command is the
@@ -34,6 +35,13 @@ rounds start as an installed package does; without it each ``calbench`` run
 would compile ``bench`` and ``calib`` again (0.2-0.4 s here), which numpy's
 installed byte code never pays.
 
+``--baseline TREE`` adds ``calbench calibrate`` of another source tree (a checkout of
+an earlier commit, on ``PYTHONPATH``) to every round, so that before and after are
+measured in the same run. ``--record JSON`` writes the figures
+(docs/speed/calibrate_floor.json, which the README's paragraph states). Every command
+starts in the benchmark's temporary folder, so that no source tree in the working
+folder is imported ahead of ``PYTHONPATH``.
+
 The honest floor is the one on one BLAS thread: ``calbench calibrate`` runs
 its fits on one thread (:mod:`calib.static.threads`), so the floor it is held
 to must do the same arithmetic with the same resources; on this shared
@@ -44,6 +52,7 @@ slower than on one, which would flatter calibrate. Both are printed.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -108,7 +117,9 @@ def write_problem(
     return model_path, data_path, J.shape
 
 
-def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float, float]:
+def run_once(
+    cmd: list[str], env: dict[str, str] | None = None, cwd: Path | None = None
+) -> tuple[float, float, float]:
     """Wall time [s], CPU time [s] and peak resident memory [MB] of one command.
 
     Parameters
@@ -117,6 +128,8 @@ def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, 
         The command.
     env : dict, optional
         Its environment (default the current one).
+    cwd : Path, optional
+        Its working folder (default the current one).
 
     Returns
     -------
@@ -124,7 +137,7 @@ def run_once(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, 
         Wall time, user + system CPU time, peak resident memory.
     """
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, cwd=cwd)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -163,6 +176,10 @@ def main() -> None:
     ap.add_argument(
         "--postures", default="1000,10000", help="random posture counts (default 1000,10000)"
     )
+    ap.add_argument(
+        "--baseline", type=Path, help="also run calibrate from this source tree (before/after)"
+    )
+    ap.add_argument("--record", type=Path, help="write the figures to this JSON file")
     ap.add_argument("--write", nargs=2, metavar=("N", "DIR"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.write:
@@ -172,6 +189,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         env0 = cached_bytecode_env(Path(tmp) / "pycache")
         env1 = dict(env0, OPENBLAS_NUM_THREADS="1")
+        envb = None
+        if args.baseline is not None:
+            envb = dict(env0, PYTHONPATH=str(args.baseline.resolve()))
+            envb["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache-baseline")
         commands: dict[str, tuple[list[str], dict | None]] = {
             "import numpy, scipy.linalg": (
                 [sys.executable, "-c", "import numpy, scipy.linalg"],
@@ -193,10 +214,13 @@ def main() -> None:
             model = EXAMPLE / "model.toml" if n is None else folder / "model.toml"
             data = EXAMPLE / "data.csv" if n is None else folder / "data.csv"
             out = folder / "RESULT.json"
-            commands[f"calibrate {label}"] = (
-                [*_calbench(), "calibrate", str(model), str(data), "--out", str(out), "--quiet"],
-                env0,
-            )
+            calibrate = [*_calbench(), "calibrate", str(model), str(data), "--quiet"]
+            commands[f"calibrate {label}"] = ([*calibrate, "--out", str(out)], env0)
+            if envb is not None:
+                commands[f"calibrate {label}, baseline"] = (
+                    [*calibrate, "--out", str(folder / "RESULT-baseline.json")],
+                    envb,
+                )
             svd = (
                 "import numpy as np; J = np.load({!r}); "
                 "[np.linalg.svd(J, full_matrices=False) for _ in range(5)]"
@@ -204,14 +228,14 @@ def main() -> None:
             commands[f"5 SVDs {label}"] = ([sys.executable, "-c", svd], env0)
             commands[f"5 SVDs {label}, 1 thread"] = ([sys.executable, "-c", svd], env1)
         for cmd, env in commands.values():  # warm the file cache
-            run_once(cmd, env)
+            run_once(cmd, env, Path(tmp))
         times: dict[str, list[float]] = {k: [] for k in commands}
         cpu: dict[str, list[float]] = {k: [] for k in commands}
         peak: dict[str, float] = {}
         load0 = os.getloadavg()[0]
         for _ in range(args.repeat):
             for label, (cmd, env) in commands.items():
-                wall, used, mb = run_once(cmd, env)
+                wall, used, mb = run_once(cmd, env, Path(tmp))
                 times[label].append(wall)
                 cpu[label].append(used)
                 peak[label] = max(peak.get(label, 0.0), mb)
@@ -227,9 +251,33 @@ def main() -> None:
         )
     print()
     base = med["import numpy, scipy.linalg"]
+    sizes_rec = []
     for label, nrows in rows.items():
         c = med[f"calibrate {label}"]
         one = f"5 SVDs {label}, 1 thread"
+        sizes_rec.append(
+            {
+                "postures": label,
+                "rows": nrows,
+                "columns": cols[label],
+                "floor_1_thread": c / med[one],
+                "floor_1_thread_cpu": cmed[f"calibrate {label}"] / cmed[one],
+                "floor_default_threads": c / med[f"5 SVDs {label}"],
+                "import_numpy_scipy": c / base,
+                **(
+                    {"baseline": c / med[f"calibrate {label}, baseline"]}
+                    if envb is not None
+                    else {}
+                ),
+            }
+        )
+        if envb is not None:
+            b = f"calibrate {label}, baseline"
+            print(
+                f"postures {label:13s}: calibrate / the baseline tree's = {c / med[b]:.2f} "
+                f"(CPU {cmed[f'calibrate {label}'] / cmed[b]:.2f}); the baseline / 5 SVDs on "
+                f"1 thread = {med[b] / med[one]:.2f}"
+            )
         print(
             f"postures {label:13s} rows {nrows:6d}: calibrate / 5 SVDs on 1 BLAS thread "
             f"(the honest floor) = {c / med[one]:.2f} (CPU time "
@@ -246,6 +294,24 @@ def main() -> None:
             f"{growth / (rows[b] - rows[a]):.0f} bytes per added Jacobian row "
             f"(one row of the Jacobian: {8 * cols[b]} bytes)"
         )
+    if args.record is not None:
+        record = {
+            "format": "calbench-bench-calibrate-floor/1",
+            "repeat": args.repeat,
+            "load_average": [load0, load1],
+            "baseline": str(args.baseline) if args.baseline is not None else None,
+            "commands": {
+                k: {
+                    "median_s": med[k],
+                    "min_s": min(times[k]),
+                    "cpu_s": cmed[k],
+                    "peak_mb": peak[k],
+                }
+                for k in commands
+            },
+            "sizes": sizes_rec,
+        }
+        args.record.write_text(json.dumps(record, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -364,3 +364,52 @@ def test_calibrate_imports_no_scipy(tmp_path):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
     )
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize(
+    ("command", "preset", "variable", "threads"),
+    [
+        ("calibrate", None, "1", 1),
+        ("identifiability", None, "1", 1),
+        ("calibrate", "2", "2", 2),  # the user's setting is kept
+        ("run", None, "None", None),  # other commands: the environment's threads
+    ],
+)
+def test_one_thread_commands_start_openblas_on_one_thread(command, preset, variable, threads):
+    """`calbench calibrate` loads OpenBLAS with one thread: no idle threads spinning."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("threadpoolctl")
+    code = (
+        f"import sys\nsys.argv = ['calbench', {command!r}, 'x']\nimport os, bench.cli\n"
+        "import threadpoolctl\n"
+        "n = [i['num_threads'] for i in threadpoolctl.threadpool_info() "
+        "if i['internal_api'] == 'openblas']\n"
+        "print(os.environ.get('OPENBLAS_NUM_THREADS'), *n)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.endswith("NUM_THREADS")}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    root = Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = str(root)
+
+    def started(program: str) -> list[str]:
+        return subprocess.run(
+            [sys.executable, "-c", program],
+            capture_output=True,
+            text=True,
+            cwd=root,
+            env=env,
+            check=True,
+        ).stdout.split()
+
+    got = started(code)
+    assert got[0] == variable and len(got) > 1
+    if threads is None:  # as a plain numpy program starts it
+        plain = started(code.replace("import os, bench.cli", "import os, numpy"))
+        assert got[1:] == plain[1:]
+    else:
+        assert got[1:] == [str(threads)] * (len(got) - 1)
