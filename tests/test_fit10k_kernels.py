@@ -336,20 +336,31 @@ def test_space_search_is_the_pattern():
 
 
 @pytest.mark.parametrize("ending", ["\n", ""])
-def test_labels_split_at_fixed_steps_are_the_patterns(ending):
-    """Posture and site labels from the file split at every comma: the patterns' labels."""
+def test_labels_sliced_at_the_commas_are_the_patterns(monkeypatch, tmp_path, ending):
+    """Posture and site labels sliced at each line's first commas: the old patterns' labels."""
+    import calib.io.measurements_csv as mcsv
+    from bench.examples import A4_EXAMPLE_DIR
+    from calib.io import read_measurements, read_model
+
+    model = read_model(A4_EXAMPLE_DIR / "model.toml")
     rng = np.random.default_rng(3)
     alphabet = np.array(list("ab.-+eE019_XYZ/:;!?'()[]{}<>=*&%$@^~|"))
     rows = []
-    for _ in range(400):
-        labels = ["".join(rng.choice(alphabet, rng.integers(0, 6))) for _ in range(2)]
-        rows.append(",".join([*labels, *map(str, rng.integers(-9, 9, 5))]))
+    for i in range(400):  # a number in each label: no posture twice
+        label = "".join(rng.choice(alphabet, rng.integers(0, 8))) + str(i)
+        for k in rng.permutation(3)[: rng.integers(1, 4)]:
+            xyz = ",".join(map(str, rng.integers(-9, 9, 3)))
+            rows.append(f"{label},ball{k + 1},1,2,3,4,{xyz}")
     body = "\n".join(rows) + ending
-    flat = body.replace("\n", ",").split(",")
-    if body.endswith("\n"):
-        flat.pop()
-    assert tuple(flat[0::7]) == tuple(_OLD_POSTURES.findall(body))
-    assert tuple(flat[1::7]) == tuple(_OLD_SITES.findall(body))
+    path = tmp_path / "d.csv"
+    path.write_text("posture,site,V1,V2,V3,V4,x,y,z\n" + body)
+    calls = []
+    numeric = mcsv._numeric_set
+    monkeypatch.setattr(mcsv, "_numeric_set", lambda *a: calls.append(1) or numeric(*a))
+    d = read_measurements(path, model)
+    assert calls
+    assert d.posture == tuple(_OLD_POSTURES.findall(body))
+    assert d.site == tuple(_OLD_SITES.findall(body))
 
 
 def _sets(rng):

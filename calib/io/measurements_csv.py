@@ -340,7 +340,7 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
         return None
     lines_no = np.arange(2, len(lines) + 1)
     if header[:2] == ["posture", "site"]:  # the usual layout: numbers parsed in C
-        numeric = _numeric_set(text[len(lines[0]) + 1 :], header, cols, model, src, lines_no)
+        numeric = _numeric_set(text[len(lines[0]) + 1 :], header, cols, model, src, lines_no, body)
         if numeric is not None:
             return numeric
     flat = ",".join(body).split(",")
@@ -349,7 +349,7 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
 
 
 def _numeric_set(
-    body: str, header, cols, model: RobotModel, src: str, lines
+    body: str, header, cols, model: RobotModel, src: str, lines, body_lines: list[str]
 ) -> MeasurementSet | None:
     """:func:`_set_from_columns` of ``posture,site,<numbers>`` lines, the numbers read by numpy.
 
@@ -358,7 +358,8 @@ def _numeric_set(
     ``loadtxt`` then reads them with Python's own ``float`` algorithm
     (``PyOS_string_to_double``, the same number) without a string object per
     cell. None for anything else (an empty attitude column, a word among the
-    numbers): the column-by-column path decides.
+    numbers): the column-by-column path decides. ``body_lines`` are the lines of
+    ``body`` (the file's lines after the header).
     """
     k = len(header) - 2
     cell = rf"[0-9eE+.\-]{{1,{_PLAIN_LEN}}}"
@@ -379,14 +380,14 @@ def _numeric_set(
         return None
     if values.shape != (len(lines), k) or not np.all(np.isfinite(values)):
         return None
-    # the labels: every line has len(header) cells (the pattern), so the file split at
-    # every comma and line break holds posture and site at fixed steps
-    flat = body.replace("\n", ",").split(",")
-    if body.endswith("\n"):
-        flat.pop()
-    ncol = len(header)
-    posture, site = tuple(flat[0::ncol]), tuple(flat[1::ncol])
-    del flat
+    # the labels: each line's text before its first comma and between its first two
+    # (the pattern gave every line its cells), sliced at C speed without a string per
+    # cell (the memory of a split stays with the process)
+    first = list(map(str.find, body_lines, repeat(",")))
+    after = list(map((1).__add__, first))
+    second = map(str.find, body_lines, repeat(","), after)
+    posture = tuple(map(str.__getitem__, body_lines, map(slice, repeat(None), first)))
+    site = tuple(map(str.__getitem__, body_lines, map(slice, after, second)))
     names = {s.name for s in model.sites}
     if not len(posture) == len(site) == len(lines) or not all(posture) or not set(site) <= names:
         return None
