@@ -356,9 +356,9 @@ def test_labels_sliced_at_the_commas_are_the_patterns(monkeypatch, tmp_path, end
     path.write_text("posture,site,V1,V2,V3,V4,x,y,z\n" + body)
     calls = []
     numeric = mcsv._numeric_set
-    monkeypatch.setattr(mcsv, "_numeric_set", lambda *a: calls.append(1) or numeric(*a))
+    monkeypatch.setattr(mcsv, "_numeric_set", lambda *a: calls.append(numeric(*a)) or calls[-1])
     d = read_measurements(path, model)
-    assert calls
+    assert calls and calls[-1] is not None  # numpy's path read the file (no fallback)
     assert d.posture == tuple(_OLD_POSTURES.findall(body))
     assert d.site == tuple(_OLD_SITES.findall(body))
 
