@@ -286,9 +286,11 @@ def main() -> None:
             f"= {c / base:.2f}; / import numpy = {c / med['import numpy']:.2f}"
         )
     labels = list(rows)
+    per_row = None
     if len(labels) >= 3:
         a, b = labels[-2], labels[-1]
         growth = (peak[f"calibrate {b}"] - peak[f"calibrate {a}"]) * 2**20
+        per_row = growth / (rows[b] - rows[a])
         print(
             f"peak memory of calibrate from {a} to {b} postures: "
             f"{growth / (rows[b] - rows[a]):.0f} bytes per added Jacobian row "
@@ -310,6 +312,7 @@ def main() -> None:
                 for k in commands
             },
             "sizes": sizes_rec,
+            "peak_bytes_per_added_row": per_row,
         }
         args.record.write_text(json.dumps(record, indent=2) + "\n")
 
