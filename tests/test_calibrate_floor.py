@@ -413,3 +413,35 @@ def test_one_thread_commands_start_openblas_on_one_thread(command, preset, varia
         assert got[1:] == plain[1:]
     else:
         assert got[1:] == [str(threads)] * (len(got) - 1)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["calibrate", "m.toml", "d.csv", "--out", "r.json"],
+        ["calibrate", "m.toml", "d.csv", "--out", "r.json", "--loss", "huber", "--xtx"],
+        ["calibrate", "--help"],
+        ["calibrate", "m.toml", "d.csv"],  # --out missing
+        ["calibrate", "m.toml", "d.csv", "--out", "r.json", "--loss", "bogus"],
+        ["calibrate", "m.toml", "d.csv", "--out", "r.json", "--sigma-position", "-1"],
+        ["identifiability", "m.toml", "d.csv", "--xtx", "--params", "1-3"],
+        ["identifiability", "m.toml", "d.csv"],
+        ["identifiability", "--help"],
+        ["identifiability"],
+    ],
+)
+def test_calibrate_parser_alone_parses_as_the_whole_one(argv, capsys):
+    """Built alone, the calibrate/identifiability parser gives the same options and messages."""
+    import sys
+
+    import bench.cli  # noqa: F401  (bench.cli.main the module, not the function)
+
+    build = sys.modules["bench.cli.main"]._build_parser
+    outcomes = []
+    for command in (None, argv[0]):
+        try:
+            outcomes.append(("parsed", vars(build(command).parse_args(argv))))
+        except SystemExit as e:
+            outcomes.append(("exit", e.code, capsys.readouterr()))
+    assert outcomes[0] == outcomes[1]
+    assert len(build(None)._subparsers._group_actions[0].choices) > 2  # the whole one is whole

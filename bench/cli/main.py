@@ -124,14 +124,26 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _build_parser() -> argparse.ArgumentParser:
+#: sub-commands parsed by a parser of their own alone (the rest is not built: ~20 ms)
+_ALONE = ("calibrate", "identifiability")
+
+
+def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``calbench`` parser; for ``command`` in :data:`_ALONE`, that sub-command's only."""
     parser = opt.OneLineParser(
         prog="calbench",
         description="Static kinematic calibration of robot manipulators (Bosnik's method) "
         "with a virtual test bench.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_calibrate_parsers(sub)
+    if command in _ALONE:
+        return parser
+    _add_other_parsers(sub)
+    return parser
 
+
+def _add_calibrate_parsers(sub) -> None:
     c = sub.add_parser("calibrate", help="identify parameters from measured postures")
     c.add_argument("model", help="robot model file (TOML, calbench-model/1)")
     c.add_argument(
@@ -182,6 +194,8 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_fit_options(i)
     i.add_argument("--xtx", action="store_true", help="print X^T X (Appendix C)")
 
+
+def _add_other_parsers(sub) -> None:
     for name, helptext in (
         (
             "static",
@@ -283,7 +297,6 @@ def _build_parser() -> argparse.ArgumentParser:
     lab_cli.add_parser(sub)
     import_robot.add_parser(sub)
     study_cli.add_parser(sub)
-    return parser
 
 
 COMMANDS = {
@@ -304,8 +317,9 @@ COMMANDS = {
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``calbench`` console script."""
+    given = sys.argv[1:] if argv is None else list(argv)
     try:
-        args = _build_parser().parse_args(argv)
+        args = _build_parser(given[0] if given else None).parse_args(given)
     except SystemExit as e:  # --help (0) or a bad option (2, one line already printed)
         return e.code if isinstance(e.code, int) else EXIT_INPUT
     try:
