@@ -445,3 +445,43 @@ def test_calibrate_parser_alone_parses_as_the_whole_one(argv, capsys):
             outcomes.append(("exit", e.code, capsys.readouterr()))
     assert outcomes[0] == outcomes[1]
     assert len(build(None)._subparsers._group_actions[0].choices) > 2  # the whole one is whole
+
+
+def test_readme_states_the_recorded_floor_figures():
+    """The bench_calibrate_floor paragraph states docs/speed/calibrate_floor.json's figures."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    rec = json.loads((root / "docs" / "speed" / "calibrate_floor.json").read_text())
+    cmd = rec["commands"]
+    size = {s["postures"]: s for s in rec["sizes"]}
+    big, mid, ex = size["10,000"], size["1,000"], size["36 (example)"]
+    floor = cmd["5 SVDs 10,000, 1 thread"]["median_s"]
+    before = cmd["calibrate 10,000, baseline"]["median_s"]
+    l0, l1 = rec["load_average"]
+    texts = [
+        f"median of {rec['repeat']}",
+        f"load average {l0:.1f} at the start and {l1:.1f} at the end",
+        f"At 10,000 postures ({big['rows']:,} x {big['columns']} Jacobian) calibrate takes "
+        f"{cmd['calibrate 10,000']['median_s']:.2f} s, {big['floor_1_thread']:.2f}x the five "
+        f"SVDs on one thread ({floor:.3f} s; {big['floor_1_thread_cpu']:.2f}x in CPU time) and "
+        f"{big['floor_default_threads']:.2f}x the five SVDs with the environment's BLAS threads",
+        f"at 1,000 postures {mid['floor_1_thread']:.2f}x (CPU {mid['floor_1_thread_cpu']:.2f}x) "
+        f"and {mid['floor_default_threads']:.2f}x",
+        f"on the shipped example (36 postures) {cmd['calibrate 36 (example)']['median_s']:.3f} s, "
+        f"{ex['import_numpy_scipy']:.2f}x `import numpy, scipy.linalg`",
+        f"{before / floor:.2f}x the floor at 10,000 postures; this tree takes "
+        f"{big['baseline']:.2f}x its time at 10,000 postures, {mid['baseline']:.2f}x at 1,000 "
+        f"and {ex['baseline']:.2f}x on the example",
+        f"Peak memory {cmd['calibrate 36 (example)']['peak_mb']:.1f} MB, "
+        f"{cmd['calibrate 1,000']['peak_mb']:.1f} MB and {cmd['calibrate 10,000']['peak_mb']:.1f} "
+        f"MB at 36, 1,000 and 10,000 postures (the largest of the {rec['repeat']} rounds): "
+        f"{rec['peak_bytes_per_added_row'] / 1000:.1f} kB per Jacobian row "
+        f"({8 * big['columns']} bytes)",
+    ]
+    flat = " ".join((root / "README.md").read_text(encoding="utf-8").split())
+    for text in texts:
+        assert text in flat, text
+    assert big["floor_1_thread"] > 1.0  # the goal is not met: the README must not say it is
+    assert "The goal of 1.0x is not reached" in flat
