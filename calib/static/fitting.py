@@ -288,7 +288,6 @@ class Fitter:
         x0: np.ndarray,
         quiet: bool,
         first: tuple[np.ndarray, np.ndarray] | None = None,
-        first_svd=None,
     ):
         def fun(x):
             Y, X = problem.evaluate(x, self.jacobian)
@@ -308,7 +307,6 @@ class Fitter:
             callback=None if quiet else self.callback,
             residual_scale=self.scale,
             first=first,
-            first_svd=first_svd,
         )
         check_finite(problem.data.source, sol.Y, sol.X, " at the solution")
         return sol
@@ -320,7 +318,7 @@ class Fitter:
         loss: str | None = None,
         *,
         quiet: bool = False,
-        first: tuple | None = None,
+        first: tuple[Weighting, np.ndarray, np.ndarray] | None = None,
     ) -> Fit:
         """Fit ``problem`` from ``x0`` with the loss (default the identification's).
 
@@ -347,9 +345,8 @@ class Fitter:
         if first is None:
             plain, start = self.weighting(problem, x0), None
         else:
-            plain, start = first[0], first[1:3]
-        given = first[3] if first is not None and len(first) > 3 else None
-        sol = self._marquardt(problem, plain, x0, quiet, start, given)
+            plain, start = first[0], first[1:]
+        sol = self._marquardt(problem, plain, x0, quiet, start)
         logs = list(sol.iterations)
         if self.noise is not None and sol.status.converged:
             # the joint derivatives in the noise covariance, taken at the solution

@@ -288,12 +288,9 @@ def analyze(
     identifiable = np.diag(P) < PROJECTOR_TOL
     groups = _groups(P, N, names, D, f, identifiable, no_effect)
     base = _pivoted_base(R, rank, pref)
-    rep = IdentifiabilityReport(
+    return IdentifiabilityReport(
         tuple(names), n_rows, rank, rtol, s_full, norms, identifiable, groups, base, N
     )
-    # EXPERIMENT (b): the triangle of the scaled matrix, for a fit of some of its columns
-    object.__setattr__(rep, "_triangle", (D, R, X))
-    return rep
 
 
 def _groups(P, N, names, D, f, identifiable, no_effect) -> tuple[RedundantGroup, ...]:

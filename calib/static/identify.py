@@ -316,15 +316,8 @@ def _selection_start(params, fit: Fitter, problem: Problem):
     if not _same_weighting(plain, given):
         return None
     # take: the same C-ordered copy as fancy indexing, four times faster on a tall matrix
-    cols = _columns(chosen, problem)
-    X = np.ascontiguousarray(np.take(params.jacobian, cols, axis=1))
-    tri = params.report.__dict__.get("_triangle")
-    svd = None
-    if tri is not None and tri[2] is params.jacobian:  # EXPERIMENT (b)
-        from calib.static.linalg import scaled_svd_of_columns
-
-        svd = scaled_svd_of_columns(X, cols, tri[0], tri[1], fit.rtol)
-    return plain, params.residuals.copy(), X, svd
+    X = np.ascontiguousarray(np.take(params.jacobian, _columns(chosen, problem), axis=1))
+    return plain, params.residuals.copy(), X
 
 
 def _columns(chosen: Problem, problem: Problem) -> list[int]:

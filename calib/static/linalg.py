@@ -23,7 +23,6 @@ __all__ = [
     "column_norms",
     "euclidean_column_norms",
     "scaled_svd",
-    "scaled_svd_of_columns",
     "scaled_triangular_factor",
     "triangular_factor",
 ]
@@ -240,36 +239,3 @@ def scaled_svd(X: np.ndarray, rtol: float, *, full_v: bool = False) -> ScaledSVD
     _, s, Vt = np.linalg.svd(R, full_matrices=full_v)
     smax = s[0] if s.size and s[0] > 0 else 1.0
     return ScaledSVD(Xs, D, s, Vt, s > rtol * smax, R, X)
-
-
-def scaled_svd_of_columns(
-    X: np.ndarray, cols: list[int], D_all: np.ndarray, R_all: np.ndarray, rtol: float
-) -> ScaledSVD | None:
-    """:func:`scaled_svd` of ``X`` (columns ``cols`` of a matrix whose scaled triangle is known).
-
-    EXPERIMENT (b): ``R = qr(R_all[:, cols])`` is a triangle of ``X / D`` when ``D`` are the
-    same column norms (the same numbers up to rounding, not the same bits as factoring
-    ``X / D`` itself). None when the norms differ or a column is zero.
-
-    Parameters
-    ----------
-    X : array, shape (n, k)
-        The columns ``cols`` of the wider matrix.
-    cols : list of int
-        Their indices in it.
-    D_all, R_all : array
-        Its column norms (m,) and the triangle (m, m) of its scaled matrix.
-    rtol : float
-        As for :func:`scaled_svd`.
-
-    Returns
-    -------
-    ScaledSVD or None
-    """
-    D = column_norms(X)
-    if not np.array_equal(D, D_all[cols]) or R_all.shape[0] < len(cols) or np.any(D == 1.0):
-        return None
-    R = _r_factor(np.ascontiguousarray(R_all[:, cols]))
-    _, s, Vt = np.linalg.svd(R, full_matrices=False)
-    smax = s[0] if s.size and s[0] > 0 else 1.0
-    return ScaledSVD(X / D, D, s, Vt, s > rtol * smax, R, X)

@@ -144,7 +144,6 @@ def marquardt(
     callback: Callable[[IterationLog], None] | None = None,
     first: tuple[np.ndarray, np.ndarray] | None = None,
     residual_scale: float = 1.0,
-    first_svd: ScaledSVD | None = None,
 ) -> MarquardtResult:
     """Run Marquardt's algorithm.
 
@@ -197,12 +196,7 @@ def marquardt(
     if ssq <= ssq_floor:
         return MarquardtResult(x, Y, X, ssq, Status.CONVERGED_EXACT, tuple(logs), evals)
     for it in range(1, max_iter + 1):
-        # EXPERIMENT (b): the first factorization given (first_svd.X is the first Jacobian)
-        if first_svd is not None and it == 1 and first_svd.X is X:
-            svd = first_svd
-        else:
-            svd = scaled_svd(X, rtol)
-        first_svd = None
+        svd = scaled_svd(X, rtol)
         D = svd.D
         g = svd.project(Y)
         accepted = False
