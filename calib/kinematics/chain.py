@@ -77,12 +77,10 @@ def chain_frames(model: RobotModel, readings: np.ndarray) -> ChainFrames:
     T_slot = np.empty((n + 2, N, 4, 4))
     T_joint = np.empty((n, N, 4, 4))
     T_slot[0] = np.eye(4)
-    # the constant shape matrices: one (4N, 4) x (4, 4) GEMM each instead of N 4x4 products
-    # (EXPERIMENT: the same bits with this OpenBLAS, by its kernel, not by the arithmetic)
-    for i in range(n):  # each product written in place (no copy)
-        np.matmul(T_slot[i].reshape(-1, 4), S[i], out=T_joint[i].reshape(-1, 4))
+    for i in range(n):  # each product written in place (the same matmul, no copy)
+        np.matmul(T_slot[i], S[i], out=T_joint[i])
         np.matmul(T_joint[i], _joint_motion(model.joints[i], theta[:, i]), out=T_slot[i + 1])
-    np.matmul(T_slot[n].reshape(-1, 4), S[n], out=T_slot[n + 1].reshape(-1, 4))
+    np.matmul(T_slot[n], S[n], out=T_slot[n + 1])
     return ChainFrames(T_slot, T_joint, theta, V)
 
 
