@@ -43,7 +43,8 @@ starts in the benchmark's temporary folder, so that no source tree in the workin
 folder is imported ahead of ``PYTHONPATH``.
 
 The honest floor is the one on one BLAS thread: ``calbench calibrate`` runs
-its fits on one thread (:mod:`calib.static.threads`), so the floor it is held
+its fits on one thread (:mod:`calib.static.threads`), and the whole command
+with OpenBLAS started on one (:mod:`bench.cli.blas_start`), so the floor it is held
 to must do the same arithmetic with the same resources; on this shared
 2-core machine the SVDs with the default (two) threads are several times
 slower than on one, which would flatter calibrate. Both are printed.
