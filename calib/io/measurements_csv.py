@@ -48,8 +48,9 @@ def _expected_columns(n: int) -> str:
     )
 
 
-#: characters ``str.strip`` removes from an ASCII cell (besides the line break)
-_ASCII_SPACE = re.compile(r"[ \t\r\x0b\x0c\x1c-\x1f]")
+#: characters ``str.strip`` removes from an ASCII cell (besides the line break); each
+#: looked for by ``str.__contains__`` (a fast search, several times the pattern's speed)
+_ASCII_SPACE = (" ", "\t", "\r", "\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x1f")
 
 
 def _simple_lines(text: str) -> list[str] | None:
@@ -61,7 +62,7 @@ def _simple_lines(text: str) -> list[str] | None:
     """
     if not text.isascii() or '"' in text or "#" in text or "\0" in text:
         return None
-    if _ASCII_SPACE.search(text):
+    if any(map(text.__contains__, _ASCII_SPACE)):
         return None
     lines = text.split("\n")
     if lines[-1] == "":
@@ -339,7 +340,7 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
         return None
     lines_no = np.arange(2, len(lines) + 1)
     if header[:2] == ["posture", "site"]:  # the usual layout: numbers parsed in C
-        numeric = _numeric_set(text[len(lines[0]) + 1 :], header, cols, model, src, lines_no)
+        numeric = _numeric_set(text[len(lines[0]) + 1 :], header, cols, model, src, lines_no, body)
         if numeric is not None:
             return numeric
     flat = ",".join(body).split(",")
@@ -347,13 +348,8 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
     return _set_from_columns(columns, cols, model, src, lines_no)
 
 
-#: the first and the second cell of each line (posture and site labels)
-_POSTURES = re.compile(r"^([^,\n]*),", re.MULTILINE)
-_SITES = re.compile(r"^[^,\n]*,([^,\n]*),", re.MULTILINE)
-
-
 def _numeric_set(
-    body: str, header, cols, model: RobotModel, src: str, lines
+    body: str, header, cols, model: RobotModel, src: str, lines, body_lines: list[str]
 ) -> MeasurementSet | None:
     """:func:`_set_from_columns` of ``posture,site,<numbers>`` lines, the numbers read by numpy.
 
@@ -362,7 +358,8 @@ def _numeric_set(
     ``loadtxt`` then reads them with Python's own ``float`` algorithm
     (``PyOS_string_to_double``, the same number) without a string object per
     cell. None for anything else (an empty attitude column, a word among the
-    numbers): the column-by-column path decides.
+    numbers): the column-by-column path decides. ``body_lines`` are the lines of
+    ``body`` (the file's lines after the header).
     """
     k = len(header) - 2
     cell = rf"[0-9eE+.\-]{{1,{_PLAIN_LEN}}}"
@@ -383,7 +380,14 @@ def _numeric_set(
         return None
     if values.shape != (len(lines), k) or not np.all(np.isfinite(values)):
         return None
-    posture, site = tuple(_POSTURES.findall(body)), tuple(_SITES.findall(body))
+    # the labels: each line's text before its first comma and between its first two
+    # (the pattern gave every line its cells), sliced at C speed without a string per
+    # cell (the memory of a split stays with the process)
+    first = list(map(str.find, body_lines, repeat(",")))
+    after = list(map((1).__add__, first))
+    second = map(str.find, body_lines, repeat(","), after)
+    posture = tuple(map(str.__getitem__, body_lines, map(slice, repeat(None), first)))
+    site = tuple(map(str.__getitem__, body_lines, map(slice, after, second)))
     names = {s.name for s in model.sites}
     if not len(posture) == len(site) == len(lines) or not all(posture) or not set(site) <= names:
         return None
