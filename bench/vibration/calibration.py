@@ -40,12 +40,14 @@ from calib.kinematics.transforms import (
 from calib.vibration.loaded import gravity_tilt, loaded_site_jacobian
 
 __all__ = [
+    "EE_SITE",
     "parameter_map",
     "parameter_truth",
     "posture_jacobian",
     "posture_jacobians",
     "site_rotation",
     "truth_parameter",
+    "with_ee_site",
     "world_receptance",
 ]
 
@@ -53,6 +55,19 @@ __all__ = [
 _CHAIN_JOINT = re.compile(r"^joint(\d+)$")
 _SLOT = re.compile(r"^c(\d+)_")
 _SHAPE = ("a", "b", "c", "alpha", "beta", "gamma")
+
+#: the end-effector origin as a site of a static model: the accelerometer's point
+EE_SITE = "vib_ee"
+
+
+def with_ee_site(model: RobotModel) -> RobotModel:
+    """``model`` with the end-effector origin as the site :data:`EE_SITE`.
+
+    The point whose Jacobian the decomposition uses (the accelerometer "near
+    the end effector"), and whose derivatives the errors in variables take
+    (:func:`bench.vibration.static_prior.with_static_uncertainty`).
+    """
+    return replace(model, sites=(*model.sites, Site(EE_SITE, model.n_joints + 1, np.zeros(3))))
 
 
 def truth_parameter(joint: str) -> str | None:
@@ -311,12 +326,12 @@ def posture_jacobians(
         The rigid chain's Jacobian at the posture (no compliance, no load)
         [m per SI unit].
     """
-    m = replace(model, sites=(*model.sites, Site("vib_ee", model.n_joints + 1, np.zeros(3))))
+    m = with_ee_site(model)
     g = np.asarray(gravity, dtype=float)
     V = m.readings_for(np.atleast_2d(theta))
-    J = loaded_site_jacobian(m, V, "vib_ee", params=names, gravity=g)
+    J = loaded_site_jacobian(m, V, EE_SITE, params=names, gravity=g)
     rigid = replace(m, compliance=())
-    J0 = loaded_site_jacobian(rigid, V, "vib_ee", params=names, gravity=np.zeros(3))
+    J0 = loaded_site_jacobian(rigid, V, EE_SITE, params=names, gravity=np.zeros(3))
     return J.position[0], gravity_tilt(J.rotation[0], g), J0.position[0]
 
 

@@ -35,9 +35,10 @@ import numpy as np
 
 from bench.robot.a4 import a4_posture_plan
 from bench.static.synthetic import PerturbationSizes
+from bench.vibration.calibration import EE_SITE, with_ee_site
 from calib.io import read_measurements
 from calib.kinematics.compliance import generalized_forces
-from calib.kinematics.model import RobotModel, Site
+from calib.kinematics.model import RobotModel
 from calib.static.measurements import MeasurementSet
 from calib.static.noise import NoiseModel
 from calib.vibration.static_errors import (
@@ -163,7 +164,7 @@ def with_static_uncertainty(records: Sequence, model: RobotModel, posterior: Sta
     """
     if not records:
         return []
-    m = replace(model, sites=(*model.sites, Site("vib_ee", model.n_joints + 1, np.zeros(3))))
+    m = with_ee_site(model)
     theta = np.array([a4_posture_plan()[r.posture - 1] for r in records])
     g = np.zeros(3) if records[0].gravity is None else records[0].gravity
     if any(not np.array_equal(g, r.gravity) for r in records):
@@ -171,7 +172,7 @@ def with_static_uncertainty(records: Sequence, model: RobotModel, posterior: Sta
     s = jacobian_sensitivity(
         m,
         m.readings_for(theta),
-        "vib_ee",
+        EE_SITE,
         params=records[0].names,
         gravity=g,
         wrt=posterior.names,
