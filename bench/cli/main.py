@@ -124,12 +124,9 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-#: sub-commands parsed by a parser of their own alone (the rest is not built: ~20 ms)
-_ALONE = ("calibrate", "identifiability")
-
-
 def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The ``calbench`` parser; for ``command`` in :data:`_ALONE`, that sub-command's only."""
+    """The ``calbench`` parser; for the fits' sub-commands (``calibrate``,
+    ``identifiability``), those alone: the rest is not built (~20 ms)."""
     parser = opt.OneLineParser(
         prog="calbench",
         description="Static kinematic calibration of robot manipulators (Bosnik's method) "
@@ -137,7 +134,7 @@ def _build_parser(command: str | None = None) -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_calibrate_parsers(sub)
-    if command in _ALONE:
+    if command in sub.choices:
         return parser
     _add_other_parsers(sub)
     return parser

@@ -111,8 +111,10 @@ def _joint_motion(m: mujoco.MjModel, j: int, q: float) -> np.ndarray:
     if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
         T[:3, 3] = axis * q
         return T
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    R = np.eye(3) + np.sin(q) * K + (1.0 - np.cos(q)) * K @ K
+    quat, R = np.empty(4), np.empty(9)  # the simulator's own axis-angle rotation
+    mujoco.mju_axisAngle2Quat(quat, axis, q)
+    mujoco.mju_quat2Mat(R, quat)
+    R = R.reshape(3, 3)
     r = np.asarray(m.jnt_pos[j], dtype=float)  # the hinge turns about its anchor
     T[:3, :3], T[:3, 3] = R, r - R @ r
     return T
