@@ -49,6 +49,7 @@ from bench.report.run_summary import (
 )
 from bench.report.run_text import HOLDOUT_RATIO_LIMIT
 from bench.robot.a4 import a4_posture_plan
+from bench.robot.masses import with_true_compliance
 from bench.stages import StageClock, StageTime
 from bench.static.campaign import StaticCampaignConfig, run_static_campaign
 from bench.static.records import StaticCampaign, load_static_campaign
@@ -366,6 +367,11 @@ def run_all(
             static_covariance=cov,
             static_per_posture=True,
         )
+    # the lab's check of the estimator: the same decomposition with the lab's own static
+    # model (the true geometry and compliance, sagged by calib), which no user has
+    lab_static = with_true_compliance(truth, A4_VIBRATION_COMPLIANCE)
+    true_data = [r.with_static_model(lab_static) for r in data]
+    true_static = decompose_session(true_data, COMPLETE, gravity_tilt=True)
     cases = _figure_3_13_cases(data)
     clock.begin("spectra figures")
     figures = {
@@ -410,6 +416,7 @@ def run_all(
             ),
             "figure_3_13": {key: case.to_json() for key, case in cases.items()},
             "complete": complete_json(complete, complete_data, cov, per_posture),
+            "complete_true_static": complete_json(true_static, true_data),
         },
         "modal": modal.to_json(),
         "modal_checks": modal_checks(modal),

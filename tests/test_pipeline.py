@@ -276,6 +276,12 @@ def test_decomposition_standard_errors_are_honest_and_the_bias_is_named(tmp_path
         v["z_rms_honest_range"][1] for v in entries
     )
     assert all(v["bias_relative_median"] < 0.1 for v in entries)
+    # the lab's check: with its own static model the same estimator recovers the truth
+    # within its standard errors; what run I's fit adds is that fit's error
+    lab = d["complete_true_static"]
+    for v in list(lab["identifiable"].values()) + lab["combinations"]:
+        assert within(v, "z_rms_vs_truth"), v
+    assert lab["z_rms_vs_truth_range"][1] < c["z_rms_vs_truth_range"][1]
     biased = d["bias_where_compliance_is_elsewhere_too"]
     assert max(v["z_rms"] for v in biased.values()) > 2.0
 
@@ -453,3 +459,8 @@ def test_readme_main_job_lines_are_what_calbench_run_prints(tmp_path, capsys, mo
 
     docs = (Path(__file__).resolve().parents[1] / "docs" / "decomposition.md").read_text()
     assert complete_markdown(summary["decomposition"]["complete"]) in docs
+    lab = summary["decomposition"]["complete_true_static"]
+    assert complete_markdown(lab) in docs
+    for v in list(lab["identifiable"].values()) + lab["combinations"]:
+        lo, hi = v["z_rms_honest_range"]
+        assert lo < v["z_rms_vs_truth"] < hi, v

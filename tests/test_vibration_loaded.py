@@ -18,7 +18,7 @@ import pytest
 
 from bench.dynamics import A4_VIBRATION_COMPLIANCE, frequency_states
 from bench.robot.a4 import a4_nominal, a4_posture_plan
-from bench.robot.masses import compliance_truth, with_compliance
+from bench.robot.masses import with_true_compliance
 from bench.vibration.calibration import (
     parameter_truth,
     posture_jacobians,
@@ -43,12 +43,7 @@ COMPLETE = tuple(
 
 def compliant_truth(robot):
     """``robot`` with the lab's compliance as terms (``C = 1 / k``) and the A4's mass table."""
-    C = compliance_truth(A4_VIBRATION_COMPLIANCE)
-    model = with_compliance(robot, [n[2:] for n in C])
-    v = model.vector().copy()
-    for n, x in C.items():
-        v[model.parameter(n).index] = x
-    return model.with_vector(v)
+    return with_true_compliance(robot, A4_VIBRATION_COMPLIANCE)
 
 
 def rig_site_jacobians(rig, names):

@@ -207,7 +207,10 @@ def complete_json(
         )
         combos.append({"label": c.label, **entry})
     rep = dec.identifiability
+    plain = [e["z_rms_vs_truth"] for e in [*ident.values(), *combos]]
     extra: dict[str, Any] = {}
+    if plain and all(t is not None for t in plain):
+        extra["z_rms_vs_truth_range"] = [float(min(plain)), float(max(plain))]
     totals = [e.get("z_rms_vs_truth_total") for e in [*ident.values(), *combos]]
     if eiv and totals and all(t is not None for t in totals):
         # the user's G over-covers on the A4 (docs/decomposition.md): the report quotes the range
@@ -302,6 +305,30 @@ def complete_text(doc: Any, s: Any) -> None:
         " (the Jacobian is taken where run I's compliance fit puts each posture, with the "
         "accelerometer's gravity tilt; the median relative bias that remains is in the table).",
     )
+
+    lab = s["decomposition"].get("complete_true_static")
+    if lab is not None and "z_rms_vs_truth_range" in lab:
+        where = "decomposition/complete_true_static"
+        lab_rows = [(n, f"{where}/identifiable/{n}") for n in lab["identifiable"]]
+        lab_rows += [
+            (x["label"], f"{where}/combinations/{q}") for q, x in enumerate(lab["combinations"])
+        ]
+        doc.text(
+            "The lab's check of the estimator: decomposed with the lab's own static model "
+            "instead (the true geometry and compliance, sagged by calib: what no user has), the "
+            "errors against the truth are ",
+            *_verdicts(doc, lab_rows, "z_rms_vs_truth"),
+            " (rms |z| ",
+            doc.num(f"{where}/z_rms_vs_truth_range/0", ".2f"),
+            " to ",
+            doc.num(f"{where}/z_rms_vs_truth_range/1", ".2f"),
+            ", against ",
+            doc.num(f"{base}/z_rms_vs_truth_range/0", ".2f"),
+            " to ",
+            doc.num(f"{base}/z_rms_vs_truth_range/1", ".2f"),
+            " with run I's fit). What run I's fit adds is the error of the user's static model "
+            "carried through the Jacobian (errors in variables): the estimator's known bias.",
+        )
 
     eiv = all("z_rms_vs_truth_total_per_posture" in lookup_entry(s, key) for _, key in rows)
     if eiv:

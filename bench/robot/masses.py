@@ -26,6 +26,7 @@ __all__ = [
     "compliance_truth",
     "mass_table",
     "with_compliance",
+    "with_true_compliance",
 ]
 
 
@@ -105,3 +106,32 @@ def with_compliance(
     table = a4_mass_table() if masses is None else masses
     terms = tuple(ComplianceTerm(p) for p in parameters)
     return replace(model, masses=table, compliance=terms)
+
+
+def with_true_compliance(
+    model: RobotModel, joints: Iterable[CompliantJoint], masses: tuple[BodyMass, ...] | None = None
+) -> RobotModel:
+    """``model`` with the lab joints' compliance as terms at their true values.
+
+    The lab's static model of its own robot (what no user has): the true
+    geometry with ``C = 1 / k`` of every compliant joint (:func:`compliance_truth`).
+
+    Parameters
+    ----------
+    model : RobotModel
+        The lab's true rigid geometry.
+    joints : iterable of CompliantJoint
+        The lab's compliant joints.
+    masses : tuple of BodyMass, optional
+        Default :func:`a4_mass_table`.
+
+    Returns
+    -------
+    RobotModel
+    """
+    C = compliance_truth(joints)
+    out = with_compliance(model, [n[2:] for n in C], masses)  # "C_alpha1" -> "alpha1"
+    v = out.vector().copy()
+    for name, value in C.items():
+        v[out.parameter(name).index] = value
+    return out.with_vector(v)
