@@ -251,3 +251,64 @@ def test_jacobian_sensitivity_of_the_a4s_sagged_jacobian():
     assert np.linalg.norm(t1 - t0 - s1.tilt @ dp) < 0.05 * np.linalg.norm(t1 - t0)
     with pytest.raises(CalibInputError, match="steps: expected 7 finite steps"):
         jacobian_sensitivity(model, V, "acc", params=COMPLETE, gravity=g, wrt=wrt, steps=sd[:3])
+
+
+def test_with_static_uncertainty_is_the_derivative_of_the_decompositions_jacobian():
+    """``dX/dp`` of ``calbench run``: central differences of ``with_static_model``'s Jacobian.
+
+    The records' Jacobians are taken at the plan's joint positions whatever the
+    model's encoder zeros and gains, so their derivatives are zero; holding the
+    readings instead gave them the derivative of a joint motion (a prior of
+    0.5 deg on theta0) that the data never had, and the first order with the
+    actual static error did not predict the estimate's error (docs/decomposition.md).
+    """
+    from bench.pipeline import COMPLETE
+    from bench.robot.a4 import a4_nominal
+    from bench.vibration.session import PostureRecord
+    from bench.vibration.static_prior import with_static_uncertainty
+    from calib.vibration.static_errors import StaticPosterior
+    from tests.test_vibration_loaded import compliant_truth
+
+    model = compliant_truth(a4_nominal())
+    g = np.array([0.0, 0.0, -9.81])
+    z = np.zeros((3, 1))
+    recs = [
+        PostureRecord(p, np.ones(1), ("x", "y", "z"), z, z, z, 1, 0, names=COMPLETE, gravity=g)
+        for p in (5, 19, 31)
+    ]
+    wrt = ("theta02", "k2", "theta04", "a3", "alpha2", "C_gamma1")
+    sd = np.array([8.7e-3, 2e-4 * abs(model.k[1]), 8.7e-3, 7.6e-4, 8.7e-3, 1e-5])
+    post = StaticPosterior(wrt, np.diag(sd**2), sd)
+    got = with_static_uncertainty(recs, model, post)
+    v0 = model.vector()
+    for j, name in enumerate(wrt):
+        h = 0.1 * sd[j]
+        up, dn = v0.copy(), v0.copy()
+        up[model.parameter(name).index] += h
+        dn[model.parameter(name).index] -= h
+        for r, rg in zip(recs, got, strict=True):
+            ru, rd = (
+                r.with_static_model(model.with_vector(up)),
+                r.with_static_model(model.with_vector(dn)),
+            )
+            for fd, d in (
+                ((ru.jacobian - rd.jacobian) / (2 * h), rg.static_jacobian[..., j]),
+                ((ru.tilt - rd.tilt) / (2 * h), rg.static_tilt[..., j]),
+            ):
+                scale = max(np.abs(fd).max(), np.abs(d).max())
+                assert np.abs(fd - d).max() <= 1e-9 * scale + 1e-12, (name, r.posture)
+        if name.startswith(("theta0", "k")):  # the joints do not move: no derivative
+            assert not np.any(got[0].static_jacobian[..., j]), name
+    with pytest.raises(CalibInputError, match="hold: expected 'readings' or 'joints'"):
+        from calib.vibration.static_errors import jacobian_sensitivity
+
+        jacobian_sensitivity(
+            model,
+            model.readings_for(np.zeros((1, 4))),
+            "ee",
+            params=COMPLETE,
+            gravity=g,
+            wrt=wrt,
+            steps=sd,
+            hold="angles",
+        )

@@ -160,7 +160,10 @@ def with_static_uncertainty(records: Sequence, model: RobotModel, posterior: Sta
     Returns
     -------
     list of PostureRecord
-        ``static_jacobian`` and ``static_tilt``, shape (3, len(names), k) each.
+        ``static_jacobian`` and ``static_tilt``, shape (3, len(names), k) each:
+        the derivatives of :meth:`PostureRecord.with_static_model`'s Jacobian,
+        at the plan's joint positions (``hold="joints"``: the encoder zeros
+        and gains do not move them, so their derivatives are zero).
     """
     if not records:
         return []
@@ -177,6 +180,9 @@ def with_static_uncertainty(records: Sequence, model: RobotModel, posterior: Sta
         gravity=g,
         wrt=posterior.names,
         steps=STEP_FRACTION * posterior.prior_std,
+        # the records' Jacobians are taken at the plan's joint positions whatever the
+        # model's theta0 and k (PostureRecord.with_static_model): hold those, not readings
+        hold="joints",
     )
     return [
         replace(r, static_jacobian=s.position[i], static_tilt=s.tilt[i])

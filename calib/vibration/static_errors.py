@@ -278,6 +278,7 @@ def jacobian_sensitivity(
     gravity: np.ndarray,
     wrt: Sequence[str],
     steps: np.ndarray,
+    hold: str = "readings",
 ) -> JacobianSensitivity:
     """``dX/dp``: central differences of the sagged Jacobian and its tilt.
 
@@ -287,12 +288,24 @@ def jacobian_sensitivity(
     each ``p_j`` of ``wrt``. Choose ``h_j`` a small fraction of ``p_j``'s
     uncertainty (the truncation error is ``O(h^2)``).
 
+    What is held fixed must be what fixes the postures of the Jacobian the
+    decomposition uses: a posture given by its transducer readings (a
+    controller servoing its encoders: an error in ``theta0`` or ``k`` moves
+    the joint) or by its joint positions (a lab that builds its rig at the
+    planned joint positions and takes the user's Jacobian there, as
+    ``calbench run`` does: ``theta0`` and ``k`` then do not enter the
+    Jacobian at all, and holding the readings would give them the derivative
+    of a joint motion the data never had; docs/decomposition.md).
+
     Parameters
     ----------
     model : RobotModel
         The user's static model.
     readings : array, shape (N, n)
-        Transducer readings of the postures.
+        Transducer readings of the postures under ``model`` (with
+        ``hold="joints"``: they fix the joint positions ``model`` gives them,
+        and each perturbed model gets the readings of those positions,
+        :meth:`~calib.kinematics.model.RobotModel.readings_for`).
     site : str
         The accelerometer's site.
     params : sequence of str, length m
@@ -303,21 +316,34 @@ def jacobian_sensitivity(
         The static parameters to differentiate by.
     steps : array, shape (k,)
         ``h_j > 0`` [SI unit of each].
+    hold : {"readings", "joints"}
+        What fixes the postures while ``p`` moves (see above).
 
     Returns
     -------
     JacobianSensitivity
+
+    Raises
+    ------
+    CalibInputError
+        ``"steps: ..."`` for steps that are not finite and ``> 0``;
+        ``"hold: ..."`` for another value than ``"readings"`` or ``"joints"``.
     """
     g = np.asarray(gravity, dtype=float)
     h = np.asarray(steps, dtype=float)
     if h.shape != (len(wrt),) or np.any(~(h > 0)) or not np.all(np.isfinite(h)):
         raise CalibInputError(f"steps: expected {len(wrt)} finite steps > 0, got {h.shape}")
+    if hold not in ("readings", "joints"):
+        raise CalibInputError(f"hold: expected 'readings' or 'joints', got {hold!r}")
     idx = ParameterTolerances(tuple(wrt), np.ones(len(wrt))).indices(model)
     v0 = model.vector()
     V = np.atleast_2d(np.asarray(readings, dtype=float))
+    theta = model.joint_values(V) if hold == "joints" else None
 
     def at(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        J = loaded_site_jacobian(model.with_vector(v), V, site, params=params, gravity=g)
+        m = model.with_vector(v)
+        Vm = V if theta is None else m.readings_for(theta)
+        J = loaded_site_jacobian(m, Vm, site, params=params, gravity=g)
         return J.position, gravity_tilt(J.rotation, g)
 
     pos = np.empty((len(V), 3, len(params), len(wrt)))
