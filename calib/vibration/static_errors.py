@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -278,7 +279,7 @@ def jacobian_sensitivity(
     gravity: np.ndarray,
     wrt: Sequence[str],
     steps: np.ndarray,
-    hold: str = "readings",
+    hold: Literal["readings", "joints"] = "readings",
 ) -> JacobianSensitivity:
     """``dX/dp``: central differences of the sagged Jacobian and its tilt.
 
@@ -328,6 +329,10 @@ def jacobian_sensitivity(
     CalibInputError
         ``"steps: ..."`` for steps that are not finite and ``> 0``;
         ``"hold: ..."`` for another value than ``"readings"`` or ``"joints"``.
+    ValueError
+        ``hold="joints"`` with a model whose transducers have polynomial terms
+        (:meth:`~calib.kinematics.model.RobotModel.readings_for` is defined for
+        the linear model only).
     """
     g = np.asarray(gravity, dtype=float)
     h = np.asarray(steps, dtype=float)
