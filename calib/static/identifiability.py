@@ -261,7 +261,10 @@ def analyze(
         raise ValueError("names: one per Jacobian column")
     f = np.ones(m) if unit_factors is None else np.asarray(unit_factors, dtype=float)
     pref = np.arange(m) if preference is None else np.asarray(preference)
-    norms = euclidean_column_norms(X)  # np.linalg.norm(X, axis=0), bit for bit
+    if factor is not None and factor.X is X and factor.norms is not None:
+        norms = factor.norms.copy()  # the factorization's own sums of the same squares
+    else:
+        norms = euclidean_column_norms(X)  # np.linalg.norm(X, axis=0), bit for bit
     # exact zeros only: comparing columns with each other would make the verdict unit-dependent
     no_effect = norms == 0.0
     D = np.where(no_effect, 1.0, norms)

@@ -170,6 +170,9 @@ class ScaledSVD:
     X : array, shape (n, m), optional
         The matrix that was factored (``Xs = X / D``), so that callers can
         tell the factorization of their matrix (no copy).
+    norms : array, shape (m,), optional
+        ``euclidean_column_norms(X)``: ``D`` before zero norms were set to 1
+        (an analysis of the same ``X`` does not sum its squares again).
     """
 
     Xs: np.ndarray
@@ -179,6 +182,7 @@ class ScaledSVD:
     keep: np.ndarray
     R: np.ndarray | None = None
     X: np.ndarray | None = None
+    norms: np.ndarray | None = None
 
     @property
     def rank(self) -> int:
@@ -233,9 +237,12 @@ def scaled_svd(X: np.ndarray, rtol: float, *, full_v: bool = False) -> ScaledSVD
     -------
     ScaledSVD
     """
-    D = column_norms(X)
+    norms = euclidean_column_norms(X)
+    D = norms.copy()  # column_norms(X)
+    D[D == 0] = 1.0
     Xs = X / D
     R = triangular_factor(Xs)
     _, s, Vt = np.linalg.svd(R, full_matrices=full_v)
     smax = s[0] if s.size and s[0] > 0 else 1.0
-    return ScaledSVD(Xs, D, s, Vt, s > rtol * smax, R, X)
+    norms.flags.writeable = False
+    return ScaledSVD(Xs, D, s, Vt, s > rtol * smax, R, X, norms)

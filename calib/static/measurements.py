@@ -98,8 +98,8 @@ class MeasurementSet:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _load_rows(name, value, self.posture))
-        object.__setattr__(self, "posture", tuple(map(str, self.posture)))
-        object.__setattr__(self, "site", tuple(map(str, self.site)))
+        object.__setattr__(self, "posture", _str_tuple(self.posture))
+        object.__setattr__(self, "site", _str_tuple(self.site))
         object.__setattr__(self, "readings", V)
         object.__setattr__(self, "position", pos)
         object.__setattr__(self, "attitude", att)
@@ -241,6 +241,13 @@ class MeasurementSet:
         return f"posture {self.posture[i]}, site {self.site[i]}{where}"
 
 
+def _str_tuple(labels) -> tuple[str, ...]:
+    """``tuple(map(str, labels))``; a tuple of plain ``str`` (what the reader gives) itself."""
+    if type(labels) is tuple and set(map(type, labels)) <= {str}:
+        return labels  # str(s) is s for each: the same tuple, without a pass building it
+    return tuple(map(str, labels))
+
+
 def _load_rows(name: str, value, posture: tuple[str, ...]) -> np.ndarray:
     """A declared load column: (N, 3) finite, the same on every point of a posture."""
     arr = np.asarray(value, dtype=float)
@@ -265,7 +272,7 @@ def _check_postures(posture, site, V: np.ndarray) -> tuple | None:
         and the first point of each posture (int array); None otherwise.
     """
     # the usual case at C speed; the loop below finds the first offence (its message)
-    labels, names = list(map(str, posture)), list(map(str, site))
+    labels, names = _str_tuple(posture), _str_tuple(site)
     if len(labels) == len(names):
         # labels as integer codes (in order of appearance): each (posture, site) pair
         # once, and every point's readings those of its posture's first point
