@@ -485,3 +485,86 @@ def test_readme_states_the_recorded_floor_figures():
         assert text in flat, text
     assert big["floor_1_thread"] > 1.0  # the goal is not met: the README must not say it is
     assert "The goal of 1.0x is not reached" in flat
+
+
+@pytest.mark.parametrize(("preset", "skipped"), [(None, True), ("1", True), ("2", False)])
+def test_calibrate_on_openblas_started_on_one_thread_skips_threadpoolctl(tmp_path, preset, skipped):
+    """OpenBLAS loaded on one thread: the fits run on it without threadpoolctl; else limited."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("threadpoolctl")
+    from bench.examples import A4_EXAMPLE_DIR as ex
+
+    argv = ["calbench", "calibrate", str(ex / "model.toml"), str(ex / "data.csv")]
+    argv += ["--out", str(tmp_path / "r.json"), "--quiet"]
+    code = (
+        f"import sys\nsys.argv = {argv!r}\nimport bench.cli\nimport calib.io\n"
+        "read = calib.io.read_measurements\nseen = []\n"
+        "def reading(*a, **k):\n"
+        "    seen.append('threadpoolctl' in sys.modules)\n"
+        "    if seen[-1]:\n"
+        "        import threadpoolctl\n"
+        "        seen.append([i['num_threads'] for i in threadpoolctl.threadpool_info()])\n"
+        "    return read(*a, **k)\n"
+        "calib.io.read_measurements = reading\n"
+        "import io, contextlib\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    rc = bench.cli.main()\n"
+        "import json, threadpoolctl\n"
+        "after = [i['num_threads'] for i in threadpoolctl.threadpool_info()]\n"
+        "print(json.dumps([rc, seen, after]))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.endswith("NUM_THREADS")}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    root = Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = str(root)
+    out = (
+        subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            cwd=root,
+            env=env,
+            check=True,
+        )
+        .stdout.strip()
+        .splitlines()[-1]
+    )
+    rc, seen, after = json.loads(out)
+    assert rc == 0 and after
+    if skipped:  # never imported during the command; BLAS on one thread all along
+        assert seen == [False] and after == [1] * len(after)
+    else:  # the user's two threads: limited to one while the command runs, restored after
+        first, threads = seen
+        assert first and threads == [1] * len(threads) and after == [2] * len(threads)
+
+
+def test_nested_fit_threads_ask_threadpoolctl_once(monkeypatch):
+    """Inside a fit_threads (or assume_limited) block a nested fit does not limit again."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from calib.static import threads
+
+    calls = []
+    real = threadpoolctl.threadpool_limits
+
+    def counting(*a, **k):
+        calls.append(k.get("limits"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(threadpoolctl, "threadpool_limits", counting)
+    with threads.fit_threads():
+        with threads.fit_threads():
+            pass
+    assert calls == [1]
+    with threads.assume_limited():
+        with threads.fit_threads():
+            pass
+    assert calls == [1]
+    with threads.fit_threads():  # a new outer block limits again
+        pass
+    assert calls == [1, 1] and threads._DEPTH == 0

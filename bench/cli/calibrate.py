@@ -149,12 +149,15 @@ def _noise_bound(option: str, value: float, angle: bool, model, what: str = "") 
 
 
 def cmd_calibrate(args) -> int:
-    from calib.static.threads import fit_threads
+    from bench.cli.blas_start import started_on_one_thread
+    from calib.static.threads import assume_limited, fit_threads
 
     # the whole command on the fits' BLAS threads (calib.static.threads): outside the fits
     # it has no BLAS work worth a second thread, and OpenBLAS's idle threads of the
-    # default setting cost a quarter of a CPU-second at 10,000 postures
-    with fit_threads():
+    # default setting cost a quarter of a CPU-second at 10,000 postures; when OpenBLAS
+    # started on one thread (bench.cli.blas_start) there is nothing to limit, and
+    # threadpoolctl's import and survey of the libraries (10-20 ms) are not paid
+    with assume_limited() if started_on_one_thread() else fit_threads():
         return _calibrate(args)
 
 

@@ -21,10 +21,14 @@ from collections.abc import Callable, Iterator
 from functools import wraps
 from typing import ParamSpec, TypeVar
 
-__all__ = ["FIT_THREADS", "fit_threads", "limited"]
+__all__ = ["FIT_THREADS", "assume_limited", "fit_threads", "limited"]
 
 #: BLAS threads during a fit; None leaves the caller's setting (benchmarks compare)
 FIT_THREADS: int | None = 1
+
+#: how many ``fit_threads`` / ``assume_limited`` blocks are open: inside one, BLAS is
+#: already at FIT_THREADS, so a nested fit does not ask threadpoolctl again
+_DEPTH = 0
 
 _P = ParamSpec("_P")
 _R = TypeVar("_R")
@@ -41,7 +45,8 @@ def fit_threads() -> Iterator[None]:
     ------
     None
     """
-    if FIT_THREADS is None:
+    global _DEPTH
+    if FIT_THREADS is None or _DEPTH:
         yield
         return
     try:
@@ -50,7 +55,32 @@ def fit_threads() -> Iterator[None]:
         yield
         return
     with threadpool_limits(limits=FIT_THREADS, user_api="blas"):
+        _DEPTH += 1
+        try:
+            yield
+        finally:
+            _DEPTH -= 1
+
+
+@contextlib.contextmanager
+def assume_limited() -> Iterator[None]:
+    """Fits inside the ``with`` block take BLAS to be at :data:`FIT_THREADS` already.
+
+    For a caller that knows it: ``calbench calibrate`` when OpenBLAS was
+    loaded with ``OPENBLAS_NUM_THREADS=1`` (:mod:`bench.cli.blas_start`).
+    threadpoolctl's import and its survey of the loaded libraries (10-20 ms)
+    are then not paid; the arithmetic is the same, on one thread either way.
+
+    Yields
+    ------
+    None
+    """
+    global _DEPTH
+    _DEPTH += 1
+    try:
         yield
+    finally:
+        _DEPTH -= 1
 
 
 def limited(fn: Callable[_P, _R]) -> Callable[_P, _R]:
