@@ -568,3 +568,37 @@ def test_nested_fit_threads_ask_threadpoolctl_once(monkeypatch):
     with threads.fit_threads():  # a new outer block limits again
         pass
     assert calls == [1, 1] and threads._DEPTH == 0
+
+
+@pytest.mark.parametrize("form", ["euler", "matrix"])
+def test_jacobian_after_a_trial_step_equals_a_fresh_one(form):
+    """The Jacobian at a trial step's point reuses its positions and residuals: same bits.
+
+    Sites on two links (one estimated), positions on some points, attitudes on
+    others, both attitude forms.
+    """
+    from tests.models import a4_perturbed
+
+    rng = np.random.default_rng(5)
+    model = a4_perturbed(rng)
+    names = [s.name for s in model.sites]
+    Q = 40
+    V = rng.uniform(-2000.0, 2000.0, (Q, model.n_joints))
+    posture = tuple(str(q) for q in range(Q) for _ in names)
+    site = tuple(names) * Q
+    pos = rng.standard_normal((len(site), 3))
+    att = rng.standard_normal((len(site), 3))
+    pos[::5] = np.nan  # attitude only
+    att[1::3] = np.nan  # position only
+    att[::5] = rng.standard_normal((len(pos[::5]), 3))
+    data = MeasurementSet(posture, site, np.repeat(V, len(names), axis=0), pos, attitude=att)
+    cand = tuple(range(len(model.parameters)))
+    x = fit_problem(model, data, cand).initial() * (1.0 + 1e-3)
+    fresh = fit_problem(model, data, cand, attitude_form=form)
+    Y_ref, X_ref = fresh.residuals_and_jacobian(x)
+    prob = fit_problem(model, data, cand, attitude_form=form)
+    Y_trial = prob.residuals(x)
+    Y, X = prob.residuals_and_jacobian(x)
+    assert Y_trial.tobytes() == Y_ref.tobytes()
+    assert Y.tobytes() == Y_ref.tobytes() and X.tobytes() == X_ref.tobytes()
+    assert prob.__dict__["_last"].p_world is not None  # the path was taken

@@ -174,6 +174,7 @@ def point_jacobian(
     *,
     selected: bool = False,
     site_index: np.ndarray | None = None,
+    p_world: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions of site points and their parameter derivatives (eq. 2.11).
 
@@ -199,6 +200,9 @@ def point_jacobian(
         The twists hold the columns of ``params`` only, in that order.
     site_index : array of int, shape (P,), optional
         Index into ``model.sites`` of each point's site, when the caller has it.
+    p_world : array, shape (P, 3), optional
+        The points' world positions [m] when the caller has them, computed as
+        here (the static fit's trial step evaluated them at these frames).
 
     Returns
     -------
@@ -216,9 +220,11 @@ def point_jacobian(
         except KeyError as e:
             raise ValueError(f"site {e.args[0]!r} is not in the model") from None
     link = np.array([s.link for s in model.sites], dtype=int)[site_index]
-    xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
-    T = frames.T_world_slot[link, q]  # (P, 4, 4)
-    p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
+    T = None
+    if p_world is None:
+        xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
+        T = frames.T_world_slot[link, q]  # (P, 4, 4)
+        p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
     twist, first = twists
     if not selected:
         twist, first = twist.take(est, axis=2), first[est]  # C order: fast gathers below
@@ -263,6 +269,8 @@ def point_jacobian(
             continue
         if point_site is None:
             point_site = np.asarray(sites, dtype=object)
+        if T is None:
+            T = frames.T_world_slot[link, q]
         sel = point_site == p.name.rsplit(".", 1)[0]
         dp[sel, :, col] = T[sel, :3, p.component]
     return p_world, dp

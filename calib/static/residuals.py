@@ -95,6 +95,7 @@ class _Evaluation:
     frames: ChainFrames
     Y: np.ndarray | None
     X: np.ndarray | None
+    p_world: np.ndarray | None = None
 
 
 def _same_layout(a: RobotModel, b: RobotModel) -> bool:
@@ -335,8 +336,10 @@ class Problem:
         if last is not None and last.Y is not None:
             return last.Y.copy()
         m, frames = (last.model, last.frames) if last is not None else self._model_frames(x)
-        Y = self._residuals_from(self._positions(m, frames), self._attitude_frames(frames))
-        self._remember(x, m, frames, Y.copy(), None)  # the caller may scale Y in place
+        p_world = self._positions(m, frames)
+        Y = self._residuals_from(p_world, self._attitude_frames(frames))
+        # the caller may scale Y in place; the positions are the Jacobian's, if it follows
+        self._remember(x, m, frames, Y.copy(), None, p_world)
         return Y
 
     def _residuals_from(self, p_world: np.ndarray, T_att: np.ndarray) -> np.ndarray:
@@ -411,6 +414,11 @@ class Problem:
         if last is not None and last.X is not None:
             return last.Y.copy(), last.X.copy()  # type: ignore[union-attr]
         model, frames = (last.model, last.frames) if last is not None else self._model_frames(x)
+        # a trial step's residuals at x (the same frames): its positions and residuals,
+        # computed as below, are not computed again
+        kept = (
+            last if last is not None and last.Y is not None and last.p_world is not None else None
+        )
         est = np.asarray(self.estimate, dtype=int)
         twists = self._twists(model, frames, est)
         q = self._posture_index  # type: ignore[attr-defined]
@@ -418,10 +426,18 @@ class Problem:
         sites = self._pos_sites  # type: ignore[attr-defined]
         site_index = self._site_index[pp]  # type: ignore[attr-defined]
         p_world, dp = point_jacobian(
-            model, frames, twists, est, q[pp], sites, selected=True, site_index=site_index
+            model,
+            frames,
+            twists,
+            est,
+            q[pp],
+            sites,
+            selected=True,
+            site_index=site_index,
+            p_world=None if kept is None else kept.p_world,
         )
         T_att = self._attitude_frames(frames)
-        Y = self._residuals_from(p_world, T_att)
+        Y = self._residuals_from(p_world, T_att) if kept is None else kept.Y.copy()  # type: ignore[union-attr]
         blocks = [dp.reshape(-1, len(est))]
         if len(ap):
             twist, first = twists  # the estimated columns
@@ -441,7 +457,7 @@ class Problem:
         # one block (no attitude rows): the reshaped array itself, not a copy of it
         X = blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=0)
         small = X.size <= CACHED_JACOBIAN_ELEMENTS
-        self._remember(x, model, frames, Y.copy(), X.copy() if small else None)
+        self._remember(x, model, frames, Y.copy(), X.copy() if small else None, p_world)
         return Y, X
 
     # -- the last evaluation, for the next call at the same estimates ------------
@@ -456,9 +472,10 @@ class Problem:
             return last
         return None
 
-    def _remember(self, x, model, frames, Y, X) -> None:
+    def _remember(self, x, model, frames, Y, X, p_world=None) -> None:
         key = np.asarray(x, dtype=float).tobytes()
-        object.__setattr__(self, "_last", _Evaluation(key, self.estimate, model, frames, Y, X))
+        last = _Evaluation(key, self.estimate, model, frames, Y, X, p_world)
+        object.__setattr__(self, "_last", last)
 
     def forget(self) -> None:
         """Drop the kept last evaluation (its frames hold memory of the size of the data).
