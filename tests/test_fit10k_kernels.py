@@ -476,3 +476,50 @@ def test_calibrate_imports_no_numpy_ma(tmp_path):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
     )
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def _old_plain_body(body: str, k: int) -> bool:
+    """The pattern ``_numeric_set`` checked the body with before (main bc02cd1), verbatim."""
+    cell = rf"[0-9eE+.\-]{{1,{17}}}"
+    line = r"[^,\n]*,[^,\n]*" + ("," + cell) * k
+    return re.fullmatch(rf"(?:{line}\n)*{line}\n?", body) is not None
+
+
+@pytest.mark.parametrize("k", [1, 4, 7])
+def test_plain_cells_accept_what_the_pattern_accepted(k):
+    """Comma positions and deleted bytes: the pattern's verdict on every body, the same labels."""
+    import calib.io.measurements_csv as mcsv
+
+    rng = np.random.default_rng(k)
+    plain = list("0123456789eE+.-")
+    other = list("abxinfINF_ /:;'\"()!?#\t") + ["\x00", "\x7f"]
+    labels = list("ab019eE+-._XY")
+    accepted = 0
+    for trial in range(800):
+        n = int(rng.integers(1, 6))
+        rows = []
+        for _ in range(n):
+            cells = ["".join(rng.choice(labels, rng.integers(0, 4))) for _ in range(2)]
+            for _ in range(k):
+                size = int(
+                    rng.choice(
+                        [0, 1, 2, 5, 16, 17, 18, 19],
+                        p=[2, 25, 25, 25, 10, 8, 3, 2] / np.float64(100),
+                    )
+                )
+                chars = rng.choice(plain, size)
+                if rng.random() < 0.05 and size:
+                    chars[rng.integers(size)] = rng.choice(other)
+                cells.append("".join(chars))
+            rows.append(",".join(cells))
+        body = "\n".join(rows) + ("\n" if trial % 2 else "")
+        old = _old_plain_body(body, k)
+        got = mcsv._plain_cells(body, n, k)
+        assert (got is not None) == old, repr(body)
+        if old:
+            accepted += 1
+            assert got == (
+                tuple(r.split(",")[0] for r in rows),
+                tuple(r.split(",")[1] for r in rows),
+            )
+    assert 20 < accepted < 780  # both verdicts were tried

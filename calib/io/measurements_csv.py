@@ -348,23 +348,64 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
     return _set_from_columns(columns, cols, model, src, lines_no)
 
 
+#: the bytes of plain numbers, commas and line breaks (:data:`_PLAIN_CHARS`)
+_PLAIN_BYTES = b"0123456789eE+.-,\n"
+
+
+def _plain_cells(body: str, n_lines: int, k: int) -> tuple[tuple[str, ...], tuple[str, ...]] | None:
+    """The posture and site labels of ``label,label`` and ``k`` plain numbers per line, or None.
+
+    ``body`` is ASCII, ``n_lines`` lines (a final line break or none, no blank
+    line), each with ``k + 1`` commas. Accepted exactly when the pattern
+    ``(?:L\n)*L\n?`` with ``L = [^,\n]*,[^,\n]*(,[0-9eE+.-]{1,17}){k}`` matches:
+    the cells' lengths from the positions of the commas and line breaks, their
+    characters by deleting the allowed bytes (whatever is left, besides the
+    labels' own characters, is not a plain number's), the labels sliced at
+    those positions (one string each).
+    """
+    raw = body.encode("ascii")
+    b = np.frombuffer(raw, dtype=np.uint8)
+    commas = np.flatnonzero(b == ord(","))
+    ends = np.flatnonzero(b == ord("\n"))
+    if not raw.endswith(b"\n"):
+        ends = np.append(ends, len(raw))
+    if len(commas) != n_lines * (k + 1) or len(ends) != n_lines:
+        return None
+    C = commas.reshape(n_lines, k + 1)
+    cell_end = np.empty((n_lines, k), dtype=np.intp)
+    cell_end[:, :-1], cell_end[:, -1] = C[:, 2:], ends
+    size = cell_end - C[:, 1:] - 1  # characters of each number's cell
+    if size.size and not (size.min() >= 1 and size.max() <= _PLAIN_LEN):
+        return None
+    starts = np.empty(n_lines, dtype=np.intp)
+    starts[:1], starts[1:] = 0, ends[:-1] + 1
+    first, second = C[:, 0].tolist(), C[:, 1].tolist()
+    posture = tuple(map(body.__getitem__, map(slice, starts.tolist(), first)))
+    site = tuple(map(body.__getitem__, map(slice, map((1).__add__, first), second)))
+    others = len(raw.translate(None, _PLAIN_BYTES))
+    in_labels = sum(
+        len(x.encode("ascii").translate(None, _PLAIN_BYTES))
+        for x in ("".join(posture), "".join(site))
+    )
+    return (posture, site) if others == in_labels else None
+
+
 def _numeric_set(
     body: str, header, cols, model: RobotModel, src: str, lines, body_lines: list[str]
 ) -> MeasurementSet | None:
     """:func:`_set_from_columns` of ``posture,site,<numbers>`` lines, the numbers read by numpy.
 
     Every cell after the labels one to :data:`_PLAIN_LEN` characters of
-    :data:`_PLAIN_CHARS` (one regular expression over the text); numpy's
+    :data:`_PLAIN_CHARS` (:func:`_plain_cells`); numpy's
     ``loadtxt`` then reads them with Python's own ``float`` algorithm
     (``PyOS_string_to_double``, the same number) without a string object per
     cell. None for anything else (an empty attitude column, a word among the
     numbers): the column-by-column path decides. ``body_lines`` are the lines of
-    ``body`` (the file's lines after the header).
+    ``body`` (the file's lines after the header), each with ``len(header) - 1`` commas.
     """
     k = len(header) - 2
-    cell = rf"[0-9eE+.\-]{{1,{_PLAIN_LEN}}}"
-    line = r"[^,\n]*,[^,\n]*" + ("," + cell) * k
-    if not re.fullmatch(rf"(?:{line}\n)*{line}\n?", body):
+    labels = _plain_cells(body, len(body_lines), k)
+    if labels is None:
         return None
     try:
         values = np.loadtxt(
@@ -380,14 +421,7 @@ def _numeric_set(
         return None
     if values.shape != (len(lines), k) or not np.all(np.isfinite(values)):
         return None
-    # the labels: each line's text before its first comma and between its first two
-    # (the pattern gave every line its cells), sliced at C speed without a string per
-    # cell (the memory of a split stays with the process)
-    first = list(map(str.find, body_lines, repeat(",")))
-    after = list(map((1).__add__, first))
-    second = map(str.find, body_lines, repeat(","), after)
-    posture = tuple(map(str.__getitem__, body_lines, map(slice, repeat(None), first)))
-    site = tuple(map(str.__getitem__, body_lines, map(slice, after, second)))
+    posture, site = labels
     names = {s.name for s in model.sites}
     if not len(posture) == len(site) == len(lines) or not all(posture) or not set(site) <= names:
         return None
