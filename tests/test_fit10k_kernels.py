@@ -511,6 +511,8 @@ def test_plain_cells_accept_what_the_pattern_accepted(k):
                 if rng.random() < 0.05 and size:
                     chars[rng.integers(size)] = rng.choice(other)
                 cells.append("".join(chars))
+            if rng.random() < 0.05:  # a cell more or less on this line
+                cells = cells[:-1] if rng.random() < 0.5 else [*cells, "1"]
             rows.append(",".join(cells))
         body = "\n".join(rows) + ("\n" if trial % 2 else "")
         old = _old_plain_body(body, k)
@@ -523,3 +525,6 @@ def test_plain_cells_accept_what_the_pattern_accepted(k):
                 tuple(r.split(",")[1] for r in rows),
             )
     assert 20 < accepted < 780  # both verdicts were tried
+    # a cell more on one line and one less on the next: the right number of commas in all
+    body = "a,b" + ",1" * (k + 1) + "\nc,d" + ",1" * (k - 1) + "\n"
+    assert not _old_plain_body(body, k) and mcsv._plain_cells(body, 2, k) is None

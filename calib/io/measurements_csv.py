@@ -335,14 +335,15 @@ def _columnar_set(text: str, model: RobotModel, src: str) -> MeasurementSet | No
         return None
     ncol = len(header)
     body = lines[1:]
-    commas = list(map(str.count, body, repeat(",")))
-    if commas.count(ncol - 1) != len(commas):
-        return None
     lines_no = np.arange(2, len(lines) + 1)
     if header[:2] == ["posture", "site"]:  # the usual layout: numbers parsed in C
+        # (every line with the header's number of cells, found on the way)
         numeric = _numeric_set(text[len(lines[0]) + 1 :], header, cols, model, src, lines_no, body)
         if numeric is not None:
             return numeric
+    commas = list(map(str.count, body, repeat(",")))
+    if commas.count(ncol - 1) != len(commas):
+        return None
     flat = ",".join(body).split(",")
     columns = [flat[c::ncol] for c in range(ncol)]
     return _set_from_columns(columns, cols, model, src, lines_no)
@@ -356,9 +357,9 @@ def _plain_cells(body: str, n_lines: int, k: int) -> tuple[tuple[str, ...], tupl
     """The posture and site labels of ``label,label`` and ``k`` plain numbers per line, or None.
 
     ``body`` is ASCII, ``n_lines`` lines (a final line break or none, no blank
-    line), each with ``k + 1`` commas. Accepted exactly when the pattern
-    ``(?:L\n)*L\n?`` with ``L = [^,\n]*,[^,\n]*(,[0-9eE+.-]{1,17}){k}`` matches:
-    the cells' lengths from the positions of the commas and line breaks, their
+    line). Accepted exactly when the pattern ``(?:L\n)*L\n?`` with
+    ``L = [^,\n]*,[^,\n]*(,[0-9eE+.-]{1,17}){k}`` matches: ``k + 1`` commas on
+    every line, the cells' lengths from the positions of the commas and line breaks, their
     characters by deleting the allowed bytes (whatever is left, besides the
     labels' own characters, is not a plain number's), the labels sliced at
     those positions (one string each).
@@ -372,13 +373,16 @@ def _plain_cells(body: str, n_lines: int, k: int) -> tuple[tuple[str, ...], tupl
     if len(commas) != n_lines * (k + 1) or len(ends) != n_lines:
         return None
     C = commas.reshape(n_lines, k + 1)
+    starts = np.empty(n_lines, dtype=np.intp)
+    starts[:1], starts[1:] = 0, ends[:-1] + 1
+    # each row of k + 1 commas within its own line: then every line holds k + 1
+    if not (np.all(C[:, 0] >= starts) and np.all(C[:, -1] < ends)):
+        return None
     cell_end = np.empty((n_lines, k), dtype=np.intp)
     cell_end[:, :-1], cell_end[:, -1] = C[:, 2:], ends
     size = cell_end - C[:, 1:] - 1  # characters of each number's cell
     if size.size and not (size.min() >= 1 and size.max() <= _PLAIN_LEN):
         return None
-    starts = np.empty(n_lines, dtype=np.intp)
-    starts[:1], starts[1:] = 0, ends[:-1] + 1
     first, second = C[:, 0].tolist(), C[:, 1].tolist()
     posture = tuple(map(body.__getitem__, map(slice, starts.tolist(), first)))
     site = tuple(map(body.__getitem__, map(slice, map((1).__add__, first), second)))
@@ -401,7 +405,7 @@ def _numeric_set(
     (``PyOS_string_to_double``, the same number) without a string object per
     cell. None for anything else (an empty attitude column, a word among the
     numbers): the column-by-column path decides. ``body_lines`` are the lines of
-    ``body`` (the file's lines after the header), each with ``len(header) - 1`` commas.
+    ``body`` (the file's lines after the header).
     """
     k = len(header) - 2
     labels = _plain_cells(body, len(body_lines), k)
