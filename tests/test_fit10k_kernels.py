@@ -492,7 +492,7 @@ def test_plain_cells_accept_what_the_pattern_accepted(k):
 
     rng = np.random.default_rng(k)
     plain = list("0123456789eE+.-")
-    other = list("abxinfINF_ /:;'\"()!?#\t") + ["\x00", "\x7f"]
+    other = [*"abxinfINF_ /:;'\"()!?#\t", "\x00", "\x7f"]
     labels = list("ab019eE+-._XY")
     accepted = 0
     for trial in range(800):
