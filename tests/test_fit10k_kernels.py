@@ -183,8 +183,9 @@ def test_rotated_axes_equal_einsum_with_signed_zeros(N):
     local[0] = 0.0, -0.0, 1.0
     local[1, 0], local[2, 1] = -0.0, 0.0
     ref = np.einsum("nij,kj->ink", R_A, local)
+    R = np.ascontiguousarray(R_A.transpose(1, 2, 0))  # component-major, as the twists pass it
     for k in range(3):
-        assert _bits(jac._rotated(R_A, local, k), np.ascontiguousarray(ref[:, :, k]))
+        assert _bits(jac._rotated(R, local, k), np.ascontiguousarray(ref[:, :, k]))
 
 
 def test_median_is_numpys_bit_for_bit():

@@ -46,20 +46,22 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def _rotated(R_A: np.ndarray, local: np.ndarray, k: int) -> np.ndarray:
+def _rotated(R: np.ndarray, local: np.ndarray, k: int) -> np.ndarray:
     """``einsum("nij,kj->ink", R_A, local)[:, :, k]``, bit for bit, shape (3, N).
 
-    numpy's einsum sums a three-term product as ``(0 + (t0 + t2)) + t1`` (its
-    SIMD lanes); written out on whole columns, the same number, without an
-    inner loop of length three.
+    ``R`` is ``R_A`` component-major, ``R[r, j] = R_A[:, r, j]`` (each row
+    contiguous). numpy's einsum sums a three-term product as
+    ``(0 + (t0 + t2)) + t1`` (its SIMD lanes); written out on whole columns,
+    the same number, without an inner loop of length three.
     """
     L0, L1, L2 = (float(x) for x in local[k])
-    out = np.empty((3, R_A.shape[0]))
+    out = np.empty((3, R.shape[-1]))
+    t = np.empty(R.shape[-1])
     for r in range(3):
-        t = R_A[:, r, 0] * L0
-        t += R_A[:, r, 2] * L2
-        np.add(0.0, t, out=out[r])
-        out[r] += R_A[:, r, 1] * L1
+        np.multiply(R[r, 0], L0, out=out[r])
+        out[r] += np.multiply(R[r, 2], L2, out=t)
+        out[r] += 0.0  # (0 + (t0 + t2)): a -0.0 sum becomes +0.0, as 0.0 + sum
+        out[r] += np.multiply(R[r, 1], L1, out=t)
     return out
 
 
@@ -113,6 +115,7 @@ def parameter_twists(
             continue
         A = frames.T_world_slot[i]
         R_A = A[:, :3, :3]
+        R = np.ascontiguousarray(R_A.transpose(1, 2, 0))  # (3, 3, N): contiguous rows
         if any(j >= 3 for j in here):
             alpha, beta = model.shape[i, 3], model.shape[i, 4]
             origin = (A[:, :3, 3] + R_A @ model.shape[i, :3]).T  # (3, N)
@@ -122,9 +125,9 @@ def parameter_twists(
             c = wanted[6 * i + j]
             if j < 3:  # translation along axis j: v is that axis
                 for r in range(3):
-                    _put(twist[3 + r], c, R_A[:, r, j])
+                    _put(twist[3 + r], c, R[r, j])
                 continue
-            u = _rotated(R_A, local, j - 3)  # (3, N): the rotation axis
+            u = _rotated(R, local, j - 3)  # (3, N): the rotation axis
             v = _cross(origin, u)
             for r in range(3):
                 _put(twist[r], c, u[r])
