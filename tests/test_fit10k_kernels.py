@@ -562,3 +562,41 @@ def test_calibrate_imports_no_numpy_random(tmp_path):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
     )
     assert out.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_frames_at_is_the_two_index_gather():
+    """frames_at: T_world_slot[slot, posture], layout included, one slot or several."""
+    from calib.kinematics.chain import frames_at
+
+    model, frames, rng = _case("RPRPRR poly sites", N=50)
+    T = frames.T_world_slot
+    q = rng.integers(0, 50, 200)
+    for slot in (np.full(200, 3), rng.integers(0, T.shape[0], 200), np.full(200, T.shape[0] - 1)):
+        assert _bits(frames_at(T, slot, q), T[slot, q])
+        assert frames_at(T, slot, q).strides == T[slot, q].strides
+    empty = np.zeros(0, dtype=int)
+    assert _bits(frames_at(T, empty, empty), T[empty, empty])
+
+
+def test_row_kinds_are_the_listed_ones():
+    """The problem's row kinds: the list it was built from, position and attitude rows."""
+    from calib.static.base import fit_problem
+    from tests.models import a4_perturbed
+
+    rng = np.random.default_rng(4)
+    model = a4_perturbed(rng)
+    names = [s.name for s in model.sites]
+    from calib.static.measurements import MeasurementSet
+
+    n = 6 * len(names)
+    pos, att = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    pos[::4], att[1::4] = np.nan, np.nan
+    V = np.repeat(rng.uniform(-100, 100, (6, model.n_joints)), len(names), axis=0)
+    posture = tuple(str(i // len(names)) for i in range(n))
+    data = MeasurementSet(posture, tuple(names) * 6, V, pos, attitude=att)
+    for form, akinds in (("euler", ["phi1", "phi2", "phi3"]), ("matrix", None)):
+        prob = fit_problem(model, data, (0,), attitude_form=form)
+        pp, ap = prob._pos_points, prob._att_points
+        akinds = akinds or [f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
+        want = np.array(["r1", "r2", "r3"] * len(pp) + akinds * len(ap), dtype=object)
+        assert prob.rows.kind.dtype == want.dtype and list(prob.rows.kind) == list(want)

@@ -15,7 +15,7 @@ import numpy as np
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import euler_zyx_from_matrix, shape_transform
 
-__all__ = ["ChainFrames", "chain_frames", "site_positions", "slot_poses"]
+__all__ = ["ChainFrames", "chain_frames", "frames_at", "site_positions", "slot_poses"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,6 +39,29 @@ class ChainFrames:
     T_world_joint: np.ndarray
     theta: np.ndarray
     readings: np.ndarray
+
+
+def frames_at(T_world_slot: np.ndarray, slot: np.ndarray, posture: np.ndarray) -> np.ndarray:
+    """``T_world_slot[slot, posture]``: the frame of slot ``slot[i]`` at posture ``posture[i]``.
+
+    One slot for every point (sites on one link, the usual case): a gather of
+    whole 4 x 4 frames along the postures, the same C-ordered array several
+    times faster than the two-index gather.
+
+    Parameters
+    ----------
+    T_world_slot : array, shape (n + 2, N, 4, 4)
+        :attr:`ChainFrames.T_world_slot`.
+    slot, posture : array of int, shape (P,)
+        Slot and posture of each point.
+
+    Returns
+    -------
+    array, shape (P, 4, 4)
+    """
+    if len(slot) and int(slot.min()) == int(slot.max()):
+        return T_world_slot[int(slot[0])].take(posture, axis=0)
+    return T_world_slot[slot, posture]
 
 
 def _joint_motion(kind: str, theta: np.ndarray) -> np.ndarray:

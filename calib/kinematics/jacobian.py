@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from calib.kinematics.chain import ChainFrames, chain_frames, site_positions
+from calib.kinematics.chain import ChainFrames, chain_frames, frames_at, site_positions
 from calib.kinematics.model import RobotModel
 from calib.kinematics.transforms import rot_y, rot_z
 
@@ -226,7 +226,7 @@ def point_jacobian(
     T = None
     if p_world is None:
         xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
-        T = frames.T_world_slot[link, q]  # (P, 4, 4)
+        T = frames_at(frames.T_world_slot, link, q)  # (P, 4, 4)
         p_world = np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
     twist, first = twists
     if not selected:
@@ -273,7 +273,7 @@ def point_jacobian(
         if point_site is None:
             point_site = np.asarray(sites, dtype=object)
         if T is None:
-            T = frames.T_world_slot[link, q]
+            T = frames_at(frames.T_world_slot, link, q)
         sel = point_site == p.name.rsplit(".", 1)[0]
         dp[sel, :, col] = T[sel, :3, p.component]
     return p_world, dp

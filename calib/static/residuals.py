@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.kinematics.chain import ChainFrames, chain_frames
+from calib.kinematics.chain import ChainFrames, chain_frames, frames_at
 from calib.kinematics.compliance import compliant_chain
 from calib.kinematics.jacobian import parameter_twists, point_jacobian
 from calib.kinematics.model import RobotModel
@@ -194,7 +194,12 @@ class Problem:
             else [f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
         )
         point = np.concatenate([np.repeat(pp, 3), np.repeat(ap, len(akinds))]).astype(int)
-        kind = np.array(["r1", "r2", "r3"] * len(pp) + akinds * len(ap), dtype=object)
+        kind = np.concatenate(  # np.array(["r1", "r2", "r3"] * len(pp) + ...), without the list
+            [
+                np.tile(np.array(["r1", "r2", "r3"], dtype=object), len(pp)),
+                np.tile(np.array(akinds, dtype=object), len(ap)),
+            ]
+        )
         is_pos = np.concatenate([np.ones(3 * len(pp), bool), np.zeros(len(akinds) * len(ap), bool)])
         return RowInfo(point, kind, is_pos)
 
@@ -302,12 +307,12 @@ class Problem:
     def _attitude_frames(self, frames: ChainFrames) -> np.ndarray:
         ap = self._att_points  # type: ignore[attr-defined]
         q, link = self._posture_index, self._link  # type: ignore[attr-defined]
-        return frames.T_world_slot[link[ap], q[ap]]
+        return frames_at(frames.T_world_slot, link[ap], q[ap])
 
     def _positions(self, model: RobotModel, frames: ChainFrames) -> np.ndarray:
         pp = self._pos_points  # type: ignore[attr-defined]
         q = self._posture_index[pp]  # type: ignore[attr-defined]
-        T = frames.T_world_slot[self._link[pp], q]  # type: ignore[attr-defined]
+        T = frames_at(frames.T_world_slot, self._link[pp], q)  # type: ignore[attr-defined]
         site_index = self._site_index[pp]  # type: ignore[attr-defined]
         xyz = np.array([s.xyz for s in model.sites]).reshape(-1, 3)[site_index]
         return np.einsum("nij,nj->ni", T[:, :3, :3], xyz) + T[:, :3, 3]
