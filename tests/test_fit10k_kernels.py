@@ -600,3 +600,44 @@ def test_row_kinds_are_the_listed_ones():
         akinds = akinds or [f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
         want = np.array(["r1", "r2", "r3"] * len(pp) + akinds * len(ap), dtype=object)
         assert prob.rows.kind.dtype == want.dtype and list(prob.rows.kind) == list(want)
+
+
+def _old_row_verdict(pos: np.ndarray, att: np.ndarray) -> str | None:
+    """MeasurementSet's position and attitude row checks before (main bc02cd1), verbatim."""
+    for name, arr in (("position", pos), ("attitude", att)):
+        partial = np.isnan(arr).any(axis=1) & ~np.isnan(arr).all(axis=1)
+        if partial.any() or np.isinf(arr).any():
+            return f"{name}: each row must be three finite numbers or absent"
+    if np.any(np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)):
+        return "every point needs a position or an attitude"
+    return None
+
+
+def test_row_checks_give_the_old_verdicts():
+    """Finite, absent, partial, infinite and missing rows: the messages of the row-wise checks."""
+    from calib.static.measurements import MeasurementSet
+
+    rng = np.random.default_rng(11)
+    seen = set()
+    for trial in range(400):
+        n = int(rng.integers(0, 6))
+        arrays = []
+        for _ in range(2):
+            a = rng.standard_normal((n, 3))
+            kind = rng.integers(0, 5)
+            if kind == 1:  # absent everywhere
+                a[:] = np.nan
+            elif kind >= 2 and n:  # a row absent, partly absent or infinite
+                r = rng.integers(0, n)
+                a[r, : rng.integers(1, 4)] = [np.nan, np.inf, -np.inf][kind - 2]
+            arrays.append(a)
+        pos, att = arrays
+        want = _old_row_verdict(pos, att)
+        seen.add(want)
+        try:
+            MeasurementSet(tuple(map(str, range(n))), ("s",) * n, np.zeros((n, 2)), pos, att)
+            got = None
+        except ValueError as e:
+            got = str(e)
+        assert got == want, (pos, att)
+    assert len(seen) == 4  # every verdict was reached

@@ -87,11 +87,18 @@ class MeasurementSet:
             raise ValueError("readings must be finite")
         if np.any(~np.isfinite(w)) or np.any(w < 0):
             raise ValueError("weights must be finite and >= 0")
+        finite = {}
         for name, arr in (("position", pos), ("attitude", att)):
+            # the usual columns at C speed: all finite, or all absent (no row to look at)
+            finite[name] = bool(np.isfinite(arr).all())
+            if finite[name] or np.isnan(arr).all():
+                continue
             partial = np.isnan(arr).any(axis=1) & ~np.isnan(arr).all(axis=1)
             if partial.any() or np.isinf(arr).any():
                 raise ValueError(f"{name}: each row must be three finite numbers or absent")
-        if np.any(np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)):
+        if not (finite["position"] or finite["attitude"]) and np.any(
+            np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)
+        ):
             raise ValueError("every point needs a position or an attitude")
         postures = _check_postures(self.posture, self.site, V)
         for name in ("gravity", "force", "force_point"):
