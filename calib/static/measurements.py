@@ -100,13 +100,14 @@ class MeasurementSet:
             np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)
         ):
             raise ValueError("every point needs a position or an attitude")
-        postures = _check_postures(self.posture, self.site, V)
+        labels, names = _str_tuple(self.posture), _str_tuple(self.site)
+        postures = _check_postures(labels, names, V)
         for name in ("gravity", "force", "force_point"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _load_rows(name, value, self.posture))
-        object.__setattr__(self, "posture", _str_tuple(self.posture))
-        object.__setattr__(self, "site", _str_tuple(self.site))
+        object.__setattr__(self, "posture", labels)
+        object.__setattr__(self, "site", names)
         object.__setattr__(self, "readings", V)
         object.__setattr__(self, "position", pos)
         object.__setattr__(self, "attitude", att)
