@@ -568,7 +568,7 @@ def test_frames_at_is_the_two_index_gather():
     """frames_at: T_world_slot[slot, posture], layout included, one slot or several."""
     from calib.kinematics.chain import frames_at
 
-    model, frames, rng = _case("RPRPRR poly sites", N=50)
+    _model, frames, rng = _case("RPRPRR poly sites", N=50)
     T = frames.T_world_slot
     q = rng.integers(0, 50, 200)
     for slot in (np.full(200, 3), rng.integers(0, T.shape[0], 200), np.full(200, T.shape[0] - 1)):
@@ -619,7 +619,7 @@ def test_row_checks_give_the_old_verdicts():
 
     rng = np.random.default_rng(11)
     seen = set()
-    for trial in range(400):
+    for _trial in range(400):
         n = int(rng.integers(0, 6))
         arrays = []
         for _ in range(2):
