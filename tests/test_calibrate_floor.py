@@ -602,3 +602,23 @@ def test_jacobian_after_a_trial_step_equals_a_fresh_one(form):
     assert Y_trial.tobytes() == Y_ref.tobytes()
     assert Y.tobytes() == Y_ref.tobytes() and X.tobytes() == X_ref.tobytes()
     assert prob.__dict__["_last"].p_world is not None  # the path was taken
+
+
+def test_blas_started_on_one_thread_needs_no_threadpoolctl_in_the_process(monkeypatch):
+    """Only a process where nothing could have changed the thread count skips the limit."""
+    import sys
+
+    import bench.cli.blas_start as bs
+
+    monkeypatch.setattr(bs, "_STARTED_ON_ONE", True)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    monkeypatch.delitem(sys.modules, "threadpoolctl", raising=False)
+    assert bs.started_on_one_thread()
+    monkeypatch.setitem(sys.modules, "threadpoolctl", object())
+    assert not bs.started_on_one_thread()
+    monkeypatch.delitem(sys.modules, "threadpoolctl")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    assert not bs.started_on_one_thread()
+    monkeypatch.setattr(bs, "_STARTED_ON_ONE", False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    assert not bs.started_on_one_thread()

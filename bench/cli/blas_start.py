@@ -53,14 +53,17 @@ def started_on_one_thread() -> bool:
     """Whether numpy's BLAS runs on one thread since it loaded (no need to limit it).
 
     True when :func:`one_blas_thread` saw ``OPENBLAS_NUM_THREADS=1`` (its default or
-    the user's) before numpy was imported, the variable still says so, and numpy's
-    BLAS is OpenBLAS (which reads it when it loads).
+    the user's) before numpy was imported, the variable still says so, threadpoolctl
+    is not loaded (nothing in the process can have changed the count with it) and
+    numpy's BLAS is OpenBLAS (which reads the variable when it loads).
 
     Returns
     -------
     bool
     """
     if not _STARTED_ON_ONE or os.environ.get("OPENBLAS_NUM_THREADS") != "1":
+        return False
+    if "threadpoolctl" in sys.modules:
         return False
     import numpy
 
