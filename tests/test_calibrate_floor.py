@@ -485,3 +485,140 @@ def test_readme_states_the_recorded_floor_figures():
         assert text in flat, text
     assert big["floor_1_thread"] > 1.0  # the goal is not met: the README must not say it is
     assert "The goal of 1.0x is not reached" in flat
+
+
+@pytest.mark.parametrize(("preset", "skipped"), [(None, True), ("1", True), ("2", False)])
+def test_calibrate_on_openblas_started_on_one_thread_skips_threadpoolctl(tmp_path, preset, skipped):
+    """OpenBLAS loaded on one thread: the fits run on it without threadpoolctl; else limited."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("threadpoolctl")
+    from bench.examples import A4_EXAMPLE_DIR as ex
+
+    argv = ["calbench", "calibrate", str(ex / "model.toml"), str(ex / "data.csv")]
+    argv += ["--out", str(tmp_path / "r.json"), "--quiet"]
+    code = (
+        f"import sys\nsys.argv = {argv!r}\nimport bench.cli\nimport calib.io\n"
+        "read = calib.io.read_measurements\nseen = []\n"
+        "def reading(*a, **k):\n"
+        "    seen.append('threadpoolctl' in sys.modules)\n"
+        "    if seen[-1]:\n"
+        "        import threadpoolctl\n"
+        "        seen.append([i['num_threads'] for i in threadpoolctl.threadpool_info()])\n"
+        "    return read(*a, **k)\n"
+        "calib.io.read_measurements = reading\n"
+        "import io, contextlib\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    rc = bench.cli.main()\n"
+        "import json, threadpoolctl\n"
+        "after = [i['num_threads'] for i in threadpoolctl.threadpool_info()]\n"
+        "print(json.dumps([rc, seen, after]))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.endswith("NUM_THREADS")}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    root = Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = str(root)
+    out = (
+        subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            cwd=root,
+            env=env,
+            check=True,
+        )
+        .stdout.strip()
+        .splitlines()[-1]
+    )
+    rc, seen, after = json.loads(out)
+    assert rc == 0 and after
+    if skipped:  # never imported during the command; BLAS on one thread all along
+        assert seen == [False] and after == [1] * len(after)
+    else:  # the user's two threads: limited to one while the command runs, restored after
+        first, threads = seen
+        assert first and threads == [1] * len(threads) and after == [2] * len(threads)
+
+
+def test_nested_fit_threads_ask_threadpoolctl_once(monkeypatch):
+    """Inside a fit_threads (or assume_limited) block a nested fit does not limit again."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from calib.static import threads
+
+    calls = []
+    real = threadpoolctl.threadpool_limits
+
+    def counting(*a, **k):
+        calls.append(k.get("limits"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(threadpoolctl, "threadpool_limits", counting)
+    with threads.fit_threads():
+        with threads.fit_threads():
+            pass
+    assert calls == [1]
+    with threads.assume_limited():
+        with threads.fit_threads():
+            pass
+    assert calls == [1]
+    with threads.fit_threads():  # a new outer block limits again
+        pass
+    assert calls == [1, 1] and threads._DEPTH == 0
+
+
+@pytest.mark.parametrize("form", ["euler", "matrix"])
+def test_jacobian_after_a_trial_step_equals_a_fresh_one(form):
+    """The Jacobian at a trial step's point reuses its positions and residuals: same bits.
+
+    Sites on two links (one estimated), positions on some points, attitudes on
+    others, both attitude forms.
+    """
+    from tests.models import a4_perturbed
+
+    rng = np.random.default_rng(5)
+    model = a4_perturbed(rng)
+    names = [s.name for s in model.sites]
+    Q = 40
+    V = rng.uniform(-2000.0, 2000.0, (Q, model.n_joints))
+    posture = tuple(str(q) for q in range(Q) for _ in names)
+    site = tuple(names) * Q
+    pos = rng.standard_normal((len(site), 3))
+    att = rng.standard_normal((len(site), 3))
+    pos[::5] = np.nan  # attitude only
+    att[1::3] = np.nan  # position only
+    att[::5] = rng.standard_normal((len(pos[::5]), 3))
+    data = MeasurementSet(posture, site, np.repeat(V, len(names), axis=0), pos, attitude=att)
+    cand = tuple(range(len(model.parameters)))
+    x = fit_problem(model, data, cand).initial() * (1.0 + 1e-3)
+    fresh = fit_problem(model, data, cand, attitude_form=form)
+    Y_ref, X_ref = fresh.residuals_and_jacobian(x)
+    prob = fit_problem(model, data, cand, attitude_form=form)
+    Y_trial = prob.residuals(x)
+    Y, X = prob.residuals_and_jacobian(x)
+    assert Y_trial.tobytes() == Y_ref.tobytes()
+    assert Y.tobytes() == Y_ref.tobytes() and X.tobytes() == X_ref.tobytes()
+    assert prob.__dict__["_last"].p_world is not None  # the path was taken
+
+
+def test_blas_started_on_one_thread_needs_no_threadpoolctl_in_the_process(monkeypatch):
+    """Only a process where nothing could have changed the thread count skips the limit."""
+    import sys
+
+    import bench.cli.blas_start as bs
+
+    monkeypatch.setattr(bs, "_STARTED_ON_ONE", True)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    monkeypatch.delitem(sys.modules, "threadpoolctl", raising=False)
+    assert bs.started_on_one_thread()
+    monkeypatch.setitem(sys.modules, "threadpoolctl", object())
+    assert not bs.started_on_one_thread()
+    monkeypatch.delitem(sys.modules, "threadpoolctl")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    assert not bs.started_on_one_thread()
+    monkeypatch.setattr(bs, "_STARTED_ON_ONE", False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    assert not bs.started_on_one_thread()

@@ -183,8 +183,9 @@ def test_rotated_axes_equal_einsum_with_signed_zeros(N):
     local[0] = 0.0, -0.0, 1.0
     local[1, 0], local[2, 1] = -0.0, 0.0
     ref = np.einsum("nij,kj->ink", R_A, local)
+    R = np.ascontiguousarray(R_A.transpose(1, 2, 0))  # component-major, as the twists pass it
     for k in range(3):
-        assert _bits(jac._rotated(R_A, local, k), np.ascontiguousarray(ref[:, :, k]))
+        assert _bits(jac._rotated(R, local, k), np.ascontiguousarray(ref[:, :, k]))
 
 
 def test_median_is_numpys_bit_for_bit():
@@ -476,3 +477,167 @@ def test_calibrate_imports_no_numpy_ma(tmp_path):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
     )
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def _old_plain_body(body: str, k: int) -> bool:
+    """The pattern ``_numeric_set`` checked the body with before (main bc02cd1), verbatim."""
+    cell = rf"[0-9eE+.\-]{{1,{17}}}"
+    line = r"[^,\n]*,[^,\n]*" + ("," + cell) * k
+    return re.fullmatch(rf"(?:{line}\n)*{line}\n?", body) is not None
+
+
+@pytest.mark.parametrize("k", [1, 4, 7])
+def test_plain_cells_accept_what_the_pattern_accepted(k):
+    """Comma positions and deleted bytes: the pattern's verdict on every body, the same labels."""
+    import calib.io.measurements_csv as mcsv
+
+    rng = np.random.default_rng(k)
+    plain = list("0123456789eE+.-")
+    other = [*"abxinfINF_ /:;'\"()!?#\t", "\x00", "\x7f"]
+    labels = list("ab019eE+-._XY")
+    accepted = 0
+    for trial in range(800):
+        n = int(rng.integers(1, 6))
+        rows = []
+        for _ in range(n):
+            cells = ["".join(rng.choice(labels, rng.integers(0, 4))) for _ in range(2)]
+            for _ in range(k):
+                size = int(
+                    rng.choice(
+                        [0, 1, 2, 5, 16, 17, 18, 19],
+                        p=[2, 25, 25, 25, 10, 8, 3, 2] / np.float64(100),
+                    )
+                )
+                chars = rng.choice(plain, size)
+                if rng.random() < 0.05 and size:
+                    chars[rng.integers(size)] = rng.choice(other)
+                cells.append("".join(chars))
+            if rng.random() < 0.05:  # a cell more or less on this line
+                cells = cells[:-1] if rng.random() < 0.5 else [*cells, "1"]
+            rows.append(",".join(cells))
+        body = "\n".join(rows) + ("\n" if trial % 2 else "")
+        old = _old_plain_body(body, k)
+        got = mcsv._plain_cells(body, n, k)
+        assert (got is not None) == old, repr(body)
+        if old:
+            accepted += 1
+            assert got == (
+                tuple(r.split(",")[0] for r in rows),
+                tuple(r.split(",")[1] for r in rows),
+            )
+    assert 20 < accepted < 780  # both verdicts were tried
+    # a cell more on one line and one less on the next: the right number of commas in all
+    body = "a,b" + ",1" * (k + 1) + "\nc,d" + ",1" * (k - 1) + "\n"
+    assert not _old_plain_body(body, k) and mcsv._plain_cells(body, 2, k) is None
+
+
+@pytest.mark.parametrize("seed", [0, 1, 12345, 2**32 + 5, 2**70 + 3, 2**200 + 1])
+def test_uniform_draws_are_numpys(seed):
+    """calib.static.pcg64.Uniform: np.random.default_rng(seed).uniform, call after call."""
+    from calib.static.pcg64 import Uniform
+
+    numpy_rng, ours = np.random.default_rng(seed), Uniform(seed)
+    for low, high, n in ((-np.pi, np.pi, 76), (0.1, 0.35, 76), (-1e3, 5.0, 3), (0.0, 1.0, 500)):
+        assert _bits(ours.uniform(low, high, n), numpy_rng.uniform(low, high, n))
+    with pytest.raises(OverflowError):
+        ours.uniform(-1e308, 1e308, 2)
+
+
+def test_calibrate_imports_no_numpy_random(tmp_path):
+    """`calbench calibrate` on the example never imports numpy.random (8 ms)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from bench.examples import A4_EXAMPLE_DIR as ex
+
+    argv = ["calbench", "calibrate", str(ex / "model.toml"), str(ex / "data.csv")]
+    argv += ["--out", str(tmp_path / "r.json"), "--quiet"]
+    code = (
+        f"import sys\nsys.argv = {argv!r}\nfrom bench.cli.main import main\nrc = main()\n"
+        "print('numpy.random' in sys.modules)\nsys.exit(rc)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
+    )
+    assert out.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_frames_at_is_the_two_index_gather():
+    """frames_at: T_world_slot[slot, posture], layout included, one slot or several."""
+    from calib.kinematics.chain import frames_at
+
+    _model, frames, rng = _case("RPRPRR poly sites", N=50)
+    T = frames.T_world_slot
+    q = rng.integers(0, 50, 200)
+    for slot in (np.full(200, 3), rng.integers(0, T.shape[0], 200), np.full(200, T.shape[0] - 1)):
+        assert _bits(frames_at(T, slot, q), T[slot, q])
+        assert frames_at(T, slot, q).strides == T[slot, q].strides
+    empty = np.zeros(0, dtype=int)
+    assert _bits(frames_at(T, empty, empty), T[empty, empty])
+
+
+def test_row_kinds_are_the_listed_ones():
+    """The problem's row kinds: the list it was built from, position and attitude rows."""
+    from calib.static.base import fit_problem
+    from tests.models import a4_perturbed
+
+    rng = np.random.default_rng(4)
+    model = a4_perturbed(rng)
+    names = [s.name for s in model.sites]
+    from calib.static.measurements import MeasurementSet
+
+    n = 6 * len(names)
+    pos, att = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    pos[::4], att[1::4] = np.nan, np.nan
+    V = np.repeat(rng.uniform(-100, 100, (6, model.n_joints)), len(names), axis=0)
+    posture = tuple(str(i // len(names)) for i in range(n))
+    data = MeasurementSet(posture, tuple(names) * 6, V, pos, attitude=att)
+    for form, akinds in (("euler", ["phi1", "phi2", "phi3"]), ("matrix", None)):
+        prob = fit_problem(model, data, (0,), attitude_form=form)
+        pp, ap = prob._pos_points, prob._att_points
+        akinds = akinds or [f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
+        want = np.array(["r1", "r2", "r3"] * len(pp) + akinds * len(ap), dtype=object)
+        assert prob.rows.kind.dtype == want.dtype and list(prob.rows.kind) == list(want)
+
+
+def _old_row_verdict(pos: np.ndarray, att: np.ndarray) -> str | None:
+    """MeasurementSet's position and attitude row checks before (main bc02cd1), verbatim."""
+    for name, arr in (("position", pos), ("attitude", att)):
+        partial = np.isnan(arr).any(axis=1) & ~np.isnan(arr).all(axis=1)
+        if partial.any() or np.isinf(arr).any():
+            return f"{name}: each row must be three finite numbers or absent"
+    if np.any(np.isnan(pos).all(axis=1) & np.isnan(att).all(axis=1)):
+        return "every point needs a position or an attitude"
+    return None
+
+
+def test_row_checks_give_the_old_verdicts():
+    """Finite, absent, partial, infinite and missing rows: the messages of the row-wise checks."""
+    from calib.static.measurements import MeasurementSet
+
+    rng = np.random.default_rng(11)
+    seen = set()
+    for _trial in range(400):
+        n = int(rng.integers(0, 6))
+        arrays = []
+        for _ in range(2):
+            a = rng.standard_normal((n, 3))
+            kind = rng.integers(0, 5)
+            if kind == 1:  # absent everywhere
+                a[:] = np.nan
+            elif kind >= 2 and n:  # a row absent, partly absent or infinite
+                r = rng.integers(0, n)
+                a[r, : rng.integers(1, 4)] = [np.nan, np.inf, -np.inf][kind - 2]
+            arrays.append(a)
+        pos, att = arrays
+        want = _old_row_verdict(pos, att)
+        seen.add(want)
+        try:
+            MeasurementSet(tuple(map(str, range(n))), ("s",) * n, np.zeros((n, 2)), pos, att)
+            got = None
+        except ValueError as e:
+            got = str(e)
+        assert got == want, (pos, att)
+    assert len(seen) == 4  # every verdict was reached
