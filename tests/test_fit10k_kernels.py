@@ -531,39 +531,6 @@ def test_plain_cells_accept_what_the_pattern_accepted(k):
     assert not _old_plain_body(body, k) and mcsv._plain_cells(body, 2, k) is None
 
 
-@pytest.mark.parametrize("seed", [0, 1, 12345, 2**32 + 5, 2**70 + 3, 2**200 + 1])
-def test_uniform_draws_are_numpys(seed):
-    """calib.static.pcg64.Uniform: np.random.default_rng(seed).uniform, call after call."""
-    from calib.static.pcg64 import Uniform
-
-    numpy_rng, ours = np.random.default_rng(seed), Uniform(seed)
-    for low, high, n in ((-np.pi, np.pi, 76), (0.1, 0.35, 76), (-1e3, 5.0, 3), (0.0, 1.0, 500)):
-        assert _bits(ours.uniform(low, high, n), numpy_rng.uniform(low, high, n))
-    with pytest.raises(OverflowError):
-        ours.uniform(-1e308, 1e308, 2)
-
-
-def test_calibrate_imports_no_numpy_random(tmp_path):
-    """`calbench calibrate` on the example never imports numpy.random (8 ms)."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    from bench.examples import A4_EXAMPLE_DIR as ex
-
-    argv = ["calbench", "calibrate", str(ex / "model.toml"), str(ex / "data.csv")]
-    argv += ["--out", str(tmp_path / "r.json"), "--quiet"]
-    code = (
-        f"import sys\nsys.argv = {argv!r}\nfrom bench.cli.main import main\nrc = main()\n"
-        "print('numpy.random' in sys.modules)\nsys.exit(rc)\n"
-    )
-    root = Path(__file__).resolve().parents[1]
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True
-    )
-    assert out.stdout.strip().splitlines()[-1] == "False"
-
-
 def test_frames_at_is_the_two_index_gather():
     """frames_at: T_world_slot[slot, posture], layout included, one slot or several."""
     from calib.kinematics.chain import frames_at

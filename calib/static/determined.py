@@ -21,7 +21,6 @@ import numpy as np
 from calib.static.fitting import OVERFLOW
 from calib.static.identifiability import IdentifiabilityReport, analyze
 from calib.static.measurements import MeasurementSet
-from calib.static.pcg64 import Uniform
 from calib.static.residuals import Problem
 
 __all__ = ["Determination", "FixedGroup", "determination", "structural_report"]
@@ -124,7 +123,7 @@ class Determination:
 def _generic_readings(problem: Problem, n: int) -> np.ndarray | None:
     """Readings of ``n`` seeded random postures, or None when they cannot be made."""
     model = problem.model
-    rng = Uniform(0)  # np.random.default_rng(0)'s draws, without importing numpy.random
+    rng = np.random.default_rng(0)
     theta_data = model.joint_values(problem.data.readings)
     theta = np.empty((n, model.n_joints))
     for j, kind in enumerate(model.joints):
