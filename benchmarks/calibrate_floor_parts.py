@@ -1,6 +1,6 @@
 """What ``calbench calibrate`` cannot avoid at the same bits, against the five-SVD floor.
 
-Run:  python benchmarks/calibrate_floor_parts.py [--postures 10000] [--repeat 7]
+Run:  python benchmarks/calibrate_floor_parts.py [--postures 10000] [--repeat 7] [--record JSON]
 
 Writes the A4 problem of :mod:`bench_calibrate_floor` (random postures, three
 balls), then, in one fresh interpreter on one BLAS thread, times each part of a
@@ -21,13 +21,15 @@ and, as the floor, five ``np.linalg.svd(J, full_matrices=False)`` of the fit's
 90,000 x 24 Jacobian. Then, each in fresh processes interleaved (byte code
 cached, one BLAS thread): ``python -c "import numpy"``, the floor's process and
 ``calbench calibrate`` itself. The table is the account in docs/speed.md
-("Session 21").
+("Session 21"); ``--record`` writes it with the ratios the README quotes
+(``docs/speed/calibrate_floor_parts.json``, :func:`summary`).
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import json
 import os
 import subprocess
 import sys
@@ -35,7 +37,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["main"]
+__all__ = ["main", "summary"]
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -130,10 +132,56 @@ def _wall(cmd: list[str], env: dict[str, str], cwd: Path) -> float:
     return time.perf_counter() - t0
 
 
+def summary(
+    parts: dict[str, tuple[float, int]], start: float, processes: dict[str, float]
+) -> dict[str, float]:
+    """The account's totals and ratios to the floor's process [s, ratio].
+
+    Parameters
+    ----------
+    parts : dict
+        Label to (seconds per call, calls), as the child measures them.
+    start : float
+        ``python -c "import numpy"`` [s].
+    processes : dict
+        Wall time [s] of the floor's process and of ``calbench calibrate``.
+
+    Returns
+    -------
+    dict
+        ``fixed_s`` (the parts the results fix, with start-up), ``kernels_s``
+        and ``kernel_writes_s`` (the Jacobian kernels and one write of their
+        output), ``floor_s``, ``calibrate_s``, the ratios ``fixed``,
+        ``fixed_and_kernels`` and ``fixed_and_writes`` to the floor, the
+        ``python_level_s`` that calibrate spends beyond the fixed parts and its
+        kernels, and ``left_s``, what 1.0x leaves for that work.
+    """
+    total = {k: t * n for k, (t, n) in parts.items()}
+    fixed = start + sum(
+        v for k, v in total.items() if not k.startswith(("floor", "Jacobian kernels", "one write"))
+    )
+    kernels = sum(v for k, v in total.items() if k.startswith("Jacobian kernels"))
+    writes = sum(v for k, v in total.items() if k.startswith("one write"))
+    floor, cal = processes["the floor's process (5 SVDs)"], processes["calbench calibrate"]
+    return {
+        "fixed_s": fixed,
+        "kernels_s": kernels,
+        "kernel_writes_s": writes,
+        "floor_s": floor,
+        "calibrate_s": cal,
+        "fixed": fixed / floor,
+        "fixed_and_kernels": (fixed + kernels) / floor,
+        "fixed_and_writes": (fixed + writes) / floor,
+        "python_level_s": cal - fixed - kernels,
+        "left_s": floor - fixed - kernels,
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--postures", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--record", type=Path, help="write the account as JSON")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "problem"
@@ -204,6 +252,28 @@ def main() -> None:
     )
     for label in cmds:
         print(f"{label + ' (process, wall)':52s}{'':16s}{min(walls[label]) * 1e3:8.1f} ms")
+    processes = {k: min(v) for k, v in walls.items()}
+    totals = summary(parts, start, processes)
+    print(
+        f"fixed parts {totals['fixed']:.2f}x the floor's process, with the Jacobian kernels "
+        f"{totals['fixed_and_kernels']:.2f}x (with one write of their output instead "
+        f"{totals['fixed_and_writes']:.2f}x); calibrate's Python-level work "
+        f"{totals['python_level_s'] * 1e3:.0f} ms, 1.0x leaves {totals['left_s'] * 1e3:.0f} ms"
+    )
+    if args.record is not None:
+        from calib.io.atomic import atomic_write_text
+
+        record = {
+            "format": "calbench-bench-calibrate-floor-parts/1",
+            "postures": args.postures,
+            "repeat": args.repeat,
+            "load_average": os.getloadavg()[0],
+            "parts": {k: {"each_s": t, "calls": n} for k, (t, n) in parts.items()},
+            "start_s": start,
+            "processes_s": processes,
+            **totals,
+        }
+        atomic_write_text(args.record, json.dumps(record, indent=1) + "\n")
 
 
 if __name__ == "__main__":

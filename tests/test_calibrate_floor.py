@@ -487,6 +487,33 @@ def test_readme_states_the_recorded_floor_figures():
     assert "The goal of 1.0x is not reached" in flat
 
 
+def test_readme_states_the_recorded_floor_of_this_design():
+    """The README's account of what calibrate cannot avoid: calibrate_floor_parts.json's."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    rec = json.loads((root / "docs" / "speed" / "calibrate_floor_parts.json").read_text())
+    spec = importlib.util.spec_from_file_location(
+        "calibrate_floor_parts", root / "benchmarks" / "calibrate_floor_parts.py"
+    )
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    # the recorded totals are the script's own summary of the recorded parts
+    parts = {k: (v["each_s"], v["calls"]) for k, v in rec["parts"].items()}
+    totals = bench.summary(parts, rec["start_s"], rec["processes_s"])
+    assert totals == {k: rec[k] for k in totals}
+    flat = " ".join((root / "README.md").read_text(encoding="utf-8").split())
+    text = (
+        f"cost {rec['fixed']:.2f}x the floor's process by themselves and "
+        f"{rec['fixed_and_kernels']:.2f}x with the Jacobian kernels as numpy runs them, before "
+        f"calibrate's {rec['python_level_s'] * 1e3:.0f} ms of Python-level work"
+    )
+    assert text in flat, text
+    assert rec["fixed_and_kernels"] + rec["python_level_s"] / rec["floor_s"] > 1.0
+
+
 @pytest.mark.parametrize(("preset", "skipped"), [(None, True), ("1", True), ("2", False)])
 def test_calibrate_on_openblas_started_on_one_thread_skips_threadpoolctl(tmp_path, preset, skipped):
     """OpenBLAS loaded on one thread: the fits run on it without threadpoolctl; else limited."""
