@@ -218,9 +218,11 @@ def test_lab_equilibrium_under_an_absurd_load_raises():
 def test_non_finite_states_raise():
     from bench.robot.statics import EquilibriumError, check_finite_state
 
-    check_finite_state("x", np.zeros(3), np.ones(2))
-    with pytest.raises(EquilibriumError, match="non-finite"):
-        check_finite_state("shaker test rollout", np.array([0.0, np.nan]))
+    check_finite_state("x", np.zeros(3), np.ones(2), np.zeros((0, 4)))
+    # NaN, inf, opposite infinities (whose sum is NaN), in a later array or a later row
+    for bad in ([0.0, np.nan], [np.inf, 1.0], [np.inf, -np.inf], [[1.0, 2.0], [3.0, -np.inf]]):
+        with pytest.raises(EquilibriumError, match="non-finite"):
+            check_finite_state("shaker test rollout", np.ones(2), np.array(bad))
 
 
 def test_an_absurd_transducer_slope_is_reported():
