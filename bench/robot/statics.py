@@ -50,7 +50,9 @@ def check_finite_state(what: str, *arrays: np.ndarray) -> None:
     for a in arrays:
         # a sum is finite exactly when every term is (NaN and inf propagate; an overflow
         # of finite terms, beyond 1e308, is a divergence too): no temporary of a's size
-        if not np.isfinite(np.add.reduce(a, axis=None)):
+        with np.errstate(invalid="ignore", over="ignore"):  # inf - inf: the verdict, not a warning
+            total = np.add.reduce(a, axis=None)
+        if not np.isfinite(total):
             raise EquilibriumError(
                 f"{what}: the state became non-finite (NaN or inf): the simulation diverged "
                 "(a load or a stiffness far out of scale, or a time step too large)"
