@@ -61,7 +61,10 @@ def capture(run: Path) -> dict:
     orig = pl.complete_json
 
     def keep(session, records, cov=None, per_posture=None):
-        got.update(session=session, records=records, cov=cov)
+        # the run's decomposition with run I's fit, not the lab's check that follows it
+        # (decomposition/complete_true_static, decomposed without a static posterior)
+        if "session" not in got:
+            got.update(session=session, records=records, cov=cov)
         return orig(session, records, cov, per_posture)
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -81,7 +84,7 @@ def static_error(run: Path, seed: int) -> tuple[np.ndarray, list[str]]:
     """``p_hat - p_true`` over the posterior's parameters (the lab's truth: lab-only)."""
     from bench.dynamics import A4_VIBRATION_COMPLIANCE
     from bench.pipeline import _sag_model
-    from bench.robot.masses import compliance_truth, with_compliance
+    from bench.robot.masses import with_true_compliance
     from bench.static.saved_campaign import load_static_campaign
     from bench.vibration.static_prior import campaign_posterior
 
@@ -89,12 +92,7 @@ def static_error(run: Path, seed: int) -> tuple[np.ndarray, list[str]]:
     saved = load_static_campaign(run / "static", truth_si=si["truth"], final_si=si["run_I"])
     sag = _sag_model(saved.final_model, si["run_I_compliance"])
     post = campaign_posterior(run / "static", sag, saved.truth, seed)
-    C = compliance_truth(A4_VIBRATION_COMPLIANCE)
-    tm = with_compliance(saved.truth, [n[2:] for n in C])
-    v = tm.vector().copy()
-    for n, x in C.items():
-        v[tm.parameter(n).index] = x
-    tm = tm.with_vector(v)
+    tm = with_true_compliance(saved.truth, A4_VIBRATION_COMPLIANCE)
     hat = sag.vector()
     tru = tm.vector()
     return np.array(
