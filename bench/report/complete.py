@@ -263,6 +263,13 @@ def lookup_entry(record: Any, key: str) -> Any:
     return v
 
 
+def _entry_keys(c: Mapping[str, Any], base: str) -> list[tuple[str, str]]:
+    """(label, summary key) of each identifiable parameter, then each combination, of ``c``."""
+    keys = [(n, f"{base}/identifiable/{n}") for n in c["identifiable"]]
+    combos = enumerate(c["combinations"])
+    return keys + [(x["label"], f"{base}/combinations/{q}") for q, x in combos]
+
+
 def complete_text(doc: Any, s: Any) -> None:
     """The report's paragraph and table on the complete decomposition, from the numbers.
 
@@ -278,8 +285,7 @@ def complete_text(doc: Any, s: Any) -> None:
     if c is None:
         return
     base = "decomposition/complete"
-    rows = [(n, f"{base}/identifiable/{n}") for n in c["identifiable"]]
-    rows += [(x["label"], f"{base}/combinations/{q}") for q, x in enumerate(c["combinations"])]
+    rows = _entry_keys(c, base)
     groups = "; ".join(", ".join(g) for g in c["groups"]) or "none"
     doc.text(
         "The complete decomposition: every parameter the compliant model vibrates (",
@@ -309,10 +315,7 @@ def complete_text(doc: Any, s: Any) -> None:
     lab = s["decomposition"].get("complete_true_static")
     if lab is not None and "z_rms_vs_truth_range" in lab:
         where = "decomposition/complete_true_static"
-        lab_rows = [(n, f"{where}/identifiable/{n}") for n in lab["identifiable"]]
-        lab_rows += [
-            (x["label"], f"{where}/combinations/{q}") for q, x in enumerate(lab["combinations"])
-        ]
+        lab_rows = _entry_keys(lab, where)
         doc.text(
             "The lab's check of the estimator: decomposed with the lab's own static model "
             "instead (the true geometry and compliance, sagged by calib: what no user has), the "
