@@ -64,7 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["cached_bytecode_env", "main", "run_once", "write_problem"]
+__all__ = ["cached_bytecode_env", "main", "run_once", "write_problem", "write_problem_apart"]
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "bench" / "examples" / "a4"
@@ -116,6 +116,27 @@ def write_problem(
     J = prob.jacobian(prob.initial()) * np.sqrt(prob.row_weights)[:, None]
     np.save(folder / "J.npy", J)
     return model_path, data_path, J.shape
+
+
+def write_problem_apart(n_postures: int | None, folder: Path) -> None:
+    """:func:`write_problem` in a child interpreter of this tree.
+
+    The calling process stays small and imports nothing of the project, and so
+    do the peaks of the ones it forks (Linux keeps a forked child's peak
+    resident memory across exec).
+
+    Parameters
+    ----------
+    n_postures : int or None
+        Random postures; None for the shipped example.
+    folder : Path
+        Where the child writes ``model.toml``, ``data.csv`` and ``J.npy``.
+    """
+    subprocess.run(
+        [sys.executable, __file__, "--write", str(n_postures or 0), str(folder)],
+        check=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
 
 
 def run_once(
@@ -206,11 +227,7 @@ def main() -> None:
         for n in sizes:
             label = "36 (example)" if n is None else f"{n:,}"
             folder = Path(tmp) / (label.split()[0].replace(",", ""))
-            # in a child: this process stays small, and so do the peaks of the ones it forks
-            # (Linux keeps a forked child's peak resident memory across exec)
-            subprocess.run(
-                [sys.executable, __file__, "--write", str(n or 0), str(folder)], check=True
-            )
+            write_problem_apart(n, folder)
             rows[label], cols[label] = np.load(folder / "J.npy", mmap_mode="r").shape
             model = EXAMPLE / "model.toml" if n is None else folder / "model.toml"
             data = EXAMPLE / "data.csv" if n is None else folder / "data.csv"

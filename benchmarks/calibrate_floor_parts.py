@@ -183,20 +183,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--record", type=Path, help="write the account as JSON")
     args = ap.parse_args()
+    from bench_calibrate_floor import write_problem_apart  # this folder's, run as a script
+
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "problem"
         env = _env(Path(tmp) / "pycache")
-        subprocess.run(
-            [
-                sys.executable,
-                str(ROOT / "benchmarks" / "bench_calibrate_floor.py"),
-                "--write",
-                str(args.postures),
-                str(folder),
-            ],
-            check=True,
-            env=dict(os.environ, PYTHONPATH=str(ROOT)),
-        )
+        write_problem_apart(args.postures, folder)
         child = subprocess.run(
             [sys.executable, "-c", _CHILD, str(folder), str(args.repeat)],
             env=env,

@@ -139,22 +139,14 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--baseline", type=Path, help="another source tree, run alternately")
     args = ap.parse_args()
+    from bench_calibrate_floor import write_problem_apart  # this folder's, run as a script
+
     trees = {"this tree": ROOT}
     if args.baseline is not None:
         trees["baseline"] = args.baseline.resolve()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "problem"
-        subprocess.run(
-            [
-                sys.executable,
-                str(ROOT / "benchmarks" / "bench_calibrate_floor.py"),
-                "--write",
-                str(args.postures),
-                str(folder),
-            ],
-            check=True,
-            env=dict(os.environ, PYTHONPATH=str(ROOT)),
-        )
+        write_problem_apart(args.postures, folder)
         runs: dict[str, list[dict[str, float]]] = {k: [] for k in trees}
         for k in range(args.repeat + 1):  # the first round compiles the byte code
             for name, tree in trees.items():
