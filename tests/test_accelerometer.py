@@ -36,6 +36,7 @@ from bench.vibration.shaker_test import (
     run_test,
 )
 from calib.vibration.loaded import gravity_tilt
+from tests.rig_jacobians import equilibrium_site_jacobian
 
 H = 5e-4  # the lab's timestep [s]
 
@@ -136,12 +137,7 @@ def test_exact_frf_is_the_motions_acceleration_and_mujocos_sensor_is_not(rig5):
     """
     rig, lin = rig5
     m = rig.model
-    d = mujoco.MjData(m)
-    d.qpos[:], d.ctrl[:] = rig.qpos, rig.ctrl
-    mujoco.mj_forward(m, d)
-    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jp, jr, sid)
+    jp, jr, d, sid = equilibrium_site_jacobian(rig)
     R0 = d.site_xmat[sid].reshape(3, 3)
     f = np.array([2.0, 4.0, 6.0, 12.0, 20.0, 30.0, 50.0, 80.0, 100.0])
     w2 = (2 * np.pi * f) ** 2

@@ -33,6 +33,7 @@ from calib.kinematics.compliance import compliant_chain
 from calib.vibration.decompose import decompose
 from calib.vibration.loaded import gravity_tilt, line_jacobians
 from calib.vibration.postures import matrix_weighted_truth
+from tests.rig_jacobians import equilibrium_site_jacobian
 
 COMPLETE = tuple(
     dict.fromkeys(
@@ -49,12 +50,7 @@ def compliant_truth(robot):
 def rig_site_jacobians(rig, names):
     """``mj_jacSite`` of the accelerometer site at the rig's equilibrium, per parameter."""
     m = rig.model
-    d = mujoco.MjData(m)
-    d.qpos[:], d.ctrl[:] = rig.qpos, rig.ctrl
-    mujoco.mj_forward(m, d)
-    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jp, jr, sid)
+    jp, jr, d, sid = equilibrium_site_jacobian(rig)
     P, R = np.zeros((3, len(names))), np.zeros((3, len(names)))
     arm = np.zeros(len(names))  # |site - joint anchor| of the parameter's (last) joint [m]
     for j in range(m.njnt):
